@@ -227,8 +227,9 @@ def difference_loop_spectral_radius(
     return float(np.abs(np.linalg.eigvals(matrix)).max())
 
 
-def difference_loop_gain_margin(config: CouplingConfig, r_ohm: float = 0.958, lq_h: float = 3.95e-4,
-                                max_margin: float = 100.0) -> float:
+def difference_loop_gain_margin(
+    config: CouplingConfig, r_ohm: float = 0.958, lq_h: float = 3.95e-4, max_margin: float = 100.0
+) -> float:
     """Smallest factor, over the 8 corners of the fuzzy gain box (or the fixed ``pid`` gains), by which
     the compensation can be multiplied before the reference difference loop
     (``difference_loop_spectral_radius``) goes unstable; 0 if it is unstable as configured."""

@@ -136,8 +136,9 @@ class OpenSwitchDetector:
         self._window_res = [0.0, 0.0, 0.0]
         self._average_votes = [0] * 6
 
-    def step(self, ia_a: float, ib_a: float, ic_a: float, theta_e_rad: float,
-             id_ref_a: float, iq_ref_a: float) -> FaultCode:
+    def step(
+        self, ia_a: float, ib_a: float, ic_a: float, theta_e_rad: float, id_ref_a: float, iq_ref_a: float
+    ) -> FaultCode:
         """One tick with the sampled phase currents (A), the sampled electrical angle (rad) and this
         tick's dq current references (A, after coupling). Returns the (latched) fault code."""
         self._refs.append((id_ref_a, iq_ref_a))
@@ -180,8 +181,10 @@ class OpenSwitchDetector:
             i_exp = expected[phase]
             near_zero = -zero_limit <= measured[phase] <= zero_limit
             k = 2 * phase
-            for kk, stuck, upper in ((k, near_zero and i_exp >= exp_limit, True),
-                                     (k + 1, near_zero and i_exp <= -exp_limit, False)):
+            for kk, stuck, upper in (
+                (k, near_zero and i_exp >= exp_limit, True),
+                (k + 1, near_zero and i_exp <= -exp_limit, False),
+            ):
                 if stuck:
                     counters[kk] += 1
                     if counters[kk] >= c.confirm_ticks:
@@ -189,8 +192,9 @@ class OpenSwitchDetector:
                 else:
                     counters[kk] = counters[kk] - decay if counters[kk] > decay else 0
 
-    def _average_update(self, measured, expected, mag_exp: float, theta_e: float, iq_ref: float,
-                        id_ref: float) -> None:
+    def _average_update(
+        self, measured, expected, mag_exp: float, theta_e: float, iq_ref: float, id_ref: float
+    ) -> None:
         c = self.config
         ad, aq = self._anchor
         allowed = c.max_reference_change * max(math.sqrt(ad * ad + aq * aq), c.min_current_a)

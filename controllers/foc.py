@@ -91,10 +91,13 @@ class FocOutput:
 class FocCurrentControl:
     """One ECU's current control; see the module docstring."""
 
-    def __init__(self, config: FocConfig, d_loop: CurrentLoop | None = None, q_loop: CurrentLoop | None = None) -> None:
+    def __init__(
+        self, config: FocConfig, d_loop: CurrentLoop | None = None, q_loop: CurrentLoop | None = None
+    ) -> None:
         self.config = config
-        mk = lambda axis: make_current_loop(config.kind, axis, config.motor, config.ts_s,
-                                            stsmc_discretisation=config.stsmc_discretisation)
+        mk = lambda axis: make_current_loop(
+            config.kind, axis, config.motor, config.ts_s, stsmc_discretisation=config.stsmc_discretisation
+        )
         self.d_loop = d_loop if d_loop is not None else mk("d")
         self.q_loop = q_loop if q_loop is not None else mk("q")
         self.vdc_v = config.vdc_v
@@ -103,8 +106,16 @@ class FocCurrentControl:
         self.d_loop.reset()
         self.q_loop.reset()
 
-    def step(self, ia: float, ib: float, ic: float, theta_e: float, omega_e: float,
-             iq_ref: float, id_ref: float = 0.0) -> FocOutput:
+    def step(
+        self,
+        ia: float,
+        ib: float,
+        ic: float,
+        theta_e: float,
+        omega_e: float,
+        iq_ref: float,
+        id_ref: float = 0.0,
+    ) -> FocOutput:
         """Currents (A), electrical angle (rad) and speed (rad/s) sampled at tick k -> duties for tick k+1."""
         cfg = self.config
         m = cfg.motor

@@ -211,10 +211,10 @@ class FuzzyPidInference:
                     s = RULES[i][j][k]
                     np.maximum(strength[s], fire[i, j], out=strength[s])
             for start in range(0, e.size, chunk):
-                w = strength[:, start:start + chunk]  # (7, n)
+                w = strength[:, start : start + chunk]  # (7, n)
                 agg = np.minimum(w[:, :, None], self._sets[k][:, None, :]).max(axis=0)  # (n, P)
                 agg = agg * self._weights[k]
-                out[k, start:start + chunk] = agg @ self._grids[k] / agg.sum(axis=1)
+                out[k, start : start + chunk] = agg @ self._grids[k] / agg.sum(axis=1)
         return out
 
 

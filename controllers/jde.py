@@ -9,11 +9,26 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers.sade import Objective, OptimizeResult, as_bounds, binomial_crossover, distinct_indices, evaluate
+from controllers.sade import (
+    Objective,
+    OptimizeResult,
+    as_bounds,
+    binomial_crossover,
+    distinct_indices,
+    evaluate,
+)
 
 
-def jde(f: Objective, bounds, *, pop: int = 30, generations: int = 50, seed: int = 0,
-        tau_f: float = 0.1, tau_cr: float = 0.1) -> OptimizeResult:
+def jde(
+    f: Objective,
+    bounds,
+    *,
+    pop: int = 30,
+    generations: int = 50,
+    seed: int = 0,
+    tau_f: float = 0.1,
+    tau_cr: float = 0.1,
+) -> OptimizeResult:
     lo, hi = as_bounds(bounds)
     d = lo.size
     rng = np.random.default_rng(seed)
@@ -36,5 +51,6 @@ def jde(f: Objective, bounds, *, pop: int = 30, generations: int = 50, seed: int
         cr_i = np.where(win, cr_new, cr_i)
         history.append(float(fx.min()))
     i = int(np.argmin(fx))
-    return OptimizeResult(x=x[i].copy(), fun=float(fx[i]), history=history, nfev=pop * (generations + 1),
-                          nit=generations)
+    return OptimizeResult(
+        x=x[i].copy(), fun=float(fx[i]), history=history, nfev=pop * (generations + 1), nit=generations
+    )

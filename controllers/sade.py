@@ -60,15 +60,26 @@ def distinct_indices(rng: np.random.Generator, pop: int, k: int) -> np.ndarray:
     return np.argsort(keys, axis=1)[:, :k]
 
 
-def binomial_crossover(rng: np.random.Generator, target: np.ndarray, mutant: np.ndarray, cr: np.ndarray) -> np.ndarray:
+def binomial_crossover(
+    rng: np.random.Generator, target: np.ndarray, mutant: np.ndarray, cr: np.ndarray
+) -> np.ndarray:
     n, d = target.shape
     mask = rng.random((n, d)) < cr[:, None]
     mask[np.arange(n), rng.integers(0, d, n)] = True
     return np.where(mask, mutant, target)
 
 
-def sade(f: Objective, bounds, *, pop: int = 30, generations: int = 50, seed: int = 0,
-         learning_period: int = 50, cr_period: int = 5, crm_period: int = 25) -> OptimizeResult:
+def sade(
+    f: Objective,
+    bounds,
+    *,
+    pop: int = 30,
+    generations: int = 50,
+    seed: int = 0,
+    learning_period: int = 50,
+    cr_period: int = 5,
+    crm_period: int = 25,
+) -> OptimizeResult:
     """Minimise ``f`` ((N, D) -> N values) over the box ``bounds`` with SaDE; see the module docstring."""
     if pop < 5:
         raise ValueError("SaDE needs pop >= 5 (current-to-best/2 uses 3 other individuals)")
@@ -122,5 +133,11 @@ def sade(f: Objective, bounds, *, pop: int = 30, generations: int = 50, seed: in
         p1_history.append(p1)
         crm_history.append(crm)
     i = int(np.argmin(fx))
-    return OptimizeResult(x=x[i].copy(), fun=float(fx[i]), history=history, nfev=nfev, nit=generations,
-                          info={"p_rand1": p1_history, "cr_mean": crm_history})
+    return OptimizeResult(
+        x=x[i].copy(),
+        fun=float(fx[i]),
+        history=history,
+        nfev=nfev,
+        nit=generations,
+        info={"p_rand1": p1_history, "cr_mean": crm_history},
+    )

@@ -123,8 +123,13 @@ def design(
     current of both motors; ``ts_s``: supervisor tick; ``speed_bandwidth_hz``: speed-loop crossover;
     ``current_limit_a``: limit of the total demand. ``speed_filter_s`` None = 1/(10 wc).
     """
-    for name, value in (("j_total_kgm2", j_total_kgm2), ("kt_nm_per_a", kt_nm_per_a), ("ts_s", ts_s),
-                        ("speed_bandwidth_hz", speed_bandwidth_hz), ("current_limit_a", current_limit_a)):
+    for name, value in (
+        ("j_total_kgm2", j_total_kgm2),
+        ("kt_nm_per_a", kt_nm_per_a),
+        ("ts_s", ts_s),
+        ("speed_bandwidth_hz", speed_bandwidth_hz),
+        ("current_limit_a", current_limit_a),
+    ):
         if not (math.isfinite(value) and value > 0.0):
             raise ValueError(f"{name} must be finite and > 0, got {value!r}")
     wc = 2.0 * math.pi * speed_bandwidth_hz
@@ -157,8 +162,13 @@ class AngleController:
         self._omega_est = 0.0
         self.demand_a = 0.0
 
-    def step(self, angle_ref_rad: float, angle_meas_rad: float, omega_meas_rad_s: float | None = None,
-             ref_rate_rad_s: float = 0.0) -> float:
+    def step(
+        self,
+        angle_ref_rad: float,
+        angle_meas_rad: float,
+        omega_meas_rad_s: float | None = None,
+        ref_rate_rad_s: float = 0.0,
+    ) -> float:
         g = self.gains
         if not (math.isfinite(angle_ref_rad) and math.isfinite(angle_meas_rad)):
             raise ValueError("angle inputs must be finite")
@@ -180,8 +190,11 @@ class AngleController:
         unclamped = p_term + self._integral_a
         if not ((unclamped >= limit and e_w > 0.0) or (unclamped <= -limit and e_w < 0.0)):
             self._integral_a += g.ki_speed_a_per_rad * e_w * g.ts_s
-            self._integral_a = limit if self._integral_a > limit else (
-                -limit if self._integral_a < -limit else self._integral_a)
+            self._integral_a = (
+                limit
+                if self._integral_a > limit
+                else (-limit if self._integral_a < -limit else self._integral_a)
+            )
         demand = p_term + self._integral_a
         self.demand_a = limit if demand > limit else -limit if demand < -limit else demand
         return self.demand_a

@@ -7,7 +7,7 @@ phase-to-neutral voltages are exactly the commanded ``va, vb, vc`` (they sum to 
 
 from __future__ import annotations
 
-SQRT3 = 3.0 ** 0.5
+SQRT3 = 3.0**0.5
 
 
 def svpwm_duties(v_alpha_v: float, v_beta_v: float, vdc_v: float) -> tuple[float, float, float]:
@@ -27,6 +27,8 @@ def svpwm_duties(v_alpha_v: float, v_beta_v: float, vdc_v: float) -> tuple[float
     da = va * inv + offset
     db = vb * inv + offset
     dc = vc * inv + offset
-    return (0.0 if da < 0.0 else 1.0 if da > 1.0 else da,
-            0.0 if db < 0.0 else 1.0 if db > 1.0 else db,
-            0.0 if dc < 0.0 else 1.0 if dc > 1.0 else dc)
+    return (
+        0.0 if da < 0.0 else 1.0 if da > 1.0 else da,
+        0.0 if db < 0.0 else 1.0 if db > 1.0 else db,
+        0.0 if dc < 0.0 else 1.0 if dc > 1.0 else dc,
+    )

@@ -64,8 +64,9 @@ class OfflineScenario:
         t = np.arange(int(round(self.duration_s / ts_s))) * ts_s
         i_ref = np.where(t >= self.step2_t_s, self.step2_a, np.where(t >= self.step1_t_s, self.step1_a, 0.0))
         dist = np.where(t >= self.dist_step_t_s, self.dist_step_v, 0.0)
-        dist = dist + np.where(t >= self.open_phase_t_s,
-                               self.open_phase_v * np.maximum(0.0, np.cos(self.omega_e_rad_s * t)), 0.0)
+        dist = dist + np.where(
+            t >= self.open_phase_t_s, self.open_phase_v * np.maximum(0.0, np.cos(self.omega_e_rad_s * t)), 0.0
+        )
         return i_ref, dist
 
 
@@ -78,8 +79,15 @@ class GainScores:
     effort: np.ndarray
 
 
-def evaluate_gains(gains: np.ndarray, plant: AxisPlant, ts_s: float, *, discretisation: str = "explicit",
-                   scenario: OfflineScenario = OfflineScenario(), true_plant: AxisPlant | None = None) -> GainScores:
+def evaluate_gains(
+    gains: np.ndarray,
+    plant: AxisPlant,
+    ts_s: float,
+    *,
+    discretisation: str = "explicit",
+    scenario: OfflineScenario = OfflineScenario(),
+    true_plant: AxisPlant | None = None,
+) -> GainScores:
     """Simulate the STSMC with each row (gamma, beta) of ``gains`` ((N, 2)) on the offline model."""
     gains = np.atleast_2d(np.asarray(gains, dtype=float))
     n = gains.shape[0]
@@ -108,13 +116,27 @@ def evaluate_gains(gains: np.ndarray, plant: AxisPlant, ts_s: float, *, discreti
     return GainScores(j=j, iae=iae, effort=effort)
 
 
-def objective(plant: AxisPlant, ts_s: float, discretisation: str = "explicit", scenario: OfflineScenario = OfflineScenario()):
+def objective(
+    plant: AxisPlant,
+    ts_s: float,
+    discretisation: str = "explicit",
+    scenario: OfflineScenario = OfflineScenario(),
+):
     """f((N, 2) gains) -> N values of J, for :func:`controllers.sade.sade`."""
     return lambda g: evaluate_gains(g, plant, ts_s, discretisation=discretisation, scenario=scenario).j
 
 
-def tune(plant: AxisPlant, ts_s: float, discretisation: str = "explicit", *, pop: int = 30, generations: int = 50,
-         seed: int = 0, scenario: OfflineScenario = OfflineScenario(), progress=None) -> dict:
+def tune(
+    plant: AxisPlant,
+    ts_s: float,
+    discretisation: str = "explicit",
+    *,
+    pop: int = 30,
+    generations: int = 50,
+    seed: int = 0,
+    scenario: OfflineScenario = OfflineScenario(),
+    progress=None,
+) -> dict:
     """One SADE run; returns a JSON-ready record with the tuned gains and their scores.
     ``progress(n)``, if given, is called with the number of candidates of every objective call."""
     bounds = st_gain_bounds(plant.l_h)
@@ -125,18 +147,36 @@ def tune(plant: AxisPlant, ts_s: float, discretisation: str = "explicit", *, pop
         def f(g):
             progress(len(g))
             return inner(g)
+
     t0 = time.perf_counter()
-    res = sade(f, bounds.as_list(), pop=pop,
-               generations=generations, seed=seed)
+    res = sade(f, bounds.as_list(), pop=pop, generations=generations, seed=seed)
     wall = time.perf_counter() - t0
     best = evaluate_gains(res.x[None, :], plant, ts_s, discretisation=discretisation, scenario=scenario)
-    floor = evaluate_gains(np.array([[bounds.gamma_min, bounds.beta_min]]), plant, ts_s,
-                           discretisation=discretisation, scenario=scenario)
-    return {"ts_s": ts_s, "discretisation": discretisation, "gamma": float(res.x[0]), "beta": float(res.x[1]),
-            "J": float(best.j[0]), "iae_a_s": float(best.iae[0]), "effort_v_s": float(best.effort[0]),
-            "floor_J": float(floor.j[0]), "floor_iae_a_s": float(floor.iae[0]),
-            "bounds": asdict(bounds), "pop": pop, "generations": generations, "seed": seed,
-            "nfev": res.nfev, "wall_s": wall, "history": res.history}
+    floor = evaluate_gains(
+        np.array([[bounds.gamma_min, bounds.beta_min]]),
+        plant,
+        ts_s,
+        discretisation=discretisation,
+        scenario=scenario,
+    )
+    return {
+        "ts_s": ts_s,
+        "discretisation": discretisation,
+        "gamma": float(res.x[0]),
+        "beta": float(res.x[1]),
+        "J": float(best.j[0]),
+        "iae_a_s": float(best.iae[0]),
+        "effort_v_s": float(best.effort[0]),
+        "floor_J": float(floor.j[0]),
+        "floor_iae_a_s": float(floor.iae[0]),
+        "bounds": asdict(bounds),
+        "pop": pop,
+        "generations": generations,
+        "seed": seed,
+        "nfev": res.nfev,
+        "wall_s": wall,
+        "history": res.history,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -150,11 +190,18 @@ def main(argv: list[str] | None = None) -> int:
         for ts in TUNED_TS_S:
             rec = tune(plant, ts, disc, seed=args.seed)
             records.append(rec)
-            print(f"{disc:8s} ts={ts:.0e} gamma={rec['gamma']:.0f} beta={rec['beta']:.3g} J={rec['J']:.4f} "
-                  f"iae={rec['iae_a_s']:.4f} (floor J={rec['floor_J']:.4f} iae={rec['floor_iae_a_s']:.4f}) "
-                  f"{rec['wall_s']:.1f} s", file=sys.stderr)
-    out = {"plant": {"r_ohm": plant.r_ohm, "l_h": plant.l_h}, "scenario": asdict(OfflineScenario()),
-           "weights": {"a": WEIGHT_ERROR, "b": WEIGHT_EFFORT}, "gains": records}
+            print(
+                f"{disc:8s} ts={ts:.0e} gamma={rec['gamma']:.0f} beta={rec['beta']:.3g} J={rec['J']:.4f} "
+                f"iae={rec['iae_a_s']:.4f} (floor J={rec['floor_J']:.4f} iae={rec['floor_iae_a_s']:.4f}) "
+                f"{rec['wall_s']:.1f} s",
+                file=sys.stderr,
+            )
+    out = {
+        "plant": {"r_ohm": plant.r_ohm, "l_h": plant.l_h},
+        "scenario": asdict(OfflineScenario()),
+        "weights": {"a": WEIGHT_ERROR, "b": WEIGHT_EFFORT},
+        "gains": records,
+    }
     with open(args.out, "w") as fh:
         json.dump(out, fh, indent=1)
         fh.write("\n")

@@ -107,7 +107,7 @@ def settling_time(t: np.ndarray, irms: np.ndarray, t0: float) -> float | None:
     i0 = _index_at(t, t0)
     if i0 >= n:
         return None
-    tail = irms[n - max(1, int(math.ceil(0.1 * n))):]
+    tail = irms[n - max(1, int(math.ceil(0.1 * n))) :]
     final = float(np.mean(tail))
     band = max(0.05 * abs(final - irms[i0]), 0.05)
     outside = np.nonzero(np.abs(irms[i0:] - final) > band)[0]
@@ -119,8 +119,9 @@ def settling_time(t: np.ndarray, irms: np.ndarray, t0: float) -> float | None:
     return float(t[last_out + 1] - t0)
 
 
-def compute(trace: dict[str, np.ndarray], scenario: dict[str, Any],
-            rms_window_s: float = RMS_WINDOW_S) -> dict[str, Any]:
+def compute(
+    trace: dict[str, np.ndarray], scenario: dict[str, Any], rms_window_s: float = RMS_WINDOW_S
+) -> dict[str, Any]:
     t = trace["t"]
     tick_s = float(scenario["tick_s"])
     n_win = rms_window_ticks(rms_window_s, tick_s)
@@ -138,9 +139,14 @@ def compute(trace: dict[str, np.ndarray], scenario: dict[str, Any],
         s0 = _index_at(t, t_next - STEADY_WINDOW_S)
         s1 = _index_at(t, t_next)
         steady_part = d[s0:s1]
-        steady = float(np.sqrt(np.mean(steady_part ** 2))) if len(steady_part) else None
-        item: dict[str, Any] = {"name": ev.name, "t0": ev.t0, "kind": ev.kind,
-                                "peak_mismatch": peak, "steady_mismatch": steady}
+        steady = float(np.sqrt(np.mean(steady_part**2))) if len(steady_part) else None
+        item: dict[str, Any] = {
+            "name": ev.name,
+            "t0": ev.t0,
+            "kind": ev.kind,
+            "peak_mismatch": peak,
+            "steady_mismatch": steady,
+        }
         if ev.kind == "fault" and ev.faulty_motor is not None:
             for role, motor in (("faulty", ev.faulty_motor), ("normal", 3 - ev.faulty_motor)):
                 series = irms[motor]

@@ -75,9 +75,14 @@ class Bench:
 
         def body():
             try:
-                self._records = run_threads(self.scenario, self.bus_spec, self.scenario.clock == "realtime",
-                                            self.run_dir, logic_factories=self._logic,
-                                            external=self._external)
+                self._records = run_threads(
+                    self.scenario,
+                    self.bus_spec,
+                    self.scenario.clock == "realtime",
+                    self.run_dir,
+                    logic_factories=self._logic,
+                    external=self._external,
+                )
             except BaseException as exc:  # handed to the test in wait()
                 self._error = exc
 
@@ -128,8 +133,14 @@ def sbw_bench(tmp_path):
 
     made: list[Bench] = []
 
-    def make(scenario_path: str | Path, *, set: list[str] = (), logic: dict[str, Callable] | None = None,
-             external: list[str] = (), faults: list[dict] = ()) -> Bench:
+    def make(
+        scenario_path: str | Path,
+        *,
+        set: list[str] = (),
+        logic: dict[str, Callable] | None = None,
+        external: list[str] = (),
+        faults: list[dict] = (),
+    ) -> Bench:
         raw = scenario_mod.tomllib.loads(Path(scenario_path).read_text(encoding="utf-8"))
         raw = scenario_mod.apply_overrides(raw, list(set))
         raw["faults"] = list(raw.get("faults", [])) + list(faults)

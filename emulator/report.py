@@ -27,8 +27,9 @@ def _event_lines(ax, scenario: dict[str, Any]) -> None:
         ax.axvline(ev.t0, color="tab:red" if ev.kind == "fault" else "0.6", lw=0.8, ls="--")
 
 
-def write_figures(run_dir: Path, trace: dict[str, np.ndarray], scenario: dict[str, Any],
-                  irms: dict[int, np.ndarray]) -> list[str]:
+def write_figures(
+    run_dir: Path, trace: dict[str, np.ndarray], scenario: dict[str, Any], irms: dict[int, np.ndarray]
+) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -47,7 +48,11 @@ def write_figures(run_dir: Path, trace: dict[str, np.ndarray], scenario: dict[st
     ax.plot(t, irms[1], label="motor 1")
     ax.plot(t, irms[2], label="motor 2")
     _event_lines(ax, scenario)
-    ax.set(xlabel="t (s)", ylabel="RMS current (A)", title="RMS phase currents (window %g s)" % metrics.RMS_WINDOW_S)
+    ax.set(
+        xlabel="t (s)",
+        ylabel="RMS current (A)",
+        title="RMS phase currents (window %g s)" % metrics.RMS_WINDOW_S,
+    )
     ax.legend()
     save(fig, "rms_currents.png")
 
@@ -83,8 +88,12 @@ def write_figures(run_dir: Path, trace: dict[str, np.ndarray], scenario: dict[st
     ax.step(t, trace["m2_fault"] * 0.8, where="post", label="m2 gate fault", lw=0.8)
     ax.step(t, trace["m1_ecu_fault"] * 0.7, where="post", label="ECU1 reports fault", lw=0.8, ls="--")
     ax.step(t, trace["m2_ecu_fault"] * 0.6, where="post", label="ECU2 reports fault", lw=0.8, ls="--")
-    ax.set(xlabel="t (s)", yticks=[0, 1, 2, 3], yticklabels=[MODE_NAMES[i] for i in range(4)],
-           title="Mode and faults")
+    ax.set(
+        xlabel="t (s)",
+        yticks=[0, 1, 2, 3],
+        yticklabels=[MODE_NAMES[i] for i in range(4)],
+        title="Mode and faults",
+    )
     ax.legend(fontsize=7, loc="center right")
     save(fig, "mode.png")
     return made
@@ -99,18 +108,25 @@ def _fmt(x: Any, unit: str = "") -> str:
 
 
 def _node_lines(nodes: list[dict]) -> list[str]:
-    lines = ["| node | pid | bus | exit | frames sent | frames received | late/missing | handler errors |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| node | pid | bus | exit | frames sent | frames received | late/missing | handler errors |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for n in nodes:
         late = sum((n.get("late_or_missing") or {}).values())
-        lines.append(f"| {n['name']} | {n['pid']} | {n['bus']} | {n.get('exit_status')} | "
-                     f"{n.get('frames_sent', '-')} | {n.get('frames_received', '-')} | {late} | "
-                     f"{n.get('handler_errors', 0)} |")
+        lines.append(
+            f"| {n['name']} | {n['pid']} | {n['bus']} | {n.get('exit_status')} | "
+            f"{n.get('frames_sent', '-')} | {n.get('frames_received', '-')} | {late} | "
+            f"{n.get('handler_errors', 0)} |"
+        )
     for n in nodes:
         if n["name"] == "plant" and n.get("tick_lateness_us"):
             lat = n["tick_lateness_us"]
-            lines += ["", f"Realtime clock: {n.get('ticks')} ticks, {n.get('deadline_misses')} deadline misses, "
-                          f"tick lateness p50 {lat['p50']:.0f} us, p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us."]
+            lines += [
+                "",
+                f"Realtime clock: {n.get('ticks')} ticks, {n.get('deadline_misses')} deadline misses, "
+                f"tick lateness p50 {lat['p50']:.0f} us, p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us.",
+            ]
     return lines
 
 
@@ -121,29 +137,43 @@ def write_report(run_dir: str | Path, figures: bool = True) -> dict[str, Any]:
     result = metrics.compute(trace, scenario)
     (run_dir / "metrics.json").write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
     n_win = metrics.rms_window_ticks(metrics.RMS_WINDOW_S, float(scenario["tick_s"]))
-    irms = {m: metrics.moving_irms(trace[f"m{m}_ia"], trace[f"m{m}_ib"], trace[f"m{m}_ic"], n_win) for m in (1, 2)}
+    irms = {
+        m: metrics.moving_irms(trace[f"m{m}_ia"], trace[f"m{m}_ib"], trace[f"m{m}_ic"], n_win) for m in (1, 2)
+    }
     made = write_figures(run_dir, trace, scenario, irms) if figures else []
-    nodes = json.loads((run_dir / "nodes.json").read_text(encoding="utf-8")) if (run_dir / "nodes.json").exists() else []
+    nodes = (
+        json.loads((run_dir / "nodes.json").read_text(encoding="utf-8"))
+        if (run_dir / "nodes.json").exists()
+        else []
+    )
 
     ref = trace["motor_angle_ref"]
     err = np.degrees(np.abs(ref - 0.5 * (trace["m1_theta_m"] + trace["m2_theta_m"])))
     final_err = float(err[-1]) if len(err) else math.nan
-    lines = [f"# Run report: {scenario['name']}", "",
-             scenario.get("description", "") or "", "",
-             f"- duration {scenario['duration_s']} s, tick {scenario['tick_s'] * 1e3:g} ms, seed {scenario['seed']}",
-             f"- controller `{scenario['controller']}`, coupling `{scenario['coupling']}`, isolation `{scenario['isolation']}`, "
-             f"clock `{scenario['clock']}`",
-             f"- final motor angle {np.degrees(trace['m1_theta_m'][-1]):.1f} deg / {np.degrees(trace['m2_theta_m'][-1]):.1f} deg "
-             f"(reference {np.degrees(ref[-1]):.1f} deg, error {final_err:.2f} deg)",
-             f"- final mode: {MODE_NAMES.get(int(trace['mode'][-1]), '?')}", "",
-             "## Events (CONTRACTS.md metric definitions)", "",
-             "| event | t0 (s) | kind | peak mismatch (A) | steady mismatch (A) | normal peak irms (A) | normal settling (s) | faulty peak irms (A) | faulty settling (s) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"# Run report: {scenario['name']}",
+        "",
+        scenario.get("description", "") or "",
+        "",
+        f"- duration {scenario['duration_s']} s, tick {scenario['tick_s'] * 1e3:g} ms, seed {scenario['seed']}",
+        f"- controller `{scenario['controller']}`, coupling `{scenario['coupling']}`, isolation `{scenario['isolation']}`, "
+        f"clock `{scenario['clock']}`",
+        f"- final motor angle {np.degrees(trace['m1_theta_m'][-1]):.1f} deg / {np.degrees(trace['m2_theta_m'][-1]):.1f} deg "
+        f"(reference {np.degrees(ref[-1]):.1f} deg, error {final_err:.2f} deg)",
+        f"- final mode: {MODE_NAMES.get(int(trace['mode'][-1]), '?')}",
+        "",
+        "## Events (CONTRACTS.md metric definitions)",
+        "",
+        "| event | t0 (s) | kind | peak mismatch (A) | steady mismatch (A) | normal peak irms (A) | normal settling (s) | faulty peak irms (A) | faulty settling (s) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for ev in result["events"]:
         nm, fy = ev.get("normal", {}), ev.get("faulty", {})
-        lines.append(f"| {ev['name']} | {ev['t0']:.3f} | {ev['kind']} | {_fmt(ev['peak_mismatch'])} | "
-                     f"{_fmt(ev['steady_mismatch'])} | {_fmt(nm.get('peak_irms'))} | {_fmt(nm.get('settling_time'))} | "
-                     f"{_fmt(fy.get('peak_irms'))} | {_fmt(fy.get('settling_time'))} |")
+        lines.append(
+            f"| {ev['name']} | {ev['t0']:.3f} | {ev['kind']} | {_fmt(ev['peak_mismatch'])} | "
+            f"{_fmt(ev['steady_mismatch'])} | {_fmt(nm.get('peak_irms'))} | {_fmt(nm.get('settling_time'))} | "
+            f"{_fmt(fy.get('peak_irms'))} | {_fmt(fy.get('settling_time'))} |"
+        )
     lines += ["", "## Nodes", ""] + _node_lines(nodes) + ["", "## Figures", ""]
     lines += [f"![{name}]({name})" for name in made]
     (run_dir / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")

@@ -26,8 +26,16 @@ CONTROLLERS = ("pi", "stsmc", "hinf", "sade-stsmc")
 COUPLINGS = ("none", "pid", "fuzzy-pid")
 ISOLATIONS = ("oracle", "detected")
 CLOCKS = ("lockstep", "realtime")
-FAULT_KINDS = ("gate_open", "frame_drop", "frame_corrupt", "frame_wrong_value", "frame_delay",
-               "frame_repeat", "node_kill", "node_freeze")
+FAULT_KINDS = (
+    "gate_open",
+    "frame_drop",
+    "frame_corrupt",
+    "frame_wrong_value",
+    "frame_delay",
+    "frame_repeat",
+    "node_kill",
+    "node_freeze",
+)
 NODE_NAMES = ("plant", "ecu1", "ecu2", "supervisor", "injector", "recorder")
 SWITCHES = ("S1", "S2", "S3", "S4", "S5", "S6")
 
@@ -46,33 +54,47 @@ TOP_DEFAULTS: dict[str, Any] = {
 PHYSICS_TABLES = ("motor1", "motor2", "inverter", "mechanics", "vehicle", "sensors", "plant")
 
 STEERING_DEFAULTS: dict[str, Any] = {
-    "kind": "step",       # "step" (t0_s, angle_deg), "dlc" (ISO 3888-1 with a driver model), "hold"
-    "t0_s": 0.0,          # step time, s
-    "angle_deg": 45.0,    # steering-wheel step height, deg (45 deg = 720 deg at the motor)
-    "ratio": 16.0,        # motor angle / steering-wheel angle (paper: 45 deg -> 720 deg)
+    "kind": "step",  # "step" (t0_s, angle_deg), "dlc" (ISO 3888-1 with a driver model), "hold"
+    "t0_s": 0.0,  # step time, s
+    "angle_deg": 45.0,  # steering-wheel step height, deg (45 deg = 720 deg at the motor)
+    "ratio": 16.0,  # motor angle / steering-wheel angle (paper: 45 deg -> 720 deg)
 }
 SUPERVISOR_DEFAULTS: dict[str, Any] = {
-    "status_timeout_ticks": 10,    # ECU status E2E timeout before the ECU is declared lost, ticks
-    "transfer_steps": 11,          # logarithmic load transfer steps (paper eq. 10: n = 11)
-    "transfer_duration_s": 0.05,   # time over which the transfer runs (paper: 0.15 -> 0.2 s)
-    "speed_bandwidth_hz": 20.0,    # motor speed loop crossover of the angle cascade, Hz
-    "max_speed_rad_s": 150.0,      # motor speed limit of the angle cascade, rad/s
-    "max_rate_rad_s": 0.0,         # rate limit of the motor angle reference, rad/s (0 = none)
-    "prefilter_s": 0.0,            # first-order prefilter of the motor angle reference, s (0 = none)
-    "current_limit_a": 40.0,       # q-current demand limit per motor, A (the motors' peak rating)
+    "status_timeout_ticks": 10,  # ECU status E2E timeout before the ECU is declared lost, ticks
+    "transfer_steps": 11,  # logarithmic load transfer steps (paper eq. 10: n = 11)
+    "transfer_duration_s": 0.05,  # time over which the transfer runs (paper: 0.15 -> 0.2 s)
+    "speed_bandwidth_hz": 20.0,  # motor speed loop crossover of the angle cascade, Hz
+    "max_speed_rad_s": 150.0,  # motor speed limit of the angle cascade, rad/s
+    "max_rate_rad_s": 0.0,  # rate limit of the motor angle reference, rad/s (0 = none)
+    "prefilter_s": 0.0,  # first-order prefilter of the motor angle reference, s (0 = none)
+    "current_limit_a": 40.0,  # q-current demand limit per motor, A (the motors' peak rating)
 }
 ECU_DEFAULTS: dict[str, Any] = {
-    "command_timeout_ticks": 10,   # SUP_MotorCmd E2E timeout -> all gates off
-    "peer_timeout_ticks": 5,       # peer status timeout -> coupling off (hold before that)
-    "detector": True,              # run the open-switch detector on the sampled currents
+    "command_timeout_ticks": 10,  # SUP_MotorCmd E2E timeout -> all gates off
+    "peer_timeout_ticks": 5,  # peer status timeout -> coupling off (hold before that)
+    "detector": True,  # run the open-switch detector on the sampled currents
     "stsmc_discretisation": "explicit",  # "explicit" (the paper's sat(s/phi) form) or "implicit"
 }
 BENCH_DEFAULTS: dict[str, Any] = {
-    "lockstep_timeout_s": 0.5,     # wall time a lockstep node waits for a frame before holding it
+    "lockstep_timeout_s": 0.5,  # wall time a lockstep node waits for a frame before holding it
 }
 LOAD_ENTRY_KEYS = {"t": float, "motor": object, "torque_nm": float, "ramp_s": float}
-FAULT_KEYS = {"t", "kind", "motor", "switch", "switches", "message", "node", "duration_s",
-              "every", "count", "delay_ticks", "signal", "value", "name"}
+FAULT_KEYS = {
+    "t",
+    "kind",
+    "motor",
+    "switch",
+    "switches",
+    "message",
+    "node",
+    "duration_s",
+    "every",
+    "count",
+    "delay_ticks",
+    "signal",
+    "value",
+    "name",
+}
 
 
 @dataclass(frozen=True)
@@ -129,7 +151,9 @@ def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]
 
 def _check_enum(where: str, value: Any, allowed: tuple) -> None:
     if value not in allowed:
-        raise UsageError(f"{where} = {value!r} is not allowed; allowed values: {', '.join(map(str, allowed))}")
+        raise UsageError(
+            f"{where} = {value!r} is not allowed; allowed values: {', '.join(map(str, allowed))}"
+        )
 
 
 def _check_number(where: str, value: Any, *, positive: bool = False, integer: bool = False) -> None:
@@ -180,7 +204,9 @@ def _array_of_tables(name: str, entries: Any, allowed: set[str]):
             raise UsageError(f"{where} must be a table")
         unknown = sorted(set(entry) - allowed)
         if unknown:
-            raise UsageError(f"unknown key '{where}.{unknown[0]}'; allowed keys: {', '.join(sorted(allowed))}")
+            raise UsageError(
+                f"unknown key '{where}.{unknown[0]}'; allowed keys: {', '.join(sorted(allowed))}"
+            )
         yield where, entry
 
 
@@ -194,8 +220,14 @@ def _validate_load(entries: Any) -> list[dict[str, Any]]:
         ramp = entry.get("ramp_s", 0.0)
         _check_number(f"{where}.ramp_s", ramp)
         motor = _motor_of(f"{where}.motor", entry.get("motor", "both"), allow_both=True)
-        out.append({"t": float(entry["t"]), "motor": motor, "torque_nm": float(entry["torque_nm"]),
-                    "ramp_s": float(ramp)})
+        out.append(
+            {
+                "t": float(entry["t"]),
+                "motor": motor,
+                "torque_nm": float(entry["torque_nm"]),
+                "ramp_s": float(ramp),
+            }
+        )
     return sorted(out, key=lambda e: e["t"])
 
 
@@ -234,8 +266,9 @@ def _validate_faults(entries: Any) -> list[dict[str, Any]]:
 
 def validate(raw: dict[str, Any], source: str = "") -> Scenario:
     """Check every key and value; fill in the defaults; return the resolved scenario."""
-    known = set(TOP_DEFAULTS) | set(PHYSICS_TABLES) | {"steering", "load", "supervisor", "ecu", "bench",
-                                                         "faults"}
+    known = (
+        set(TOP_DEFAULTS) | set(PHYSICS_TABLES) | {"steering", "load", "supervisor", "ecu", "bench", "faults"}
+    )
     unknown = sorted(set(raw) - known)
     if unknown:
         raise UsageError(f"unknown key '{unknown[0]}'; allowed top-level keys: {', '.join(sorted(known))}")

@@ -34,8 +34,21 @@ def offline_speed(scenario: Path, repeats: int) -> tuple[float, float]:
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as out:
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "emulator", "offline", str(scenario), "--out", out, "--quiet",
-                            "--no-figures"], check=True, cwd=REPO)
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "emulator",
+                    "offline",
+                    str(scenario),
+                    "--out",
+                    out,
+                    "--quiet",
+                    "--no-figures",
+                ],
+                check=True,
+                cwd=REPO,
+            )
             walls.append(time.perf_counter() - t0)
     wall = statistics.median(walls)
     return duration / wall, wall
@@ -62,7 +75,9 @@ def main() -> int:
     args = parser.parse_args()
 
     speed, wall = offline_speed(args.scenario, args.repeats)
-    print(f"offline (whole process): {speed:.2f} simulated s per wall s ({wall:.2f} s wall, median of {args.repeats})")
+    print(
+        f"offline (whole process): {speed:.2f} simulated s per wall s ({wall:.2f} s wall, median of {args.repeats})"
+    )
 
     results = {}
     for interface in ("virtual", "local"):
@@ -72,8 +87,10 @@ def main() -> int:
         loop = statistics.median(r[1]["plant"]["loop_wall_s"] for r in runs)
         whole = statistics.median(r[2] for r in runs)
         results[interface] = (n / loop, n / whole)
-        print(f"lockstep, {interface} bus: {n / loop:.0f} ticks per wall s in the tick loop, "
-              f"{n / whole:.0f} including start-up ({whole:.2f} s wall, median of {args.repeats})")
+        print(
+            f"lockstep, {interface} bus: {n / loop:.0f} ticks per wall s in the tick loop, "
+            f"{n / whole:.0f} including start-up ({whole:.2f} s wall, median of {args.repeats})"
+        )
         nodes = runs[len(runs) // 2][1]
         print_cpu(nodes, n, interface)
     if args.profile:
@@ -85,9 +102,15 @@ def main() -> int:
         lockstep_run(args.scenario, "bench-bench-profile")
         prof.disable()
         pstats.Stats(prof).sort_stats("tottime").print_stats(25)
-    print(json.dumps({"offline_sim_s_per_wall_s": speed,
-                      **{f"lockstep_{i}_ticks_per_s": r[0] for i, r in results.items()},
-                      **{f"lockstep_{i}_ticks_per_s_whole": r[1] for i, r in results.items()}}))
+    print(
+        json.dumps(
+            {
+                "offline_sim_s_per_wall_s": speed,
+                **{f"lockstep_{i}_ticks_per_s": r[0] for i, r in results.items()},
+                **{f"lockstep_{i}_ticks_per_s_whole": r[1] for i, r in results.items()},
+            }
+        )
+    )
     return 0
 
 
@@ -97,10 +120,14 @@ def print_cpu(nodes: dict, n: int, interface: str) -> None:
     for name in ("plant", "ecu1", "ecu2", "supervisor", "injector"):
         rec = nodes[name]
         frames_per_tick += rec.get("frames_sent", 0) / n
-        print(f"    {name:10s} {1e6 * rec.get('cpu_s', 0.0) / n:7.1f} us/tick, {rec.get('frames_sent', 0) / n:.2f} frames/tick sent")
+        print(
+            f"    {name:10s} {1e6 * rec.get('cpu_s', 0.0) / n:7.1f} us/tick, {rec.get('frames_sent', 0) / n:.2f} frames/tick sent"
+        )
     receivers = 5  # every frame goes into the queue of each of the other 5 buses (recorder included)
-    print(f"  frames x receivers per tick: {frames_per_tick:.1f} x {receivers} = {frames_per_tick * receivers:.0f} "
-          + ("deep copies" if interface == "virtual" else "queue puts of one shared frame"))
+    print(
+        f"  frames x receivers per tick: {frames_per_tick:.1f} x {receivers} = {frames_per_tick * receivers:.0f} "
+        + ("deep copies" if interface == "virtual" else "queue puts of one shared frame")
+    )
 
 
 if __name__ == "__main__":

@@ -36,8 +36,13 @@ def main(argv: list[str] | None = None) -> int:
     ts = args.ts
     motor = MotorNominal()
     print(f"ts = {ts:g} s, median of {REPEATS} x {CALLS} calls")
-    for kind, disc in (("pi", "explicit"), ("hinf", "explicit"), ("stsmc", "explicit"), ("stsmc", "implicit"),
-                       ("sade-stsmc", "implicit")):
+    for kind, disc in (
+        ("pi", "explicit"),
+        ("hinf", "explicit"),
+        ("stsmc", "explicit"),
+        ("stsmc", "implicit"),
+        ("sade-stsmc", "implicit"),
+    ):
         loop = make_current_loop(kind, "q", motor, ts, stsmc_discretisation=disc)
         us = per_call_us(lambda k: loop.step(5.0 + (k % 7) * 0.1, 4.9, 3.0, 27.7))
         foc = FocCurrentControl(FocConfig(kind, motor, ts, stsmc_discretisation=disc))
@@ -46,10 +51,14 @@ def main(argv: list[str] | None = None) -> int:
     from controllers.coupling import fuzzy_gains
     from controllers.fuzzy import default_gain_table
 
-    print(f"fuzzy_gains(e, de), exact Mamdani: {per_call_us(lambda k: fuzzy_gains((k % 61) / 10.0 - 3.0, 1.3)):6.2f} us/call")
+    print(
+        f"fuzzy_gains(e, de), exact Mamdani: {per_call_us(lambda k: fuzzy_gains((k % 61) / 10.0 - 3.0, 1.3)):6.2f} us/call"
+    )
     table = default_gain_table()
-    print(f"fuzzy gain lookup (61x61 table, bilinear, the per-tick path): "
-          f"{per_call_us(lambda k: table.gains((k % 61) / 10.0 - 3.0 + 0.013, 1.3)):6.2f} us/call")
+    print(
+        f"fuzzy gain lookup (61x61 table, bilinear, the per-tick path): "
+        f"{per_call_us(lambda k: table.gains((k % 61) / 10.0 - 3.0 + 0.013, 1.3)):6.2f} us/call"
+    )
     from controllers.coupling import CouplingConfig, MeanDeviationCoupling
 
     coupling = MeanDeviationCoupling(CouplingConfig(kind="fuzzy-pid", ts_s=ts))
@@ -61,8 +70,10 @@ def main(argv: list[str] | None = None) -> int:
     for seed in range(3):
         rec = tune(motor.axis("q"), ts, "implicit", pop=30, generations=50, seed=seed)
         walls.append(rec["wall_s"])
-    print(f"SADE 30 x 50 ({rec['nfev']} evaluations) on the offline objective at ts={ts:g}: "
-          f"median {statistics.median(walls):.2f} s wall over 3 seeds")
+    print(
+        f"SADE 30 x 50 ({rec['nfev']} evaluations) on the offline objective at ts={ts:g}: "
+        f"median {statistics.median(walls):.2f} s wall over 3 seeds"
+    )
     return 0
 
 

@@ -24,7 +24,11 @@ SQRT3 = math.sqrt(3.0)
 
 def _duties(vdc, theta_e, vq):
     va, vb = -math.sin(theta_e) * vq, math.cos(theta_e) * vq
-    return (0.5 + va / vdc, 0.5 + (-0.5 * va + 0.5 * SQRT3 * vb) / vdc, 0.5 + (-0.5 * va - 0.5 * SQRT3 * vb) / vdc)
+    return (
+        0.5 + va / vdc,
+        0.5 + (-0.5 * va + 0.5 * SQRT3 * vb) / vdc,
+        0.5 + (-0.5 * va - 0.5 * SQRT3 * vb) / vdc,
+    )
 
 
 def run_once(model: str, sim_s: float, kernels=None) -> float:
@@ -54,8 +58,10 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--reference", action="store_true", help="also time the pure-Python kernels")
     args = parser.parse_args()
-    print(f"kernels compiled with numba: {is_compiled(default_kernels)}; load average before: "
-          f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (other processes slow the figures down)")
+    print(
+        f"kernels compiled with numba: {is_compiled(default_kernels)}; load average before: "
+        f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (other processes slow the figures down)"
+    )
     cases = [("averaged", args.sim_s, None), ("switching", args.sim_s / 5, None)]
     if args.reference:
         cases += [("averaged [pure Python]", args.sim_s / 20, reference_kernels())]
@@ -63,8 +69,10 @@ def main() -> None:
         model = name.split()[0]
         walls = [run_once(model, sim_s, kernels) for _ in range(args.repeats)]
         wall = statistics.median(walls)
-        print(f"{name:24s} {sim_s:6.3f} s simulated, median wall {wall:8.4f} s over {args.repeats} runs: "
-              f"{sim_s / wall:8.2f} x real time")
+        print(
+            f"{name:24s} {sim_s:6.3f} s simulated, median wall {wall:8.4f} s over {args.repeats} runs: "
+            f"{sim_s / wall:8.2f} x real time"
+        )
 
 
 if __name__ == "__main__":

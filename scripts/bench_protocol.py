@@ -47,9 +47,20 @@ def main() -> int:
     parser.add_argument("--loops", type=int, default=2000)
     args = parser.parse_args()
     proto = Protocol.load()
-    cols = ("cantools enc", "cantools dec", "fast enc", "fast dec", "P01 protect", "P01 check", "sender", "receiver")
-    print(f"{'message':<16} " + " ".join(f"{c:>12}" for c in cols) + "   (us per call, median of "
-          f"{args.repeats} x {args.loops})")
+    cols = (
+        "cantools enc",
+        "cantools dec",
+        "fast enc",
+        "fast dec",
+        "P01 protect",
+        "P01 check",
+        "sender",
+        "receiver",
+    )
+    print(
+        f"{'message':<16} " + " ".join(f"{c:>12}" for c in cols) + "   (us per call, median of "
+        f"{args.repeats} x {args.loops})"
+    )
     totals = {c: [] for c in cols}
     for name in proto.names:
         spec = proto.spec(name)
@@ -68,7 +79,9 @@ def main() -> int:
         frames = [sender.encode(payload_values) for _ in range(15)]
         if e2e:
             buffer = bytearray(data)
-            row["P01 protect"] = per_call_us(lambda: p01_protect(buffer, e2e.data_id, 3), args.loops, args.repeats)
+            row["P01 protect"] = per_call_us(
+                lambda: p01_protect(buffer, e2e.data_id, 3), args.loops, args.repeats
+            )
             frame = frames[0]
             row["P01 check"] = per_call_us(lambda: p01_crc_ok(frame, e2e.data_id), args.loops, args.repeats)
         row["sender"] = per_call_us(lambda: sender.encode(payload_values), args.loops, args.repeats)

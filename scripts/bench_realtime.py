@@ -47,9 +47,22 @@ def _overrides(duration: float | None, sets: list[str]) -> list[str]:
 
 def run_realtime(scenario: Path, duration: float | None, out: Path, sets: list[str] = ()) -> None:
     overrides = _overrides(duration, sets)
-    cmd = [str(REPO / "scripts" / "netns-run"), "--", *sbw(), "run", str(scenario), "--bus",
-           f"udp_multicast:{GROUP}", "--clock", "realtime", "--out", str(out), "--no-figures", "--quiet",
-           *overrides]
+    cmd = [
+        str(REPO / "scripts" / "netns-run"),
+        "--",
+        *sbw(),
+        "run",
+        str(scenario),
+        "--bus",
+        f"udp_multicast:{GROUP}",
+        "--clock",
+        "realtime",
+        "--out",
+        str(out),
+        "--no-figures",
+        "--quiet",
+        *overrides,
+    ]
     print("$", " ".join(cmd), flush=True)
     done = subprocess.run(cmd, cwd=REPO)
     if done.returncode != 0:
@@ -76,8 +89,13 @@ def cpu_per_node(nodes: list[dict]) -> dict[str, dict]:
     for n in nodes:
         cpu = n.get("process_cpu_user_s", 0.0) + n.get("process_cpu_system_s", 0.0)
         wall = max(1e-9, n["end_time"] - n["start_time"])
-        out[n["name"]] = {"cpu_s": round(cpu, 2), "wall_s": round(wall, 2), "cpu_share": round(cpu / wall, 3),
-                          "loop_cpu_s": n.get("cpu_s"), "involuntary_switches": n.get("involuntary_switches")}
+        out[n["name"]] = {
+            "cpu_s": round(cpu, 2),
+            "wall_s": round(wall, 2),
+            "cpu_share": round(cpu / wall, 3),
+            "loop_cpu_s": n.get("cpu_s"),
+            "involuntary_switches": n.get("involuntary_switches"),
+        }
     return out
 
 
@@ -90,8 +108,13 @@ def compare_traces(realtime: dict, lockstep: dict, tick_s: float) -> dict[str, d
         scale = float(np.max(np.abs(b[:n]))) or 1.0
         whole = np.abs(a[:n] - b[:n])
         hold = whole[start:] if n > start else whole
-        out[col] = {"scale": scale, "max_abs": float(whole.max()), "max_rel": float(whole.max() / scale),
-                    "hold_max_rel": float(hold.max() / scale), "hold_rms_rel": float(np.sqrt(np.mean(hold ** 2)) / scale)}
+        out[col] = {
+            "scale": scale,
+            "max_abs": float(whole.max()),
+            "max_rel": float(whole.max() / scale),
+            "hold_max_rel": float(hold.max() / scale),
+            "hold_rms_rel": float(np.sqrt(np.mean(hold**2)) / scale),
+        }
     return out
 
 
@@ -111,7 +134,9 @@ def histogram(lateness_us: np.ndarray, path: Path, p99: float, rate: str) -> Non
     ax.axvline(p99, color="tab:green", ls=":", label=f"measured p99 {p99:.0f} us")
     ax.set_xlabel("tick lateness (publish - deadline), us")
     ax.set_ylabel("ticks")
-    ax.set_title(f"plant tick lateness, {len(lateness_us)} ticks at {rate}, six node processes, udp_multicast")
+    ax.set_title(
+        f"plant tick lateness, {len(lateness_us)} ticks at {rate}, six node processes, udp_multicast"
+    )
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -119,13 +144,21 @@ def histogram(lateness_us: np.ndarray, path: Path, p99: float, rate: str) -> Non
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--scenario", type=Path, default=REPO / "scenarios" / "realtime_60s.toml")
     parser.add_argument("--duration", type=float, help="override duration_s (s)")
     parser.add_argument("--out", type=Path, default=REPO / "runs" / "realtime")
     parser.add_argument("--report-only", action="store_true", help="analyse the runs already in --out")
-    parser.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                        help="scenario override for both runs (e.g. tick_s=0.005)")
+    parser.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario override for both runs (e.g. tick_s=0.005)",
+    )
     args = parser.parse_args(argv)
     out = args.out.resolve()
     rt_dir, off_dir = out / "realtime", out / "lockstep"
@@ -141,7 +174,11 @@ def main(argv: list[str] | None = None) -> int:
     ages = ages[np.isfinite(ages)]
     ticks = len(lateness)
     misses = int(plant["deadline_misses"])
-    p50, p99, pmax = (float(np.percentile(lateness, 50)), float(np.percentile(lateness, 99)), float(lateness.max()))
+    p50, p99, pmax = (
+        float(np.percentile(lateness, 50)),
+        float(np.percentile(lateness, 99)),
+        float(lateness.max()),
+    )
     from emulator.scenario import tomllib
 
     tick_s = float(tomllib.loads((rt_dir / "scenario.toml").read_text())["tick_s"])
@@ -150,31 +187,59 @@ def main(argv: list[str] | None = None) -> int:
     trace = compare_traces(read_columns(rt_dir / "trace.csv"), read_columns(off_dir / "trace.csv"), tick_s)
     result = {
         "command": " ".join(["scripts/bench_realtime.py", *(argv if argv is not None else sys.argv[1:])]),
-        "ticks": ticks, "tick_s": tick_s, "tick_lateness_us": {"p50": p50, "p99": p99, "p99.9": float(np.percentile(lateness, 99.9)),
-                                             "max": pmax},
-        "deadline_misses": misses, "miss_fraction": misses / ticks,
+        "ticks": ticks,
+        "tick_s": tick_s,
+        "tick_lateness_us": {
+            "p50": p50,
+            "p99": p99,
+            "p99.9": float(np.percentile(lateness, 99.9)),
+            "max": pmax,
+        },
+        "deadline_misses": misses,
+        "miss_fraction": misses / ticks,
         "target_met": p99 <= TARGET_P99_US and misses / ticks <= TARGET_MISS_FRACTION,
-        "command_age_ticks": {"p50": float(np.percentile(ages, 50)), "p99": float(np.percentile(ages, 99)),
-                              "max": float(ages.max()), "share_over_1": float(np.mean(ages > 1)),
-                              "histogram": {str(int(a)): int(c) for a, c in zip(*np.unique(ages, return_counts=True))}},
+        "command_age_ticks": {
+            "p50": float(np.percentile(ages, 50)),
+            "p99": float(np.percentile(ages, 99)),
+            "max": float(ages.max()),
+            "share_over_1": float(np.mean(ages > 1)),
+            "histogram": {str(int(a)): int(c) for a, c in zip(*np.unique(ages, return_counts=True))},
+        },
         "cpu": cpu_per_node(nodes),
         "late_or_missing": {n["name"]: n.get("late_or_missing") for n in nodes if n.get("late_or_missing")},
         "trace_vs_lockstep": trace,
     }
     (out / "realtime_report.json").write_text(json.dumps(result, indent=2) + "\n")
-    lines = [f"# Realtime across processes ({ticks} ticks at {rate}, udp_multicast in a private netns)", "",
-             f"command: `{result['command']}`", "",
-             f"- tick lateness: p50 {p50:.1f} us, p99 {p99:.1f} us, p99.9 {result['tick_lateness_us']['p99.9']:.1f} us, "
-             f"max {pmax:.1f} us (target p99 <= {TARGET_P99_US:g} us)",
-             f"- deadline misses: {misses} of {ticks} ({100 * misses / ticks:.3f} %, target <= 0.1 %)",
-             f"- command age (ticks): {result['command_age_ticks']['histogram']} (1 = the one-sample design delay)",
-             f"- target met: {result['target_met']}", "", "| node | CPU s | wall s | CPU share | involuntary switches |",
-             "|---|---|---|---|---|"]
-    lines += [f"| {name} | {c['cpu_s']} | {c['wall_s']} | {c['cpu_share']} | {c['involuntary_switches']} |"
-              for name, c in result["cpu"].items()]
-    lines += ["", f"Realtime vs lockstep trace (fraction of the column's largest magnitude; hold = from "
-              f"{SETTLED_AFTER_S:g} s on):", "", "| column | whole run max | hold max | hold RMS |", "|---|---|---|---|"]
-    lines += [f"| {c} | {v['max_rel']:.2e} | {v['hold_max_rel']:.2e} | {v['hold_rms_rel']:.2e} |" for c, v in trace.items()]
+    lines = [
+        f"# Realtime across processes ({ticks} ticks at {rate}, udp_multicast in a private netns)",
+        "",
+        f"command: `{result['command']}`",
+        "",
+        f"- tick lateness: p50 {p50:.1f} us, p99 {p99:.1f} us, p99.9 {result['tick_lateness_us']['p99.9']:.1f} us, "
+        f"max {pmax:.1f} us (target p99 <= {TARGET_P99_US:g} us)",
+        f"- deadline misses: {misses} of {ticks} ({100 * misses / ticks:.3f} %, target <= 0.1 %)",
+        f"- command age (ticks): {result['command_age_ticks']['histogram']} (1 = the one-sample design delay)",
+        f"- target met: {result['target_met']}",
+        "",
+        "| node | CPU s | wall s | CPU share | involuntary switches |",
+        "|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {name} | {c['cpu_s']} | {c['wall_s']} | {c['cpu_share']} | {c['involuntary_switches']} |"
+        for name, c in result["cpu"].items()
+    ]
+    lines += [
+        "",
+        f"Realtime vs lockstep trace (fraction of the column's largest magnitude; hold = from "
+        f"{SETTLED_AFTER_S:g} s on):",
+        "",
+        "| column | whole run max | hold max | hold RMS |",
+        "|---|---|---|---|",
+    ]
+    lines += [
+        f"| {c} | {v['max_rel']:.2e} | {v['hold_max_rel']:.2e} | {v['hold_rms_rel']:.2e} |"
+        for c, v in trace.items()
+    ]
     (out / "realtime_report.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0

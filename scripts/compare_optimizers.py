@@ -35,9 +35,19 @@ def scipy_de(f, bounds, pop, generations, seed):
     from scipy.optimize import differential_evolution
 
     d = len(bounds)
-    res = differential_evolution(lambda x: f(x.T), bounds, popsize=max(1, pop // d), maxiter=generations,
-                                 tol=0.0, atol=0.0, polish=False, seed=seed, vectorized=True,
-                                 updating="deferred", init="random")
+    res = differential_evolution(
+        lambda x: f(x.T),
+        bounds,
+        popsize=max(1, pop // d),
+        maxiter=generations,
+        tol=0.0,
+        atol=0.0,
+        polish=False,
+        seed=seed,
+        vectorized=True,
+        updating="deferred",
+        init="random",
+    )
     return res.fun, res.x, res.nfev
 
 
@@ -51,22 +61,35 @@ def main(argv: list[str] | None = None) -> int:
     pop, gens, seeds = args.pop, args.generations, range(args.seeds)
     print(f"budget {pop * (gens + 1)} evaluations, {args.seeds} seeds; median [best, worst]")
     plant = MotorNominal().axis("q")
-    problems = [(f"{f.__name__}-{d}", f, [(-5.12, 5.12)] * d) for f in (sphere, rastrigin, rosenbrock) for d in (2, 10)]
+    problems = [
+        (f"{f.__name__}-{d}", f, [(-5.12, 5.12)] * d)
+        for f in (sphere, rastrigin, rosenbrock)
+        for d in (2, 10)
+    ]
     for disc in ("explicit", "implicit"):
-        problems.append((f"stsmc-J-{disc}-ts{args.ts:g}", objective(plant, args.ts, disc),
-                         st_gain_bounds(plant.l_h).as_list()))
+        problems.append(
+            (
+                f"stsmc-J-{disc}-ts{args.ts:g}",
+                objective(plant, args.ts, disc),
+                st_gain_bounds(plant.l_h).as_list(),
+            )
+        )
     for name, f, bounds in problems:
-        rows = {"SaDE": [sade(f, bounds, pop=pop, generations=gens, seed=s).fun for s in seeds],
-                "jDE": [jde(f, bounds, pop=pop, generations=gens, seed=s).fun for s in seeds],
-                "scipy-DE": [scipy_de(f, bounds, pop, gens, s)[0] for s in seeds]}
+        rows = {
+            "SaDE": [sade(f, bounds, pop=pop, generations=gens, seed=s).fun for s in seeds],
+            "jDE": [jde(f, bounds, pop=pop, generations=gens, seed=s).fun for s in seeds],
+            "scipy-DE": [scipy_de(f, bounds, pop, gens, s)[0] for s in seeds],
+        }
         cells = "  ".join(f"{k} {np.median(v):.4g} [{min(v):.3g}, {max(v):.3g}]" for k, v in rows.items())
         print(f"{name:28s} {cells}")
         if name.startswith("stsmc"):
             disc = name.split("-")[2]
             x = sade(f, bounds, pop=pop, generations=gens, seed=0).x
             s = evaluate_gains(x[None, :], plant, args.ts, discretisation=disc)
-            print(f"{'':28s} SaDE seed 0: gamma={x[0]:.0f} beta={x[1]:.3g}  J={s.j[0]:.4f} = int|e| {s.iae[0]:.4f} A s"
-                  f" + 0.1 int|u| {0.1 * s.effort[0]:.4f}")
+            print(
+                f"{'':28s} SaDE seed 0: gamma={x[0]:.0f} beta={x[1]:.3g}  J={s.j[0]:.4f} = int|e| {s.iae[0]:.4f} A s"
+                f" + 0.1 int|u| {0.1 * s.effort[0]:.4f}"
+            )
     return 0
 
 

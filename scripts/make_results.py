@@ -25,25 +25,39 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--work", default=str(REPO / "runs" / "paper-results"))
-    parser.add_argument("--from-results", action="store_true",
-                        help="rewrite the report from WORK/results.json without running the bench again")
+    parser.add_argument(
+        "--from-results",
+        action="store_true",
+        help="rewrite the report from WORK/results.json without running the bench again",
+    )
     args = parser.parse_args(argv)
     docs = REPO / "docs"
     for old in (docs / "results").glob("*.png"):
         old.unlink()
-    command = "python scripts/make_results.py " + " ".join(map(shlex.quote, argv if argv is not None else sys.argv[1:]))
+    command = "python scripts/make_results.py " + " ".join(
+        map(shlex.quote, argv if argv is not None else sys.argv[1:])
+    )
     if args.from_results:
         from emulator.paper.pipeline import write_outputs
 
         saved = (docs / "results.md").read_text(encoding="utf-8") if (docs / "results.md").exists() else ""
-        command = next((ln.split("`")[1] for ln in saved.splitlines() if ln.startswith("- command: `")), command)
+        command = next(
+            (ln.split("`")[1] for ln in saved.splitlines() if ln.startswith("- command: `")), command
+        )
         path = write_outputs(Path(args.work), docs, "results/", command)
         (docs / "report.md").replace(docs / "results.md")
         print(f"rewrote {docs / 'results.md'} from {args.work}/results.json")
         return 0
-    path = run_paper(Path(args.work), BenchChoice(mode="bus", bus="virtual", clock="lockstep"), n_seeds=args.seeds,
-                     jobs=args.jobs, progress=sys.stderr.isatty(), report_dir=docs, figure_prefix="results/",
-                     command=command.strip())
+    path = run_paper(
+        Path(args.work),
+        BenchChoice(mode="bus", bus="virtual", clock="lockstep"),
+        n_seeds=args.seeds,
+        jobs=args.jobs,
+        progress=sys.stderr.isatty(),
+        report_dir=docs,
+        figure_prefix="results/",
+        command=command.strip(),
+    )
     (docs / "report.md").replace(docs / "results.md")
     print(f"wrote {docs / 'results.md'} and {docs / 'results'}/*.png (from {path.parent})")
     return 0

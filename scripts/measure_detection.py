@@ -41,8 +41,11 @@ def main() -> int:
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--noise-a", type=float, default=0.1, help="current-sensor noise (std, A)")
     args = parser.parse_args()
-    common = ["duration_s=0.8", f"sensors.current_noise_a={args.noise_a}",
-              "load=[{t=0.1,motor='both',torque_nm=10.0},{t=0.5,motor='both',torque_nm=20.0}]"]
+    common = [
+        "duration_s=0.8",
+        f"sensors.current_noise_a={args.noise_a}",
+        "load=[{t=0.1,motor='both',torque_nm=10.0},{t=0.5,motor='both',torque_nm=20.0}]",
+    ]
 
     false_alarms, hours = 0, 0.0
     for seed in range(args.seeds):
@@ -50,8 +53,10 @@ def main() -> int:
         codes = [bench.nodes[e].fault_code for e in ("ecu1", "ecu2")]
         false_alarms += sum(1 for c in codes if c)
         hours += 2 * 0.8 / 3600.0
-    print(f"healthy: {args.seeds} runs x 2 drives x 0.8 s, noise {args.noise_a} A: {false_alarms} false alarms "
-          f"({false_alarms / hours:.1f} per drive-hour; 0 means fewer than {1 / hours:.0f} per drive-hour)")
+    print(
+        f"healthy: {args.seeds} runs x 2 drives x 0.8 s, noise {args.noise_a} A: {false_alarms} false alarms "
+        f"({false_alarms / hours:.1f} per drive-hour; 0 means fewer than {1 / hours:.0f} per drive-hour)"
+    )
 
     print("faulty (motor 1), latency in ticks of 1 ms:")
     print(f"  {'switch':6s} {'t (s)':>6s} {'reported':>9s} {'latency':>8s} {'right':>6s} {'ECU2 quiet':>10s}")
@@ -65,11 +70,17 @@ def main() -> int:
                 latency = ecu1.fault_tick - k0
                 latencies.append(latency)
                 right = ecu1.fault_code == 1 + SWITCHES.index(switch)
-                print(f"  {switch:6s} {t:6.2f} {ecu1.fault_code:9d} {latency:8d} {str(right):>6s} {str(not ecu2.fault_code):>10s}")
+                print(
+                    f"  {switch:6s} {t:6.2f} {ecu1.fault_code:9d} {latency:8d} {str(right):>6s} {str(not ecu2.fault_code):>10s}"
+                )
             else:
-                print(f"  {switch:6s} {t:6.2f} {'none':>9s} {'latent':>8s} {'-':>6s} {str(not ecu2.fault_code):>10s}")
+                print(
+                    f"  {switch:6s} {t:6.2f} {'none':>9s} {'latent':>8s} {'-':>6s} {str(not ecu2.fault_code):>10s}"
+                )
     if latencies:
-        print(f"latency over detected faults: median {statistics.median(latencies)} ticks, max {max(latencies)} ticks")
+        print(
+            f"latency over detected faults: median {statistics.median(latencies)} ticks, max {max(latencies)} ticks"
+        )
     return 0
 
 

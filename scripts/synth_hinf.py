@@ -42,12 +42,18 @@ def main(argv: list[str] | None = None) -> int:
     for ts in ts_grid():
         rec = design_for_ts(plant, ts, weights)
         designs.append(rec)
-        print(f"ts={ts:.3e} s gamma={rec['gamma']:.3f} bw={rec['bandwidth_rad_s']:.0f}/{rec['target_bandwidth_rad_s']:.0f} "
-              f"rad/s GM={rec['gain_margin_db']:.1f} dB PM={rec['phase_margin_deg']:.1f} deg", file=sys.stderr)
-    out = {"plant": {"r_ohm": plant.r_ohm, "l_h": plant.l_h}, "weights": weights_dict(weights),
-           "note": "continuous reduced controllers K(s)=num_s/den_s (V/A), discretised at run time (Tustin, "
-                   "prewarped at the bandwidth target); written by scripts/synth_hinf.py",
-           "designs": designs}
+        print(
+            f"ts={ts:.3e} s gamma={rec['gamma']:.3f} bw={rec['bandwidth_rad_s']:.0f}/{rec['target_bandwidth_rad_s']:.0f} "
+            f"rad/s GM={rec['gain_margin_db']:.1f} dB PM={rec['phase_margin_deg']:.1f} deg",
+            file=sys.stderr,
+        )
+    out = {
+        "plant": {"r_ohm": plant.r_ohm, "l_h": plant.l_h},
+        "weights": weights_dict(weights),
+        "note": "continuous reduced controllers K(s)=num_s/den_s (V/A), discretised at run time (Tustin, "
+        "prewarped at the bandwidth target); written by scripts/synth_hinf.py",
+        "designs": designs,
+    }
     args.out.write_text(json.dumps(out, indent=1) + "\n")
     print(f"wrote {len(designs)} designs to {args.out}", file=sys.stderr)
     return 0 if all(math.isfinite(d["gamma"]) for d in designs) else 1

@@ -11,8 +11,15 @@ from controllers.current_loops.stsmc import StsmcConfig, StsmcCurrentLoop
 KINDS = ("pi", "stsmc", "hinf", "sade-stsmc")
 
 
-def make_current_loop(kind: str, axis: str, motor: MotorNominal, ts_s: float, *,
-                      stsmc_discretisation: str = "explicit", **stsmc_overrides) -> CurrentLoop:
+def make_current_loop(
+    kind: str,
+    axis: str,
+    motor: MotorNominal,
+    ts_s: float,
+    *,
+    stsmc_discretisation: str = "explicit",
+    **stsmc_overrides,
+) -> CurrentLoop:
     """Build the ``axis`` ("d" or "q") loop of ``kind`` for ``motor`` (nominal) at sample time ``ts_s`` (s).
 
     ``stsmc``: alpha = bandwidth target, (gamma, beta) = the stability floor of the stated disturbance

@@ -53,8 +53,14 @@ def load_designs(path: Path = DATA_FILE) -> list[HinfDesign]:
     data = json.loads(Path(path).read_text())
     plant = data["plant"]
     return [
-        HinfDesign(ts_s=d["ts_s"], num_s=tuple(d["num_s"]), den_s=tuple(d["den_s"]), gamma=d["gamma"],
-                   r_ohm=plant["r_ohm"], l_h=plant["l_h"])
+        HinfDesign(
+            ts_s=d["ts_s"],
+            num_s=tuple(d["num_s"]),
+            den_s=tuple(d["den_s"]),
+            gamma=d["gamma"],
+            r_ohm=plant["r_ohm"],
+            l_h=plant["l_h"],
+        )
         for d in data["designs"]
     ]
 
@@ -62,16 +68,22 @@ def load_designs(path: Path = DATA_FILE) -> list[HinfDesign]:
 def nearest_design(designs: list[HinfDesign], plant: AxisPlant, ts_s: float) -> HinfDesign:
     """The design for ``plant`` whose ts is nearest ``ts_s`` in log scale; ValueError if the plant differs."""
     check_sample_time(ts_s)
-    ok = [d for d in designs if math.isclose(d.r_ohm, plant.r_ohm, rel_tol=1e-6)
-          and math.isclose(d.l_h, plant.l_h, rel_tol=1e-6)]
+    ok = [
+        d
+        for d in designs
+        if math.isclose(d.r_ohm, plant.r_ohm, rel_tol=1e-6) and math.isclose(d.l_h, plant.l_h, rel_tol=1e-6)
+    ]
     if not ok:
         raise ValueError(
             f"no stored H-infinity design for R={plant.r_ohm} ohm, L={plant.l_h} H; run "
-            f"scripts/synth_hinf.py --r-ohm {plant.r_ohm} --l-h {plant.l_h}")
+            f"scripts/synth_hinf.py --r-ohm {plant.r_ohm} --l-h {plant.l_h}"
+        )
     return min(ok, key=lambda d: abs(math.log(d.ts_s / ts_s)))
 
 
-def discrete_loop_gain(num_z: list[float], den_z: list[float], plant: AxisPlant, ts_s: float, w_rad_s: float) -> complex:
+def discrete_loop_gain(
+    num_z: list[float], den_z: list[float], plant: AxisPlant, ts_s: float, w_rad_s: float
+) -> complex:
     """``K(z) P(z)`` at ``z = exp(j w ts)`` with the bench's plant ``P = b / (z (z - a))`` (delay included)."""
     disc = plant.discrete(ts_s)
     z = complex(math.cos(w_rad_s * ts_s), math.sin(w_rad_s * ts_s))
@@ -81,7 +93,9 @@ def discrete_loop_gain(num_z: list[float], den_z: list[float], plant: AxisPlant,
 class HinfCurrentLoop(CurrentLoop):
     """Linear controller ``u = K(z) e`` (plus feedforward) with state-freezing anti-windup."""
 
-    def __init__(self, num_z: list[float], den_z: list[float], ts_s: float, design: HinfDesign | None = None) -> None:
+    def __init__(
+        self, num_z: list[float], den_z: list[float], ts_s: float, design: HinfDesign | None = None
+    ) -> None:
         self.ts_s = ts_s
         self.design = design
         self._ss = DiscreteStateSpace(num_z, den_z)

@@ -51,9 +51,18 @@ def synthesize(plant: AxisPlant, ts_s: float, scale: float, weights: HinfWeights
         ct.summing_junction(inputs=["ud", "-dw"], output="vin", name="sum_in"),
         ct.ss(ct.tf([w.disturbance_weight], [1.0]), inputs="d", outputs="dw", name="Wd"),
         ct.summing_junction(inputs=["r", "-i"], output="e", name="sum_e"),
-        ct.ss(ct.tf([1.0 / w.peak_sensitivity, wc], [1.0, w.low_freq_sensitivity * wc]), inputs="e", outputs="z1", name="W1"),
-        ct.ss(ct.tf([w.effort_weight_a_per_v / wc, w.effort_weight_a_per_v], [1.0 / (100.0 * wc), 1.0]),
-              inputs="u", outputs="z2", name="W2"),
+        ct.ss(
+            ct.tf([1.0 / w.peak_sensitivity, wc], [1.0, w.low_freq_sensitivity * wc]),
+            inputs="e",
+            outputs="z1",
+            name="W1",
+        ),
+        ct.ss(
+            ct.tf([w.effort_weight_a_per_v / wc, w.effort_weight_a_per_v], [1.0 / (100.0 * wc), 1.0]),
+            inputs="u",
+            outputs="z2",
+            name="W2",
+        ),
     ]
     gen = ct.interconnect(blocks, inputs=["r", "d", "u"], outputs=["z1", "z2", "e"])
     k, _cl, gamma, _rcond = ct.hinfsyn(gen, 1, 1)
@@ -111,13 +120,20 @@ def discrete_margins(num_s, den_s, plant: AxisPlant, ts_s: float, n_points: int 
     # closed-loop stability from the characteristic polynomial den_K * z (z - a) + num_K * b
     disc = plant.discrete(ts_s)
     char = np.polyadd(np.polymul(den_z, [1.0, -disc.a, 0.0]), np.polymul(num_z, [disc.b_a_per_v]))
-    return {"bandwidth_rad_s": bw, "gain_margin_db": gm, "phase_margin_deg": pm,
-            "peak_sensitivity": float(np.abs(s).max()), "peak_complementary": float(np.abs(t).max()),
-            "closed_loop_pole_radius": float(np.abs(np.roots(char)).max()),
-            "controller_pole_radius": float(np.abs(np.roots(den_z)).max())}
+    return {
+        "bandwidth_rad_s": bw,
+        "gain_margin_db": gm,
+        "phase_margin_deg": pm,
+        "peak_sensitivity": float(np.abs(s).max()),
+        "peak_complementary": float(np.abs(t).max()),
+        "closed_loop_pole_radius": float(np.abs(np.roots(char)).max()),
+        "controller_pole_radius": float(np.abs(np.roots(den_z)).max()),
+    }
 
 
-def design_for_ts(plant: AxisPlant, ts_s: float, weights: HinfWeights = HinfWeights(), tol: float = 0.02) -> dict:
+def design_for_ts(
+    plant: AxisPlant, ts_s: float, weights: HinfWeights = HinfWeights(), tol: float = 0.02
+) -> dict:
     """Find the weight scale whose measured discrete bandwidth equals the target; return a record.
 
     The bandwidth is not monotonic in the scale everywhere (hinfsyn's optimum switches branch), so: a
@@ -130,9 +146,17 @@ def design_for_ts(plant: AxisPlant, ts_s: float, weights: HinfWeights = HinfWeig
         num_s, den_s = reduce_controller(k, ts_s)
         m = discrete_margins(num_s, den_s, plant, ts_s)
         ok = m["closed_loop_pole_radius"] < 1.0
-        return {"ts_s": ts_s, "num_s": num_s, "den_s": den_s, "gamma": gamma, "weight_scale": scale,
-                "target_bandwidth_rad_s": wb, "order_full": int(k.nstates), **m,
-                "_err": (m["bandwidth_rad_s"] / wb - 1.0) if ok else math.inf}
+        return {
+            "ts_s": ts_s,
+            "num_s": num_s,
+            "den_s": den_s,
+            "gamma": gamma,
+            "weight_scale": scale,
+            "target_bandwidth_rad_s": wb,
+            "order_full": int(k.nstates),
+            **m,
+            "_err": (m["bandwidth_rad_s"] / wb - 1.0) if ok else math.inf,
+        }
 
     scan = [attempt(0.2 * 5.0 ** (i / 11)) for i in range(12)]
     tried = list(scan)

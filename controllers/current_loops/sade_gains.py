@@ -11,7 +11,9 @@ GAINS_FILE = Path(__file__).resolve().parent.parent / "data" / "sade_stsmc_gains
 
 def load_sade_gains(ts_s: float, discretisation: str, path: Path = GAINS_FILE) -> dict[str, float]:
     """{"gamma", "beta"} tuned for the stored ts nearest ``ts_s`` (log distance) and ``discretisation``."""
-    entries = [e for e in json.loads(Path(path).read_text())["gains"] if e["discretisation"] == discretisation]
+    entries = [
+        e for e in json.loads(Path(path).read_text())["gains"] if e["discretisation"] == discretisation
+    ]
     if not entries:
         raise ValueError(f"no SADE-tuned gains for the {discretisation} STSMC in {path}; run `sbw-hil tune`")
     best = min(entries, key=lambda e: abs(math.log(e["ts_s"] / ts_s)))

@@ -73,7 +73,9 @@ class StGainBounds:
         return [(self.gamma_min, self.gamma_max), (self.beta_min, self.beta_max)]
 
 
-def st_gain_bounds(l_h: float, bound: DisturbanceBound = DisturbanceBound(), span: float = 10.0) -> StGainBounds:
+def st_gain_bounds(
+    l_h: float, bound: DisturbanceBound = DisturbanceBound(), span: float = 10.0
+) -> StGainBounds:
     """Stability box of eqs. 24-28 from the disturbance bound.
 
     Levant's sufficient condition for ``ds/dt = -gamma sqrt|s| sgn s - nu + delta``, ``|d delta/dt| <= D``:
@@ -179,12 +181,23 @@ class StsmcParams:
     ref_ff: bool
 
     @classmethod
-    def build(cls, plant: AxisPlant, ts_s: float, config: StsmcConfig, gamma=None, beta=None) -> "StsmcParams":
+    def build(
+        cls, plant: AxisPlant, ts_s: float, config: StsmcConfig, gamma=None, beta=None
+    ) -> "StsmcParams":
         d = plant.discrete(ts_s)
-        return cls(a=d.a, b=d.b_a_per_v, r=d.r_ohm, l_eff=d.l_eff_h, ts=ts_s, alpha=config.alpha_per_s,
-                   gamma=config.gamma if gamma is None else gamma, beta=config.beta if beta is None else beta,
-                   phi=config.phi_a, implicit=config.discretisation == "implicit",
-                   ref_ff=config.reference_derivative_ff)
+        return cls(
+            a=d.a,
+            b=d.b_a_per_v,
+            r=d.r_ohm,
+            l_eff=d.l_eff_h,
+            ts=ts_s,
+            alpha=config.alpha_per_s,
+            gamma=config.gamma if gamma is None else gamma,
+            beta=config.beta if beta is None else beta,
+            phi=config.phi_a,
+            implicit=config.discretisation == "implicit",
+            ref_ff=config.reference_derivative_ff,
+        )
 
 
 ZERO_STATE = (0.0, 0.0, 0.0, 0.0)
@@ -208,5 +221,7 @@ class StsmcCurrentLoop(CurrentLoop):
         return self._state[0], self._state[1]
 
     def step(self, i_ref_a: float, i_meas_a: float, v_ff_v: float, v_limit_v: float) -> float:
-        v, self._state = stsmc_step(FloatMath, self._state, i_ref_a, i_meas_a, v_ff_v, v_limit_v, self._params)
+        v, self._state = stsmc_step(
+            FloatMath, self._state, i_ref_a, i_meas_a, v_ff_v, v_limit_v, self._params
+        )
         return v

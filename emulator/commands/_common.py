@@ -14,8 +14,14 @@ from emulator.errors import UsageError
 def add_scenario_arguments(parser: argparse.ArgumentParser, positional: bool = True) -> None:
     if positional:
         parser.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a scenario key, dotted for tables (--set motor1.R=0.7185)")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, dotted for tables (--set motor1.R=0.7185)",
+    )
     parser.add_argument("--out", metavar="DIR", help="run directory (default runs/<name>-<time>)")
 
 

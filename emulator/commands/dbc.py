@@ -29,20 +29,45 @@ def _bitrate(text: str) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--bitrate", type=_bitrate, default=1_000_000,
-                        help="nominal (arbitration) bit rate of the control bus, bit/s (default 1M)")
-    parser.add_argument("--fd-data-bitrate", type=_bitrate, default=5_000_000,
-                        help="CAN FD data bit rate of the control bus (default 5M; 0 = classical CAN bus)")
-    parser.add_argument("--io-bitrate", type=_bitrate, default=None,
-                        help="nominal bit rate of the io bus (default: --bitrate)")
-    parser.add_argument("--io-fd-data-bitrate", type=_bitrate, default=None,
-                        help="CAN FD data bit rate of the io bus (default: --fd-data-bitrate; 0 = classical)")
-    parser.add_argument("--io-channel", default="vcan1", metavar="CHANNEL",
-                        help="channel the io segment runs on when it is its own bus (default vcan1)")
-    parser.add_argument("--single-bus", action="store_true",
-                        help="evaluate control and io on one bus (what one vcan0 would be on real wires)")
+    parser.add_argument(
+        "--bitrate",
+        type=_bitrate,
+        default=1_000_000,
+        help="nominal (arbitration) bit rate of the control bus, bit/s (default 1M)",
+    )
+    parser.add_argument(
+        "--fd-data-bitrate",
+        type=_bitrate,
+        default=5_000_000,
+        help="CAN FD data bit rate of the control bus (default 5M; 0 = classical CAN bus)",
+    )
+    parser.add_argument(
+        "--io-bitrate",
+        type=_bitrate,
+        default=None,
+        help="nominal bit rate of the io bus (default: --bitrate)",
+    )
+    parser.add_argument(
+        "--io-fd-data-bitrate",
+        type=_bitrate,
+        default=None,
+        help="CAN FD data bit rate of the io bus (default: --fd-data-bitrate; 0 = classical)",
+    )
+    parser.add_argument(
+        "--io-channel",
+        default="vcan1",
+        metavar="CHANNEL",
+        help="channel the io segment runs on when it is its own bus (default vcan1)",
+    )
+    parser.add_argument(
+        "--single-bus",
+        action="store_true",
+        help="evaluate control and io on one bus (what one vcan0 would be on real wires)",
+    )
     parser.add_argument("--limit", type=float, default=50.0, help="load limit in %% (default 50)")
-    parser.add_argument("--dbc-dir", default=None, help="directory of the DBC files (default: the repo's dbc/)")
+    parser.add_argument(
+        "--dbc-dir", default=None, help="directory of the DBC files (default: the repo's dbc/)"
+    )
 
 
 def _bus(nominal: int, data: int | None):
@@ -70,25 +95,35 @@ def run(args: argparse.Namespace) -> int:
     except ProtocolError as exc:
         raise UsageError(str(exc)) from None
     control_bus = _bus(args.bitrate, args.fd_data_bitrate)
-    io_bus = _bus(args.io_bitrate or args.bitrate,
-                  args.fd_data_bitrate if args.io_fd_data_bitrate is None else args.io_fd_data_bitrate)
+    io_bus = _bus(
+        args.io_bitrate or args.bitrate,
+        args.fd_data_bitrate if args.io_fd_data_bitrate is None else args.io_fd_data_bitrate,
+    )
     specs = proto.specs()
     schedule = [s.scheduled for s in specs]
     if args.single_bus:
         buses = {"all": (control_bus, "vcan0", schedule)}
     else:
-        buses = {"control": (control_bus, "vcan0", [m for m in schedule if m.segment == "control"]),
-                 "io": (io_bus, args.io_channel, [m for m in schedule if m.segment == "io"])}
+        buses = {
+            "control": (control_bus, "vcan0", [m for m in schedule if m.segment == "control"]),
+            "io": (io_bus, args.io_channel, [m for m in schedule if m.segment == "io"]),
+        }
     bus_of = {m.name: ("all" if args.single_bus else m.segment) for m in schedule}
 
     files = sorted({s.dbc_file for s in specs})
-    print(f"sbw-hil dbc: {', '.join('dbc/' + f for f in files)}, protocol version {proto.version}, "
-          f"{len(specs)} messages")
-    print("Worst-case bits on the wire with bit stuffing; CAN FD frames with bit-rate switch "
-          "(bits at nominal rate + bits at data rate).")
+    print(
+        f"sbw-hil dbc: {', '.join('dbc/' + f for f in files)}, protocol version {proto.version}, "
+        f"{len(specs)} messages"
+    )
+    print(
+        "Worst-case bits on the wire with bit stuffing; CAN FD frames with bit-rate switch "
+        "(bits at nominal rate + bits at data rate)."
+    )
     print()
-    header = f"{'ID':>5}  {'message':<16} {'sender':<6} {'segment':<8} {'cycle':>7} {'bytes':>5} {'format':<6} " \
-             f"{'bits':>9} {'E2E ID':>7} {'load':>8}"
+    header = (
+        f"{'ID':>5}  {'message':<16} {'sender':<6} {'segment':<8} {'cycle':>7} {'bytes':>5} {'format':<6} "
+        f"{'bits':>9} {'E2E ID':>7} {'load':>8}"
+    )
     print(header)
     print("-" * len(header))
     for spec, m in zip(specs, schedule):
@@ -104,16 +139,21 @@ def run(args: argparse.Namespace) -> int:
             load = "n/a"
         else:
             load = f"{100 * m.load(bus):.2f} %"
-        print(f"0x{m.frame_id:03X}  {m.name:<16} {m.sender:<6} {m.segment:<8} {cycle:>7} {m.length:>5} "
-              f"{'FD' if m.is_fd else 'CAN':<6} {bits:>9} {e2e:>7} {load:>8}")
+        print(
+            f"0x{m.frame_id:03X}  {m.name:<16} {m.sender:<6} {m.segment:<8} {cycle:>7} {m.length:>5} "
+            f"{'FD' if m.is_fd else 'CAN':<6} {bits:>9} {e2e:>7} {load:>8}"
+        )
     print()
     print("Nominal load per segment at the reference bit rates:")
     from emulator.protocol import BusConfig
 
     refs = [BusConfig(n, d) for n, d in REFERENCE_BUSES]
     print(f"  {'segment':<14} " + " ".join(f"{b.label:>16}" for b in refs))
-    rows = {"control": [m for m in schedule if m.segment == "control"],
-            "io": [m for m in schedule if m.segment == "io"], "all (one bus)": schedule}
+    rows = {
+        "control": [m for m in schedule if m.segment == "control"],
+        "io": [m for m in schedule if m.segment == "io"],
+        "all (one bus)": schedule,
+    }
     for name, messages in rows.items():
         print(f"  {name:<14} " + " ".join(f"{_percent(messages, b):>16}" for b in refs))
     print()
@@ -129,6 +169,8 @@ def run(args: argparse.Namespace) -> int:
         over |= load > args.limit
         print(f"  {name:<8} {bus.label} on {channel}: {load:.1f} % ({verdict})")
     if not args.single_bus:
-        print("  (the emulator runs both segments on one bus; vcan has no bit rate, so these are the real "
-              "buses the schedule needs)")
+        print(
+            "  (the emulator runs both segments on one bus; vcan has no bit rate, so these are the real "
+            "buses the schedule needs)"
+        )
     return 1 if over else 0

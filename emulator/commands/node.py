@@ -16,24 +16,41 @@ from emulator.errors import UsageError
 from emulator.scenario import NODE_NAMES
 
 
-
 def add_arguments(parser) -> None:
     parser.add_argument("name", choices=NODE_NAMES, metavar="NAME", help=", ".join(NODE_NAMES))
     parser.add_argument("--scenario", required=True, metavar="SCENARIO.toml")
     parser.add_argument("--bus", metavar="SPEC", help="as for `sbw-hil run`")
     parser.add_argument("--clock", choices=("lockstep", "realtime"))
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    parser.add_argument("--out", metavar="DIR", default=".", help="where the plant writes trace.csv and the "
-                        "recorder can.log (default: the current directory)")
-    parser.add_argument("--expect", metavar="NODES", default="ecu1,ecu2,supervisor,injector",
-                        help="plant only: the nodes whose hello it waits for before tick 0")
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        default=".",
+        help="where the plant writes trace.csv and the recorder can.log (default: the current directory)",
+    )
+    parser.add_argument(
+        "--expect",
+        metavar="NODES",
+        default="ecu1,ecu2,supervisor,injector",
+        help="plant only: the nodes whose hello it waits for before tick 0",
+    )
     parser.add_argument("--stats", metavar="FILE", help="write this node's counters as JSON at exit")
     parser.add_argument("--announce-ready", action="store_true", help="print 'ready' once the bus is open")
-    parser.add_argument("--pid", action="append", default=[], metavar="NODE=PID",
-                        help="injector only: process ids for node faults")
-    parser.add_argument("--gateway", action="append", default=[], metavar="NODE=SPEC",
-                        help="injector only: NODE runs on the segment bus SPEC; the injector forwards it to "
-                             "--bus through the scenario's frame-fault rules (repeatable)")
+    parser.add_argument(
+        "--pid",
+        action="append",
+        default=[],
+        metavar="NODE=PID",
+        help="injector only: process ids for node faults",
+    )
+    parser.add_argument(
+        "--gateway",
+        action="append",
+        default=[],
+        metavar="NODE=SPEC",
+        help="injector only: NODE runs on the segment bus SPEC; the injector forwards it to "
+        "--bus through the scenario's frame-fault rules (repeatable)",
+    )
 
 
 class _ProcessControl:
@@ -139,8 +156,10 @@ class _SegmentGateway:
 
         self.n_ticks = n_ticks
         specs = [main_spec, *segments.values()]
-        self.buses = [spec.open() if spec.interface != "udp_multicast" else _OwnEchoFilter(spec.open())
-                      for spec in specs]
+        self.buses = [
+            spec.open() if spec.interface != "udp_multicast" else _OwnEchoFilter(spec.open())
+            for spec in specs
+        ]
         self.gateway = Gateway(proto, scenario, self.buses[0], dict(zip(segments, self.buses[1:])))
         self.thread = threading.Thread(target=self.gateway.run, name="gateway", daemon=True)
 
@@ -167,9 +186,13 @@ def _process_usage() -> dict:
     import resource
 
     usage = resource.getrusage(resource.RUSAGE_SELF)
-    return {"process_cpu_user_s": usage.ru_utime, "process_cpu_system_s": usage.ru_stime,
-            "max_rss_kib": usage.ru_maxrss, "voluntary_switches": usage.ru_nvcsw,
-            "involuntary_switches": usage.ru_nivcsw}
+    return {
+        "process_cpu_user_s": usage.ru_utime,
+        "process_cpu_system_s": usage.ru_stime,
+        "max_rss_kib": usage.ru_maxrss,
+        "voluntary_switches": usage.ru_nvcsw,
+        "involuntary_switches": usage.ru_nivcsw,
+    }
 
 
 def run(args) -> int:
@@ -201,8 +224,13 @@ def run(args) -> int:
             from emulator.nodes.recorder import Recorder, bench_end_detector
 
             proto = Protocol.load()
-            recorder = Recorder(bus, out / "can.log", channel_name=spec.channel, stop_event=stop,
-                                end_of_run=bench_end_detector(proto))
+            recorder = Recorder(
+                bus,
+                out / "can.log",
+                channel_name=spec.channel,
+                stop_event=stop,
+                end_of_run=bench_end_detector(proto),
+            )
             _announce(args)
             recorder.run()
             stats.update(recorder.stats())
@@ -214,9 +242,16 @@ def run(args) -> int:
                 if n not in HELLO_OF:
                     raise UsageError(f"--expect: unknown node {n!r}; allowed: {', '.join(HELLO_OF)}")
             logic = build_logic("plant", scen, Protocol.load(), out_dir=out)
-            host = PlantHost(logic, bus, realtime=realtime, lockstep_timeout_s=2 * timeout,
-                             n_ticks=scen.n_ticks, tick_s=scen.tick_s,
-                             expected_hellos=[HELLO_OF[n] for n in expected], stop_event=stop)
+            host = PlantHost(
+                logic,
+                bus,
+                realtime=realtime,
+                lockstep_timeout_s=2 * timeout,
+                n_ticks=scen.n_ticks,
+                tick_s=scen.tick_s,
+                expected_hellos=[HELLO_OF[n] for n in expected],
+                stop_event=stop,
+            )
             _announce(args)
             host.run()
             stats.update(host_stats(host))
@@ -228,12 +263,20 @@ def run(args) -> int:
             control = _ProcessControl(_parse_pids(args.pid)) if args.name == "injector" else None
             if args.gateway and args.name != "injector":
                 raise UsageError("--gateway is for the injector only")
-            gateway = _SegmentGateway(Protocol.load(), scen.data, spec, _parse_gateways(args.gateway),
-                                      scen.n_ticks) \
-                if args.gateway else None
+            gateway = (
+                _SegmentGateway(Protocol.load(), scen.data, spec, _parse_gateways(args.gateway), scen.n_ticks)
+                if args.gateway
+                else None
+            )
             logic = build_logic(args.name, scen, Protocol.load(), control=control)
-            host = NodeHost(logic, bus, realtime=realtime, lockstep_timeout_s=timeout, stop_event=stop,
-                            hello_name=HELLO_OF[args.name])
+            host = NodeHost(
+                logic,
+                bus,
+                realtime=realtime,
+                lockstep_timeout_s=timeout,
+                stop_event=stop,
+                hello_name=HELLO_OF[args.name],
+            )
             if gateway is not None:
                 gateway.start()
             _announce(args)

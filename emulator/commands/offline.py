@@ -9,7 +9,6 @@ import time
 from emulator.commands._common import add_scenario_arguments, load_scenario, run_dir_for, write_nodes
 
 
-
 def add_arguments(parser) -> None:
     add_scenario_arguments(parser)
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -28,8 +27,15 @@ def run(args) -> int:
     end = time.time()
     records = []
     for name, logic in [("plant", bench.plant), ("injector", bench.injector), *bench.nodes.items()]:
-        rec = {"name": name, "pid": os.getpid(), "bus": "offline", "start_time": start, "end_time": end,
-               "exit_status": 0, "killed_on_purpose": name in bench.control.killed}
+        rec = {
+            "name": name,
+            "pid": os.getpid(),
+            "bus": "offline",
+            "start_time": start,
+            "end_time": end,
+            "exit_status": 0,
+            "killed_on_purpose": name in bench.control.killed,
+        }
         rec.update(logic.stats())
         records.append(rec)
     write_nodes(out, records)

@@ -9,16 +9,25 @@ from pathlib import Path
 from emulator.errors import UsageError
 
 
-
 def add_arguments(parser) -> None:
     parser.add_argument("--out", metavar="DIR", help="output directory (default runs/paper-<time>)")
-    parser.add_argument("--bus", metavar="SPEC", default="virtual",
-                        help="bus of the bench runs (default virtual: threads, a channel per run)")
+    parser.add_argument(
+        "--bus",
+        metavar="SPEC",
+        default="virtual",
+        help="bus of the bench runs (default virtual: threads, a channel per run)",
+    )
     parser.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
-    parser.add_argument("--seeds", type=int, default=5, metavar="N", help="seeds 1..N (default 5; >= 5 for results)")
+    parser.add_argument(
+        "--seeds", type=int, default=5, metavar="N", help="seeds 1..N (default 5; >= 5 for results)"
+    )
     parser.add_argument("--offline", action="store_true", help="run offline (no bus); the report says so")
-    parser.add_argument("--smoke", action="store_true", help="one seed, shortened durations (a check, not a result)")
-    parser.add_argument("--jobs", type=int, default=2, metavar="N", help="runs in parallel processes (default 2)")
+    parser.add_argument(
+        "--smoke", action="store_true", help="one seed, shortened durations (a check, not a result)"
+    )
+    parser.add_argument(
+        "--jobs", type=int, default=2, metavar="N", help="runs in parallel processes (default 2)"
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -37,8 +46,14 @@ def run(args) -> int:
         busspec.parse(args.bus)  # a bad SPEC: one line, exit 2
         choice = BenchChoice(mode="bus", bus=args.bus, clock=args.clock)
     out = Path(args.out) if args.out else Path("runs") / f"paper-{time.strftime('%Y%m%d-%H%M%S')}"
-    path = run_paper(out, choice, n_seeds=args.seeds, smoke=args.smoke, jobs=args.jobs,
-                     progress=not args.quiet and sys.stderr.isatty())
+    path = run_paper(
+        out,
+        choice,
+        n_seeds=args.seeds,
+        smoke=args.smoke,
+        jobs=args.jobs,
+        progress=not args.quiet and sys.stderr.isatty(),
+    )
     if not args.quiet:
         print(f"report: {path}")
     return 0

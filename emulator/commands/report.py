@@ -7,7 +7,6 @@ from pathlib import Path
 from emulator.errors import UsageError
 
 
-
 def add_arguments(parser) -> None:
     parser.add_argument("run_dir", metavar="DIR", help="a run directory (with scenario.toml and trace.csv)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")

@@ -7,11 +7,13 @@ import sys
 from emulator.commands._common import add_scenario_arguments, load_scenario, run_dir_for, write_nodes
 
 
-
 def add_arguments(parser) -> None:
     add_scenario_arguments(parser)
-    parser.add_argument("--bus", metavar="SPEC",
-                        help="virtual[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or interface:channel")
+    parser.add_argument(
+        "--bus",
+        metavar="SPEC",
+        help="virtual[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or interface:channel",
+    )
     parser.add_argument("--clock", choices=("lockstep", "realtime"), help="override the scenario's clock")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")

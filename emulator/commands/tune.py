@@ -14,14 +14,28 @@ from emulator.commands._common import load_scenario
 from emulator.errors import UsageError
 
 
-
 def add_arguments(parser) -> None:
-    parser.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file (tick_s, [ecu] stsmc_discretisation, [inverter] vdc)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a scenario key")
-    parser.add_argument("--out", metavar="FILE", help="gains file to update (default: the one sade-stsmc reads)")
-    parser.add_argument("--report-dir", metavar="DIR",
-                        help="where tune.json, tune.md and convergence.png go (default runs/tune-<scenario name>)")
+    parser.add_argument(
+        "scenario",
+        metavar="SCENARIO.toml",
+        help="scenario file (tick_s, [ecu] stsmc_discretisation, [inverter] vdc)",
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key",
+    )
+    parser.add_argument(
+        "--out", metavar="FILE", help="gains file to update (default: the one sade-stsmc reads)"
+    )
+    parser.add_argument(
+        "--report-dir",
+        metavar="DIR",
+        help="where tune.json, tune.md and convergence.png go (default runs/tune-<scenario name>)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--pop", type=int, default=30)
     parser.add_argument("--generations", type=int, default=50)
@@ -41,15 +55,24 @@ def run(args) -> int:
         report_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UsageError(f"cannot create {report_dir}: {exc.strerror}") from None
-    record = run_tuning(scen.data, pop=args.pop, generations=args.generations, seed=args.seed,
-                        progress=not args.quiet and sys.stderr.isatty())
+    record = run_tuning(
+        scen.data,
+        pop=args.pop,
+        generations=args.generations,
+        seed=args.seed,
+        progress=not args.quiet and sys.stderr.isatty(),
+    )
     write_gains(record, out)
     (report_dir / "tune.json").write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
     convergence_figure(record, report_dir / "convergence.png")
-    (report_dir / "tune.md").write_text("\n".join(["# SADE tuning of the STSMC gains", ""] +
-                                                  tuning_lines(record, "convergence.png")) + "\n", encoding="utf-8")
+    (report_dir / "tune.md").write_text(
+        "\n".join(["# SADE tuning of the STSMC gains", ""] + tuning_lines(record, "convergence.png")) + "\n",
+        encoding="utf-8",
+    )
     if not args.quiet:
         s = record["sade"]
-        print(f"gamma = {s['gamma']:.1f}, beta = {s['beta']:.6g} (J = {s['J']:.6f}, int|e| = {s['iae_a_s']:.5f} A s) "
-              f"written to {out}; report: {report_dir / 'tune.md'}")
+        print(
+            f"gamma = {s['gamma']:.1f}, beta = {s['beta']:.6g} (J = {s['J']:.6f}, int|e| = {s['iae_a_s']:.5f} A s) "
+            f"written to {out}; report: {report_dir / 'tune.md'}"
+        )
     return 0

@@ -135,29 +135,58 @@ class EcuLogic(NodeLogic):
             self.state = STATE_RUN
         return True, demand, coupling_on
 
-    def _outputs(self, k: int, duties, gates_on: bool, iq: float, id_: float, iq_ref: float) -> list[Outgoing]:
+    def _outputs(
+        self, k: int, duties, gates_on: bool, iq: float, id_: float, iq_ref: float
+    ) -> list[Outgoing]:
         duty_name = f"ECU{self.index}_Duty"
-        duty = self.encode(duty_name, clip_all(self.proto, duty_name, {
-            "Tick": tick_field(self.proto, duty_name, k),
-            "DutyA": duties[0], "DutyB": duties[1], "DutyC": duties[2], "GateEnable": int(gates_on)}))
+        duty = self.encode(
+            duty_name,
+            clip_all(
+                self.proto,
+                duty_name,
+                {
+                    "Tick": tick_field(self.proto, duty_name, k),
+                    "DutyA": duties[0],
+                    "DutyB": duties[1],
+                    "DutyC": duties[2],
+                    "GateEnable": int(gates_on),
+                },
+            ),
+        )
         status_name = f"ECU{self.index}_Status"
         sample = self.sample or {}
-        reported = self.fault_code or (FAULT_SUPERVISOR_LOST if self.cmd is not None
-                                       and self.cmd_age > self.command_timeout else 0)
-        status = self.encode(status_name, clip_all(self.proto, status_name, {
-            "Tick": tick_field(self.proto, status_name, k), "IqMeas": iq, "IdMeas": id_, "IqRef": iq_ref,
-            "OmegaM": float(sample.get("OmegaM", 0.0)), "ThetaM": float(sample.get("ThetaM", 0.0)),
-            "FaultCode": reported, "State": self.state, "Controller": self.controller_code,
-            "Coupling": self.coupling_code}))
+        reported = self.fault_code or (
+            FAULT_SUPERVISOR_LOST if self.cmd is not None and self.cmd_age > self.command_timeout else 0
+        )
+        status = self.encode(
+            status_name,
+            clip_all(
+                self.proto,
+                status_name,
+                {
+                    "Tick": tick_field(self.proto, status_name, k),
+                    "IqMeas": iq,
+                    "IdMeas": id_,
+                    "IqRef": iq_ref,
+                    "OmegaM": float(sample.get("OmegaM", 0.0)),
+                    "ThetaM": float(sample.get("ThetaM", 0.0)),
+                    "FaultCode": reported,
+                    "State": self.state,
+                    "Controller": self.controller_code,
+                    "Coupling": self.coupling_code,
+                },
+            ),
+        )
         return [duty, status]
 
     def stats(self) -> dict:
         out = super().stats()
-        out["e2e"] = {"SUP_MotorCmd": self.cmd_rx.counts.as_dict(),
-                      self.peer_name: self.peer_rx.counts.as_dict(),
-                      self.sense_name: self.sense_rx.counts.as_dict()}
+        out["e2e"] = {
+            "SUP_MotorCmd": self.cmd_rx.counts.as_dict(),
+            self.peer_name: self.peer_rx.counts.as_dict(),
+            self.sense_name: self.sense_rx.counts.as_dict(),
+        }
         out["sensor_holds"] = self.sensor_holds
         out["fault_code"] = self.fault_code
         out["fault_tick"] = self.fault_tick
         return out
-

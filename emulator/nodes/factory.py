@@ -32,9 +32,15 @@ def build_ecu(index: int, scenario: Scenario, proto: Protocol):
 
     data = scenario.data
     nominal, _ = _nominal_motor()
-    foc = FocCurrentControl(FocConfig(kind=data["controller"], motor=nominal, ts_s=data["tick_s"],
-                                      vdc_v=float(data["inverter"]["vdc"]),
-                                      stsmc_discretisation=data["ecu"]["stsmc_discretisation"]))
+    foc = FocCurrentControl(
+        FocConfig(
+            kind=data["controller"],
+            motor=nominal,
+            ts_s=data["tick_s"],
+            vdc_v=float(data["inverter"]["vdc"]),
+            stsmc_discretisation=data["ecu"]["stsmc_discretisation"],
+        )
+    )
     coupling = MeanDeviationCoupling(CouplingConfig(kind=data["coupling"], ts_s=data["tick_s"]))
     detector = OpenSwitchDetector() if data["ecu"]["detector"] else None
     return EcuLogic(proto, data, index, foc, coupling, detector)
@@ -50,16 +56,26 @@ def build_supervisor(scenario: Scenario, proto: Protocol):
     _, motor = _nominal_motor()
     rack_to_motor = mech["G"] / mech["r_p"]  # rad of motor per m of rack
     wheel_to_motor = mech["G"] * mech["r_L"] / mech["r_p"]
-    j_total = (2.0 * motor.J + mech["M_r"] / rack_to_motor ** 2 + 2.0 * mech["J_fw"] / wheel_to_motor ** 2)
+    j_total = 2.0 * motor.J + mech["M_r"] / rack_to_motor**2 + 2.0 * mech["J_fw"] / wheel_to_motor**2
     total_limit = 2.0 * float(cfg["current_limit_a"])
-    gains = steering.design(j_total, motor.torque_constant_nm_per_a, data["tick_s"],
-                            float(cfg["speed_bandwidth_hz"]), total_limit,
-                            speed_limit_rad_s=float(cfg["max_speed_rad_s"]))
-    shaper = steering.ReferenceShaper(steering.ReferenceShaperConfig(
-        ts_s=data["tick_s"], max_rate_rad_s=float(cfg["max_rate_rad_s"]) or None,
-        prefilter_s=float(cfg["prefilter_s"])))
-    splitter = steering.DemandSplitter(transfer_s=float(cfg["transfer_duration_s"]),
-                                       n_steps=int(cfg["transfer_steps"]))
+    gains = steering.design(
+        j_total,
+        motor.torque_constant_nm_per_a,
+        data["tick_s"],
+        float(cfg["speed_bandwidth_hz"]),
+        total_limit,
+        speed_limit_rad_s=float(cfg["max_speed_rad_s"]),
+    )
+    shaper = steering.ReferenceShaper(
+        steering.ReferenceShaperConfig(
+            ts_s=data["tick_s"],
+            max_rate_rad_s=float(cfg["max_rate_rad_s"]) or None,
+            prefilter_s=float(cfg["prefilter_s"]),
+        )
+    )
+    splitter = steering.DemandSplitter(
+        transfer_s=float(cfg["transfer_duration_s"]), n_steps=int(cfg["transfer_steps"])
+    )
     return SupervisorLogic(proto, data, steering.AngleController(gains), shaper, splitter, rack_to_motor)
 
 
@@ -72,8 +88,9 @@ def _steering_input(data: dict):
     if cfg["kind"] == "step":
         step = SteeringStep(t0_s=float(cfg["t0_s"]), angle_rad=math.radians(float(cfg["angle_deg"])))
         return lambda t, plant: step.steer(t)
-    driver = DoubleLaneChange(speed_mps=float(data["vehicle"]["speed_mps"]),
-                              steering_ratio=256.0 / float(cfg["ratio"]))
+    driver = DoubleLaneChange(
+        speed_mps=float(data["vehicle"]["speed_mps"]), steering_ratio=256.0 / float(cfg["ratio"])
+    )
 
     def dlc(t, plant):
         v = plant.vehicle_state()
@@ -90,11 +107,22 @@ def build_plant(scenario: Scenario, proto: Protocol, out_dir: Path | None):
 
     data = scenario.data
     plant = Plant(plant_params(data), seed=int(data["seed"]))
-    profile = LoadProfile.from_entries([{"t": e["t"], "motor": e["motor"], "torque": e["torque_nm"],
-                                         "ramp_s": e["ramp_s"]} for e in data["load"]])
+    profile = LoadProfile.from_entries(
+        [
+            {"t": e["t"], "motor": e["motor"], "torque": e["torque_nm"], "ramp_s": e["ramp_s"]}
+            for e in data["load"]
+        ]
+    )
     trace_path = Path(out_dir) / "trace.csv" if out_dir is not None else None
-    return PlantLogic(proto, data, plant, _steering_input(data), profile.torques, trace_path,
-                      rms_window_ticks(RMS_WINDOW_S, data["tick_s"]))
+    return PlantLogic(
+        proto,
+        data,
+        plant,
+        _steering_input(data),
+        profile.torques,
+        trace_path,
+        rms_window_ticks(RMS_WINDOW_S, data["tick_s"]),
+    )
 
 
 def build_logic(name: str, scenario: Scenario, proto: Protocol, *, control=None, out_dir: Path | None = None):

@@ -16,8 +16,15 @@ from emulator.protocol import Protocol
 
 
 class Gateway:
-    def __init__(self, proto: Protocol, scenario: dict, main_bus, segment_buses: dict, poll_s: float = 0.05,
-                 stop_event: threading.Event | None = None) -> None:
+    def __init__(
+        self,
+        proto: Protocol,
+        scenario: dict,
+        main_bus,
+        segment_buses: dict,
+        poll_s: float = 0.05,
+        stop_event: threading.Event | None = None,
+    ) -> None:
         self.proto = proto
         self.wire = WireFaults.from_scenario(proto, scenario)
         self.main = main_bus
@@ -77,8 +84,13 @@ class Gateway:
             with self._lock:
                 results = self.wire.apply(msg.arbitration_id, bytes(msg.data), self.now_tick)
             for data, release in results:
-                out = can.Message(arbitration_id=msg.arbitration_id, data=data, is_extended_id=False,
-                                  is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch)
+                out = can.Message(
+                    arbitration_id=msg.arbitration_id,
+                    data=data,
+                    is_extended_id=False,
+                    is_fd=msg.is_fd,
+                    bitrate_switch=msg.bitrate_switch,
+                )
                 if release <= self.now_tick:
                     self._send_to(others, out)
                 else:
@@ -88,7 +100,9 @@ class Gateway:
 
     def run(self) -> None:
         threads = [threading.Thread(target=self._pump_main, daemon=True)]
-        threads += [threading.Thread(target=self._pump_segment, args=(n,), daemon=True) for n in self.segments]
+        threads += [
+            threading.Thread(target=self._pump_segment, args=(n,), daemon=True) for n in self.segments
+        ]
         for th in threads:
             th.start()
         self.stop_event.wait()
@@ -100,6 +114,12 @@ class Gateway:
 
     def stats(self) -> dict:
         c = self.wire.counters
-        return {"forwarded": c.forwarded, "dropped": c.dropped, "corrupted": c.corrupted,
-                "wrong_value": c.wrong_value, "repeated": c.repeated, "delayed": c.delayed,
-                "forward_errors": self.forward_errors}
+        return {
+            "forwarded": c.forwarded,
+            "dropped": c.dropped,
+            "corrupted": c.corrupted,
+            "wrong_value": c.wrong_value,
+            "repeated": c.repeated,
+            "delayed": c.delayed,
+            "forward_errors": self.forward_errors,
+        }

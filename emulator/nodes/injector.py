@@ -48,7 +48,8 @@ class InjectorLogic(NodeLogic):
         self.control = control
         self._node_faults = sorted(
             ((self.tick_of(f["t"]), f) for f in self.faults if f["kind"] in ("node_kill", "node_freeze")),
-            key=lambda item: item[0])
+            key=lambda item: item[0],
+        )
         self.executed: list[dict] = []
 
     def tick_of(self, t_s: float) -> int:
@@ -59,16 +60,33 @@ class InjectorLogic(NodeLogic):
         for fault in self.faults:
             tick = self.tick_of(fault["t"])
             if fault["kind"] == "gate_open":
-                frames.append(self.encode("FI_GateFault", {"Motor": int(fault["motor"]),
-                                                           "OpenMask": open_mask(fault["switches"]),
-                                                           "Tick": tick}))
+                frames.append(
+                    self.encode(
+                        "FI_GateFault",
+                        {
+                            "Motor": int(fault["motor"]),
+                            "OpenMask": open_mask(fault["switches"]),
+                            "Tick": tick,
+                        },
+                    )
+                )
             if self.isolation == "oracle" and fault["kind"] in FAULT_KIND_CODES:
-                motor = fault.get("motor") or (int(fault["node"][-1]) if str(fault.get("node", "")).startswith("ecu") else 0)
+                motor = fault.get("motor") or (
+                    int(fault["node"][-1]) if str(fault.get("node", "")).startswith("ecu") else 0
+                )
                 if motor:
                     mask = open_mask(fault["switches"]) if fault["kind"] == "gate_open" else 0
-                    frames.append(self.encode("FI_FaultNotice", {"Motor": int(motor), "OpenMask": mask,
-                                                                 "Kind": FAULT_KIND_CODES[fault["kind"]],
-                                                                 "Tick": tick}))
+                    frames.append(
+                        self.encode(
+                            "FI_FaultNotice",
+                            {
+                                "Motor": int(motor),
+                                "OpenMask": mask,
+                                "Kind": FAULT_KIND_CODES[fault["kind"]],
+                                "Tick": tick,
+                            },
+                        )
+                    )
         return frames
 
     def on_bench_tick(self, k: int) -> None:

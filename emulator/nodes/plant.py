@@ -29,12 +29,26 @@ WATCHDOG_TICKS = 3
 
 class PlantLogic(NodeLogic):
     name = "plant"
-    inputs = {"ECU1_Duty": -1, "ECU2_Duty": -1, "ECU1_Status": -1, "ECU2_Status": -1, "SUP_MotorCmd": -1,
-              "FI_GateFault": None}
+    inputs = {
+        "ECU1_Duty": -1,
+        "ECU2_Duty": -1,
+        "ECU1_Status": -1,
+        "ECU2_Status": -1,
+        "SUP_MotorCmd": -1,
+        "FI_GateFault": None,
+    }
     trigger = None
 
-    def __init__(self, proto: Protocol, scenario: dict, plant, steering: Callable, load: Callable,
-                 trace_path: str | Path | None, rms_window_ticks: int) -> None:
+    def __init__(
+        self,
+        proto: Protocol,
+        scenario: dict,
+        plant,
+        steering: Callable,
+        load: Callable,
+        trace_path: str | Path | None,
+        rms_window_ticks: int,
+    ) -> None:
         super().__init__(proto)
         self.plant = plant
         self.steering = steering
@@ -62,8 +76,11 @@ class PlantLogic(NodeLogic):
         self.pending_row: dict | None = None
         self.ticks_done = 0
         self.watchdog_trips = {1: 0, 2: 0}
-        extra = [c for c in plant.trace_values() if not c.startswith(("m1_", "m2_"))] + \
-                [c for c in plant.trace_values() if c.startswith(("m1_", "m2_"))] + ["steer_rate"]
+        extra = (
+            [c for c in plant.trace_values() if not c.startswith(("m1_", "m2_"))]
+            + [c for c in plant.trace_values() if c.startswith(("m1_", "m2_"))]
+            + ["steer_rate"]
+        )
         self.trace = TraceWriter(trace_path, extra)
 
     # ------------------------------------------------------------------ inputs of tick k-1
@@ -128,15 +145,54 @@ class PlantLogic(NodeLogic):
         out = []
         for m, s in samples.items():
             name = f"PLANT_M{m}_Sense"
-            out.append(self.encode(name, clip_all(self.proto, name, {
-                "Tick": tick_field(self.proto, name, k), "Ia": s.ia, "Ib": s.ib, "Ic": s.ic,
-                "ThetaE": s.theta_e, "OmegaM": s.omega_m, "ThetaM": s.theta_m, "Vdc": self.vdc})))
-        out.append(self.encode("PLANT_Vehicle", clip_all(self.proto, "PLANT_Vehicle", {
-            "Tick": tick_field(self.proto, "PLANT_Vehicle", k), "RackPos": vehicle.rack_x,
-            "DeltaF": vehicle.delta_f, "VehicleSpeed": vehicle.speed_mps})))
-        out.append(self.encode("PLANT_SteerReq", clip_all(self.proto, "PLANT_SteerReq", {
-            "Tick": tick_field(self.proto, "PLANT_SteerReq", k), "SteerAngle": steer,
-            "SteerRate": steer_rate})))
+            out.append(
+                self.encode(
+                    name,
+                    clip_all(
+                        self.proto,
+                        name,
+                        {
+                            "Tick": tick_field(self.proto, name, k),
+                            "Ia": s.ia,
+                            "Ib": s.ib,
+                            "Ic": s.ic,
+                            "ThetaE": s.theta_e,
+                            "OmegaM": s.omega_m,
+                            "ThetaM": s.theta_m,
+                            "Vdc": self.vdc,
+                        },
+                    ),
+                )
+            )
+        out.append(
+            self.encode(
+                "PLANT_Vehicle",
+                clip_all(
+                    self.proto,
+                    "PLANT_Vehicle",
+                    {
+                        "Tick": tick_field(self.proto, "PLANT_Vehicle", k),
+                        "RackPos": vehicle.rack_x,
+                        "DeltaF": vehicle.delta_f,
+                        "VehicleSpeed": vehicle.speed_mps,
+                    },
+                ),
+            )
+        )
+        out.append(
+            self.encode(
+                "PLANT_SteerReq",
+                clip_all(
+                    self.proto,
+                    "PLANT_SteerReq",
+                    {
+                        "Tick": tick_field(self.proto, "PLANT_SteerReq", k),
+                        "SteerAngle": steer,
+                        "SteerRate": steer_rate,
+                    },
+                ),
+            )
+        )
         return out
 
     def advance(self, k: int) -> None:
@@ -174,7 +230,14 @@ class PlantLogic(NodeLogic):
         out["gate_faults_applied"] = list(self.applied_gate_faults)
         out["trace_rows"] = self.trace.rows
         ages = self.command_age_ticks
-        out["command_age_ticks"] = ({"min": min(ages), "mean": sum(ages) / len(ages), "max": max(ages),
-                                     "over_1": sum(1 for a in ages if a > 1)} if ages else None)
+        out["command_age_ticks"] = (
+            {
+                "min": min(ages),
+                "mean": sum(ages) / len(ages),
+                "max": max(ages),
+                "over_1": sum(1 for a in ages if a > 1),
+            }
+            if ages
+            else None
+        )
         return out
-

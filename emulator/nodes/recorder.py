@@ -16,8 +16,15 @@ from emulator.protocol.candump import format_line
 
 
 class Recorder:
-    def __init__(self, bus, path: str | Path, channel_name: str, stop_event: threading.Event | None = None,
-                 poll_s: float = 0.05, end_of_run: Callable | None = None) -> None:
+    def __init__(
+        self,
+        bus,
+        path: str | Path,
+        channel_name: str,
+        stop_event: threading.Event | None = None,
+        poll_s: float = 0.05,
+        end_of_run: Callable | None = None,
+    ) -> None:
         """`end_of_run(msg) -> bool`: a frame that ends the run (the plant's stopping tick); the recorder then
         drains what is still in flight (until the bus is quiet for 0.2 s) and stops by itself."""
         self.end_of_run = end_of_run
@@ -44,9 +51,16 @@ class Recorder:
         self.frames += 1
         ts = msg.timestamp if msg.timestamp else time.time()
         try:
-            line = format_line(ts, self.channel_name, msg.arbitration_id, bytes(msg.data), is_fd=msg.is_fd,
-                               bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator,
-                               is_extended=msg.is_extended_id)
+            line = format_line(
+                ts,
+                self.channel_name,
+                msg.arbitration_id,
+                bytes(msg.data),
+                is_fd=msg.is_fd,
+                bitrate_switch=msg.bitrate_switch,
+                error_state_indicator=msg.error_state_indicator,
+                is_extended=msg.is_extended_id,
+            )
         except ProtocolError:  # a frame candump could not print either (e.g. 9+ bytes, classical): count it
             self.unloggable += 1
             return
@@ -71,9 +85,13 @@ class Recorder:
         self.end_time = time.time()
 
     def stats(self) -> dict:
-        return {"frames_received": self.frames, "fd_frames": self.fd_frames, "error_frames": self.error_frames,
-                "unloggable": self.unloggable,
-                "log": str(self.path)}
+        return {
+            "frames_received": self.frames,
+            "fd_frames": self.fd_frames,
+            "error_frames": self.error_frames,
+            "unloggable": self.unloggable,
+            "log": str(self.path),
+        }
 
 
 def bench_end_detector(proto) -> Callable:

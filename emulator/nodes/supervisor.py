@@ -29,12 +29,24 @@ MOTOR_FAULT_CODES = (1, 11)
 
 class SupervisorLogic(NodeLogic):
     name = "supervisor"
-    inputs = {"PLANT_SteerReq": 0, "PLANT_Vehicle": 0, "ECU1_Status": -1, "ECU2_Status": -1,
-              "FI_FaultNotice": None}
+    inputs = {
+        "PLANT_SteerReq": 0,
+        "PLANT_Vehicle": 0,
+        "ECU1_Status": -1,
+        "ECU2_Status": -1,
+        "FI_FaultNotice": None,
+    }
     trigger = "PLANT_SteerReq"
 
-    def __init__(self, proto: Protocol, scenario: dict, angle_controller, shaper, splitter,
-                 rack_to_motor_rad_per_m: float) -> None:
+    def __init__(
+        self,
+        proto: Protocol,
+        scenario: dict,
+        angle_controller,
+        shaper,
+        splitter,
+        rack_to_motor_rad_per_m: float,
+    ) -> None:
         super().__init__(proto)
         self.tick_s = float(scenario["tick_s"])
         cfg = scenario["supervisor"]
@@ -121,11 +133,26 @@ class SupervisorLogic(NodeLogic):
         if self.mode != Mode.SAFE_STOP:
             total = self.angle.step(ref, measured, None, ref_rate)
         iq1, iq2, step = self.splitter.split(total, k * self.tick_s)
-        return [self.encode("SUP_MotorCmd", clip_all(self.proto, "SUP_MotorCmd", {
-            "Tick": tick_field(self.proto, "SUP_MotorCmd", k), "Mode": self.mode, "IqDemand1": iq1,
-            "IqDemand2": iq2, "CouplingEnable": int(self.mode == Mode.DUAL and self.coupling_kind != "none"),
-            "LoadTransferStep": min(step, 15), "ECU1E2EState": int(self.status_rx[1].state),
-            "ECU2E2EState": int(self.status_rx[2].state), "MotorAngleRef": ref}))]
+        return [
+            self.encode(
+                "SUP_MotorCmd",
+                clip_all(
+                    self.proto,
+                    "SUP_MotorCmd",
+                    {
+                        "Tick": tick_field(self.proto, "SUP_MotorCmd", k),
+                        "Mode": self.mode,
+                        "IqDemand1": iq1,
+                        "IqDemand2": iq2,
+                        "CouplingEnable": int(self.mode == Mode.DUAL and self.coupling_kind != "none"),
+                        "LoadTransferStep": min(step, 15),
+                        "ECU1E2EState": int(self.status_rx[1].state),
+                        "ECU2E2EState": int(self.status_rx[2].state),
+                        "MotorAngleRef": ref,
+                    },
+                ),
+            )
+        ]
 
     def stats(self) -> dict:
         out = super().stats()

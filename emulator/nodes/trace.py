@@ -12,8 +12,27 @@ from pathlib import Path
 
 #: the contract's columns (CONTRACTS.md), in this order; the plant's extra columns follow
 BASE_COLUMNS = ("t", "tick", "mode", "steer_ref", "motor_angle_ref", "rack_x", "delta_f")
-MOTOR_COLUMNS = ("ia", "ib", "ic", "id", "iq", "iq_ref", "theta_m", "vd", "vq", "va", "vb", "vc", "theta_e",
-                 "omega_m", "torque", "load_torque", "irms", "fault", "ecu_fault")
+MOTOR_COLUMNS = (
+    "ia",
+    "ib",
+    "ic",
+    "id",
+    "iq",
+    "iq_ref",
+    "theta_m",
+    "vd",
+    "vq",
+    "va",
+    "vb",
+    "vc",
+    "theta_e",
+    "omega_m",
+    "torque",
+    "load_torque",
+    "irms",
+    "fault",
+    "ecu_fault",
+)
 
 
 def contract_columns() -> list[str]:

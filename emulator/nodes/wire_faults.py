@@ -34,7 +34,7 @@ class FrameRule:
     message: str
     frame_id: int
     t_start: float
-    t_end: float            # inclusive; == t_start for a one-shot rule
+    t_end: float  # inclusive; == t_start for a one-shot rule
     one_shot: bool
     delay_ticks: int = 0
     signal: str | None = None
@@ -83,10 +83,19 @@ class WireFaults:
 
                 raise UsageError(f"fault message '{name}' is not in dbc/") from None
             duration = float(fault.get("duration_s", 0.0))
-            rules.append(FrameRule(kind=fault["kind"], message=name, frame_id=frame_id,
-                                   t_start=float(fault["t"]), t_end=float(fault["t"]) + duration,
-                                   one_shot=duration <= 0.0, delay_ticks=int(fault.get("delay_ticks", 1)),
-                                   signal=fault.get("signal"), value=fault.get("value")))
+            rules.append(
+                FrameRule(
+                    kind=fault["kind"],
+                    message=name,
+                    frame_id=frame_id,
+                    t_start=float(fault["t"]),
+                    t_end=float(fault["t"]) + duration,
+                    one_shot=duration <= 0.0,
+                    delay_ticks=int(fault.get("delay_ticks", 1)),
+                    signal=fault.get("signal"),
+                    value=fault.get("value"),
+                )
+            )
         return cls(proto=proto, tick_s=float(scenario["tick_s"]), rules=rules, seed=int(scenario["seed"]))
 
     def senders(self) -> set[str]:

@@ -13,8 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from emulator import metrics
-from emulator.paper.experiments import (CONTROLLER_LABELS, CONTROLLERS, COUPLING_LABELS, COUPLINGS,
-                                        EXPERIMENTS)
+from emulator.paper.experiments import CONTROLLER_LABELS, CONTROLLERS, COUPLING_LABELS, COUPLINGS, EXPERIMENTS
 from emulator.paper.tables import select
 
 DPI = 80
@@ -24,7 +23,9 @@ def _irms(run_dir: str) -> tuple[np.ndarray, dict[int, np.ndarray]]:
     tr = metrics.read_trace(Path(run_dir) / "trace.csv")
     tick = float(tr["t"][1] - tr["t"][0]) if len(tr["t"]) > 1 else 1e-3
     n = metrics.rms_window_ticks(metrics.RMS_WINDOW_S, tick)
-    return tr["t"], {m: metrics.moving_irms(tr[f"m{m}_ia"], tr[f"m{m}_ib"], tr[f"m{m}_ic"], n) for m in (1, 2)}
+    return tr["t"], {
+        m: metrics.moving_irms(tr[f"m{m}_ia"], tr[f"m{m}_ib"], tr[f"m{m}_ic"], n) for m in (1, 2)
+    }
 
 
 def _first(results, experiment, group, variant):
@@ -79,13 +80,24 @@ def write_figures(results: list[dict], out_dir: Path) -> list[str]:
             for ax, role, letter in zip(axes, ("normal", "faulty"), "ab"):
                 for i, c in enumerate(CONTROLLERS):
                     colour = f"C{i}"
-                    motor = runs[c]["detection"]["motor"] if role == "faulty" else 3 - runs[c]["detection"]["motor"]
+                    motor = (
+                        runs[c]["detection"]["motor"]
+                        if role == "faulty"
+                        else 3 - runs[c]["detection"]["motor"]
+                    )
                     t, irms = _irms(runs[c]["out_dir"])
                     ax.plot(t, irms[motor], color=colour, lw=1, label=f"{CONTROLLER_LABELS[c]} (oracle)")
                     det = _first(results, exp.key, "detected", c)
                     if det is not None:
                         t, irms = _irms(det["out_dir"])
-                        ax.plot(t, irms[motor], color=colour, lw=0.8, ls=":", label=f"{CONTROLLER_LABELS[c]} (detected)")
+                        ax.plot(
+                            t,
+                            irms[motor],
+                            color=colour,
+                            lw=0.8,
+                            ls=":",
+                            label=f"{CONTROLLER_LABELS[c]} (detected)",
+                        )
                 _marks(ax, runs["pi"])
                 ax.set_title(f"({letter}) {role} motor", fontsize=9)
                 ax.set_xlabel("t (s)", fontsize=8)

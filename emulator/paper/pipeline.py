@@ -22,9 +22,17 @@ def plan(out_dir: Path, n_seeds: int, smoke: bool) -> list[RunSpec]:
     return specs
 
 
-def run_paper(out_dir: Path, choice: BenchChoice, n_seeds: int = 5, smoke: bool = False, jobs: int = 2,
-              progress: bool = False, report_dir: Path | None = None, figure_prefix: str = "",
-              command: str | None = None) -> Path:
+def run_paper(
+    out_dir: Path,
+    choice: BenchChoice,
+    n_seeds: int = 5,
+    smoke: bool = False,
+    jobs: int = 2,
+    progress: bool = False,
+    report_dir: Path | None = None,
+    figure_prefix: str = "",
+    command: str | None = None,
+) -> Path:
     """Run everything into ``out_dir``; write report.md (and its figures) into ``report_dir`` (default
     ``out_dir``), figures referenced as ``figure_prefix + name``. Returns the report path."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -39,12 +47,21 @@ def run_paper(out_dir: Path, choice: BenchChoice, n_seeds: int = 5, smoke: bool 
     if bar is not None:
         bar.close()
     wall = time.time() - start
-    (out_dir / "results.json").write_text(json.dumps({"wall_s": wall, "smoke": smoke, "choice": choice.describe(),
-                                                      "results": results}, indent=1) + "\n", encoding="utf-8")
-    return write_outputs(out_dir, report_dir, figure_prefix, command or " ".join(["sbw-hil", *map(shlex.quote, sys.argv[1:])]))
+    (out_dir / "results.json").write_text(
+        json.dumps(
+            {"wall_s": wall, "smoke": smoke, "choice": choice.describe(), "results": results}, indent=1
+        )
+        + "\n",
+        encoding="utf-8",
+    )
+    return write_outputs(
+        out_dir, report_dir, figure_prefix, command or " ".join(["sbw-hil", *map(shlex.quote, sys.argv[1:])])
+    )
 
 
-def write_outputs(out_dir: Path, report_dir: Path | None = None, figure_prefix: str = "", command: str = "") -> Path:
+def write_outputs(
+    out_dir: Path, report_dir: Path | None = None, figure_prefix: str = "", command: str = ""
+) -> Path:
     """Tables, claims, tuning comparison, figures and report.md from ``out_dir/results.json`` (no rerun)."""
     from emulator import scenario as scenario_mod
     from emulator.paper import report
@@ -60,6 +77,16 @@ def write_outputs(out_dir: Path, report_dir: Path | None = None, figure_prefix: 
     figures = write_figures(results, fig_dir)
     convergence_figure(tuning, fig_dir / "tuning_convergence.png")
     seeds = sorted({r["seed"] for r in results})
-    return report.write(report_dir, results, command=command, choice_text=saved["choice"], seeds=seeds,
-                        smoke=saved["smoke"], wall_s=saved["wall_s"], tuning=tuning, figures=figures,
-                        figure_prefix=figure_prefix, tuning_figure="tuning_convergence.png")
+    return report.write(
+        report_dir,
+        results,
+        command=command,
+        choice_text=saved["choice"],
+        seeds=seeds,
+        smoke=saved["smoke"],
+        wall_s=saved["wall_s"],
+        tuning=tuning,
+        figures=figures,
+        figure_prefix=figure_prefix,
+        tuning_figure="tuning_convergence.png",
+    )

@@ -11,18 +11,32 @@ from emulator.paper import seeds as seeds_mod
 from emulator.paper.claims import build_claims, claim_lines
 from emulator.paper.experiments import CONTROLLER_LABELS, CONTROLLERS, EXPERIMENTS
 from emulator.paper.reasons import REASONS
-from emulator.paper.tables import (Stat, detection_table, extras_stats, fault_stats, fault_table, means,
-                                   select, sync_table)
+from emulator.paper.tables import (
+    Stat,
+    detection_table,
+    extras_stats,
+    fault_stats,
+    fault_table,
+    means,
+    select,
+    sync_table,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 def git_commit() -> str:
     try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True,
-                              check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO,
-                               capture_output=True, text=True, check=True).stdout.strip()
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown (no git)"
     return head + (" (with uncommitted changes)" if dirty else "")
@@ -30,8 +44,11 @@ def git_commit() -> str:
 
 def _extra_table(results, experiment, rows: list[tuple[str, str, str]]) -> list[str]:
     """rows: (label, group, variant) -> normal/faulty peak and settling, chattering of the healthy motor."""
-    lines = ["| case | normal peak (A) | normal settling (s) | faulty peak (A) | faulty settling (s) | "
-             "healthy-motor chattering (A) | final angle error (deg) |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| case | normal peak (A) | normal settling (s) | faulty peak (A) | faulty settling (s) | "
+        "healthy-motor chattering (A) | final angle error (deg) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for label, group, variant in rows:
         runs = select(results, experiment, group, variant)
         if not runs:
@@ -39,72 +56,112 @@ def _extra_table(results, experiment, rows: list[tuple[str, str, str]]) -> list[
         st = fault_stats(results, experiment, group, (variant,))
         chatter = Stat.of(r["extras"][f"chatter_m{3 - r['detection']['motor']}_a"] for r in runs)
         angle = extras_stats(results, experiment, group, variant)["final_angle_error_deg"]
-        lines.append(f"| {label} | {st[('normal', 'peak_irms')][variant].text()} | "
-                     f"{st[('normal', 'settling_time')][variant].text(3)} | {st[('faulty', 'peak_irms')][variant].text()} | "
-                     f"{st[('faulty', 'settling_time')][variant].text(3)} | {chatter.text(3)} | {angle.text(2)} |")
+        lines.append(
+            f"| {label} | {st[('normal', 'peak_irms')][variant].text()} | "
+            f"{st[('normal', 'settling_time')][variant].text(3)} | {st[('faulty', 'peak_irms')][variant].text()} | "
+            f"{st[('faulty', 'settling_time')][variant].text(3)} | {chatter.text(3)} | {angle.text(2)} |"
+        )
     return lines
 
 
-def write(out_dir: Path, results: list[dict], *, command: str, choice_text: str, seeds: list[int],
-          smoke: bool, wall_s: float, tuning: dict | None, figures: list[str], figure_prefix: str = "",
-          tuning_figure: str | None = None) -> Path:
+def write(
+    out_dir: Path,
+    results: list[dict],
+    *,
+    command: str,
+    choice_text: str,
+    seeds: list[int],
+    smoke: bool,
+    wall_s: float,
+    tuning: dict | None,
+    figures: list[str],
+    figure_prefix: str = "",
+    tuning_figure: str | None = None,
+) -> Path:
     exps = {r["case"]["experiment"] for r in results}
-    lines = ["# The paper's experiments through the bench", "",
-             "Liu et al., *Research on Fault-Tolerant Synchronous Control of Dual Motors for Wire-Controlled "
-             "Steering Based on Average Deviation Coupled Fuzzy PID*, Machines 2026, 14, 495, section 5, "
-             "reproduced on this bench. Every cell is **ours (paper)**; ours = mean ± sample standard deviation "
-             f"over {len(seeds)} seed(s).", "",
-             "## How this was produced", "",
-             f"- command: `{command}`",
-             f"- commit: `{git_commit()}`",
-             f"- runs: {choice_text}; {len(results)} runs, {wall_s:.0f} s wall in total"
-             + (" (**smoke configuration: one seed, shortened durations; not a result**)" if smoke else ""),
-             f"- seeds: {', '.join(map(str, seeds))}; per seed: {seeds_mod.describe()}",
-             f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
-             "- metrics: CONTRACTS.md's firm definitions (`emulator/metrics.py`, from each run's trace.csv): irms over "
-             "0.02 s, peak mismatch within 0.2 s of the event, steady mismatch = RMS over the last 0.05 s before the "
-             "next event (or the run's end), settling into a 5 % band (at least 0.05 A) around the mean of the last "
-             "10 % of the run; 'not settled within the run' = outside that band at the end.",
-             "- bench facts behind the numbers: Kt = 0.75 N m/A (psi_f 0.125 Wb, 4 pole pairs), vdc 150 V, every "
-             "current loop designed for the same bandwidth target fs/20 (`controllers/design_targets.py`), 1 kHz "
-             "ECU tick; the STSMC laws of e3/e4 in the paper's explicit form unless marked implicit; e1/e2 use the implicit form (see the scenario files).",
-             "- load transfer: in our bench the external load stays on each motor shaft (it is carried through the "
-             "gears and the rack); the supervisor transfers the *current demand* along eq. 10, so the healthy motor "
-             "ends up carrying both 10 N m. The paper sets the faulty motor's load to 0 and the healthy one's to 20 N m.",
-             "- isolation `oracle` (the paper's): the injector tells the supervisor the fault tick; `detected`: the "
-             "ECU's own open-switch detector (`controllers/diagnosis.py`) reports it.",
-             "- faulted switch: S3 (upper switch of phase b) of motor 1; S1 would be latent at the 720 deg end "
-             "position (theta_e = 0 there, phase a carries no current); the S1 case below shows what that does.", ""]
+    lines = [
+        "# The paper's experiments through the bench",
+        "",
+        "Liu et al., *Research on Fault-Tolerant Synchronous Control of Dual Motors for Wire-Controlled "
+        "Steering Based on Average Deviation Coupled Fuzzy PID*, Machines 2026, 14, 495, section 5, "
+        "reproduced on this bench. Every cell is **ours (paper)**; ours = mean ± sample standard deviation "
+        f"over {len(seeds)} seed(s).",
+        "",
+        "## How this was produced",
+        "",
+        f"- command: `{command}`",
+        f"- commit: `{git_commit()}`",
+        f"- runs: {choice_text}; {len(results)} runs, {wall_s:.0f} s wall in total"
+        + (" (**smoke configuration: one seed, shortened durations; not a result**)" if smoke else ""),
+        f"- seeds: {', '.join(map(str, seeds))}; per seed: {seeds_mod.describe()}",
+        f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
+        "- metrics: CONTRACTS.md's firm definitions (`emulator/metrics.py`, from each run's trace.csv): irms over "
+        "0.02 s, peak mismatch within 0.2 s of the event, steady mismatch = RMS over the last 0.05 s before the "
+        "next event (or the run's end), settling into a 5 % band (at least 0.05 A) around the mean of the last "
+        "10 % of the run; 'not settled within the run' = outside that band at the end.",
+        "- bench facts behind the numbers: Kt = 0.75 N m/A (psi_f 0.125 Wb, 4 pole pairs), vdc 150 V, every "
+        "current loop designed for the same bandwidth target fs/20 (`controllers/design_targets.py`), 1 kHz "
+        "ECU tick; the STSMC laws of e3/e4 in the paper's explicit form unless marked implicit; e1/e2 use the implicit form (see the scenario files).",
+        "- load transfer: in our bench the external load stays on each motor shaft (it is carried through the "
+        "gears and the rack); the supervisor transfers the *current demand* along eq. 10, so the healthy motor "
+        "ends up carrying both 10 N m. The paper sets the faulty motor's load to 0 and the healthy one's to 20 N m.",
+        "- isolation `oracle` (the paper's): the injector tells the supervisor the fault tick; `detected`: the "
+        "ECU's own open-switch detector (`controllers/diagnosis.py`) reports it.",
+        "- faulted switch: S3 (upper switch of phase b) of motor 1; S1 would be latent at the 720 deg end "
+        "position (theta_e = 0 there, phase a carries no current); the S1 case below shows what that does.",
+        "",
+    ]
     for exp in EXPERIMENTS.values():
         if exp.key not in exps:
             continue
         lines += [f"## Table {exp.table} ({exp.key}): {exp.title}", ""]
         if exp.kind == "sync":
             lines += sync_table(results, exp.key)
-            lines += ["", "Signed values: d = irms(motor 1) - irms(motor 2); peak = the d of largest |d| within "
-                          "0.2 s of the step; steady = RMS of d.", ""]
+            lines += [
+                "",
+                "Signed values: d = irms(motor 1) - irms(motor 2); peak = the d of largest |d| within "
+                "0.2 s of the step; steady = RMS of d.",
+                "",
+            ]
         else:
             lines += fault_table(results, exp.key) + [""]
             lines += _steering_lost_lines(results, exp.key)
             if select(results, exp.key, "detected", "pi"):
                 oracle = means(fault_stats(results, exp.key, "main"))
-                lines += [f"### Table {exp.table} with isolation = detected (oracle means in parentheses)", ""]
+                lines += [
+                    f"### Table {exp.table} with isolation = detected (oracle means in parentheses)",
+                    "",
+                ]
                 lines += fault_table(results, exp.key, "detected", reference=oracle) + [""]
-                lines += ["Detection (nodes.json: ecu fault_tick, supervisor fault_tick; latency from the injected "
-                          "fault time):", ""] + detection_table(results, exp.key) + [""]
+                lines += (
+                    [
+                        "Detection (nodes.json: ecu fault_tick, supervisor fault_tick; latency from the injected "
+                        "fault time):",
+                        "",
+                    ]
+                    + detection_table(results, exp.key)
+                    + [""]
+                )
                 lines += _flattery_lines(results, exp.key) + [""]
-            extra_rows = [("SADE-STSMC, S3 (main case)", "main", "sade-stsmc"),
-                          ("SADE-STSMC, S1 instead of S3", "switch", "sade-stsmc"),
-                          ("STSMC, explicit (main case)", "main", "stsmc"),
-                          ("STSMC, implicit", "implicit", "stsmc"),
-                          ("SADE-STSMC, implicit", "implicit", "sade-stsmc"),
-                          ("PI", "main", "pi"), ("H-inf", "main", "hinf")]
+            extra_rows = [
+                ("SADE-STSMC, S3 (main case)", "main", "sade-stsmc"),
+                ("SADE-STSMC, S1 instead of S3", "switch", "sade-stsmc"),
+                ("STSMC, explicit (main case)", "main", "stsmc"),
+                ("STSMC, implicit", "implicit", "stsmc"),
+                ("SADE-STSMC, implicit", "implicit", "sade-stsmc"),
+                ("PI", "main", "pi"),
+                ("H-inf", "main", "hinf"),
+            ]
             lines += [f"### {exp.key}: faulted switch and STSMC discretisation (oracle isolation)", ""]
             lines += _extra_table(results, exp.key, extra_rows) + [""]
-    lines += ["## Claims of the paper, recomputed from our numbers", "",
-              "Reduction = (|baseline| - |proposed|) / |baseline|, from the paper's table values and from our means. "
-              "*held*: better in every comparison and beyond the seed spread; *partly*: better beyond the seed "
-              "spread in some; *not held*: in none (a 'better' inside the seed spread is no evidence).", ""]
+    lines += [
+        "## Claims of the paper, recomputed from our numbers",
+        "",
+        "Reduction = (|baseline| - |proposed|) / |baseline|, from the paper's table values and from our means. "
+        "*held*: better in every comparison and beyond the seed spread; *partly*: better beyond the seed "
+        "spread in some; *not held*: in none (a 'better' inside the seed spread is no evidence).",
+        "",
+    ]
     claims = build_claims(results)
     lines += claim_lines(claims, REASONS)
     lines += ["### Summary", "", "| claim | verdict |", "|---|---|"]
@@ -136,22 +193,30 @@ def _steering_lost_lines(results, experiment) -> list[str]:
             bad = [r for r in runs if r["extras"]["final_angle_error_deg"] > STEERING_LOST_DEG]
             if bad:
                 worst = max(r["extras"]["final_angle_error_deg"] for r in bad)
-                lost.append(f"{CONTROLLER_LABELS[c]} ({group}: {len(bad)}/{len(runs)} seeds, up to {worst:.0f} deg)")
+                lost.append(
+                    f"{CONTROLLER_LABELS[c]} ({group}: {len(bad)}/{len(runs)} seeds, up to {worst:.0f} deg)"
+                )
     if not lost:
         return [f"Steering held in every run (final motor-angle error <= {STEERING_LOST_DEG:g} deg).", ""]
-    return [f"**Steering lost** (final motor-angle error > {STEERING_LOST_DEG:g} deg: the healthy motor did not take "
-            f"the load and the rack was back-driven) with: {'; '.join(lost)}. Low peak currents of these runs mean "
-            "the motor stopped carrying its load, not a better current loop.", ""]
+    return [
+        f"**Steering lost** (final motor-angle error > {STEERING_LOST_DEG:g} deg: the healthy motor did not take "
+        f"the load and the rack was back-driven) with: {'; '.join(lost)}. Low peak currents of these runs mean "
+        "the motor stopped carrying its load, not a better current loop.",
+        "",
+    ]
 
 
 def _flattery_lines(results, experiment) -> list[str]:
     """How much the oracle's instant isolation flatters: detected minus oracle, per controller."""
     oracle = fault_stats(results, experiment, "main")
     det = fault_stats(results, experiment, "detected")
-    lines = ["How much the oracle flatters (detected mean minus oracle mean; positive = the paper's oracle "
-             "timing looks better than what the ECU achieves on its own):", "",
-             "| controller | normal peak (A) | normal settling (s) | faulty peak (A) | faulty settling (s) |",
-             "|---|---|---|---|---|"]
+    lines = [
+        "How much the oracle flatters (detected mean minus oracle mean; positive = the paper's oracle "
+        "timing looks better than what the ECU achieves on its own):",
+        "",
+        "| controller | normal peak (A) | normal settling (s) | faulty peak (A) | faulty settling (s) |",
+        "|---|---|---|---|---|",
+    ]
 
     def diff(key, c):
         a, b = det[key][c].mean, oracle[key][c].mean
@@ -160,7 +225,9 @@ def _flattery_lines(results, experiment) -> list[str]:
         return f"{a - b:+.3f}"
 
     for c in CONTROLLERS:
-        lines.append(f"| {CONTROLLER_LABELS[c]} | {diff(('normal', 'peak_irms'), c)} | "
-                     f"{diff(('normal', 'settling_time'), c)} | {diff(('faulty', 'peak_irms'), c)} | "
-                     f"{diff(('faulty', 'settling_time'), c)} |")
+        lines.append(
+            f"| {CONTROLLER_LABELS[c]} | {diff(('normal', 'peak_irms'), c)} | "
+            f"{diff(('normal', 'settling_time'), c)} | {diff(('faulty', 'peak_irms'), c)} | "
+            f"{diff(('faulty', 'settling_time'), c)} |"
+        )
     return lines

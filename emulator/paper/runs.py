@@ -57,8 +57,9 @@ class RunSpec:
         return f"{self.case.case_id}-s{self.seed}"
 
 
-def build_scenario(case: Case, seed: int, duration_s: float | None = None,
-                   clock: str = "lockstep") -> scenario_mod.Scenario:
+def build_scenario(
+    case: Case, seed: int, duration_s: float | None = None, clock: str = "lockstep"
+) -> scenario_mod.Scenario:
     """The case's scenario for ``seed``: file, case overrides, switch, duration, then noise and spread."""
     path = EXPERIMENTS[case.experiment].scenario
     raw = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -113,9 +114,17 @@ def run_one(spec: RunSpec, choice: BenchChoice) -> dict[str, Any]:
     wall_s = time.time() - start
     (out / "nodes.json").write_text(json.dumps(nodes, indent=2) + "\n", encoding="utf-8")
     metrics = write_report(out, figures=False)
-    summary = {"run_id": spec.run_id, "case": asdict(spec.case), "seed": spec.seed, "out_dir": str(out),
-               "bus": bus_text, "wall_s": wall_s, "metrics": metrics,
-               "detection": detection_of(nodes, scen.data), "extras": extras_of(out / "trace.csv", scen.data)}
+    summary = {
+        "run_id": spec.run_id,
+        "case": asdict(spec.case),
+        "seed": spec.seed,
+        "out_dir": str(out),
+        "bus": bus_text,
+        "wall_s": wall_s,
+        "metrics": metrics,
+        "detection": detection_of(nodes, scen.data),
+        "extras": extras_of(out / "trace.csv", scen.data),
+    }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return summary
 
@@ -134,10 +143,16 @@ def detection_of(nodes: list[dict], data: dict[str, Any]) -> dict[str, Any]:
     def latency(tick):
         return None if tick is None else tick * tick_s - fault["t"]
 
-    return {"fault_t": fault["t"], "motor": int(fault["motor"]), "switches": fault["switches"],
-            "ecu_fault_tick": ecu.get("fault_tick"), "supervisor_fault_tick": sup.get("fault_tick"),
-            "ecu_latency_s": latency(ecu.get("fault_tick")), "supervisor_latency_s": latency(sup.get("fault_tick")),
-            "other_ecu_fault_tick": by_name.get(f"ecu{3 - int(fault['motor'])}", {}).get("fault_tick")}
+    return {
+        "fault_t": fault["t"],
+        "motor": int(fault["motor"]),
+        "switches": fault["switches"],
+        "ecu_fault_tick": ecu.get("fault_tick"),
+        "supervisor_fault_tick": sup.get("fault_tick"),
+        "ecu_latency_s": latency(ecu.get("fault_tick")),
+        "supervisor_latency_s": latency(sup.get("fault_tick")),
+        "other_ecu_fault_tick": by_name.get(f"ecu{3 - int(fault['motor'])}", {}).get("fault_tick"),
+    }
 
 
 #: window at the end of a run over which the chattering measure is taken, s
@@ -173,8 +188,9 @@ def _worker(args):
         return run_one(spec, choice)
 
 
-def run_all(specs: list[RunSpec], choice: BenchChoice, jobs: int = 2,
-            on_done: Callable[[dict], None] | None = None) -> list[dict]:
+def run_all(
+    specs: list[RunSpec], choice: BenchChoice, jobs: int = 2, on_done: Callable[[dict], None] | None = None
+) -> list[dict]:
     """Every spec, at most ``jobs`` at a time (separate processes); results in the order of ``specs``.
 
     On a shared bus (socketcan, udp_multicast) or with the realtime clock the runs go one at a time."""

@@ -24,19 +24,23 @@ SPREAD_KEYS = ("R", "L", "psi_f", "J")
 
 
 def describe() -> str:
-    return (f"sensor noise {CURRENT_NOISE_A:g} A std per current sample, ADC step {CURRENT_LSB_A:.4f} A "
-            f"(12 bit over +-40 A), encoder {ENCODER_COUNTS} counts/rev; motor parameter spread: R, L (Ld = Lq), "
-            f"psi_f and J of each motor times an independent factor uniform in [{1 - SPREAD:g}, {1 + SPREAD:g}], "
-            "drawn from numpy default_rng(seed); the ECUs design from the nominal motor and are not told")
+    return (
+        f"sensor noise {CURRENT_NOISE_A:g} A std per current sample, ADC step {CURRENT_LSB_A:.4f} A "
+        f"(12 bit over +-40 A), encoder {ENCODER_COUNTS} counts/rev; motor parameter spread: R, L (Ld = Lq), "
+        f"psi_f and J of each motor times an independent factor uniform in [{1 - SPREAD:g}, {1 + SPREAD:g}], "
+        "drawn from numpy default_rng(seed); the ECUs design from the nominal motor and are not told"
+    )
 
 
 def seed_overrides(seed: int, resolved: dict[str, Any]) -> list[str]:
     """`--set` overrides for ``seed`` given the resolved scenario (its motor tables are the base)."""
     rng = np.random.default_rng(seed)
-    out = [f"seed={int(seed)}",
-           f"sensors.current_noise_a={CURRENT_NOISE_A!r}",
-           f"sensors.current_lsb_a={CURRENT_LSB_A!r}",
-           f"sensors.encoder_counts_per_rev={ENCODER_COUNTS}"]
+    out = [
+        f"seed={int(seed)}",
+        f"sensors.current_noise_a={CURRENT_NOISE_A!r}",
+        f"sensors.current_lsb_a={CURRENT_LSB_A!r}",
+        f"sensors.encoder_counts_per_rev={ENCODER_COUNTS}",
+    ]
     for motor in ("motor1", "motor2"):
         base = resolved[motor]
         factors = dict(zip(SPREAD_KEYS, rng.uniform(1.0 - SPREAD, 1.0 + SPREAD, size=len(SPREAD_KEYS))))

@@ -11,8 +11,14 @@ import math
 from dataclasses import dataclass
 from typing import Iterable
 
-from emulator.paper.experiments import (CONTROLLER_LABELS, CONTROLLERS, COUPLING_LABELS, COUPLINGS,
-                                        PAPER_FAULT, PAPER_SYNC)
+from emulator.paper.experiments import (
+    CONTROLLER_LABELS,
+    CONTROLLERS,
+    COUPLING_LABELS,
+    COUPLINGS,
+    PAPER_FAULT,
+    PAPER_SYNC,
+)
 
 NOT_SETTLED = "not settled within the run"
 
@@ -46,14 +52,19 @@ class Stat:
 
 
 def cell(stat: Stat, paper: float | None, digits: int = 2) -> str:
-    """"ours (reference)"; "(n/a)" where the reference has no value (e.g. the oracle run never settled)."""
+    """ "ours (reference)"; "(n/a)" where the reference has no value (e.g. the oracle run never settled)."""
     ours = stat.text(digits)
     return f"{ours} ({paper:.4g})" if paper is not None else f"{ours} (n/a)"
 
 
 def select(results: list[dict], experiment: str, group: str, variant: str) -> list[dict]:
-    return [r for r in results if r["case"]["experiment"] == experiment and r["case"]["group"] == group
-            and r["case"]["variant"] == variant]
+    return [
+        r
+        for r in results
+        if r["case"]["experiment"] == experiment
+        and r["case"]["group"] == group
+        and r["case"]["variant"] == variant
+    ]
 
 
 def _event(result: dict, kind: str, t0: float | None = None) -> dict | None:
@@ -64,9 +75,19 @@ def _event(result: dict, kind: str, t0: float | None = None) -> dict | None:
 
 
 # ------------------------------------------------------------------------------------ Tables 2, 3
-SYNC_COLUMNS = ("0.1 s load mutation", "Steady-state difference", "0.5 s load mutation", "Steady-state difference")
+SYNC_COLUMNS = (
+    "0.1 s load mutation",
+    "Steady-state difference",
+    "0.5 s load mutation",
+    "Steady-state difference",
+)
 #: (event time s, metric) per column of Tables 2-3
-SYNC_FIELDS = ((0.1, "peak_mismatch"), (0.1, "steady_mismatch"), (0.5, "peak_mismatch"), (0.5, "steady_mismatch"))
+SYNC_FIELDS = (
+    (0.1, "peak_mismatch"),
+    (0.1, "steady_mismatch"),
+    (0.5, "peak_mismatch"),
+    (0.5, "steady_mismatch"),
+)
 
 
 def sync_stats(results: list[dict], experiment: str, group: str = "main") -> dict[str, list[Stat]]:
@@ -74,16 +95,19 @@ def sync_stats(results: list[dict], experiment: str, group: str = "main") -> dic
     out = {}
     for coupling in COUPLINGS:
         runs = select(results, experiment, group, coupling)
-        out[coupling] = [Stat.of((_event(r, "load_step", t0) or {}).get(field) for r in runs)
-                         for t0, field in SYNC_FIELDS]
+        out[coupling] = [
+            Stat.of((_event(r, "load_step", t0) or {}).get(field) for r in runs) for t0, field in SYNC_FIELDS
+        ]
     return out
 
 
 def sync_table(results: list[dict], experiment: str) -> list[str]:
     stats = sync_stats(results, experiment)
     paper = PAPER_SYNC[experiment]
-    lines = ["| Dual-motor current error (A) | " + " | ".join(SYNC_COLUMNS) + " |",
-             "|---" * (len(SYNC_COLUMNS) + 1) + "|"]
+    lines = [
+        "| Dual-motor current error (A) | " + " | ".join(SYNC_COLUMNS) + " |",
+        "|---" * (len(SYNC_COLUMNS) + 1) + "|",
+    ]
     for coupling in COUPLINGS:
         cells = [cell(s, p) for s, p in zip(stats[coupling], paper[coupling])]
         lines.append(f"| {COUPLING_LABELS[coupling]} | " + " | ".join(cells) + " |")
@@ -95,31 +119,43 @@ FAULT_ROWS = (("settling_time", "Settling time (s)"), ("peak_irms", "Peak (A)"))
 ROLES = ("normal", "faulty")
 
 
-def fault_stats(results: list[dict], experiment: str, group: str = "main",
-                controllers: Iterable[str] = CONTROLLERS) -> dict[tuple[str, str], dict[str, Stat]]:
+def fault_stats(
+    results: list[dict], experiment: str, group: str = "main", controllers: Iterable[str] = CONTROLLERS
+) -> dict[tuple[str, str], dict[str, Stat]]:
     """(role, metric) -> controller -> Stat."""
     out: dict[tuple[str, str], dict[str, Stat]] = {}
     for role in ROLES:
         for metric, _ in FAULT_ROWS:
             out[(role, metric)] = {
-                c: Stat.of(((_event(r, "fault") or {}).get(role) or {}).get(metric)
-                           for r in select(results, experiment, group, c))
-                for c in controllers}
+                c: Stat.of(
+                    ((_event(r, "fault") or {}).get(role) or {}).get(metric)
+                    for r in select(results, experiment, group, c)
+                )
+                for c in controllers
+            }
     return out
 
 
-def fault_table(results: list[dict], experiment: str, group: str = "main",
-                reference: dict[tuple[str, str], dict[str, float]] | None = None) -> list[str]:
+def fault_table(
+    results: list[dict],
+    experiment: str,
+    group: str = "main",
+    reference: dict[tuple[str, str], dict[str, float]] | None = None,
+) -> list[str]:
     """The paper's Table 4/5 layout; ``reference`` (default: the paper's numbers) goes in parentheses."""
     stats = fault_stats(results, experiment, group)
     ref = PAPER_FAULT[experiment] if reference is None else reference
-    head = [f"Normal motor: {CONTROLLER_LABELS[c]}" for c in CONTROLLERS] + \
-           [f"Faulty motor: {CONTROLLER_LABELS[c]}" for c in CONTROLLERS]
+    head = [f"Normal motor: {CONTROLLER_LABELS[c]}" for c in CONTROLLERS] + [
+        f"Faulty motor: {CONTROLLER_LABELS[c]}" for c in CONTROLLERS
+    ]
     lines = ["| Metric | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
     for metric, label in FAULT_ROWS:
         digits = 3 if metric == "settling_time" else 2
-        cells = [cell(stats[(role, metric)][c], ref.get((role, metric), {}).get(c), digits)
-                 for role in ROLES for c in CONTROLLERS]
+        cells = [
+            cell(stats[(role, metric)][c], ref.get((role, metric), {}).get(c), digits)
+            for role in ROLES
+            for c in CONTROLLERS
+        ]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return lines
 
@@ -131,16 +167,23 @@ def means(stats: dict[tuple[str, str], dict[str, Stat]]) -> dict[tuple[str, str]
 # ------------------------------------------------------------------------------ detection, extras
 def detection_table(results: list[dict], experiment: str) -> list[str]:
     """Per controller with isolation = detected: ECU detection latency, supervisor reaction, false alarms."""
-    lines = ["| controller | seeds detected | ECU detection latency (ms) | supervisor acts after (ms) | "
-             "false alarms of the healthy ECU |", "|---|---|---|---|---|"]
+    lines = [
+        "| controller | seeds detected | ECU detection latency (ms) | supervisor acts after (ms) | "
+        "false alarms of the healthy ECU |",
+        "|---|---|---|---|---|",
+    ]
     for c in CONTROLLERS:
         runs = select(results, experiment, "detected", c)
         det = [r["detection"] for r in runs]
         ecu = Stat.of(None if d.get("ecu_latency_s") is None else 1e3 * d["ecu_latency_s"] for d in det)
-        sup = Stat.of(None if d.get("supervisor_latency_s") is None else 1e3 * d["supervisor_latency_s"] for d in det)
+        sup = Stat.of(
+            None if d.get("supervisor_latency_s") is None else 1e3 * d["supervisor_latency_s"] for d in det
+        )
         false = sum(1 for d in det if d.get("other_ecu_fault_tick") is not None)
-        lines.append(f"| {CONTROLLER_LABELS[c]} | {ecu.n}/{len(runs)} | {ecu.text(1, 'not detected')} | "
-                     f"{sup.text(1, 'never')} | {false}/{len(runs)} |")
+        lines.append(
+            f"| {CONTROLLER_LABELS[c]} | {ecu.n}/{len(runs)} | {ecu.text(1, 'not detected')} | "
+            f"{sup.text(1, 'never')} | {false}/{len(runs)} |"
+        )
     return lines
 
 

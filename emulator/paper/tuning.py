@@ -30,8 +30,9 @@ def nominal_q_axis():
     return MotorNominal(r_ohm=m.R, ld_h=m.Ld, lq_h=m.Lq, psi_f_wb=m.psi_f, pole_pairs=m.pole_pairs).axis("q")
 
 
-def scipy_de(f: Callable[[np.ndarray], np.ndarray], bounds, *, pop: int, generations: int, seed: int,
-             progress=None) -> dict[str, Any]:
+def scipy_de(
+    f: Callable[[np.ndarray], np.ndarray], bounds, *, pop: int, generations: int, seed: int, progress=None
+) -> dict[str, Any]:
     """scipy.optimize.differential_evolution (rand/1/bin... its default best1bin) on the same budget:
     ``pop`` individuals (popsize = pop / D), ``generations`` generations, no polishing, no early stop."""
     from scipy.optimize import differential_evolution
@@ -48,16 +49,32 @@ def scipy_de(f: Callable[[np.ndarray], np.ndarray], bounds, *, pop: int, generat
         return f(x)
 
     t0 = time.perf_counter()
-    res = differential_evolution(fv, bounds, popsize=max(1, pop // d), maxiter=generations, polish=False,
-                                 tol=0.0, atol=0.0, seed=seed, init="random", vectorized=True,
-                                 updating="deferred", callback=lambda intermediate_result: history.append(
-                                     float(intermediate_result.fun)))
-    return {"x": [float(v) for v in res.x], "fun": float(res.fun), "nfev": nfev[0], "history": history,
-            "wall_s": time.perf_counter() - t0}
+    res = differential_evolution(
+        fv,
+        bounds,
+        popsize=max(1, pop // d),
+        maxiter=generations,
+        polish=False,
+        tol=0.0,
+        atol=0.0,
+        seed=seed,
+        init="random",
+        vectorized=True,
+        updating="deferred",
+        callback=lambda intermediate_result: history.append(float(intermediate_result.fun)),
+    )
+    return {
+        "x": [float(v) for v in res.x],
+        "fun": float(res.fun),
+        "nfev": nfev[0],
+        "history": history,
+        "wall_s": time.perf_counter() - t0,
+    }
 
 
-def run_tuning(data: dict[str, Any], *, pop: int = 30, generations: int = 50, seed: int = 0,
-               progress: bool = False) -> dict[str, Any]:
+def run_tuning(
+    data: dict[str, Any], *, pop: int = 30, generations: int = 50, seed: int = 0, progress: bool = False
+) -> dict[str, Any]:
     """The SADE run and the scipy DE comparison for a resolved scenario; a JSON-ready record."""
     from controllers.current_loops.stsmc import st_gain_bounds
     from controllers.tuning import OfflineScenario, evaluate_gains, objective, tune
@@ -73,11 +90,18 @@ def run_tuning(data: dict[str, Any], *, pop: int = 30, generations: int = 50, se
 
         bar = tqdm(total=2 * budget, unit="eval", desc="SADE, then scipy DE", leave=False)
     tick = (lambda n: bar.update(n)) if bar is not None else None
-    sade_rec = tune(plant, ts_s, disc, pop=pop, generations=generations, seed=seed, scenario=offline,
-                    progress=tick)
+    sade_rec = tune(
+        plant, ts_s, disc, pop=pop, generations=generations, seed=seed, scenario=offline, progress=tick
+    )
     bounds = st_gain_bounds(plant.l_h)
-    de = scipy_de(objective(plant, ts_s, disc, offline), bounds.as_list(), pop=pop, generations=generations,
-                  seed=seed, progress=tick)
+    de = scipy_de(
+        objective(plant, ts_s, disc, offline),
+        bounds.as_list(),
+        pop=pop,
+        generations=generations,
+        seed=seed,
+        progress=tick,
+    )
     if bar is not None:
         bar.close()
     de_scores = evaluate_gains(np.array([de["x"]]), plant, ts_s, discretisation=disc, scenario=offline)
@@ -87,12 +111,26 @@ def run_tuning(data: dict[str, Any], *, pop: int = 30, generations: int = 50, se
     grid = np.array([(x, y) for x in g for y in b])
     scores = evaluate_gains(grid, plant, ts_s, discretisation=disc, scenario=offline)
     finite = np.isfinite(scores.j)
-    flat = {"grid": FLATNESS_GRID, "J_min": float(np.min(scores.j[finite])), "J_max": float(np.max(scores.j[finite])),
-            "iae_min_a_s": float(np.min(scores.iae[finite])), "iae_max_a_s": float(np.max(scores.iae[finite])),
-            "effort_min_v_s": float(np.min(scores.effort[finite])), "effort_max_v_s": float(np.max(scores.effort[finite])),
-            "unstable_points": int(np.sum(~finite))}
-    return {"scenario": data["name"], "ts_s": ts_s, "discretisation": disc, "offline_scenario": asdict(offline),
-            "budget_evaluations": budget, "sade": sade_rec, "scipy_de": de, "flatness": flat}
+    flat = {
+        "grid": FLATNESS_GRID,
+        "J_min": float(np.min(scores.j[finite])),
+        "J_max": float(np.max(scores.j[finite])),
+        "iae_min_a_s": float(np.min(scores.iae[finite])),
+        "iae_max_a_s": float(np.max(scores.iae[finite])),
+        "effort_min_v_s": float(np.min(scores.effort[finite])),
+        "effort_max_v_s": float(np.max(scores.effort[finite])),
+        "unstable_points": int(np.sum(~finite)),
+    }
+    return {
+        "scenario": data["name"],
+        "ts_s": ts_s,
+        "discretisation": disc,
+        "offline_scenario": asdict(offline),
+        "budget_evaluations": budget,
+        "sade": sade_rec,
+        "scipy_de": de,
+        "flatness": flat,
+    }
 
 
 def write_gains(record: dict[str, Any], path: Path) -> None:
@@ -103,8 +141,11 @@ def write_gains(record: dict[str, Any], path: Path) -> None:
     doc: dict[str, Any] = {"gains": []}
     if path.exists():
         doc = json.loads(path.read_text(encoding="utf-8"))
-    doc["gains"] = [e for e in doc.get("gains", [])
-                    if not (math.isclose(e["ts_s"], entry["ts_s"]) and e["discretisation"] == entry["discretisation"])]
+    doc["gains"] = [
+        e
+        for e in doc.get("gains", [])
+        if not (math.isclose(e["ts_s"], entry["ts_s"]) and e["discretisation"] == entry["discretisation"])
+    ]
     doc["gains"].append(entry)
     doc["gains"].sort(key=lambda e: (e["discretisation"], e["ts_s"]))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -118,11 +159,20 @@ def convergence_figure(record: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.2))
-    ax.plot(np.arange(1, len(record["sade"]["history"]) + 1), record["sade"]["history"], label="SADE (SaDE 2005)")
-    ax.plot(np.arange(1, len(record["scipy_de"]["history"]) + 1), record["scipy_de"]["history"],
-            label="scipy differential_evolution", ls="--")
-    ax.set(xlabel="generation", ylabel="best J = int(|e| + 0.1 |u|) dt",
-           title=f"STSMC gain tuning, ts {record['ts_s'] * 1e3:g} ms, {record['discretisation']}")
+    ax.plot(
+        np.arange(1, len(record["sade"]["history"]) + 1), record["sade"]["history"], label="SADE (SaDE 2005)"
+    )
+    ax.plot(
+        np.arange(1, len(record["scipy_de"]["history"]) + 1),
+        record["scipy_de"]["history"],
+        label="scipy differential_evolution",
+        ls="--",
+    )
+    ax.set(
+        xlabel="generation",
+        ylabel="best J = int(|e| + 0.1 |u|) dt",
+        title=f"STSMC gain tuning, ts {record['ts_s'] * 1e3:g} ms, {record['discretisation']}",
+    )
     ax.legend(fontsize=8)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -135,30 +185,38 @@ def tuning_lines(record: dict[str, Any], figure: str | None = None) -> list[str]
     spread = 100 * (f["J_max"] - f["J_min"]) / f["J_min"]
     effort_share = 100 * 0.1 * s["effort_v_s"] / s["J"]
     if spread < 10:
-        verdict = ("J is nearly flat in (gamma, beta): the effort every stabilising law must spend to hold ~20 A "
-                   "through the winding resistance dominates it, so the 'optimal' gains follow the small int|e| part "
-                   "and SADE's optimum is not meaningfully better than any stable choice.")
+        verdict = (
+            "J is nearly flat in (gamma, beta): the effort every stabilising law must spend to hold ~20 A "
+            "through the winding resistance dominates it, so the 'optimal' gains follow the small int|e| part "
+            "and SADE's optimum is not meaningfully better than any stable choice."
+        )
     else:
-        verdict = ("J is not flat over the whole box here: large gains make the law chatter at this sample rate and "
-                   "int|e| grows, so the optimum sits near the small-gain corner; near that corner the effort part "
-                   f"dominates ({effort_share:.0f} % of J) and J changes little, so SADE and scipy DE land on "
-                   "practically the same gains.")
-    lines = [f"Objective J = int(|e| + 0.1 |u|) dt on the offline current-loop model of `controllers/tuning.py` "
-             f"(ts {record['ts_s'] * 1e3:g} ms, {record['discretisation']} STSMC, voltage limit "
-             f"{record['offline_scenario']['v_limit_v']:.1f} V), budget {record['budget_evaluations']} evaluations each.",
-             "", "| tuner | gamma | beta | J | int abs(e) dt (A s) | int abs(u) dt (V s) | evaluations | wall (s) |",
-             "|---|---|---|---|---|---|---|---|",
-             f"| SADE | {s['gamma']:.0f} | {s['beta']:.4g} | {s['J']:.6f} | {s['iae_a_s']:.5f} | {s['effort_v_s']:.4f} | "
-             f"{s['nfev']} | {s['wall_s']:.2f} |",
-             f"| scipy DE | {d['x'][0]:.0f} | {d['x'][1]:.4g} | {d['fun']:.6f} | {d['iae_a_s']:.5f} | "
-             f"{d['effort_v_s']:.4f} | {d['nfev']} | {d['wall_s']:.2f} |",
-             f"| floor: the smallest stable gains (no tuning) | {s['bounds']['gamma_min']:.0f} | "
-             f"{s['bounds']['beta_min']:.4g} | {s['floor_J']:.6f} | {s['floor_iae_a_s']:.5f} | "
-             f"{(s['floor_J'] - s['floor_iae_a_s']) / 0.1:.4f} | 1 | n/a (one evaluation) |", "",
-             f"Flatness: over a {f['grid']} x {f['grid']} grid of the whole stability box J ranges "
-             f"{f['J_min']:.5f}..{f['J_max']:.5f} ({spread:.1f} % of its minimum) and int|e| "
-             f"{f['iae_min_a_s']:.5f}..{f['iae_max_a_s']:.5f} A s; at the SADE optimum the effort term 0.1 int|u| is "
-             f"{effort_share:.0f} % of J. " + verdict]
+        verdict = (
+            "J is not flat over the whole box here: large gains make the law chatter at this sample rate and "
+            "int|e| grows, so the optimum sits near the small-gain corner; near that corner the effort part "
+            f"dominates ({effort_share:.0f} % of J) and J changes little, so SADE and scipy DE land on "
+            "practically the same gains."
+        )
+    lines = [
+        f"Objective J = int(|e| + 0.1 |u|) dt on the offline current-loop model of `controllers/tuning.py` "
+        f"(ts {record['ts_s'] * 1e3:g} ms, {record['discretisation']} STSMC, voltage limit "
+        f"{record['offline_scenario']['v_limit_v']:.1f} V), budget {record['budget_evaluations']} evaluations each.",
+        "",
+        "| tuner | gamma | beta | J | int abs(e) dt (A s) | int abs(u) dt (V s) | evaluations | wall (s) |",
+        "|---|---|---|---|---|---|---|---|",
+        f"| SADE | {s['gamma']:.0f} | {s['beta']:.4g} | {s['J']:.6f} | {s['iae_a_s']:.5f} | {s['effort_v_s']:.4f} | "
+        f"{s['nfev']} | {s['wall_s']:.2f} |",
+        f"| scipy DE | {d['x'][0]:.0f} | {d['x'][1]:.4g} | {d['fun']:.6f} | {d['iae_a_s']:.5f} | "
+        f"{d['effort_v_s']:.4f} | {d['nfev']} | {d['wall_s']:.2f} |",
+        f"| floor: the smallest stable gains (no tuning) | {s['bounds']['gamma_min']:.0f} | "
+        f"{s['bounds']['beta_min']:.4g} | {s['floor_J']:.6f} | {s['floor_iae_a_s']:.5f} | "
+        f"{(s['floor_J'] - s['floor_iae_a_s']) / 0.1:.4f} | 1 | n/a (one evaluation) |",
+        "",
+        f"Flatness: over a {f['grid']} x {f['grid']} grid of the whole stability box J ranges "
+        f"{f['J_min']:.5f}..{f['J_max']:.5f} ({spread:.1f} % of its minimum) and int|e| "
+        f"{f['iae_min_a_s']:.5f}..{f['iae_max_a_s']:.5f} A s; at the SADE optimum the effort term 0.1 int|u| is "
+        f"{effort_share:.0f} % of J. " + verdict,
+    ]
     if f["unstable_points"]:
         lines.append(f"{f['unstable_points']} grid points diverged (J infinite).")
     if figure:

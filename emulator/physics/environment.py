@@ -30,7 +30,9 @@ class SteeringStep:
     angle_rad: float = math.radians(45.0)
     rise_s: float = 0.0
 
-    def steer(self, t_s: float, x_m: float = 0.0, y_m: float = 0.0, psi_rad: float = 0.0) -> tuple[float, float]:
+    def steer(
+        self, t_s: float, x_m: float = 0.0, y_m: float = 0.0, psi_rad: float = 0.0
+    ) -> tuple[float, float]:
         """(steering-wheel angle rad, rate rad/s) at time t_s; the vehicle position is ignored."""
         if t_s < self.t0_s:
             return 0.0, 0.0
@@ -86,10 +88,16 @@ class DoubleLaneChange:
     wheel / 16 motor per steering wheel).
     """
 
-    def __init__(self, track: Iso3888Track | None = None, *, speed_mps: float = 60.0 / 3.6,
-                 preview_s: float = 0.6, wheelbase_m: float = 2.6,
-                 steering_ratio: float = 256.0 / STEERING_WHEEL_TO_MOTOR_RATIO,
-                 max_wheel_rad: float = math.radians(10.0)):
+    def __init__(
+        self,
+        track: Iso3888Track | None = None,
+        *,
+        speed_mps: float = 60.0 / 3.6,
+        preview_s: float = 0.6,
+        wheelbase_m: float = 2.6,
+        steering_ratio: float = 256.0 / STEERING_WHEEL_TO_MOTOR_RATIO,
+        max_wheel_rad: float = math.radians(10.0),
+    ):
         if not (speed_mps > 0 and preview_s > 0 and wheelbase_m > 0 and steering_ratio > 0):
             raise ValueError("speed_mps, preview_s, wheelbase_m and steering_ratio must be positive")
         self.track = track or Iso3888Track()
@@ -149,8 +157,10 @@ class LoadProfile:
             if isinstance(entry, Mapping):
                 unknown = set(entry) - {"t", "motor", "torque", "ramp_s"}
                 if unknown:
-                    raise ValueError(f"load entry {k}: unknown key {sorted(unknown)[0]!r}; allowed: "
-                                     "t, motor, torque, ramp_s")
+                    raise ValueError(
+                        f"load entry {k}: unknown key {sorted(unknown)[0]!r}; allowed: "
+                        "t, motor, torque, ramp_s"
+                    )
                 try:
                     t, motor, torque = entry["t"], entry["motor"], entry["torque"]
                 except KeyError as missing:

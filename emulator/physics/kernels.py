@@ -408,7 +408,8 @@ def motor_substep(m, t0, h, switching, elec, mech, motor, inv, masks, duties, ac
         lo1, hi1 = averaged_leg(duties[m, 1], (mask & 4) != 0, (mask & 8) != 0, vdc)
         lo2, hi2 = averaged_leg(duties[m, 2], (mask & 16) != 0, (mask & 32) != 0, vdc)
         id1, iq1, v0, v1, v2, vd, vq = electrical_step(
-            i_d, i_q, theta0, omega_e, h, R, Ld, Lq, psi_f, lo0, lo1, lo2, hi0, hi1, hi2, vdc)
+            i_d, i_q, theta0, omega_e, h, R, Ld, Lq, psi_f, lo0, lo1, lo2, hi0, hi1, hi2, vdc
+        )
         vn = (v0 + v1 + v2) / 3.0
         acc[m, A_VD] += weight * vd
         acc[m, A_VQ] += weight * vq
@@ -448,7 +449,8 @@ def motor_substep(m, t0, h, switching, elec, mech, motor, inv, masks, duties, ac
             dt = first if k == 0 else piece_rest
             theta = theta0 + omega_e * (t - t0)
             id1, iq1, v0, v1, v2, vd, vq = electrical_step(
-                i_d, i_q, theta, omega_e, dt, R, Ld, Lq, psi_f, lo0, lo1, lo2, hi0, hi1, hi2, vdc)
+                i_d, i_q, theta, omega_e, dt, R, Ld, Lq, psi_f, lo0, lo1, lo2, hi0, hi1, hi2, vdc
+            )
             w = weight * dt / h
             vn = (v0 + v1 + v2) / 3.0
             acc[m, A_VD] += w * vd
@@ -518,8 +520,27 @@ def vehicle_euler(veh, delta_f, h, vehp):
 
 
 @jit
-def advance(n_sub, h, switching, t0, elec, mech, veh, motor, inv, masks, duties, ext, Ad, Bd, mechp, vehp,
-            acc, edges, work):
+def advance(
+    n_sub,
+    h,
+    switching,
+    t0,
+    elec,
+    mech,
+    veh,
+    motor,
+    inv,
+    masks,
+    duties,
+    ext,
+    Ad,
+    Bd,
+    mechp,
+    vehp,
+    acc,
+    edges,
+    work,
+):
     """Integrate the whole plant over ``n_sub`` substeps of ``h`` seconds from time ``t0``.
 
     Inputs held: ``duties`` (2, 3), effective open masks ``masks`` (2,), external load torques ``ext`` (2,)

@@ -132,7 +132,9 @@ class MechanicsParams:
     B_fw: float = 5.0  #: kingpin viscous damping per wheel, N m s/rad (chosen)
     T_fw: float = 5.0  #: kingpin Coulomb friction torque per wheel, N m (chosen)
     r_L: float = 0.12  #: steering-arm length (kingpin offset of the tie rod), m (chosen: 0.1-0.15 m)
-    friction_speed_mps: float = 0.002  #: rack speed scale of the smooth friction F tanh(v / v_s), m/s (chosen:
+    friction_speed_mps: float = (
+        0.002  #: rack speed scale of the smooth friction F tanh(v / v_s), m/s (chosen:
+    )
     #: 5 % of the rack speed at 84 rad/s motor speed; keeps the friction slope stiff but integrable)
 
     def __post_init__(self) -> None:
@@ -206,8 +208,13 @@ class SensorParams:
             if len(value) != 3 or not all(math.isfinite(v) for v in value):
                 raise ValueError(f"sensors.{name} must be three finite numbers, got {getattr(self, name)!r}")
             object.__setattr__(self, name, value)
-        for name in ("current_noise_a", "current_lsb_a", "speed_noise_rad_s", "rack_noise_m",
-                     "delta_f_noise_rad"):
+        for name in (
+            "current_noise_a",
+            "current_lsb_a",
+            "speed_noise_rad_s",
+            "rack_noise_m",
+            "delta_f_noise_rad",
+        ):
             _require_finite_nonneg(f"sensors.{name}", getattr(self, name))
         if int(self.encoder_counts_per_rev) != self.encoder_counts_per_rev or self.encoder_counts_per_rev < 0:
             raise ValueError("sensors.encoder_counts_per_rev must be a non-negative integer")

@@ -29,8 +29,12 @@ _MAX_PWM_PERIODS_PER_SUBSTEP = 16  # switch-level edge buffer: 12 edges per peri
 
 def _check_number(name: str, value, what: str, positive: bool = False) -> None:
     """Raise ValueError unless value is a finite (positive) real number (ints and numpy floats allowed)."""
-    ok = (not isinstance(value, bool) and isinstance(value, (int, float, np.floating, np.integer))
-          and math.isfinite(value) and (value > 0 or not positive))
+    ok = (
+        not isinstance(value, bool)
+        and isinstance(value, (int, float, np.floating, np.integer))
+        and math.isfinite(value)
+        and (value > 0 or not positive)
+    )
     if not ok:
         raise ValueError(f"{name} must be {what}, got {value!r}")
 
@@ -53,12 +57,40 @@ class Plant:
         inv = params.inverter
         mp, vp = params.mechanics, params.vehicle
         self._motor = np.array([_motor_row(params.motor1), _motor_row(params.motor2)], dtype=float)
-        self._inv = np.array([inv.vdc, inv.pwm_hz, inv.dead_time_s, inv.switching_max_step_s,
-                              inv.switching_edge_step_s], dtype=float)
-        self._mechp = np.array([mp.G, mp.r_p, mp.r_L, mp.F_r, mp.T_fw, mp.friction_speed_mps, mp.K_m1, mp.K_m2,
-                                mp.c_m1, mp.c_m2], dtype=float)
-        self._vehp = np.array([vp.speed_mps, vp.mass_kg, vp.yaw_inertia_kgm2, vp.a_m, vp.b_m, vp.C_f, vp.C_r,
-                               vp.trail_m, vp.sliding_slip_angle_rad, vp.min_speed_mps], dtype=float)
+        self._inv = np.array(
+            [inv.vdc, inv.pwm_hz, inv.dead_time_s, inv.switching_max_step_s, inv.switching_edge_step_s],
+            dtype=float,
+        )
+        self._mechp = np.array(
+            [
+                mp.G,
+                mp.r_p,
+                mp.r_L,
+                mp.F_r,
+                mp.T_fw,
+                mp.friction_speed_mps,
+                mp.K_m1,
+                mp.K_m2,
+                mp.c_m1,
+                mp.c_m2,
+            ],
+            dtype=float,
+        )
+        self._vehp = np.array(
+            [
+                vp.speed_mps,
+                vp.mass_kg,
+                vp.yaw_inertia_kgm2,
+                vp.a_m,
+                vp.b_m,
+                vp.C_f,
+                vp.C_r,
+                vp.trail_m,
+                vp.sliding_slip_angle_rad,
+                vp.min_speed_mps,
+            ],
+            dtype=float,
+        )
         self._A, self._B = mechanics.continuous_matrices(params.motor1, params.motor2, mp)
         self._discrete: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._elec = np.zeros((2, 2))
@@ -94,8 +126,11 @@ class Plant:
         """Force gates of motor 1|2's inverter open from now on (bit0 = S1 ... bit5 = S6), OR-ed with
         earlier faults. S1/S2 are the upper/lower switch of phase a, S3/S4 of b, S5/S6 of c."""
         index = self._motor_index(motor)
-        if isinstance(open_mask, bool) or not isinstance(open_mask, (int, np.integer)) or not (
-                0 <= open_mask <= ALL_GATES):
+        if (
+            isinstance(open_mask, bool)
+            or not isinstance(open_mask, (int, np.integer))
+            or not (0 <= open_mask <= ALL_GATES)
+        ):
             raise ValueError(f"open_mask must be an integer in 0..63 (bit0=S1 .. bit5=S6), got {open_mask!r}")
         self._forced_open[index] |= int(open_mask)
 
@@ -103,8 +138,14 @@ class Plant:
         """The gates of motor 1|2 forced open so far."""
         return self._forced_open[self._motor_index(motor)]
 
-    def set_state(self, *, motor_angle_rad: float | None = None, motor_speed_rad_s: float | None = None,
-                  id_a: Sequence[float] | None = None, iq_a: Sequence[float] | None = None) -> None:
+    def set_state(
+        self,
+        *,
+        motor_angle_rad: float | None = None,
+        motor_speed_rad_s: float | None = None,
+        id_a: Sequence[float] | None = None,
+        iq_a: Sequence[float] | None = None,
+    ) -> None:
         """Place the plant at a consistent operating point: both motors at the same angle and speed with
         the rack at zero gear twist (and the wheels and vehicle at rest laterally); currents per motor."""
         ratio = self.params.mechanics.G / self.params.mechanics.r_p
@@ -124,8 +165,16 @@ class Plant:
                     raise ValueError("id_a / iq_a must be two finite currents (motor 1, motor 2)")
                 self._elec[:, column] = values
 
-    def step(self, duties1: Sequence[float], gate_enable1: bool, duties2: Sequence[float], gate_enable2: bool,
-             ext_torque1_nm: float, ext_torque2_nm: float, dt_s: float) -> None:
+    def step(
+        self,
+        duties1: Sequence[float],
+        gate_enable1: bool,
+        duties2: Sequence[float],
+        gate_enable2: bool,
+        ext_torque1_nm: float,
+        ext_torque2_nm: float,
+        dt_s: float,
+    ) -> None:
         """Integrate ``dt_s`` seconds with the inputs held.
 
         ``duties1``/``duties2``: three duty cycles (phase a, b, c) in [0, 1]; ``gate_enableX`` False = all six
@@ -156,15 +205,34 @@ class Plant:
         saved_elec[:] = self._elec
         saved_mech[:] = self._mech
         saved_veh[:] = self._veh
-        ok = self._k.advance(n_sub, h, self._switching, self._t, self._elec, self._mech, self._veh, self._motor,
-                             self._inv, self._masks, self._duties, self._ext, Ad, Bd, self._mechp, self._vehp,
-                             self._acc, self._edges, self._work)
+        ok = self._k.advance(
+            n_sub,
+            h,
+            self._switching,
+            self._t,
+            self._elec,
+            self._mech,
+            self._veh,
+            self._motor,
+            self._inv,
+            self._masks,
+            self._duties,
+            self._ext,
+            Ad,
+            Bd,
+            self._mechp,
+            self._vehp,
+            self._acc,
+            self._edges,
+            self._work,
+        )
         if not ok:
             self._elec[:] = saved_elec
             self._mech[:] = saved_mech
             self._veh[:] = saved_veh
-            raise FloatingPointError(f"plant state became non-finite in the step from t = {self._t:.6f} s; "
-                                     "state restored")
+            raise FloatingPointError(
+                f"plant state became non-finite in the step from t = {self._t:.6f} s; state restored"
+            )
         self._t += dt_s
 
     # ------------------------------------------------------------------ outputs
@@ -215,9 +283,15 @@ class Plant:
         """Averages over the last step of motor 1|2: vd, vq, va, vb, vc (V), torque, gear_torque (N m)."""
         row = self._acc[self._motor_index(motor)]
         k = self._k
-        return {"vd": float(row[k.A_VD]), "vq": float(row[k.A_VQ]), "va": float(row[k.A_VA]),
-                "vb": float(row[k.A_VB]), "vc": float(row[k.A_VC]), "torque": float(row[k.A_TORQUE]),
-                "gear_torque": float(row[k.A_GEAR])}
+        return {
+            "vd": float(row[k.A_VD]),
+            "vq": float(row[k.A_VQ]),
+            "va": float(row[k.A_VA]),
+            "vb": float(row[k.A_VB]),
+            "vc": float(row[k.A_VC]),
+            "torque": float(row[k.A_TORQUE]),
+            "gear_torque": float(row[k.A_GEAR]),
+        }
 
     def sense(self, motor: int) -> MotorSample:
         """Sensor sample of motor 1|2 at the present state (shunts, encoder, speed)."""
@@ -230,20 +304,34 @@ class Plant:
     def vehicle_sense(self) -> VehicleSample:
         """Rack position, front wheel angle, vehicle speed, yaw rate, lateral position and heading."""
         rack_x = float(self._mech[4])
-        return self._vehicle_sensors.sample(rack_x, rack_x / self.params.mechanics.r_L,
-                                            self.params.vehicle.speed_mps, float(self._veh[1]),
-                                            float(self._veh[3]), float(self._veh[2]))
+        return self._vehicle_sensors.sample(
+            rack_x,
+            rack_x / self.params.mechanics.r_L,
+            self.params.vehicle.speed_mps,
+            float(self._veh[1]),
+            float(self._veh[3]),
+            float(self._veh[2]),
+        )
 
     def trace_values(self) -> dict[str, float]:
         """Trace columns the plant knows (CONTRACTS.md names plus extras); see the module docstring."""
         rack_x, rack_v = self.rack()
         delta_f = rack_x / self.params.mechanics.r_L
         force, moment, alpha = self._k.front_tyre(delta_f, self._veh[0], self._veh[1], self._vehp)
-        values = {"t": self._t, "rack_x": rack_x, "rack_v": rack_v, "delta_f": delta_f,
-                  "vehicle_x": float(self._veh[4]), "vehicle_y": float(self._veh[3]),
-                  "vehicle_psi": float(self._veh[2]), "yaw_rate": float(self._veh[1]),
-                  "vehicle_vy": float(self._veh[0]), "front_slip": float(alpha),
-                  "front_lateral_force": float(force), "aligning_moment": float(moment)}
+        values = {
+            "t": self._t,
+            "rack_x": rack_x,
+            "rack_v": rack_v,
+            "delta_f": delta_f,
+            "vehicle_x": float(self._veh[4]),
+            "vehicle_y": float(self._veh[3]),
+            "vehicle_psi": float(self._veh[2]),
+            "yaw_rate": float(self._veh[1]),
+            "vehicle_vy": float(self._veh[0]),
+            "front_slip": float(alpha),
+            "front_lateral_force": float(force),
+            "aligning_moment": float(moment),
+        }
         for motor in (1, 2):
             i = motor - 1
             pre = f"m{motor}_"
@@ -253,17 +341,30 @@ class Plant:
             avg = self.last_step_averages(motor)
             gear = self.gear_torque(motor)
             theta_m = self.motor_angle(motor)
-            values.update({
-                pre + "ia": ia, pre + "ib": ib, pre + "ic": ic, pre + "id": i_d, pre + "iq": i_q,
-                pre + "theta_m": theta_m, pre + "vd": avg["vd"], pre + "vq": avg["vq"],
-                pre + "va": avg["va"], pre + "vb": avg["vb"], pre + "vc": avg["vc"],
-                pre + "theta_e": (m.pole_pairs * theta_m) % (2.0 * math.pi),
-                pre + "omega_m": self.motor_speed(motor), pre + "torque": self.electromagnetic_torque(motor),
-                pre + "torque_avg": avg["torque"], pre + "gear_torque": gear,
-                pre + "gear_torque_avg": avg["gear_torque"], pre + "ext_torque": float(self._ext[i]),
-                pre + "load_torque": gear + float(self._ext[i]),
-                pre + "fault": 1.0 if self._forced_open[i] else 0.0,
-            })
+            values.update(
+                {
+                    pre + "ia": ia,
+                    pre + "ib": ib,
+                    pre + "ic": ic,
+                    pre + "id": i_d,
+                    pre + "iq": i_q,
+                    pre + "theta_m": theta_m,
+                    pre + "vd": avg["vd"],
+                    pre + "vq": avg["vq"],
+                    pre + "va": avg["va"],
+                    pre + "vb": avg["vb"],
+                    pre + "vc": avg["vc"],
+                    pre + "theta_e": (m.pole_pairs * theta_m) % (2.0 * math.pi),
+                    pre + "omega_m": self.motor_speed(motor),
+                    pre + "torque": self.electromagnetic_torque(motor),
+                    pre + "torque_avg": avg["torque"],
+                    pre + "gear_torque": gear,
+                    pre + "gear_torque_avg": avg["gear_torque"],
+                    pre + "ext_torque": float(self._ext[i]),
+                    pre + "load_torque": gear + float(self._ext[i]),
+                    pre + "fault": 1.0 if self._forced_open[i] else 0.0,
+                }
+            )
             sample = self._last_sample[i]
             for key in ("ia", "ib", "ic"):
                 values[pre + key + "_meas"] = getattr(sample, key) if sample is not None else 0.0
@@ -279,8 +380,14 @@ class Plant:
     def _load_duties(self, row: int, name: str, duties: Sequence[float]) -> None:
         try:
             d0, d1, d2 = duties
-            fast = (type(d0) is float and type(d1) is float and type(d2) is float
-                    and 0.0 <= d0 <= 1.0 and 0.0 <= d1 <= 1.0 and 0.0 <= d2 <= 1.0)
+            fast = (
+                type(d0) is float
+                and type(d1) is float
+                and type(d2) is float
+                and 0.0 <= d0 <= 1.0
+                and 0.0 <= d1 <= 1.0
+                and 0.0 <= d2 <= 1.0
+            )
         except (TypeError, ValueError):
             fast = False
         if not fast:
@@ -313,8 +420,10 @@ class Plant:
         pair = self._discrete.get(key)
         if pair is None:
             if self._switching and h * self.params.inverter.pwm_hz > _MAX_PWM_PERIODS_PER_SUBSTEP:
-                raise ValueError(f"switch-level substeps may span at most {_MAX_PWM_PERIODS_PER_SUBSTEP} PWM "
-                                 f"periods; {h} s at {self.params.inverter.pwm_hz} Hz is too long")
+                raise ValueError(
+                    f"switch-level substeps may span at most {_MAX_PWM_PERIODS_PER_SUBSTEP} PWM "
+                    f"periods; {h} s at {self.params.inverter.pwm_hz} Hz is too long"
+                )
             pair = mechanics.discretise(self._A, self._B, h)
             if len(self._discrete) > 8:
                 self._discrete.clear()

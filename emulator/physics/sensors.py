@@ -69,8 +69,9 @@ class MotorSensors:
         else:
             theta_q = theta_m
         speed = omega_m + (p.speed_noise_rad_s * noise[3] if noise is not None else 0.0)
-        return MotorSample(measured[0], measured[1], measured[2], (self._pole_pairs * theta_q) % TWO_PI,
-                           speed, theta_q)
+        return MotorSample(
+            measured[0], measured[1], measured[2], (self._pole_pairs * theta_q) % TWO_PI, speed, theta_q
+        )
 
 
 class VehicleSensors:
@@ -80,8 +81,9 @@ class VehicleSensors:
         self._p = params
         self._rng = rng
 
-    def sample(self, rack_x: float, delta_f: float, speed: float, yaw_rate: float, y: float,
-               psi: float) -> VehicleSample:
+    def sample(
+        self, rack_x: float, delta_f: float, speed: float, yaw_rate: float, y: float, psi: float
+    ) -> VehicleSample:
         p = self._p
         if p.rack_noise_m or p.delta_f_noise_rad:
             noise = self._rng.standard_normal(2)

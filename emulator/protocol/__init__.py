@@ -9,22 +9,73 @@ No module here imports python-can or scipy; cantools (which itself imports pytho
 `Protocol.load` only.
 """
 
-from emulator.protocol.busload import (BusConfig, ScheduledMessage, bus_load, classical_frame_bits,
-                                       fd_frame_bits, frame_time_s)
+from emulator.protocol.busload import (
+    BusConfig,
+    ScheduledMessage,
+    bus_load,
+    classical_frame_bits,
+    fd_frame_bits,
+    frame_time_s,
+)
 from emulator.protocol.candump import CandumpFormatError, LogFrame, format_line, parse_line
 from emulator.protocol.codec import FastCodec, SignalLayout
 from emulator.protocol.database import PROTECTED_SENDERS, SEGMENTS, MessageSpec, Protocol, default_dbc_dir
-from emulator.protocol.e2e import E2EConfig, E2EState, E2EStateMachine, P01Checker, P01Status, p01_crc_ok, p01_protect
+from emulator.protocol.e2e import (
+    E2EConfig,
+    E2EState,
+    E2EStateMachine,
+    P01Checker,
+    P01Status,
+    p01_crc_ok,
+    p01_protect,
+)
 from emulator.protocol.endpoints import E2EFields, Receiver, RxResult, Sender
-from emulator.protocol.errors import (DbcError, FrameLengthError, ProtocolError, SignalRangeError, SignalSetError,
-                                      UnknownMessageError)
+from emulator.protocol.errors import (
+    DbcError,
+    FrameLengthError,
+    ProtocolError,
+    SignalRangeError,
+    SignalSetError,
+    UnknownMessageError,
+)
 from emulator.protocol.ticks import TICK_BITS, truncate_tick, unwrap_tick
 
 __all__ = [
-    "BusConfig", "CandumpFormatError", "DbcError", "E2EConfig", "E2EFields", "E2EState", "E2EStateMachine",
-    "FastCodec", "FrameLengthError", "LogFrame", "MessageSpec", "P01Checker", "P01Status", "PROTECTED_SENDERS",
-    "Protocol", "ProtocolError", "Receiver", "RxResult", "SEGMENTS", "ScheduledMessage", "Sender",
-    "SignalLayout", "SignalRangeError", "SignalSetError", "TICK_BITS", "UnknownMessageError", "bus_load",
-    "classical_frame_bits", "default_dbc_dir", "fd_frame_bits", "format_line", "frame_time_s", "parse_line",
-    "p01_crc_ok", "p01_protect", "truncate_tick", "unwrap_tick",
+    "BusConfig",
+    "CandumpFormatError",
+    "DbcError",
+    "E2EConfig",
+    "E2EFields",
+    "E2EState",
+    "E2EStateMachine",
+    "FastCodec",
+    "FrameLengthError",
+    "LogFrame",
+    "MessageSpec",
+    "P01Checker",
+    "P01Status",
+    "PROTECTED_SENDERS",
+    "Protocol",
+    "ProtocolError",
+    "Receiver",
+    "RxResult",
+    "SEGMENTS",
+    "ScheduledMessage",
+    "Sender",
+    "SignalLayout",
+    "SignalRangeError",
+    "SignalSetError",
+    "TICK_BITS",
+    "UnknownMessageError",
+    "bus_load",
+    "classical_frame_bits",
+    "default_dbc_dir",
+    "fd_frame_bits",
+    "format_line",
+    "frame_time_s",
+    "parse_line",
+    "p01_crc_ok",
+    "p01_protect",
+    "truncate_tick",
+    "unwrap_tick",
 ]

@@ -21,7 +21,8 @@ CANFD_ESI = 0x2
 
 _LINE = re.compile(
     r"^\((?P<ts>\d+\.\d+)\)\s+(?P<channel>\S+)\s+(?P<id>[0-9A-Fa-f]{3}|[0-9A-Fa-f]{8})"
-    r"(?:(?P<fd>##(?P<flags>[0-9A-Fa-f]))|#)(?P<data>(?:[0-9A-Fa-f]{2})*|R\d*)\s*$")
+    r"(?:(?P<fd>##(?P<flags>[0-9A-Fa-f]))|#)(?P<data>(?:[0-9A-Fa-f]{2})*|R\d*)\s*$"
+)
 
 
 class CandumpFormatError(ProtocolError, ValueError):
@@ -45,14 +46,24 @@ class LogFrame:
     is_remote: bool = False
 
 
-def format_line(timestamp_s: float, channel: str, frame_id: int, data: bytes, *, is_fd: bool = False,
-                bitrate_switch: bool = True, error_state_indicator: bool = False,
-                is_extended: bool | None = None) -> str:
+def format_line(
+    timestamp_s: float,
+    channel: str,
+    frame_id: int,
+    data: bytes,
+    *,
+    is_fd: bool = False,
+    bitrate_switch: bool = True,
+    error_state_indicator: bool = False,
+    is_extended: bool | None = None,
+) -> str:
     """One candump -L line (no newline). `is_extended` defaults to frame_id > 0x7FF."""
     if is_extended is None:
         is_extended = frame_id > 0x7FF
     if not 0 <= frame_id <= (0x1FFFFFFF if is_extended else 0x7FF):
-        raise CandumpFormatError(f"frame ID 0x{frame_id:X} does not fit a {'29' if is_extended else '11'}-bit ID")
+        raise CandumpFormatError(
+            f"frame ID 0x{frame_id:X} does not fit a {'29' if is_extended else '11'}-bit ID"
+        )
     ident = f"{frame_id:08X}" if is_extended else f"{frame_id:03X}"
     payload = bytes(data).hex().upper()
     if is_fd:
@@ -78,7 +89,14 @@ def parse_line(line: str) -> LogFrame:
     data = b"" if is_remote else bytes.fromhex(data_text)
     if not is_fd and len(data) > 8:
         raise CandumpFormatError(f"a classical CAN frame has at most 8 bytes, not {len(data)}")
-    return LogFrame(timestamp_s=float(match.group("ts")), channel=match.group("channel"),
-                    frame_id=int(ident, 16), data=data, is_extended=len(ident) == 8, is_fd=is_fd,
-                    bitrate_switch=bool(flags & CANFD_BRS), error_state_indicator=bool(flags & CANFD_ESI),
-                    is_remote=is_remote)
+    return LogFrame(
+        timestamp_s=float(match.group("ts")),
+        channel=match.group("channel"),
+        frame_id=int(ident, 16),
+        data=data,
+        is_extended=len(ident) == 8,
+        is_fd=is_fd,
+        bitrate_switch=bool(flags & CANFD_BRS),
+        error_state_indicator=bool(flags & CANFD_ESI),
+        is_remote=is_remote,
+    )

@@ -68,9 +68,17 @@ def layout_from_cantools(signal) -> SignalLayout:
     choices = None
     if signal.choices:
         choices = {str(name): int(value) for value, name in signal.choices.items()}
-    return SignalLayout(signal.name, signal.start, signal.length, signal.is_signed,
-                        signal.conversion.scale, signal.conversion.offset,
-                        signal.minimum, signal.maximum, choices)
+    return SignalLayout(
+        signal.name,
+        signal.start,
+        signal.length,
+        signal.is_signed,
+        signal.conversion.scale,
+        signal.conversion.offset,
+        signal.minimum,
+        signal.maximum,
+        choices,
+    )
 
 
 class FastCodec:
@@ -141,11 +149,17 @@ class FastCodec:
         return SignalSetError(f"{self.message_name}: " + "; ".join(parts or ["bad signal set"]))
 
 
-def _compile(name: str, length: int, signals: tuple[SignalLayout, ...]) -> tuple[Callable, Callable, Callable]:
+def _compile(
+    name: str, length: int, signals: tuple[SignalLayout, ...]
+) -> tuple[Callable, Callable, Callable]:
     """Generate the straight-line encode, decode and in-range functions of one message."""
-    env: dict = {"_range_error": SignalRangeError, "_set_error": SignalSetError,
-                 "_round": round, "_str": str}
-    enc = ["def encode(s):", f"    if len(s) != {len(signals)}:", "        raise KeyError('signal set')", "    x = 0"]
+    env: dict = {"_range_error": SignalRangeError, "_set_error": SignalSetError, "_round": round, "_str": str}
+    enc = [
+        "def encode(s):",
+        f"    if len(s) != {len(signals)}:",
+        "        raise KeyError('signal set')",
+        "    x = 0",
+    ]
     dec = ["def decode(x):", "    out = {}"]
     for i, s in enumerate(signals):
         mask = (1 << s.length) - 1
@@ -154,7 +168,9 @@ def _compile(name: str, length: int, signals: tuple[SignalLayout, ...]) -> tuple
         if s.choices:
             env[f"_ch{i}"] = s.choices
             enc.append("    if v.__class__ is _str:")
-            enc.append(f"        if v not in _ch{i}: raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})")
+            enc.append(
+                f"        if v not in _ch{i}: raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})"
+            )
             enc.append(f"        v = _ch{i}[v]")
         enc.append(f"    if not (_lo{i} <= v <= _hi{i}):  # also false for NaN")
         enc.append(f"        raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})")

@@ -64,8 +64,9 @@ class MessageSpec:
 
     @property
     def scheduled(self) -> ScheduledMessage:
-        return ScheduledMessage(self.name, self.frame_id, self.sender, self.segment, self.cycle_s,
-                                self.length, self.is_fd)
+        return ScheduledMessage(
+            self.name, self.frame_id, self.sender, self.segment, self.cycle_s, self.length, self.is_fd
+        )
 
 
 def _enum_attribute(db, message, name: str) -> str | None:
@@ -109,10 +110,21 @@ def _spec(db, message, path: Path) -> MessageSpec:
         e2e = E2EFields(int(attrs["E2EDataID"].value), crc, counter)
     tick_signal = "Tick" if any(s.name == "Tick" for s in message.signals) else None
     tick_bits = message.get_signal_by_name("Tick").length if tick_signal else None
-    return MessageSpec(name=name, frame_id=message.frame_id, sender=sender,
-                       receivers=tuple(message.receivers), length=message.length, is_fd=message.is_fd,
-                       segment=segment, cycle_s=cycle_s, e2e=e2e, tick_signal=tick_signal,
-                       tick_bits=tick_bits, dbc_file=path.name, comment=message.comment or "")
+    return MessageSpec(
+        name=name,
+        frame_id=message.frame_id,
+        sender=sender,
+        receivers=tuple(message.receivers),
+        length=message.length,
+        is_fd=message.is_fd,
+        segment=segment,
+        cycle_s=cycle_s,
+        e2e=e2e,
+        tick_signal=tick_signal,
+        tick_bits=tick_bits,
+        dbc_file=path.name,
+        comment=message.comment or "",
+    )
 
 
 class Protocol:
@@ -132,17 +144,22 @@ class Protocol:
             for message in db.messages:
                 spec = _spec(db, message, path)
                 if spec.frame_id in self._by_id or spec.name in self._specs:
-                    raise DbcError(f"{path.name}: {spec.name} (0x{spec.frame_id:03X}) is defined twice in dbc/")
+                    raise DbcError(
+                        f"{path.name}: {spec.name} (0x{spec.frame_id:03X}) is defined twice in dbc/"
+                    )
                 if spec.e2e is not None:
                     if spec.e2e.data_id in data_ids:
-                        raise DbcError(f"E2EDataID 0x{spec.e2e.data_id:04X} of {spec.name} is also "
-                                       f"{data_ids[spec.e2e.data_id]}'s")
+                        raise DbcError(
+                            f"E2EDataID 0x{spec.e2e.data_id:04X} of {spec.name} is also "
+                            f"{data_ids[spec.e2e.data_id]}'s"
+                        )
                     data_ids[spec.e2e.data_id] = spec.name
                 self._messages[spec.name] = message
                 self._specs[spec.name] = spec
                 self._by_id[spec.frame_id] = spec.name
-                self._codecs[spec.name] = FastCodec(spec.name, spec.length,
-                                                    [layout_from_cantools(s) for s in message.signals])
+                self._codecs[spec.name] = FastCodec(
+                    spec.name, spec.length, [layout_from_cantools(s) for s in message.signals]
+                )
         self.names = tuple(sorted(self._specs, key=lambda n: self._specs[n].frame_id))
 
     @classmethod
@@ -228,7 +245,9 @@ class Protocol:
         spec = self.spec(name)
         return Sender(self._codecs[name], spec.e2e, first_counter)
 
-    def receiver(self, name: str, timeout_s: float | None = None, config: E2EConfig | None = None) -> Receiver:
+    def receiver(
+        self, name: str, timeout_s: float | None = None, config: E2EConfig | None = None
+    ) -> Receiver:
         """Receive endpoint. Timeout: `timeout_s`, else `config.timeout_s`, else 5 cycle times (None for
         event messages)."""
         spec = self.spec(name)

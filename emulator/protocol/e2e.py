@@ -221,5 +221,9 @@ class E2ECounts:
     lost_frames: int = 0
 
     def as_dict(self) -> dict[str, int]:
-        return {**self.by_status, "OUT_OF_RANGE": self.out_of_range, "TIMEOUT": self.timeouts,
-                "LOST_FRAMES": self.lost_frames}
+        return {
+            **self.by_status,
+            "OUT_OF_RANGE": self.out_of_range,
+            "TIMEOUT": self.timeouts,
+            "LOST_FRAMES": self.lost_frames,
+        }

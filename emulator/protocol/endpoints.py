@@ -12,8 +12,16 @@ from dataclasses import dataclass
 from typing import Mapping
 
 from emulator.protocol.codec import FastCodec
-from emulator.protocol.e2e import (COUNTER_MODULUS, E2EConfig, E2ECounts, E2EState,
-                                   E2EStateMachine, P01Checker, P01Status, p01_protect)
+from emulator.protocol.e2e import (
+    COUNTER_MODULUS,
+    E2EConfig,
+    E2ECounts,
+    E2EState,
+    E2EStateMachine,
+    P01Checker,
+    P01Status,
+    p01_protect,
+)
 from emulator.protocol.errors import SignalRangeError, SignalSetError
 
 
@@ -47,8 +55,10 @@ class Sender:
             data = self.codec.encode(signals)
         else:
             if e2e.crc_signal in signals or e2e.counter_signal in signals:
-                raise SignalSetError(f"{self.message_name}: {e2e.crc_signal} and {e2e.counter_signal} "
-                                     "are set by the sender, do not pass them")
+                raise SignalSetError(
+                    f"{self.message_name}: {e2e.crc_signal} and {e2e.counter_signal} "
+                    "are set by the sender, do not pass them"
+                )
             c = self.counter if counter is None else counter
             buffer = bytearray(self.codec.encode({**signals, e2e.crc_signal: 0, e2e.counter_signal: 0}))
             p01_protect(buffer, e2e.data_id, c)
@@ -82,7 +92,9 @@ class Receiver:
     (once per tick) after that cycle's frames. `now_s` is bench time, never a wall clock.
     """
 
-    def __init__(self, codec: FastCodec, e2e: E2EFields | None, config: E2EConfig, timeout_s: float | None) -> None:
+    def __init__(
+        self, codec: FastCodec, e2e: E2EFields | None, config: E2EConfig, timeout_s: float | None
+    ) -> None:
         self.codec = codec
         self.e2e = e2e
         self.config = config

@@ -46,9 +46,15 @@ class NodeRecord:
     stats: dict = field(default_factory=dict)
 
     def as_json(self) -> dict:
-        out = {"name": self.name, "pid": self.pid, "bus": self.bus, "start_time": self.start_time,
-               "end_time": self.end_time, "exit_status": self.exit_status,
-               "killed_on_purpose": self.killed_on_purpose}
+        out = {
+            "name": self.name,
+            "pid": self.pid,
+            "bus": self.bus,
+            "start_time": self.start_time,
+            "end_time": self.end_time,
+            "exit_status": self.exit_status,
+            "killed_on_purpose": self.killed_on_purpose,
+        }
         out.update(self.stats)
         return out
 
@@ -92,9 +98,16 @@ class _ThreadControl:
             host.frozen_until = time.monotonic() + duration_s
 
 
-def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
-                progress: bool = False, *, logic_factories: dict | None = None,
-                external: tuple[str, ...] = ()) -> list[NodeRecord]:
+def run_threads(
+    scenario: Scenario,
+    bus: BusSpec,
+    realtime: bool,
+    out_dir: Path,
+    progress: bool = False,
+    *,
+    logic_factories: dict | None = None,
+    external: tuple[str, ...] = (),
+) -> list[NodeRecord]:
     """Every node a thread of this process. `logic_factories` (node name -> callable(scenario, proto,
     control) -> NodeLogic) replaces a node's logic with the user's own; `external` nodes are not started
     here (the user runs them on the same bus and they answer the plant's handshake themselves)."""
@@ -135,15 +148,28 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
             logic = factories[name](scenario, proto_for(), control)
         else:
             logic = build_logic(name, scenario, proto_for(), control=control)
-        hosts[name] = NodeHost(logic, open_bus(spec), realtime=realtime, lockstep_timeout_s=timeout,
-                               stop_event=stop, hello_name=HELLO_OF[name])
+        hosts[name] = NodeHost(
+            logic,
+            open_bus(spec),
+            realtime=realtime,
+            lockstep_timeout_s=timeout,
+            stop_event=stop,
+            hello_name=HELLO_OF[name],
+        )
         records[name] = NodeRecord(name, os.getpid(), str(spec))
     control.hosts = hosts
     plant_spec = segment_channel(bus, "plant") if "plant" in segments else bus
     plant_logic = build_logic("plant", scenario, proto_for(), out_dir=out_dir)
-    plant = PlantHost(plant_logic, open_bus(plant_spec), realtime=realtime,
-                      lockstep_timeout_s=2 * timeout, n_ticks=scenario.n_ticks, tick_s=scenario.tick_s,
-                      expected_hellos=[HELLO_OF[n] for n in (*hosts, *external)], stop_event=stop)
+    plant = PlantHost(
+        plant_logic,
+        open_bus(plant_spec),
+        realtime=realtime,
+        lockstep_timeout_s=2 * timeout,
+        n_ticks=scenario.n_ticks,
+        tick_s=scenario.tick_s,
+        expected_hellos=[HELLO_OF[n] for n in (*hosts, *external)],
+        stop_event=stop,
+    )
     records["plant"] = NodeRecord("plant", os.getpid(), str(plant_spec))
     records["recorder"] = NodeRecord("recorder", os.getpid(), str(bus))
 
@@ -158,6 +184,7 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
                 errors[name] = exc
                 stop.set()
             records[name].end_time = time.time()
+
         return body
 
     threads = [threading.Thread(target=target("recorder", recorder.run), name="recorder", daemon=True)]
@@ -209,9 +236,15 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
 
 def host_stats(host) -> dict:
     s = host.stats
-    out = {"frames_sent": s.frames_sent, "send_errors": s.send_errors, "handler_errors": s.handler_errors,
-           "first_error": s.first_error, "ticks_run": s.ticks_run, "cpu_s": s.cpu_s,
-           "wall_s": s.end_wall - s.start_wall}
+    out = {
+        "frames_sent": s.frames_sent,
+        "send_errors": s.send_errors,
+        "handler_errors": s.handler_errors,
+        "first_error": s.first_error,
+        "ticks_run": s.ticks_run,
+        "cpu_s": s.cpu_s,
+        "wall_s": s.end_wall - s.start_wall,
+    }
     out.update(host.logic.stats())
     if hasattr(s, "lateness_summary"):
         out["ticks"] = s.ticks
@@ -259,10 +292,12 @@ def process_segments(scenario: Scenario, bus: BusSpec) -> dict[str, BusSpec]:
 
     if bus.interface == "socketcan":
         stem = bus.channel.rstrip("0123456789")
-        digits = bus.channel[len(stem):]
+        digits = bus.channel[len(stem) :]
         if not digits:
-            raise UsageError(f"frame faults on --bus {bus}: the victim's segment is the next vcan device, "
-                             f"so the main one must end in a number (e.g. vcan0)")
+            raise UsageError(
+                f"frame faults on --bus {bus}: the victim's segment is the next vcan device, "
+                f"so the main one must end in a number (e.g. vcan0)"
+            )
         out = {}
         for index, node in enumerate(victims, start=1):
             channel = f"{stem}{int(digits) + index}"
@@ -282,25 +317,48 @@ def process_segments(scenario: Scenario, bus: BusSpec) -> dict[str, BusSpec]:
     raise UsageError(f"frame faults need the injector's gateway between segments; not on {bus.interface}")
 
 
-def node_command(name: str, scenario_path: Path, spec: BusSpec, realtime: bool, out_dir: Path,
-                 extra: list[str] | None = None) -> list[str]:
-    cmd = [sys.executable, "-m", "emulator", "node", name, "--scenario", str(scenario_path),
-           "--bus", str(spec), "--clock", "realtime" if realtime else "lockstep", "--out", str(out_dir),
-           "--stats", str(out_dir / "nodes" / f"{name}.json"), "--announce-ready"]
+def node_command(
+    name: str,
+    scenario_path: Path,
+    spec: BusSpec,
+    realtime: bool,
+    out_dir: Path,
+    extra: list[str] | None = None,
+) -> list[str]:
+    cmd = [
+        sys.executable,
+        "-m",
+        "emulator",
+        "node",
+        name,
+        "--scenario",
+        str(scenario_path),
+        "--bus",
+        str(spec),
+        "--clock",
+        "realtime" if realtime else "lockstep",
+        "--out",
+        str(out_dir),
+        "--stats",
+        str(out_dir / "nodes" / f"{name}.json"),
+        "--announce-ready",
+    ]
     return cmd + (extra or [])
 
 
 def _extra_arguments(name: str, procs: dict, segments: dict[str, BusSpec]) -> list[str]:
     if name == "injector":
-        return ([f"--pid={n}={p.pid}" for n, p in procs.items() if n in NODE_FAULT_TARGETS]
-                + [f"--gateway={n}={spec}" for n, spec in segments.items()])
+        return [f"--pid={n}={p.pid}" for n, p in procs.items() if n in NODE_FAULT_TARGETS] + [
+            f"--gateway={n}={spec}" for n, spec in segments.items()
+        ]
     if name == "plant":
         return [f"--expect={','.join(PARALLEL_NODES)}"]
     return []
 
 
-def run_processes(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
-                  progress: bool = False) -> list[NodeRecord]:
+def run_processes(
+    scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path, progress: bool = False
+) -> list[NodeRecord]:
     """Every node its own OS process (`sbw-hil node NAME`); nodes.json from each node's own stats file.
 
     Start order: the recorder (ready = its socket is bound, so it logs from the first frame), then the
@@ -317,9 +375,12 @@ def run_processes(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Pat
 
     def start(name: str) -> None:
         spec = segments.get(name, bus)
-        cmd = node_command(name, scenario_path, spec, realtime, out_dir, _extra_arguments(name, procs, segments))
-        procs[name] = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=None, env=env,
-                                       start_new_session=True, text=True)
+        cmd = node_command(
+            name, scenario_path, spec, realtime, out_dir, _extra_arguments(name, procs, segments)
+        )
+        procs[name] = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=None, env=env, start_new_session=True, text=True
+        )
         records[name] = NodeRecord(name, procs[name].pid, str(spec), start_time=time.time())
 
     try:
@@ -373,8 +434,10 @@ def _await_ready(names: list[str], procs: dict[str, subprocess.Popen]) -> None:
         while reader.is_alive() and name not in answers and time.monotonic() < deadline:
             reader.join(0.05)
         if answers.get(name) != "ready":
-            raise UsageError(f"node {name} did not start (exit status {procs[name].poll()}, "
-                             f"said {answers.get(name, '')!r})")
+            raise UsageError(
+                f"node {name} did not start (exit status {procs[name].poll()}, "
+                f"said {answers.get(name, '')!r})"
+            )
 
 
 def _wait_plant(proc: subprocess.Popen, trace_path: Path, n_ticks: int, progress: bool) -> None:
@@ -426,7 +489,9 @@ def _kill_group(proc: subprocess.Popen) -> None:
     proc.wait()
 
 
-def write_lateness(out_dir: Path, lateness_us: list[float], command_age_ticks: list[int] | None = None) -> Path:
+def write_lateness(
+    out_dir: Path, lateness_us: list[float], command_age_ticks: list[int] | None = None
+) -> Path:
     """The plant's per-tick lateness (us) and command age (ticks) as CSV, one row per tick, for histograms."""
     path = Path(out_dir) / LATENESS_FILE
     ages = command_age_ticks or []

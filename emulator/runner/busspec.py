@@ -42,8 +42,11 @@ class BusSpec:
         """Open the python-can bus. Raises UsageError with one line if the interface is unusable."""
         import can
 
-        kwargs: dict = {"interface": self.interface, "channel": self.channel,
-                        "receive_own_messages": receive_own_messages}
+        kwargs: dict = {
+            "interface": self.interface,
+            "channel": self.channel,
+            "receive_own_messages": receive_own_messages,
+        }
         if self.interface in ("socketcan", "udp_multicast"):
             kwargs["fd"] = self.fd
         if self.interface == "virtual":
@@ -82,9 +85,11 @@ def _warn_if_multicast_can_leave() -> None:
 
     others = [name for _, name in socket.if_nameindex() if name != "lo"]  # this process's namespace
     if others:
-        sys.stderr.write(f"sbw-hil: warning: udp_multicast traffic can leave this machine through "
-                         f"{', '.join(sorted(others))}; run the bench inside a private network namespace "
-                         "(scripts/netns-run -- sbw-hil run ...)\n")
+        sys.stderr.write(
+            f"sbw-hil: warning: udp_multicast traffic can leave this machine through "
+            f"{', '.join(sorted(others))}; run the bench inside a private network namespace "
+            "(scripts/netns-run -- sbw-hil run ...)\n"
+        )
 
 
 def _interface_exists(name: str) -> bool:
@@ -107,9 +112,11 @@ def parse(spec: str | None) -> BusSpec:
         if not channel:
             raise UsageError("--bus socketcan needs an interface, e.g. socketcan:vcan0")
         if not _interface_exists(channel):
-            raise UsageError(f"--bus {spec}: no network interface '{channel}' "
-                             f"(create it: modprobe vcan; ip link add dev {channel} type vcan; "
-                             f"ip link set up {channel})")
+            raise UsageError(
+                f"--bus {spec}: no network interface '{channel}' "
+                f"(create it: modprobe vcan; ip link add dev {channel} type vcan; "
+                f"ip link set up {channel})"
+            )
         return BusSpec("socketcan", channel)
     if interface == "udp_multicast":
         if not channel:
@@ -119,9 +126,11 @@ def parse(spec: str | None) -> BusSpec:
     import can
 
     if interface not in can.VALID_INTERFACES:
-        raise UsageError(f"--bus {spec}: unknown interface '{interface}'; use virtual[:CHANNEL], "
-                         f"local[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or one of python-can's "
-                         f"interfaces")
+        raise UsageError(
+            f"--bus {spec}: unknown interface '{interface}'; use virtual[:CHANNEL], "
+            f"local[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or one of python-can's "
+            f"interfaces"
+        )
     if not channel:
         raise UsageError(f"--bus {spec}: give a channel as {interface}:CHANNEL")
     return BusSpec(interface, channel)

@@ -37,18 +37,37 @@ class ClockStats(HostStats):
         if not self.lateness_us:
             return None
         arr = np.asarray(self.lateness_us)
-        return {"p50": float(np.percentile(arr, 50)), "p99": float(np.percentile(arr, 99)),
-                "max": float(arr.max())}
+        return {
+            "p50": float(np.percentile(arr, 50)),
+            "p99": float(np.percentile(arr, 99)),
+            "max": float(arr.max()),
+        }
 
 
 class PlantHost(NodeHost):
     """Runs the plant logic as the bench clock."""
 
-    def __init__(self, logic, bus, *, realtime: bool, lockstep_timeout_s: float, n_ticks: int, tick_s: float,
-                 expected_hellos: list[str], handshake_timeout_s: float = 120.0,
-                 stop_event: threading.Event | None = None) -> None:
-        super().__init__(logic, bus, realtime=realtime, lockstep_timeout_s=lockstep_timeout_s,
-                         stop_event=stop_event, hello_name=None)
+    def __init__(
+        self,
+        logic,
+        bus,
+        *,
+        realtime: bool,
+        lockstep_timeout_s: float,
+        n_ticks: int,
+        tick_s: float,
+        expected_hellos: list[str],
+        handshake_timeout_s: float = 120.0,
+        stop_event: threading.Event | None = None,
+    ) -> None:
+        super().__init__(
+            logic,
+            bus,
+            realtime=realtime,
+            lockstep_timeout_s=lockstep_timeout_s,
+            stop_event=stop_event,
+            hello_name=None,
+        )
         self.n_ticks = n_ticks
         self.tick_s = tick_s
         self.expected_hellos = set(expected_hellos)
@@ -81,8 +100,10 @@ class PlantHost(NodeHost):
                 raise UsageError("the bench was stopped before every node was ready")
             if now > deadline:
                 missing = ", ".join(sorted(self.expected_hellos - self.hellos_seen))
-                raise UsageError(f"no answer from {missing} within {self.handshake_timeout_s:g} s "
-                                 "(is every node started on the same bus?)")
+                raise UsageError(
+                    f"no answer from {missing} within {self.handshake_timeout_s:g} s "
+                    "(is every node started on the same bus?)"
+                )
             if now >= next_ping:
                 self._bench_tick(BENCH_WAITING, 0)
                 next_ping = now + HANDSHAKE_PERIOD_S

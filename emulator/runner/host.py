@@ -43,9 +43,17 @@ class HostStats:
 class NodeHost:
     """Runs a non-clock node (ecu, supervisor, injector) on a bus until the bench stops."""
 
-    def __init__(self, logic: NodeLogic, bus, *, realtime: bool, lockstep_timeout_s: float,
-                 stop_event: threading.Event | None = None, hello_name: str | None = None,
-                 poll_s: float = 0.01) -> None:
+    def __init__(
+        self,
+        logic: NodeLogic,
+        bus,
+        *,
+        realtime: bool,
+        lockstep_timeout_s: float,
+        stop_event: threading.Event | None = None,
+        hello_name: str | None = None,
+        poll_s: float = 0.01,
+    ) -> None:
         self.logic = logic
         self.bus = bus
         self.proto: Protocol = logic.proto
@@ -65,8 +73,13 @@ class NodeHost:
         import can
 
         for out in outgoing:
-            msg = can.Message(arbitration_id=out.frame_id, data=out.data, is_extended_id=False,
-                              is_fd=out.is_fd, bitrate_switch=out.is_fd)
+            msg = can.Message(
+                arbitration_id=out.frame_id,
+                data=out.data,
+                is_extended_id=False,
+                is_fd=out.is_fd,
+                bitrate_switch=out.is_fd,
+            )
             try:
                 self.bus.send(msg)
                 self.stats.frames_sent += 1
@@ -88,8 +101,9 @@ class NodeHost:
         if state == BENCH_WAITING and self.bench_state == BENCH_WAITING:
             outgoing = list(self._guard(self.logic.on_handshake) or [])
             if self.hello_name is not None:
-                outgoing.append(self.logic.encode(self.hello_name, {"NodeState": NODE_READY,
-                                                                    "ProtocolVersion": 1}))
+                outgoing.append(
+                    self.logic.encode(self.hello_name, {"NodeState": NODE_READY, "ProtocolVersion": 1})
+                )
             self.send(outgoing)
         elif state == BENCH_RUNNING:
             self.bench_state = BENCH_RUNNING

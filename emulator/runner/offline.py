@@ -50,8 +50,10 @@ class OfflineBench:
         self.control.tick_s = scenario.tick_s
         self.proto = Protocol.load()  # shared: immutable; E2E state lives in each node's senders/receivers
         self.plant = build_logic("plant", scenario, self.proto, out_dir=out_dir)
-        self.nodes = {name: build_logic(name, scenario, self.proto, control=self.control)
-                      for name in ("ecu1", "ecu2", "supervisor")}
+        self.nodes = {
+            name: build_logic(name, scenario, self.proto, control=self.control)
+            for name in ("ecu1", "ecu2", "supervisor")
+        }
         self.injector = build_logic("injector", scenario, self.proto, control=self.control)
         self.wire = WireFaults.from_scenario(self.proto, scenario.data)
         self.sender_of = {}
@@ -85,8 +87,17 @@ class OfflineBench:
     def _put(self, frame_id: int, data: bytes, is_fd: bool, k: int) -> None:
         self.frames += 1
         if self._log is not None:
-            self._log.write(format_line(LOG_EPOCH_S + k * self.scenario.tick_s, self.channel, frame_id, data,
-                                        is_fd=is_fd, bitrate_switch=is_fd) + "\n")
+            self._log.write(
+                format_line(
+                    LOG_EPOCH_S + k * self.scenario.tick_s,
+                    self.channel,
+                    frame_id,
+                    data,
+                    is_fd=is_fd,
+                    bitrate_switch=is_fd,
+                )
+                + "\n"
+            )
         for logic in self._receivers():
             logic.receive(frame_id, data, k)
 

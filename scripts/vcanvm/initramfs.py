@@ -29,11 +29,13 @@ def module_load_order(kernel: Kernel) -> list[str]:
     """The .ko paths to insmod, dependencies first, each once (from `modprobe --show-depends`)."""
     order: list[str] = []
     for name in ROOT_MODULES:
-        done = subprocess.run(["modprobe", "-S", kernel.version, "--show-depends", name],
-                              capture_output=True, text=True)
+        done = subprocess.run(
+            ["modprobe", "-S", kernel.version, "--show-depends", name], capture_output=True, text=True
+        )
         if done.returncode != 0:
-            raise RuntimeError(f"modprobe --show-depends {name} for kernel {kernel.version} failed: "
-                               f"{done.stderr.strip()}")
+            raise RuntimeError(
+                f"modprobe --show-depends {name} for kernel {kernel.version} failed: {done.stderr.strip()}"
+            )
         for line in done.stdout.splitlines():
             words = line.split()
             if len(words) >= 2 and words[0] == "insmod" and words[1] not in order:
@@ -82,8 +84,13 @@ def ensure_initramfs(kernel: Kernel, cache_dir: Path) -> Path:
         (root / "modules.list").write_text("\n".join(listed) + "\n")
         shutil.copyfile(INIT_SCRIPT, root / "init")
         os.chmod(root / "init", 0o755)
-        archive = subprocess.run("find . | LC_ALL=C sort | cpio -o -H newc --quiet", shell=True,
-                                 cwd=root, capture_output=True, check=True).stdout
+        archive = subprocess.run(
+            "find . | LC_ALL=C sort | cpio -o -H newc --quiet",
+            shell=True,
+            cwd=root,
+            capture_output=True,
+            check=True,
+        ).stdout
         partial = target.with_suffix(f".part{os.getpid()}")
         with gzip.open(partial, "wb", compresslevel=6) as out:
             out.write(archive)

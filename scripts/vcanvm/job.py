@@ -20,18 +20,39 @@ STAGE2_SCRIPT = Path(__file__).with_name("guest_stage2.sh")
 # Passed from the caller's environment without being asked for: what makes the same command behave
 # the same inside (the venv, locale, python-can's bus configuration). Everything else needs --env.
 DEFAULT_PASSED_ENV = (
-    "PATH", "VIRTUAL_ENV", "PYTHONPATH", "PYTHONHASHSEED", "PYTHONDONTWRITEBYTECODE",
-    "PYTHONUNBUFFERED", "PYTHONWARNINGS", "HOME", "USER", "LOGNAME", "LANG", "LANGUAGE",
-    "LC_ALL", "LC_CTYPE", "TZ", "COLUMNS", "NO_COLOR", "PY_COLORS", "PYENV_ROOT", "PYENV_VERSION",
-    "CAN_INTERFACE", "CAN_CHANNEL", "CAN_BITRATE", "CAN_CONFIG", "PYTEST_ADDOPTS",
+    "PATH",
+    "VIRTUAL_ENV",
+    "PYTHONPATH",
+    "PYTHONHASHSEED",
+    "PYTHONDONTWRITEBYTECODE",
+    "PYTHONUNBUFFERED",
+    "PYTHONWARNINGS",
+    "HOME",
+    "USER",
+    "LOGNAME",
+    "LANG",
+    "LANGUAGE",
+    "LC_ALL",
+    "LC_CTYPE",
+    "TZ",
+    "COLUMNS",
+    "NO_COLOR",
+    "PY_COLORS",
+    "PYENV_ROOT",
+    "PYENV_VERSION",
+    "CAN_INTERFACE",
+    "CAN_CHANNEL",
+    "CAN_BITRATE",
+    "CAN_CONFIG",
+    "PYTEST_ADDOPTS",
 )
 
 
 @dataclass(frozen=True)
 class VmSettings:
     vcans: tuple[str, ...] = ("vcan0", "vcan1")
-    vcan_mtu: int = 72                 # CAN FD MTU (bytes); 16 = classical CAN only
-    vcan_echo: bool = True             # vcan module parameter echo (see cli --vcan-echo)
+    vcan_mtu: int = 72  # CAN FD MTU (bytes); 16 = classical CAN only
+    vcan_echo: bool = True  # vcan module parameter echo (see cli --vcan-echo)
     optional_modules: tuple[str, ...] = ("sch_netem", "can-bcm", "can-isotp", "vxcan")
 
 
@@ -80,13 +101,18 @@ def create_job(command: list[str], cwd: str, env: dict[str, str], settings: VmSe
     lines.append(f"cd -- {shlex.quote(cwd)} || exit 126")
     lines.append("exec " + " ".join(shlex.quote(arg) for arg in command))
     (directory / "job.sh").write_text("\n".join(lines) + "\n")
-    (directory / "settings.sh").write_text("\n".join([
-        f"VCANVM_NONCE={job.nonce}",
-        f"VCANVM_VCANS={shlex.quote(' '.join(settings.vcans))}",
-        f"VCANVM_MTU={int(settings.vcan_mtu)}",
-        f"VCANVM_VCAN_ECHO={1 if settings.vcan_echo else 0}",
-        f"VCANVM_OPTIONAL_MODULES={shlex.quote(' '.join(settings.optional_modules))}",
-    ]) + "\n")
+    (directory / "settings.sh").write_text(
+        "\n".join(
+            [
+                f"VCANVM_NONCE={job.nonce}",
+                f"VCANVM_VCANS={shlex.quote(' '.join(settings.vcans))}",
+                f"VCANVM_MTU={int(settings.vcan_mtu)}",
+                f"VCANVM_VCAN_ECHO={1 if settings.vcan_echo else 0}",
+                f"VCANVM_OPTIONAL_MODULES={shlex.quote(' '.join(settings.optional_modules))}",
+            ]
+        )
+        + "\n"
+    )
     shutil.copyfile(STAGE2_SCRIPT, directory / "stage2.sh")
     for name in ("stdout", "stderr"):
         (directory / name).touch()

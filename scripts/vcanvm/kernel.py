@@ -16,8 +16,8 @@ MODULES_ROOT = "/usr/lib/modules"
 
 @dataclass(frozen=True)
 class Kernel:
-    version: str          # e.g. "6.1.0-58-amd64"
-    image_path: str       # /boot/vmlinuz-VERSION
+    version: str  # e.g. "6.1.0-58-amd64"
+    image_path: str  # /boot/vmlinuz-VERSION
 
     @property
     def modules_dir(self) -> str:
@@ -40,10 +40,12 @@ def find_kernel() -> Kernel:
     """The kernel to boot; raises RuntimeError when no installed kernel has the needed modules."""
     candidates = []
     for image in glob.glob("/boot/vmlinuz-*"):
-        version = image[len("/boot/vmlinuz-"):]
+        version = image[len("/boot/vmlinuz-") :]
         if os.path.isdir(os.path.join(MODULES_ROOT, version)) and _has_modules(version, REQUIRED_MODULES):
             candidates.append(Kernel(version, image))
     if not candidates:
-        raise RuntimeError("no installed kernel with the CAN and 9p modules (/boot/vmlinuz-* with "
-                           f"{', '.join(REQUIRED_MODULES)} under {MODULES_ROOT}); install linux-image-amd64")
+        raise RuntimeError(
+            "no installed kernel with the CAN and 9p modules (/boot/vmlinuz-* with "
+            f"{', '.join(REQUIRED_MODULES)} under {MODULES_ROOT}); install linux-image-amd64"
+        )
     return max(candidates, key=lambda k: _version_key(k.version))

@@ -29,7 +29,7 @@ def _has_command(name: str) -> bool:
 
 def _has_can_kernel() -> bool:
     for image in glob.glob("/boot/vmlinuz-*"):
-        version = image[len("/boot/vmlinuz-"):]
+        version = image[len("/boot/vmlinuz-") :]
         if glob.glob(f"/usr/lib/modules/{version}/kernel/drivers/net/can/vcan.ko*"):
             return True
     return False
@@ -75,15 +75,21 @@ def ensure_installed(log=sys.stderr) -> None:
         return
     able, why = can_install()
     if not able:
-        raise RuntimeError(f"missing Debian packages {' '.join(missing)} ({why}); install them with: "
-                           f"{install_hint(missing)}")
+        raise RuntimeError(
+            f"missing Debian packages {' '.join(missing)} ({why}); install them with: {install_hint(missing)}"
+        )
     log.write(f"vcan-vm: installing {' '.join(missing)} (apt-get, once)\n")
     log.flush()
     env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
-    for argv in (["apt-get", "update"],
-                 ["apt-get", "install", "-y", "--no-install-recommends", *missing]):
-        done = subprocess.run(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True)
+    for argv in (["apt-get", "update"], ["apt-get", "install", "-y", "--no-install-recommends", *missing]):
+        done = subprocess.run(
+            argv,
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         if done.returncode != 0:
             tail = done.stdout.strip().splitlines()[-3:]
             raise RuntimeError(f"`{' '.join(argv)}` failed (exit {done.returncode}): {' | '.join(tail)}")

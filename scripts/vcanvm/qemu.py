@@ -21,9 +21,9 @@ from pathlib import Path
 from vcanvm.job import Job
 from vcanvm.kernel import Kernel
 
-EXIT_TIMEOUT = 124        # like timeout(1)
-EXIT_VM_FAILURE = 125     # the VM could not run the command (boot, module, qemu); one error line says why
-POWEROFF_GRACE_S = 15.0   # after VCANVM_EXIT/ERROR, how long qemu may take to power off before it is killed
+EXIT_TIMEOUT = 124  # like timeout(1)
+EXIT_VM_FAILURE = 125  # the VM could not run the command (boot, module, qemu); one error line says why
+POWEROFF_GRACE_S = 15.0  # after VCANVM_EXIT/ERROR, how long qemu may take to power off before it is killed
 
 
 @dataclass(frozen=True)
@@ -31,32 +31,53 @@ class QemuSettings:
     memory: str = "3G"
     smp: int = 2
     timeout_s: float = 1800.0
-    verbose: bool = False      # copy the VM console to stderr as it arrives
+    verbose: bool = False  # copy the VM console to stderr as it arrives
 
 
 @dataclass
 class VmResult:
     exit_status: int
-    error: str | None = None                 # one line when the VM failed (exit_status 124 or 125)
-    boot_s: float | None = None              # qemu start -> VCANVM_READY (command about to start)
-    command_s: float | None = None           # VCANVM_READY -> VCANVM_EXIT
-    total_s: float = 0.0                     # qemu start -> qemu gone
+    error: str | None = None  # one line when the VM failed (exit_status 124 or 125)
+    boot_s: float | None = None  # qemu start -> VCANVM_READY (command about to start)
+    command_s: float | None = None  # VCANVM_READY -> VCANVM_EXIT
+    total_s: float = 0.0  # qemu start -> qemu gone
     warnings: list[str] = field(default_factory=list)
 
 
 def qemu_command(kernel: Kernel, initramfs: Path, job: Job, settings: QemuSettings) -> list[str]:
     cmdline = f"console=ttyS0 quiet panic=-1 VCANVM_JOBDIR={job.directory}"
     return [
-        "qemu-system-x86_64", "-machine", "accel=tcg", "-cpu", "max",
-        "-m", settings.memory, "-smp", str(settings.smp),
-        "-nographic", "-no-reboot", "-net", "none",
-        "-kernel", kernel.image_path, "-initrd", str(initramfs), "-append", cmdline,
-        "-virtfs", "local,path=/,mount_tag=hostroot,security_model=passthrough,id=hostroot,multidevs=remap",
-        "-device", "virtio-serial-pci,id=vcanvmser",
-        "-chardev", f"file,id=jobout,path={job.stdout_path}",
-        "-device", "virtserialport,bus=vcanvmser.0,chardev=jobout,name=stdout",
-        "-chardev", f"file,id=joberr,path={job.stderr_path}",
-        "-device", "virtserialport,bus=vcanvmser.0,chardev=joberr,name=stderr",
+        "qemu-system-x86_64",
+        "-machine",
+        "accel=tcg",
+        "-cpu",
+        "max",
+        "-m",
+        settings.memory,
+        "-smp",
+        str(settings.smp),
+        "-nographic",
+        "-no-reboot",
+        "-net",
+        "none",
+        "-kernel",
+        kernel.image_path,
+        "-initrd",
+        str(initramfs),
+        "-append",
+        cmdline,
+        "-virtfs",
+        "local,path=/,mount_tag=hostroot,security_model=passthrough,id=hostroot,multidevs=remap",
+        "-device",
+        "virtio-serial-pci,id=vcanvmser",
+        "-chardev",
+        f"file,id=jobout,path={job.stdout_path}",
+        "-device",
+        "virtserialport,bus=vcanvmser.0,chardev=jobout,name=stdout",
+        "-chardev",
+        f"file,id=joberr,path={job.stderr_path}",
+        "-device",
+        "virtserialport,bus=vcanvmser.0,chardev=joberr,name=stderr",
     ]
 
 
@@ -85,7 +106,7 @@ class _Console:
                 sys.stderr.flush()
             if f"VCANVM_READY {self._nonce}" in line:
                 self.ready_at = time.monotonic()
-            elif (match := self._exit_re.search(line)):
+            elif match := self._exit_re.search(line):
                 self.exit_at, self.exit_status = time.monotonic(), int(match.group(1))
             elif "VCANVM_ERROR:" in line and self.error is None:
                 self.error = line.split("VCANVM_ERROR:", 1)[1].strip()
@@ -139,16 +160,21 @@ def _stop(process: subprocess.Popen) -> None:
             process.wait()
 
 
-def run_vm(kernel: Kernel, initramfs: Path, job: Job, settings: QemuSettings,
-           stdout_sink=None, stderr_sink=None) -> VmResult:
+def run_vm(
+    kernel: Kernel, initramfs: Path, job: Job, settings: QemuSettings, stdout_sink=None, stderr_sink=None
+) -> VmResult:
     """Boot, run the job, and return its exit status; qemu is gone when this returns."""
     stdout_sink = stdout_sink or sys.stdout.buffer
     stderr_sink = stderr_sink or sys.stderr.buffer
     streams = [_FileStreamer(job.stdout_path, stdout_sink), _FileStreamer(job.stderr_path, stderr_sink)]
     t0 = time.monotonic()
     deadline = t0 + settings.timeout_s
-    process = subprocess.Popen(qemu_command(kernel, initramfs, job, settings), stdin=subprocess.DEVNULL,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    process = subprocess.Popen(
+        qemu_command(kernel, initramfs, job, settings),
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     qemu_stderr: list[bytes] = []
     stderr_thread = threading.Thread(target=lambda: qemu_stderr.append(process.stderr.read()), daemon=True)
     stderr_thread.start()
@@ -178,8 +204,9 @@ def run_vm(kernel: Kernel, initramfs: Path, job: Job, settings: QemuSettings,
     stderr_thread.join(5)
     for stream in streams:
         stream.pump()
-    result = VmResult(exit_status=EXIT_VM_FAILURE, total_s=time.monotonic() - t0,
-                      warnings=list(console.warnings))
+    result = VmResult(
+        exit_status=EXIT_VM_FAILURE, total_s=time.monotonic() - t0, warnings=list(console.warnings)
+    )
     if console.ready_at is not None:
         result.boot_s = console.ready_at - t0
         if console.exit_at is not None:
@@ -196,7 +223,9 @@ def run_vm(kernel: Kernel, initramfs: Path, job: Job, settings: QemuSettings,
         result.error = f"kernel panic in the VM: {console.panic}"
     else:
         qemu_err = b"".join(qemu_stderr).decode("utf-8", "replace").strip().replace("\n", " | ")
-        result.error = (f"qemu exited with status {process.returncode} before the command finished"
-                        + (f"; qemu: {qemu_err}" if qemu_err else "")
-                        + (f"; console: {console.tail()}" if console.lines else ""))
+        result.error = (
+            f"qemu exited with status {process.returncode} before the command finished"
+            + (f"; qemu: {qemu_err}" if qemu_err else "")
+            + (f"; console: {console.tail()}" if console.lines else "")
+        )
     return result

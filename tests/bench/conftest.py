@@ -32,8 +32,9 @@ class Run:
 
 
 def sbw(*args: str, cwd: Path = REPO, timeout: float = 600) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "emulator", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "emulator", *args], cwd=cwd, capture_output=True, text=True, timeout=timeout
+    )
 
 
 def run_cli(out: Path, command: str, scenario: str, *extra: str) -> Run:

@@ -104,11 +104,17 @@ def test_every_frame_decodes_and_every_protected_frame_passes_p01(demo_lockstep)
         data_id = proto.data_id(name)
         if data_id is not None:
             protected += 1
-            assert e2e.p01.e2e_p01_check(bytearray(frame.data), data_id,
-                                         data_id_mode=e2e.p01.E2E_P01_DATAID_BOTH), line
+            assert e2e.p01.e2e_p01_check(
+                bytearray(frame.data), data_id, data_id_mode=e2e.p01.E2E_P01_DATAID_BOTH
+            ), line
     assert protected > 5 * 1000
-    out = subprocess.run([sys.executable, "-m", "cantools", "decode", "dbc/sbw.dbc"],
-                         input="\n".join(lines[:3000]) + "\n", capture_output=True, text=True, cwd=proto_repo())
+    out = subprocess.run(
+        [sys.executable, "-m", "cantools", "decode", "dbc/sbw.dbc"],
+        input="\n".join(lines[:3000]) + "\n",
+        capture_output=True,
+        text=True,
+        cwd=proto_repo(),
+    )
     assert out.returncode == 0
     assert "Unknown frame" not in out.stdout
 
@@ -156,15 +162,17 @@ def test_metrics_match_an_independent_recomputation(demo_lockstep):
     m = demo_lockstep.metrics()
     n = 20
     p = {mot: (tr[f"m{mot}_ia"] ** 2 + tr[f"m{mot}_ib"] ** 2 + tr[f"m{mot}_ic"] ** 2) / 3 for mot in (1, 2)}
-    irms = {mot: np.array([math.sqrt(np.mean(p[mot][max(0, k - n + 1):k + 1])) for k in range(len(p[mot]))])
-            for mot in (1, 2)}
+    irms = {
+        mot: np.array([math.sqrt(np.mean(p[mot][max(0, k - n + 1) : k + 1])) for k in range(len(p[mot]))])
+        for mot in (1, 2)
+    }
     for mot in (1, 2):
         assert np.allclose(irms[mot], tr[f"m{mot}_irms"], atol=1e-9)
     d = irms[1] - irms[2]
     fault = [e for e in m["events"] if e["kind"] == "fault"][0]
     k0 = _k(fault["t0"])
-    window = d[k0:k0 + 201]
+    window = d[k0 : k0 + 201]
     assert math.isclose(fault["peak_mismatch"], window[np.argmax(np.abs(window))], abs_tol=1e-9)
     assert math.isclose(fault["normal"]["peak_irms"], irms[2][k0:].max(), abs_tol=1e-9)
-    steady = d[len(d) - 50:]
-    assert math.isclose(fault["steady_mismatch"], math.sqrt(np.mean(steady ** 2)), abs_tol=1e-9)
+    steady = d[len(d) - 50 :]
+    assert math.isclose(fault["steady_mismatch"], math.sqrt(np.mean(steady**2)), abs_tol=1e-9)

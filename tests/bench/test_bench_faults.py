@@ -12,13 +12,16 @@ from tests.bench.conftest import REPO, run_cli
 
 @pytest.fixture(scope="module")
 def ecu_kill(runs_dir):
-    return run_cli(runs_dir / "ecu_kill", "run", "scenarios/faults/ecu_kill.toml", "--bus", "virtual:test-kill")
+    return run_cli(
+        runs_dir / "ecu_kill", "run", "scenarios/faults/ecu_kill.toml", "--bus", "virtual:test-kill"
+    )
 
 
 @pytest.fixture(scope="module")
 def frame_loss(runs_dir):
-    return run_cli(runs_dir / "frame_loss", "run", "scenarios/faults/frame_loss.toml", "--bus",
-                   "virtual:test-loss")
+    return run_cli(
+        runs_dir / "frame_loss", "run", "scenarios/faults/frame_loss.toml", "--bus", "virtual:test-loss"
+    )
 
 
 def test_ecu_kill_enters_single_mode_within_3_ticks_of_the_timeout(ecu_kill):
@@ -57,8 +60,8 @@ def test_frame_loss_is_counted_held_then_degraded(frame_loss):
     tr = frame_loss.trace()
     # during the 20 ms gap: held for 10 ticks, then all gates off (no current), then recovery
     k0 = 500
-    assert np.all(np.abs(tr["m1_iq"][k0 + 15:k0 + 20]) < 1.0)
-    assert abs(tr["m1_iq"][k0 + 120:k0 + 200].mean() - 13.3) < 2.0
+    assert np.all(np.abs(tr["m1_iq"][k0 + 15 : k0 + 20]) < 1.0)
+    assert abs(tr["m1_iq"][k0 + 120 : k0 + 200].mean() - 13.3) < 2.0
     # corrupted frames never reached a control law: the references stay sane around 0.7 s
     assert np.all(np.abs(tr["m1_iq_ref"][695:720]) < 40.0)
 
@@ -104,8 +107,10 @@ def test_flood_of_bad_frames_changes_nothing(sbw_bench):
     assert sent[0] > 5000
     plant = result.node("plant")
     assert plant["trace_rows"] == 500
-    total_bad = sum(result.node(n)["unknown_id"] + result.node(n)["bad_length"]
-                    for n in ("ecu1", "ecu2", "supervisor", "plant"))
+    total_bad = sum(
+        result.node(n)["unknown_id"] + result.node(n)["bad_length"]
+        for n in ("ecu1", "ecu2", "supervisor", "plant")
+    )
     assert total_bad > 0
     for name in ("ecu1", "ecu2", "supervisor", "plant", "injector"):
         assert result.node(name)["handler_errors"] == 0, name
@@ -143,18 +148,28 @@ def test_a_handler_exception_is_reported_not_silent(sbw_bench):
     assert result.node("plant")["trace_rows"] == 200  # the bench went on
 
 
-@pytest.mark.parametrize("args, message", [
-    (["run", "no/such/file.toml"], "scenario file not found"),
-    (["run", "scenarios/demo.toml", "--bus", "socketcan:vcan99"], "no network interface 'vcan99'"),
-    (["run", "scenarios/demo.toml", "--bus", "nonsense:x"], "unknown interface 'nonsense'"),
-    (["run", "scenarios/demo.toml", "--set", "controller=pid2"], "controller = 'pid2' is not allowed"),
-    (["run", "scenarios/demo.toml", "--set", "motor1.Rx=1"], "unknown key 'Rx'"),
-    (["run", "scenarios/demo.toml", "--set", "tick_s=1"], "tick_s = 1 is outside"),
-    (["offline", "scenarios/demo.toml", "--set", "faults=[{t=0.1,kind='gate_open',motor=3,switch='S1'}]"],
-     "motor = 3 is not allowed"),
-    (["node", "ecu3", "--scenario", "scenarios/demo.toml"], "invalid choice"),
-    (["report", "/nonexistent"], "is not a run directory"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["run", "no/such/file.toml"], "scenario file not found"),
+        (["run", "scenarios/demo.toml", "--bus", "socketcan:vcan99"], "no network interface 'vcan99'"),
+        (["run", "scenarios/demo.toml", "--bus", "nonsense:x"], "unknown interface 'nonsense'"),
+        (["run", "scenarios/demo.toml", "--set", "controller=pid2"], "controller = 'pid2' is not allowed"),
+        (["run", "scenarios/demo.toml", "--set", "motor1.Rx=1"], "unknown key 'Rx'"),
+        (["run", "scenarios/demo.toml", "--set", "tick_s=1"], "tick_s = 1 is outside"),
+        (
+            [
+                "offline",
+                "scenarios/demo.toml",
+                "--set",
+                "faults=[{t=0.1,kind='gate_open',motor=3,switch='S1'}]",
+            ],
+            "motor = 3 is not allowed",
+        ),
+        (["node", "ecu3", "--scenario", "scenarios/demo.toml"], "invalid choice"),
+        (["report", "/nonexistent"], "is not a run directory"),
+    ],
+)
 def test_bad_input_gives_one_line_and_exit_2(args, message, tmp_path):
     from tests.bench.conftest import sbw
 

@@ -8,8 +8,8 @@ def test_supervisor_hands_over_within_20_ms_of_the_gate_fault(sbw_bench):
     fault_tick = run.node("plant")["gate_faults_applied"][0]["tick"]
     modes = [mode for _, mode in run.signal("SUP_MotorCmd", "Mode")]
     first_single = modes.index(Mode.SINGLE_ECU2)
-    assert first_single - fault_tick <= 20           # one SUP_MotorCmd per 1 ms tick
-    assert run.trace["m1_irms"][-1] < 0.5             # the faulty motor carries nothing at the end
+    assert first_single - fault_tick <= 20  # one SUP_MotorCmd per 1 ms tick
+    assert run.trace["m1_irms"][-1] < 0.5  # the faulty motor carries nothing at the end
 
 
 def test_my_own_supervisor_logic_runs_in_the_bench(sbw_bench):
@@ -30,7 +30,8 @@ def test_my_own_supervisor_logic_runs_in_the_bench(sbw_bench):
             assert cmd["Mode"] == Mode.DUAL
             return frames
 
-    run = sbw_bench("scenarios/demo.toml", set=["duration_s=0.3", "faults=[]"],
-                    logic={"supervisor": AuditingSupervisor}).run()
+    run = sbw_bench(
+        "scenarios/demo.toml", set=["duration_s=0.3", "faults=[]"], logic={"supervisor": AuditingSupervisor}
+    ).run()
     assert run.node("supervisor")["handler_errors"] == 0
     assert abs(run.trace["m1_theta_m"][-1] - run.trace["motor_angle_ref"][-1]) < 0.1

@@ -53,8 +53,9 @@ def test_difference_loop_gain_margin(ts):
     assert difference_loop_gain_margin(literal) == 0.0
 
 
-def _two_motor_loop(kind, ts=1e-3, duration_s=0.6, dc_gain=(1.0, 1.0), noise_a=0.0, seed=0, mismatch=0.75,
-                    voltage_step_v=2.0):
+def _two_motor_loop(
+    kind, ts=1e-3, duration_s=0.6, dc_gain=(1.0, 1.0), noise_a=0.0, seed=0, mismatch=0.75, voltage_step_v=2.0
+):
     """Two first-order current plants (motor 1 with R, L x mismatch), each under a PI designed for the
     common bandwidth fs/20 with a one-tick computation delay; each coupling sees the peer's current one
     tick late; ``dc_gain`` scales each loop's reference (a loop that does not track exactly)."""

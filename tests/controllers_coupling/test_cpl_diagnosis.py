@@ -30,8 +30,19 @@ def open_switch(currents, phase, upper):
     return i
 
 
-def run(detector, ticks, iq_ref_of, omega_e_of, fault=None, fault_tick=0, noise_a=0.0, seed=0,
-        theta0=0.3, offset_a=(0.0, 0.0, 0.0), gain=(1.0, 1.0, 1.0)):
+def run(
+    detector,
+    ticks,
+    iq_ref_of,
+    omega_e_of,
+    fault=None,
+    fault_tick=0,
+    noise_a=0.0,
+    seed=0,
+    theta0=0.3,
+    offset_a=(0.0, 0.0, 0.0),
+    gain=(1.0, 1.0, 1.0),
+):
     """Drive the detector for ``ticks``: the dq current follows the reference of the previous tick as an
     underdamped second-order loop (40 Hz, damping 0.6: not the detector's first-order model), with a d-axis
     transient when iq moves; returns the tick of the first non-NONE code (or None) and the final code."""
@@ -68,8 +79,16 @@ def test_clamped_phase_at_standstill_detected_within_6_ticks(phase, upper):
     axis = phase * 2 * math.pi / 3
     theta = axis - math.pi / 2 + (0.2 if upper else math.pi + 0.2)  # q axis near +/- the phase axis
     det = OpenSwitchDetector()
-    first, code = run(det, 400, lambda k: 20.0, lambda k: 0.0, fault=(phase, upper), fault_tick=200,
-                      noise_a=0.1, theta0=theta)
+    first, code = run(
+        det,
+        400,
+        lambda k: 20.0,
+        lambda k: 0.0,
+        fault=(phase, upper),
+        fault_tick=200,
+        noise_a=0.1,
+        theta0=theta,
+    )
     assert code == switch_code(phase, upper)
     assert 200 <= first <= 206, first
     assert det.latched_tick == first and det.detected_by == "stuck-phase"
@@ -79,8 +98,15 @@ def test_clamped_phase_at_standstill_detected_within_6_ticks(phase, upper):
 @pytest.mark.parametrize("upper", [True, False])
 def test_half_wave_at_speed_detected_with_right_switch(f_e_hz, max_ticks, upper):
     det = OpenSwitchDetector()
-    first, code = run(det, 600, lambda k: 15.0, lambda k: 2 * math.pi * f_e_hz, fault=(0, upper),
-                      fault_tick=300, noise_a=0.1)
+    first, code = run(
+        det,
+        600,
+        lambda k: 15.0,
+        lambda k: 2 * math.pi * f_e_hz,
+        fault=(0, upper),
+        fault_tick=300,
+        noise_a=0.1,
+    )
     assert code == switch_code(0, upper)
     assert 300 <= first <= 300 + max_ticks, (first, det.detected_by)
 
@@ -125,8 +151,9 @@ def test_no_false_alarm_over_long_healthy_runs(seed):
     ref = _busy_reference(seed)
     speed = lambda k: 2 * math.pi * 150.0 * math.sin(2 * math.pi * k * TS / 7.0) ** 3
     det = OpenSwitchDetector()
-    first, code = run(det, 60_000, ref, speed, noise_a=0.2, seed=seed,
-                      offset_a=(0.05, -0.03, 0.0), gain=(1.01, 0.99, 1.0))
+    first, code = run(
+        det, 60_000, ref, speed, noise_a=0.2, seed=seed, offset_a=(0.05, -0.03, 0.0), gain=(1.01, 0.99, 1.0)
+    )
     assert first is None and code == FaultCode.NONE
 
 
@@ -155,8 +182,15 @@ def test_step_cost_under_20_us():
     import time
 
     det = OpenSwitchDetector()
-    samples = [(10 * math.cos(0.1 * k), 10 * math.cos(0.1 * k - 2.0944), 10 * math.cos(0.1 * k + 2.0944),
-                (0.1 * k) % (2 * math.pi)) for k in range(2000)]
+    samples = [
+        (
+            10 * math.cos(0.1 * k),
+            10 * math.cos(0.1 * k - 2.0944),
+            10 * math.cos(0.1 * k + 2.0944),
+            (0.1 * k) % (2 * math.pi),
+        )
+        for k in range(2000)
+    ]
     best = math.inf
     for _ in range(5):
         t0 = time.perf_counter()

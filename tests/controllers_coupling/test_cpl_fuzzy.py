@@ -72,9 +72,11 @@ def test_memberships_shapes():
         assert sum(m > 0 for m in mu) <= 2
         assert all(0.0 <= m <= 1.0 for m in mu)
     assert memberships(-3.0, -3, 3)[0] == 1.0 and memberships(-2.5, -3, 3)[0] == pytest.approx(0.5)
-    assert memberships(-2.75, -3, 3)[0] == pytest.approx(1 - 2 * 0.25 ** 2)  # spline, not linear
-    assert memberships(2.75, -3, 3)[6] == pytest.approx(1 - 2 * 0.25 ** 2)
-    assert memberships(0.5, -3, 3)[3] == pytest.approx(0.5) and memberships(0.5, -3, 3)[4] == pytest.approx(0.5)
+    assert memberships(-2.75, -3, 3)[0] == pytest.approx(1 - 2 * 0.25**2)  # spline, not linear
+    assert memberships(2.75, -3, 3)[6] == pytest.approx(1 - 2 * 0.25**2)
+    assert memberships(0.5, -3, 3)[3] == pytest.approx(0.5) and memberships(0.5, -3, 3)[4] == pytest.approx(
+        0.5
+    )
     xs = np.linspace(-3, 3, 1201)
     scalar = np.array([memberships(float(x), -3, 3) for x in xs]).T
     np.testing.assert_allclose(memberships_array(xs, -3, 3), scalar, atol=1e-12)
@@ -134,7 +136,8 @@ def _skfuzzy_system():
         outs.append(var)
     rules = [
         ctrl.Rule(e[r] & de[c], [outs[k][PAPER_CELLS[(r, c)][k]] for k in range(3)])
-        for r in SET_NAMES for c in SET_NAMES
+        for r in SET_NAMES
+        for c in SET_NAMES
     ]
     return ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
 

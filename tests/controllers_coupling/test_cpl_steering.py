@@ -21,8 +21,13 @@ J_TOTAL, B_VISC, KT, TS = 1.2e-3, 1e-3, 0.48, 1e-3
 CURRENT_LIMIT = 120.0  # total of both motors (A)
 
 
-def _simulate(speed_bandwidth_hz=20.0, rate_limit=63.0, loads=((0.1, 20.0), (0.5, 40.0)), duration=1.0,
-              use_measured_speed=True):
+def _simulate(
+    speed_bandwidth_hz=20.0,
+    rate_limit=63.0,
+    loads=((0.1, 20.0), (0.5, 40.0)),
+    duration=1.0,
+    use_measured_speed=True,
+):
     """Rigid body J dw/dt = Kt I - B w - T_load (10 substeps per tick); the current demand reaches the
     shaft two ticks later (bus + ECU computation delay) through a first-order current loop at fs/20."""
     gains = design(J_TOTAL, KT, TS, speed_bandwidth_hz, CURRENT_LIMIT)

@@ -7,8 +7,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controllers.current_loops.plant_model import MotorNominal
-from controllers.foc import (FocConfig, FocCurrentControl, clarke, inverse_clarke, inverse_park,
-                             limit_dq_voltage, park)
+from controllers.foc import (
+    FocConfig,
+    FocCurrentControl,
+    clarke,
+    inverse_clarke,
+    inverse_park,
+    limit_dq_voltage,
+    park,
+)
 from controllers.svpwm import svpwm_duties
 
 finite = st.floats(-100.0, 100.0)

@@ -11,7 +11,9 @@ from controllers.current_loops.hinf_design import discrete_margins
 from controllers.design_targets import current_loop_bandwidth_rad_s
 
 PLANT = MotorNominal().axis("q")
-HAVE_SLYCOT = importlib.util.find_spec("slycot") is not None and importlib.util.find_spec("control") is not None
+HAVE_SLYCOT = (
+    importlib.util.find_spec("slycot") is not None and importlib.util.find_spec("control") is not None
+)
 
 
 def test_every_stored_design_has_gamma_below_one_and_margins():

@@ -12,8 +12,14 @@ from controllers.design_targets import current_loop_bandwidth_rad_s
 MOTOR = MotorNominal()
 PLANT = MOTOR.axis("q")
 V_LIMIT = 48.0 / math.sqrt(3.0)
-LAWS = [("pi", "explicit"), ("hinf", "explicit"), ("stsmc", "explicit"), ("stsmc", "implicit"),
-        ("sade-stsmc", "explicit"), ("sade-stsmc", "implicit")]
+LAWS = [
+    ("pi", "explicit"),
+    ("hinf", "explicit"),
+    ("stsmc", "explicit"),
+    ("stsmc", "implicit"),
+    ("sade-stsmc", "explicit"),
+    ("sade-stsmc", "implicit"),
+]
 
 
 def law(kind, disc, ts):
@@ -64,13 +70,21 @@ def test_stsmc_is_at_least_as_fast_as_the_target(disc, ts):
 
 def step_run(kind, disc, ts, dist=lambda t: 0.0, ref=10.0, duration_ticks=None, v_limit=V_LIMIT):
     n = duration_ticks or int(60.0 / (current_loop_bandwidth_rad_s(ts) * ts))
-    return simulate_axis(law(kind, disc, ts), PLANT, ts, n, lambda t: ref if t >= ts else 0.0, dist, v_limit_v=v_limit)
+    return simulate_axis(
+        law(kind, disc, ts), PLANT, ts, n, lambda t: ref if t >= ts else 0.0, dist, v_limit_v=v_limit
+    )
 
 
 # measured steady-state peak-to-peak ripple allowed per law at ts = 1 ms (A): the explicit STSMC
 # chatters (the finding the implicit form fixes); the others must be flat.
-RIPPLE_1MS = {"pi": 1e-6, "hinf": 1e-6, ("stsmc", "implicit"): 1e-3, ("sade-stsmc", "implicit"): 1e-3,
-              ("stsmc", "explicit"): 7.0, ("sade-stsmc", "explicit"): 7.0}  # measured 6.2 and 5.5 A
+RIPPLE_1MS = {
+    "pi": 1e-6,
+    "hinf": 1e-6,
+    ("stsmc", "implicit"): 1e-3,
+    ("sade-stsmc", "implicit"): 1e-3,
+    ("stsmc", "explicit"): 7.0,
+    ("sade-stsmc", "explicit"): 7.0,
+}  # measured 6.2 and 5.5 A
 # overshoot of a 10 A step allowed (measured at 1 ms: implicit STSMC 13-19 % from its surface integral, explicit 96 % while it chatters; PI/H-inf 0)
 OVERSHOOT = {"pi": 1.01, "hinf": 1.05, "stsmc": 2.0, "sade-stsmc": 2.0}  # explicit at 1 ms: 1.96
 
@@ -79,7 +93,7 @@ OVERSHOOT = {"pi": 1.01, "hinf": 1.05, "stsmc": 2.0, "sade-stsmc": 2.0}  # expli
 @pytest.mark.parametrize("kind,disc", LAWS)
 def test_step_zero_steady_state_error_and_bounded_effort(kind, disc, ts):
     run = step_run(kind, disc, ts)
-    tail = run.i_a[-len(run.i_a) // 5:]
+    tail = run.i_a[-len(run.i_a) // 5 :]
     assert sum(tail) / len(tail) == pytest.approx(10.0, abs=0.05)
     assert max(abs(v) for v in run.v_v) <= V_LIMIT + 1e-9
     ripple = max(tail) - min(tail)
@@ -102,7 +116,9 @@ def test_recovery_from_saturation(kind, disc):
     wb = current_loop_bandwidth_rad_s(ts)
     n_sat = int(0.02 / ts)
     n = n_sat + int(20.0 / (wb * ts))
-    run = simulate_axis(law(kind, disc, ts), PLANT, ts, n, lambda t: 30.0 if t < 0.02 else 5.0, v_limit_v=V_LIMIT)
+    run = simulate_axis(
+        law(kind, disc, ts), PLANT, ts, n, lambda t: 30.0 if t < 0.02 else 5.0, v_limit_v=V_LIMIT
+    )
     assert max(abs(v) for v in run.v_v[:n_sat]) == pytest.approx(V_LIMIT)  # it did saturate
     after = run.i_a[n_sat:]
     k_settle = int((20.0 if "stsmc" in kind else 10.0) / (wb * ts))
@@ -125,7 +141,7 @@ def test_implicit_stsmc_converges_in_finite_time_against_a_bounded_disturbance()
     e = errs["stsmc"]
     k_conv = next(k for k in range(n) if max(e[k:]) < 0.06)
     assert k_conv * ts < 0.01  # reached within 10 ms of the step
-    assert max(errs["pi"][n // 2:]) > 3.0 * max(e[n // 2:])
+    assert max(errs["pi"][n // 2 :]) > 3.0 * max(e[n // 2 :])
 
 
 def test_explicit_chatters_and_implicit_does_not_at_1ms():
@@ -145,7 +161,7 @@ def test_gain_bounds_follow_the_disturbance_bound():
     b = st_gain_bounds(PLANT.l_h)
     d = 2.0 * 150.0 / PLANT.l_h
     assert b.beta_min == pytest.approx(2 * d)
-    assert b.gamma_min ** 2 >= 4 * d * (b.beta_min + d) / (b.beta_min - d) - 1e-6
+    assert b.gamma_min**2 >= 4 * d * (b.beta_min + d) / (b.beta_min - d) - 1e-6
     assert b.gamma_max > b.gamma_min and b.beta_max > b.beta_min
 
 
@@ -164,8 +180,10 @@ def test_unknown_kind_is_a_clear_error():
         make_current_loop("lqr", "q", MOTOR, 1e-3)
 
 
-@pytest.mark.parametrize("kind, disc", [("pi", "explicit"), ("hinf", "explicit"), ("stsmc", "implicit"),
-                                        ("sade-stsmc", "implicit")])
+@pytest.mark.parametrize(
+    "kind, disc",
+    [("pi", "explicit"), ("hinf", "explicit"), ("stsmc", "implicit"), ("sade-stsmc", "implicit")],
+)
 def test_leaves_the_limit_after_a_back_emf_ramp_filled_it(kind, disc):
     """As in the bench's 720 deg slew: the back-EMF feedforward ramps 0 -> 25 V over 10 ms while 20 A are
     asked (the loop saturates once the feedforward passes ~8 V, with its integral part already built up),
@@ -186,4 +204,4 @@ def test_leaves_the_limit_after_a_back_emf_ramp_filled_it(kind, disc):
         i = d.a * i + d.b_a_per_v * v_fb_prev  # the plant sees what is left after the back-EMF
         v_fb_prev = v - v_ff
     assert max(volts[:n_drop]) == pytest.approx(V_LIMIT)  # it did saturate
-    assert all(abs(c + 10.0) <= 0.5 for c in currents[n_drop + int(10.0 / (wb * ts)):])
+    assert all(abs(c + 10.0) <= 0.5 for c in currents[n_drop + int(10.0 / (wb * ts)) :])

@@ -26,9 +26,19 @@ def scipy_de(f, bounds, pop, generations, seed):
 
     d = len(bounds)
     assert pop % d == 0
-    res = differential_evolution(lambda x: f(x.T), bounds, popsize=pop // d, maxiter=generations, tol=0.0,
-                                 atol=0.0, polish=False, seed=seed, vectorized=True, updating="deferred",
-                                 init="random")
+    res = differential_evolution(
+        lambda x: f(x.T),
+        bounds,
+        popsize=pop // d,
+        maxiter=generations,
+        tol=0.0,
+        atol=0.0,
+        polish=False,
+        seed=seed,
+        vectorized=True,
+        updating="deferred",
+        init="random",
+    )
     return res.fun
 
 
@@ -64,8 +74,15 @@ def test_sade_strategy_probability_learns_after_a_learning_period():
     assert p[0] == 0.5 and len(set(p)) > 1 and all(0.0 <= v <= 1.0 for v in p)
 
 
-@pytest.mark.parametrize("name,f,dim", [("sphere", sphere, 10), ("rastrigin", rastrigin, 10),
-                                        ("sphere", sphere, 2), ("rastrigin", rastrigin, 2)])
+@pytest.mark.parametrize(
+    "name,f,dim",
+    [
+        ("sphere", sphere, 10),
+        ("rastrigin", rastrigin, 10),
+        ("sphere", sphere, 2),
+        ("rastrigin", rastrigin, 2),
+    ],
+)
 def test_sade_matches_or_beats_scipy_de_at_equal_budget(name, f, dim):
     """10 seeds, pop 30 x 50 generations each (1530 evaluations), median best value. 'Matches' =
     within 25 % or 1e-4 absolute (in 2-D both reach the optimum to < 1e-5: measured 6e-12 vs 4e-15 on
@@ -98,8 +115,16 @@ def test_vectorised_objective_equals_the_scalar_law_on_the_reference_plant(disc)
     i_ref, dist = sc.signals(ts)
     for row, (g, be) in enumerate(gains):
         loop = make_current_loop("stsmc", "q", motor, ts, stsmc_discretisation=disc, gamma=g, beta=be)
-        run = simulate_axis(loop, plant, ts, i_ref.size, lambda t: i_ref[int(round(t / ts))],
-                            lambda t: dist[int(round(t / ts))], v_limit_v=sc.v_limit_v, v_ff_v=sc.back_emf_v)
+        run = simulate_axis(
+            loop,
+            plant,
+            ts,
+            i_ref.size,
+            lambda t: i_ref[int(round(t / ts))],
+            lambda t: dist[int(round(t / ts))],
+            v_limit_v=sc.v_limit_v,
+            v_ff_v=sc.back_emf_v,
+        )
         iae = ts * sum(abs(r - i) for r, i in zip(run.i_ref_a, run.i_a))
         effort = ts * sum(abs(v) for v in run.v_v)
         assert scores.iae[row] == pytest.approx(iae, rel=1e-9)

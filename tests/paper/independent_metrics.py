@@ -20,10 +20,13 @@ def read_columns(path) -> dict[str, list[float]]:
 
 def irms(cols, motor: int, tick_s: float, window_s: float = 0.02) -> list[float]:
     n = max(1, round(window_s / tick_s))
-    p = [(a * a + b * b + c * c) / 3.0 for a, b, c in zip(cols[f"m{motor}_ia"], cols[f"m{motor}_ib"], cols[f"m{motor}_ic"])]
+    p = [
+        (a * a + b * b + c * c) / 3.0
+        for a, b, c in zip(cols[f"m{motor}_ia"], cols[f"m{motor}_ib"], cols[f"m{motor}_ic"])
+    ]
     out = []
     for k in range(len(p)):
-        part = p[max(0, k - n + 1):k + 1]
+        part = p[max(0, k - n + 1) : k + 1]
         out.append(math.sqrt(sum(part) / len(part)))
     return out
 
@@ -52,8 +55,11 @@ def recompute(cols, scenario: dict) -> list[dict]:
         peak = max(win, key=abs)
         t_next = evs[i + 1][0] if i + 1 < len(evs) else end
         steady_part = [x for tt, x in zip(t, d) if t_next - 0.05 - 1e-9 <= tt < t_next - 1e-9]
-        item = {"t0": t0, "peak_mismatch": peak,
-                "steady_mismatch": math.sqrt(sum(x * x for x in steady_part) / len(steady_part))}
+        item = {
+            "t0": t0,
+            "peak_mismatch": peak,
+            "steady_mismatch": math.sqrt(sum(x * x for x in steady_part) / len(steady_part)),
+        }
         if motor is not None:
             for role, m in (("faulty", motor), ("normal", 3 - motor)):
                 series = r[m]

@@ -70,7 +70,12 @@ def test_every_table_variant_is_a_case():
 
 @pytest.mark.parametrize("argv", [["--seeds", "0"], ["--bus", "nosuchbus:x"], ["--jobs", "0"]])
 def test_bad_arguments_exit_2_with_one_line(argv, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "emulator", "paper", "--out", str(tmp_path), *argv],
-                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "emulator", "paper", "--out", str(tmp_path), *argv],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr

@@ -25,8 +25,13 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper-smoke")
-    proc = subprocess.run([sys.executable, "-m", "emulator", "paper", "--smoke", "--out", str(out), "--quiet"],
-                          cwd=REPO, capture_output=True, text=True, timeout=900)
+    proc = subprocess.run(
+        [sys.executable, "-m", "emulator", "paper", "--smoke", "--out", str(out), "--quiet"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert proc.returncode == 0, proc.stderr
     return out
 
@@ -48,7 +53,13 @@ def test_report_has_every_table_and_figure(smoke):
     text = (smoke / "report.md").read_text()
     for n in (2, 3, 4, 5):
         assert f"## Table {n} " in text
-    for name in ("figure6_e1.png", "figure7_e2.png", "figure8_e3.png", "figure9_e4.png", "tuning_convergence.png"):
+    for name in (
+        "figure6_e1.png",
+        "figure7_e2.png",
+        "figure8_e3.png",
+        "figure9_e4.png",
+        "tuning_convergence.png",
+    ):
         assert (smoke / name).stat().st_size > 5000, name
         assert f"]({name})" in text
     assert "isolation = detected" in text and "ECU detection latency" in text
@@ -71,7 +82,9 @@ def test_tables_are_complete(smoke):
         first = _tables(sec.split("\n### ")[0])[0]
         for row in first[2:]:
             for cell in row[1:]:
-                assert re.fullmatch(r"(-?\d+\.\d+ ± \d+\.\d+|not settled within the run)( \[.*\])? \(-?[\d.]+\)", cell), cell
+                assert re.fullmatch(
+                    r"(-?\d+\.\d+ ± \d+\.\d+|not settled within the run)( \[.*\])? \(-?[\d.]+\)", cell
+                ), cell
 
 
 def test_claims_have_verdicts(smoke):
@@ -100,7 +113,9 @@ def test_metrics_json_agrees_with_an_independent_recomputation(smoke):
                     if ours[role]["settling_time"] is None:
                         assert theirs[role]["settling_time"] is None
                     else:
-                        assert ours[role]["settling_time"] == pytest.approx(theirs[role]["settling_time"], abs=1e-9)
+                        assert ours[role]["settling_time"] == pytest.approx(
+                            theirs[role]["settling_time"], abs=1e-9
+                        )
 
 
 def test_runs_went_through_the_bench_with_the_seed_noise(smoke):

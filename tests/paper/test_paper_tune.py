@@ -17,9 +17,28 @@ def test_tune_writes_gains_the_loop_reads(tmp_path):
     gains.write_text(GAINS_FILE.read_text())  # start from the shipped file: other entries must survive
     before = json.loads(gains.read_text())["gains"]
     report = tmp_path / "tune"
-    proc = subprocess.run([sys.executable, "-m", "emulator", "tune", "scenarios/paper/e3_fault_early.toml",
-                           "--out", str(gains), "--report-dir", str(report), "--pop", "10", "--generations", "8",
-                           "--quiet"], cwd=REPO, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "emulator",
+            "tune",
+            "scenarios/paper/e3_fault_early.toml",
+            "--out",
+            str(gains),
+            "--report-dir",
+            str(report),
+            "--pop",
+            "10",
+            "--generations",
+            "8",
+            "--quiet",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     record = json.loads((report / "tune.json").read_text())
     assert record["sade"]["nfev"] == record["scipy_de"]["nfev"] == record["budget_evaluations"] == 10 * 9
@@ -40,6 +59,11 @@ def test_tune_writes_gains_the_loop_reads(tmp_path):
 
 
 def test_tune_bad_scenario_exits_2(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "emulator", "tune", str(tmp_path / "missing.toml")],
-                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "emulator", "tune", str(tmp_path / "missing.toml")],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1

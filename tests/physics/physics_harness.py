@@ -24,8 +24,9 @@ def constant_speed_params(model: str = "averaged", **plant_fields) -> PlantParam
     return replace(base, motor1=replace(base.motor1, J=1e3), motor2=replace(base.motor2, J=1e3))
 
 
-def feedforward_duties(params: PlantParams, theta_e: float, omega_e: float, iq_a: float,
-                       vd_extra: float = 0.0) -> tuple[float, float, float]:
+def feedforward_duties(
+    params: PlantParams, theta_e: float, omega_e: float, iq_a: float, vd_extra: float = 0.0
+) -> tuple[float, float, float]:
     m = params.motor1
     vd = -omega_e * m.Lq * iq_a + vd_extra
     vq = m.R * iq_a + omega_e * m.psi_f
@@ -37,8 +38,9 @@ def feedforward_duties(params: PlantParams, theta_e: float, omega_e: float, iq_a
     return tuple(min(1.0, max(0.0, 0.5 + v / vdc)) for v in phase)
 
 
-def run_open_loop(params: PlantParams, speed_rad_s: float, iq_a: float, duration_s: float,
-                  open_mask: int = 0, seed: int = 0) -> dict[str, np.ndarray]:
+def run_open_loop(
+    params: PlantParams, speed_rad_s: float, iq_a: float, duration_s: float, open_mask: int = 0, seed: int = 0
+) -> dict[str, np.ndarray]:
     """Drive motor 1 (and motor 2 healthy with the same duties) for duration_s, one step per PWM period;
     returns per-period samples of motor 1 (t, id, iq, ia, ib, ic) taken at period starts."""
     plant = Plant(params, seed)
@@ -56,8 +58,15 @@ def run_open_loop(params: PlantParams, speed_rad_s: float, iq_a: float, duration
         plant.step(duties, True, duties, True, 0.0, 0.0, period)
         i_d, i_q = plant.currents(1)
         ia, ib, ic = plant.phase_currents(1)
-        for key, value in (("t", plant.t_s), ("id", i_d), ("iq", i_q), ("ia", ia), ("ib", ib), ("ic", ic),
-                           ("theta_e", p * plant.motor_angle(1))):
+        for key, value in (
+            ("t", plant.t_s),
+            ("id", i_d),
+            ("iq", i_q),
+            ("ia", ia),
+            ("ib", ib),
+            ("ic", ic),
+            ("theta_e", p * plant.motor_angle(1)),
+        ):
             out[key][k] = value
     return out
 

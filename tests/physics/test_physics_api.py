@@ -7,30 +7,45 @@ import pytest
 
 from emulator.physics import kernels
 from emulator.physics.environment import DoubleLaneChange, LoadProfile, SteeringStep
-from emulator.physics.parameters import (STEERING_WHEEL_TO_MOTOR_RATIO, PlantParams, SensorParams,
-                                         VehicleParams, plant_params_from_tables)
+from emulator.physics.parameters import (
+    STEERING_WHEEL_TO_MOTOR_RATIO,
+    PlantParams,
+    SensorParams,
+    VehicleParams,
+    plant_params_from_tables,
+)
 from emulator.physics.plant import Plant
 
 GOOD = (0.5, 0.5, 0.5)
 
 
-@pytest.mark.parametrize("kwargs,match", [
-    (dict(duties1=(math.nan, 0.5, 0.5)), r"duties1\[0\] is not finite"),
-    (dict(duties2=(0.5, math.inf, 0.5)), r"duties2\[1\] is not finite"),
-    (dict(duties1=(0.5, 0.5, 1.2)), r"duties1\[2\] = 1.2 is outside the duty range"),
-    (dict(duties2=(-0.01, 0.5, 0.5)), r"duties2\[0\] = -0.01 is outside"),
-    (dict(duties1=(0.5, 0.5)), r"three duty cycles"),
-    (dict(dt_s=0.0), r"dt_s must be a finite positive"),
-    (dict(dt_s=-1e-3), r"dt_s must be a finite positive"),
-    (dict(dt_s=math.nan), r"dt_s must be a finite positive"),
-    (dict(ext_torque1_nm=math.nan), r"ext_torque1_nm must be a finite"),
-])
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(duties1=(math.nan, 0.5, 0.5)), r"duties1\[0\] is not finite"),
+        (dict(duties2=(0.5, math.inf, 0.5)), r"duties2\[1\] is not finite"),
+        (dict(duties1=(0.5, 0.5, 1.2)), r"duties1\[2\] = 1.2 is outside the duty range"),
+        (dict(duties2=(-0.01, 0.5, 0.5)), r"duties2\[0\] = -0.01 is outside"),
+        (dict(duties1=(0.5, 0.5)), r"three duty cycles"),
+        (dict(dt_s=0.0), r"dt_s must be a finite positive"),
+        (dict(dt_s=-1e-3), r"dt_s must be a finite positive"),
+        (dict(dt_s=math.nan), r"dt_s must be a finite positive"),
+        (dict(ext_torque1_nm=math.nan), r"ext_torque1_nm must be a finite"),
+    ],
+)
 def test_bad_inputs_raise_and_integrate_nothing(kwargs, match):
     plant = Plant(PlantParams(), 0)
     plant.step((0.6, 0.5, 0.5), True, GOOD, True, 0.0, 0.0, 1e-3)
     before = plant.trace_values()
-    args = dict(duties1=GOOD, gate_enable1=True, duties2=GOOD, gate_enable2=True, ext_torque1_nm=0.0,
-                ext_torque2_nm=0.0, dt_s=1e-3)
+    args = dict(
+        duties1=GOOD,
+        gate_enable1=True,
+        duties2=GOOD,
+        gate_enable2=True,
+        ext_torque1_nm=0.0,
+        ext_torque2_nm=0.0,
+        dt_s=1e-3,
+    )
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         plant.step(**args)
@@ -52,14 +67,21 @@ def test_gate_fault_api():
 
 def test_trace_has_the_contract_columns():
     tv = Plant(PlantParams(), 0).trace_values()
-    per_motor = "ia ib ic id iq theta_m vd vq va vb vc theta_e omega_m torque load_torque fault ext_torque".split()
+    per_motor = (
+        "ia ib ic id iq theta_m vd vq va vb vc theta_e omega_m torque load_torque fault ext_torque".split()
+    )
     for name in ["rack_x", "delta_f"] + [f"m{m}_{c}" for m in (1, 2) for c in per_motor]:
         assert name in tv and isinstance(tv[name], float)
 
 
 def test_parameter_tables():
-    params = plant_params_from_tables({"motor1": {"R": 0.7185, "pole_pairs": 4}, "inverter": {"vdc": 100},
-                                       "plant": {"model": "switching", "substep_s": 25e-6}})
+    params = plant_params_from_tables(
+        {
+            "motor1": {"R": 0.7185, "pole_pairs": 4},
+            "inverter": {"vdc": 100},
+            "plant": {"model": "switching", "substep_s": 25e-6},
+        }
+    )
     assert params.motor1.R == 0.7185 and params.motor2.R == 0.958
     assert params.inverter.vdc == 100.0 and params.model == "switching" and params.substep_s == 25e-6
     with pytest.raises(ValueError, match=r"unknown key 'Rs' in \[motor2\]; allowed: R, Ld, Lq"):
@@ -93,8 +115,15 @@ def test_sensors_are_ideal_by_default_and_seeded_otherwise():
     s = plant.sense(1)
     assert (s.ia, s.ib, s.ic) == pytest.approx(plant.phase_currents(1), abs=1e-12)
     assert s.theta_m == pytest.approx(1.3) and s.theta_e == pytest.approx((4 * 1.3) % (2 * math.pi))
-    noisy = PlantParams(sensors=SensorParams(current_shunts=2, current_noise_a=0.1, current_lsb_a=0.01,
-                                             current_offset_a=(0.2, 0.0, 0.0), encoder_counts_per_rev=4096))
+    noisy = PlantParams(
+        sensors=SensorParams(
+            current_shunts=2,
+            current_noise_a=0.1,
+            current_lsb_a=0.01,
+            current_offset_a=(0.2, 0.0, 0.0),
+            encoder_counts_per_rev=4096,
+        )
+    )
     samples = []
     for seed in (7, 7, 8):
         p = Plant(noisy, seed)
@@ -112,8 +141,9 @@ def test_sensors_are_ideal_by_default_and_seeded_otherwise():
 
 
 def test_load_profile_steps_and_ramps():
-    prof = LoadProfile.from_entries([(0.1, "both", 10.0), {"t": 0.5, "motor": 1, "torque": 20.0, "ramp_s": 0.1},
-                                     (0.55, 2, 0.0)])
+    prof = LoadProfile.from_entries(
+        [(0.1, "both", 10.0), {"t": 0.5, "motor": 1, "torque": 20.0, "ramp_s": 0.1}, (0.55, 2, 0.0)]
+    )
     assert prof.torques(0.05) == (0.0, 0.0)
     assert prof.torques(0.2) == (10.0, 10.0)
     assert prof.torque(1, 0.55) == pytest.approx(15.0)
@@ -135,8 +165,20 @@ def test_double_lane_change_driver_stays_in_the_iso_lanes():
     """Ideal steering (wheel angle = request / 16) on the plant's bicycle model at 60 km/h: the pure-pursuit
     driver keeps the vehicle's centre within (lane half width - half vehicle width) of every lane centre."""
     vp = VehicleParams()
-    vehp = np.array([vp.speed_mps, vp.mass_kg, vp.yaw_inertia_kgm2, vp.a_m, vp.b_m, vp.C_f, vp.C_r, vp.trail_m,
-                     vp.sliding_slip_angle_rad, vp.min_speed_mps])
+    vehp = np.array(
+        [
+            vp.speed_mps,
+            vp.mass_kg,
+            vp.yaw_inertia_kgm2,
+            vp.a_m,
+            vp.b_m,
+            vp.C_f,
+            vp.C_r,
+            vp.trail_m,
+            vp.sliding_slip_angle_rad,
+            vp.min_speed_mps,
+        ]
+    )
     driver = DoubleLaneChange(speed_mps=vp.speed_mps)
     track = driver.track
     halves = track.lane_half_widths_m(vp.width_m)

@@ -15,9 +15,15 @@ RATED = constant_speed_params().motor1.rated_current_a
 CASES = [(speed, iq, mask) for speed in (20.0, 80.0) for iq in (20.0, -20.0) for mask in (0, 1)]
 
 
-@pytest.mark.parametrize("speed,iq,mask", CASES,
-                         ids=[f"{'low' if s < 50 else 'high'}-{'motoring' if i > 0 else 'generating'}-"
-                              f"{'S1open' if m else 'healthy'}" for s, i, m in CASES])
+@pytest.mark.parametrize(
+    "speed,iq,mask",
+    CASES,
+    ids=[
+        f"{'low' if s < 50 else 'high'}-{'motoring' if i > 0 else 'generating'}-"
+        f"{'S1open' if m else 'healthy'}"
+        for s, i, m in CASES
+    ],
+)
 def test_averaged_matches_switch_level(speed, iq, mask):
     avg = run_open_loop(constant_speed_params("averaged"), speed, iq, 0.2, mask)
     ref = run_open_loop(constant_speed_params("switching"), speed, iq, 0.2, mask)

@@ -61,8 +61,15 @@ def test_gear_twist_matches_the_load_difference():
         for _ in range(4):
             theta = params.motor1.pole_pairs * plant.motor_angle(1)
             theta2 = params.motor2.pole_pairs * plant.motor_angle(2)
-            plant.step(_duties(params, theta, 0.0, 40.0), True, _duties(params, theta2, 0.0, 40.0), True,
-                       10.0, 0.0, 0.25e-3)
+            plant.step(
+                _duties(params, theta, 0.0, 40.0),
+                True,
+                _duties(params, theta2, 0.0, 40.0),
+                True,
+                10.0,
+                0.0,
+                0.25e-3,
+            )
         twist.append(plant.motor_angle(1) - plant.motor_angle(2))
     expected = ((plant.electromagnetic_torque(1) - 10.0) - plant.electromagnetic_torque(2)) / K
     assert abs(expected) > 0.005  # a measurable twist (rad)

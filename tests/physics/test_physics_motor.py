@@ -66,8 +66,10 @@ def _energy_run(params, steps, dq_cmd, ext):
     damp = (mech.c_m1, mech.c_m2)
 
     def stored(tv):
-        mag = sum(0.75 * (mo.Ld * tv[f"m{i}_id"] ** 2 + mo.Lq * tv[f"m{i}_iq"] ** 2)
-                  for i, mo in zip((1, 2), motors))
+        mag = sum(
+            0.75 * (mo.Ld * tv[f"m{i}_id"] ** 2 + mo.Lq * tv[f"m{i}_iq"] ** 2)
+            for i, mo in zip((1, 2), motors)
+        )
         kin = sum(0.5 * mo.J * tv[f"m{i}_omega_m"] ** 2 for i, mo in zip((1, 2), motors))
         kin += 0.5 * m_eff * tv["rack_v"] ** 2
         pot = sum(0.5 * k * (tv[f"m{i}_theta_m"] - ratio * tv["rack_x"]) ** 2 for i, k in zip((1, 2), stiff))
@@ -94,8 +96,12 @@ def _energy_run(params, steps, dq_cmd, ext):
             pre = f"m{i}_"
             i_d = 0.5 * (before[pre + "id"] + after[pre + "id"])
             i_q = 0.5 * (before[pre + "iq"] + after[pre + "iq"])
-            sq = 0.5 * (before[pre + "id"] ** 2 + after[pre + "id"] ** 2 + before[pre + "iq"] ** 2
-                        + after[pre + "iq"] ** 2)
+            sq = 0.5 * (
+                before[pre + "id"] ** 2
+                + after[pre + "id"] ** 2
+                + before[pre + "iq"] ** 2
+                + after[pre + "iq"] ** 2
+            )
             e["input"] += 1.5 * (after[pre + "vd"] * i_d + after[pre + "vq"] * i_q) * h
             e["copper"] += 1.5 * mo.R * sq * h
             e["external"] += ext[i - 1] * 0.5 * (before[pre + "omega_m"] + after[pre + "omega_m"]) * h

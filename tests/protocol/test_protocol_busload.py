@@ -6,7 +6,14 @@ import sys
 import pytest
 
 from emulator.cli import main
-from emulator.protocol import BusConfig, bus_load, classical_frame_bits, fd_frame_bits, format_line, parse_line
+from emulator.protocol import (
+    BusConfig,
+    bus_load,
+    classical_frame_bits,
+    fd_frame_bits,
+    format_line,
+    parse_line,
+)
 from emulator.protocol.candump import CandumpFormatError
 
 from pathlib import Path
@@ -41,9 +48,9 @@ def test_bus_load_and_default_configuration(proto):
     vehicle = next(m for m in io if m.name == "PLANT_Vehicle")
     assert vehicle.load(fd_1m_5m) == pytest.approx(135e-6 / 1e-3)
     assert bus_load(control, fd_1m_5m) < 0.5 and bus_load(io, fd_1m_5m) < 0.5
-    assert bus_load(proto.schedule(), fd_1m_5m) > 0.5   # why the io segment exists
+    assert bus_load(proto.schedule(), fd_1m_5m) > 0.5  # why the io segment exists
     with pytest.raises(ValueError):
-        bus_load(control, BusConfig(1_000_000, None))    # classical bus, FD frames
+        bus_load(control, BusConfig(1_000_000, None))  # classical bus, FD frames
 
 
 def test_dbc_command_default_fits_and_single_bus_does_not(capsys):
@@ -53,7 +60,7 @@ def test_dbc_command_default_fits_and_single_bus_does_not(capsys):
         assert name in out
     assert "CAN FD 1M/5M on vcan0" in out and "CAN FD 1M/5M on vcan1" in out and "CAN FD 500k/2M" in out
     assert main(["dbc", "--single-bus"]) == 1
-    assert main(["dbc", "--fd-data-bitrate", "0"]) == 1         # a classical bus cannot carry the FD frames
+    assert main(["dbc", "--fd-data-bitrate", "0"]) == 1  # a classical bus cannot carry the FD frames
     assert main(["dbc", "--bitrate", "500k", "--fd-data-bitrate", "2M"]) == 1
     assert main(["dbc", "--io-channel", "vcan7"]) == 0
     assert "on vcan7" in capsys.readouterr().out
@@ -72,11 +79,21 @@ def test_candump_lines_round_trip():
     line = format_line(1700000000.123456, "vcan0", 0x123, bytes.fromhex("DEADBEEF"))
     assert line == "(1700000000.123456) vcan0 123#DEADBEEF"
     frame = parse_line(line)
-    assert (frame.frame_id, frame.data, frame.is_fd, frame.channel) == (0x123, bytes.fromhex("DEADBEEF"), False, "vcan0")
+    assert (frame.frame_id, frame.data, frame.is_fd, frame.channel) == (
+        0x123,
+        bytes.fromhex("DEADBEEF"),
+        False,
+        "vcan0",
+    )
     fd = format_line(1.5, "vcan1", 0x60, bytes(range(16)), is_fd=True)
     assert fd == "(1.500000) vcan1 060##1" + bytes(range(16)).hex().upper()
     back = parse_line(fd)
-    assert back.is_fd and back.bitrate_switch and not back.error_state_indicator and back.data == bytes(range(16))
+    assert (
+        back.is_fd
+        and back.bitrate_switch
+        and not back.error_state_indicator
+        and back.data == bytes(range(16))
+    )
     ext = parse_line(format_line(2.0, "can0", 0x1ABCDE, b"\x01"))
     assert ext.is_extended and ext.frame_id == 0x1ABCDE
     assert parse_line("(3.000000) vcan0 123#R").is_remote
@@ -95,8 +112,9 @@ def test_cantools_decode_reads_our_log_classical_and_fd(proto, tmp_path):
         if e2e:
             values = {k2: v for k2, v in values.items() if k2 not in (e2e.crc_signal, e2e.counter_signal)}
         data = proto.sender(name).encode(values)
-        lines.append(format_line(1700000000 + k * 1e-3, "vcan0", proto.frame_id(name), data,
-                                 is_fd=proto.is_fd(name)))
+        lines.append(
+            format_line(1700000000 + k * 1e-3, "vcan0", proto.frame_id(name), data, is_fd=proto.is_fd(name))
+        )
     log = tmp_path / "can.log"
     log.write_text("\n".join(lines) + "\n")
     cantools = [sys.executable, "-m", "cantools", "decode", str(DBC_DIR / "sbw.dbc")]
@@ -104,7 +122,7 @@ def test_cantools_decode_reads_our_log_classical_and_fd(proto, tmp_path):
     assert result.returncode == 0, result.stderr
     out = result.stdout
     decoded = [line for line in out.splitlines() if line.startswith("(")]
-    assert len(decoded) == len(lines)                      # one decoded line per frame
+    assert len(decoded) == len(lines)  # one decoded line per frame
     assert "Unknown" not in out and "error" not in out.lower()
     for name in proto.names:
-        assert f"::\n{name}(" in out, name                 # every message decoded by name
+        assert f"::\n{name}(" in out, name  # every message decoded by name

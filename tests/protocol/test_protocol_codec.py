@@ -6,8 +6,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from emulator.protocol import (FrameLengthError, ProtocolError, SignalRangeError, SignalSetError,
-                               UnknownMessageError)
+from emulator.protocol import (
+    FrameLengthError,
+    ProtocolError,
+    SignalRangeError,
+    SignalSetError,
+    UnknownMessageError,
+)
 from emulator.protocol.database import default_dbc_dir
 from emulator.protocol import Protocol
 
@@ -73,7 +78,9 @@ def test_out_of_range_and_non_finite_rejected_on_send(name):
     sender = PROTO.sender(name)
     e2e = PROTO.spec(name).e2e
     base = {s.name: max(s.minimum, min(0, s.maximum)) for s in codec.signals}
-    payload_signals = {k: v for k, v in base.items() if not e2e or k not in (e2e.crc_signal, e2e.counter_signal)}
+    payload_signals = {
+        k: v for k, v in base.items() if not e2e or k not in (e2e.crc_signal, e2e.counter_signal)
+    }
     for s in codec.signals:
         if e2e and s.name in (e2e.crc_signal, e2e.counter_signal):
             continue

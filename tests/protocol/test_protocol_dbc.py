@@ -33,12 +33,26 @@ ENUMS = {
     "Controller": {0: "pi", 1: "stsmc", 2: "hinf", 3: "sade_stsmc"},
     "Coupling": {0: "none", 1: "pid", 2: "fuzzy_pid"},
     "State": {0: "init", 2: "run", 3: "degraded", 5: "gates_off", 6: "fault"},
-    "FaultCode": {0: "none", 1: "open_S1", 6: "open_S6", 7: "open_phase_a", 9: "open_phase_c",
-                  11: "overcurrent", 12: "sensor_input_lost", 13: "supervisor_lost"},
+    "FaultCode": {
+        0: "none",
+        1: "open_S1",
+        6: "open_S6",
+        7: "open_phase_a",
+        9: "open_phase_c",
+        11: "overcurrent",
+        12: "sensor_input_lost",
+        13: "supervisor_lost",
+    },
     "BenchState": {0: "waiting", 1: "running", 2: "stopping"},
     "NodeState": {0: "starting", 1: "ready", 2: "running"},
-    "Kind": {1: "gate_open", 3: "frame_drop", 4: "frame_corrupt", 5: "frame_delay", 8: "node_kill",
-             9: "node_freeze"},
+    "Kind": {
+        1: "gate_open",
+        3: "frame_drop",
+        4: "frame_corrupt",
+        5: "frame_delay",
+        8: "node_kill",
+        9: "node_freeze",
+    },
 }
 
 
@@ -80,8 +94,11 @@ def test_cantools_and_canmatrix_agree_on_ids_lengths_and_layouts(cantools_dbs, c
             for signal in message.signals:
                 other = frame.signal_by_name(signal.name)
                 assert other.is_little_endian and signal.byte_order == "little_endian"
-                assert (other.start_bit, other.size, bool(other.is_signed)) == \
-                       (signal.start, signal.length, signal.is_signed), signal.name
+                assert (other.start_bit, other.size, bool(other.is_signed)) == (
+                    signal.start,
+                    signal.length,
+                    signal.is_signed,
+                ), signal.name
                 assert float(other.factor) == pytest.approx(signal.scale, rel=1e-12)
                 assert float(other.offset) == pytest.approx(signal.offset, abs=1e-12)
                 assert float(other.min) == pytest.approx(signal.minimum, rel=1e-9, abs=1e-12)
@@ -222,11 +239,23 @@ def test_protocol_loader_agrees_with_cantools(proto, cantools_dbs):
     assert set(proto.names) == {m.name for m in messages}
     for m in messages:
         spec = proto.spec(m.name)
-        assert (spec.frame_id, spec.length, spec.is_fd, spec.sender) == (m.frame_id, m.length, m.is_fd, m.senders[0])
+        assert (spec.frame_id, spec.length, spec.is_fd, spec.sender) == (
+            m.frame_id,
+            m.length,
+            m.is_fd,
+            m.senders[0],
+        )
         assert proto.name_of(m.frame_id) == m.name
         assert (spec.e2e is not None) == (m.senders[0] in PROTECTED_SENDERS)
         assert spec.segment in ("control", "io")
     assert proto.version == 1
     # the io segment is exactly the plant I/O
     io = {s.name for s in proto.specs() if s.segment == "io"}
-    assert io == {"ECU1_Duty", "ECU2_Duty", "PLANT_M1_Sense", "PLANT_M2_Sense", "PLANT_Vehicle", "FI_GateFault"}
+    assert io == {
+        "ECU1_Duty",
+        "ECU2_Duty",
+        "PLANT_M1_Sense",
+        "PLANT_M2_Sense",
+        "PLANT_Vehicle",
+        "FI_GateFault",
+    }

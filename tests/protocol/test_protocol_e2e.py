@@ -6,11 +6,26 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from emulator.protocol import (E2EConfig, E2EState, P01Status, p01_crc_ok, p01_protect, truncate_tick,
-                               unwrap_tick)
+from emulator.protocol import (
+    E2EConfig,
+    E2EState,
+    P01Status,
+    p01_crc_ok,
+    p01_protect,
+    truncate_tick,
+    unwrap_tick,
+)
 
-PROTECTED = ("SUP_MotorCmd", "ECU1_Status", "ECU2_Status", "ECU1_Duty", "ECU2_Duty",
-             "ECU1_Hello", "ECU2_Hello", "SUP_Hello")
+PROTECTED = (
+    "SUP_MotorCmd",
+    "ECU1_Status",
+    "ECU2_Status",
+    "ECU1_Duty",
+    "ECU2_Duty",
+    "ECU1_Hello",
+    "ECU2_Hello",
+    "SUP_Hello",
+)
 
 
 def crc8_j1850_p01(data_id: int, payload_after_crc: bytes) -> int:
@@ -116,9 +131,9 @@ class Link:
 def test_start_up_goes_nodata_init_valid(proto):
     link = Link(proto)
     assert link.rx.state is E2EState.NODATA
-    assert link.cycle() == ([], E2EState.NODATA)            # nothing yet: NONEWDATA keeps NODATA
+    assert link.cycle() == ([], E2EState.NODATA)  # nothing yet: NONEWDATA keeps NODATA
     assert link.cycle(link.frame()) == ([P01Status.INITIAL], E2EState.INIT)
-    assert link.cycle(link.frame()) == ([P01Status.OK], E2EState.VALID)   # min_ok_init = 2
+    assert link.cycle(link.frame()) == ([P01Status.OK], E2EState.VALID)  # min_ok_init = 2
 
 
 def test_one_corrupted_byte_is_wrongcrc_and_two_make_invalid(proto):
@@ -153,7 +168,7 @@ def test_repeated_counter(proto):
     link.good(6)
     frame = link.frame()
     assert link.cycle(frame)[0] == [P01Status.OK]
-    statuses, state = link.cycle(frame)   # the same frame again (stale)
+    statuses, state = link.cycle(frame)  # the same frame again (stale)
     assert statuses == [P01Status.REPEATED] and state is E2EState.VALID
     assert not link.rx.receive(frame, 0.1).usable
     # a frozen sender: the same frame every cycle -> INVALID after 3 repeats in the window
@@ -168,7 +183,7 @@ def test_repeated_counter(proto):
 def test_skipped_counter_is_wrongsequence_then_resyncs(proto):
     link = Link(proto)
     link.good(6)
-    link.tx.counter = (link.tx.counter + 4) % 15           # the sender skips 4 counter values
+    link.tx.counter = (link.tx.counter + 4) % 15  # the sender skips 4 counter values
     statuses, state = link.cycle(link.frame())
     assert statuses == [P01Status.WRONGSEQUENCE] and state is E2EState.VALID
     assert link.cycle(link.frame())[0] == [P01Status.OK]  # re-synchronised on the new counter
@@ -185,8 +200,8 @@ def test_skipped_counter_is_wrongsequence_then_resyncs(proto):
 def test_lost_frame_after_a_silent_cycle_is_oksomelost(proto):
     link = Link(proto)
     link.good(6)
-    link.frame()                                             # sent but lost on the wire
-    assert link.cycle() == ([], E2EState.VALID)              # NONEWDATA widens MaxDeltaCounter to 2
+    link.frame()  # sent but lost on the wire
+    assert link.cycle() == ([], E2EState.VALID)  # NONEWDATA widens MaxDeltaCounter to 2
     statuses, state = link.cycle(link.frame())
     assert statuses == [P01Status.OKSOMELOST] and state is E2EState.VALID
     assert link.rx.counts.lost_frames == 1
@@ -223,7 +238,7 @@ def test_timeout_forces_invalid_even_when_polled_rarely(proto):
 
 def test_never_heard_sender_stays_nodata_and_times_out(proto):
     rx = proto.receiver("ECU2_Status")
-    assert rx.timeout_s == pytest.approx(0.005)          # default: 5 cycle times
+    assert rx.timeout_s == pytest.approx(0.005)  # default: 5 cycle times
     for k in range(10):
         rx.poll(k * 1e-3)
     assert rx.state is E2EState.NODATA and rx.timed_out(0.009)
@@ -231,7 +246,16 @@ def test_never_heard_sender_stays_nodata_and_times_out(proto):
 
 def test_unprotected_receiver_has_the_same_state_machine(proto):
     tx, rx = proto.sender("PLANT_M1_Sense"), proto.receiver("PLANT_M1_Sense")
-    values = {"Tick": 1, "Ia": 1.0, "Ib": -0.5, "Ic": -0.5, "ThetaE": 1.0, "OmegaM": 3.0, "ThetaM": 12.0, "Vdc": 150}
+    values = {
+        "Tick": 1,
+        "Ia": 1.0,
+        "Ib": -0.5,
+        "Ic": -0.5,
+        "ThetaE": 1.0,
+        "OmegaM": 3.0,
+        "ThetaM": 12.0,
+        "Vdc": 150,
+    }
     assert rx.receive(tx.encode(values), 0.0).status is P01Status.OK
     rx.poll(0.0)
     rx.receive(tx.encode(values), 0.001)
@@ -274,9 +298,13 @@ def test_unwrap_tick_recovers_ticks_within_half_the_range(reference, offset):
 
 
 def test_peek_tick(proto):
-    frame = proto.sender("ECU1_Duty").encode({"GateEnable": 1, "Tick": truncate_tick(70000), "DutyA": 0.1,
-                                              "DutyB": 0.2, "DutyC": 0.3})
+    frame = proto.sender("ECU1_Duty").encode(
+        {"GateEnable": 1, "Tick": truncate_tick(70000), "DutyA": 0.1, "DutyB": 0.2, "DutyC": 0.3}
+    )
     assert proto.peek_tick("ECU1_Duty", frame, reference_tick=69990) == 70000
     tick32 = proto.encode("PLANT_Tick", {"Tick": 4_000_000_000, "BenchState": "running"})
     assert proto.peek_tick("PLANT_Tick", tick32, reference_tick=0) == 4_000_000_000
-    assert proto.peek_tick("PLANT_Hello", proto.encode("PLANT_Hello", {"NodeState": 1, "ProtocolVersion": 1}), 0) is None
+    assert (
+        proto.peek_tick("PLANT_Hello", proto.encode("PLANT_Hello", {"NodeState": 1, "ProtocolVersion": 1}), 0)
+        is None
+    )

@@ -33,7 +33,7 @@ MODE_ENV = "SBW_HIL_SOCKETCAN"
 
 @dataclass
 class GroupState:
-    mode: str = "unused"            # native | vm | skip | unused (no socketcan test selected)
+    mode: str = "unused"  # native | vm | skip | unused (no socketcan test selected)
     reason: str = ""
     created: list[str] = field(default_factory=list)
     vm_group: VmGroupRun | None = None
@@ -117,9 +117,13 @@ def pytest_collection_modifyitems(session, config, items) -> None:
         for item in in_vm_items:
             item.add_marker(pytest.mark.skip(reason=f"SocketCAN not available: {state.reason}"))
     elif state.mode == "vm":
-        state.vm_group = VmGroupRun(rootdir=Path(config.rootpath), nodeids=[item.nodeid for item in in_vm_items])
-        twins = {id(item): VmTwinItem.from_parent(item.parent, name=item.name, group=state.vm_group, original=item)
-                 for item in in_vm_items}
+        state.vm_group = VmGroupRun(
+            rootdir=Path(config.rootpath), nodeids=[item.nodeid for item in in_vm_items]
+        )
+        twins = {
+            id(item): VmTwinItem.from_parent(item.parent, name=item.name, group=state.vm_group, original=item)
+            for item in in_vm_items
+        }
         items[:] = [twins.get(id(item), item) for item in items]
 
 
@@ -136,17 +140,26 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
         return
     write = terminalreporter.write_sep
     if state.mode == "skip":
-        write("!", f"SocketCAN tests did NOT run ({state.counted} skipped): {state.reason}", red=True, bold=True)
+        write(
+            "!", f"SocketCAN tests did NOT run ({state.counted} skipped): {state.reason}", red=True, bold=True
+        )
     elif state.mode == "vm":
         group = state.vm_group
         if group is None or group.results is None:
             write("-", "SocketCAN tests: the vcan VM was not started (no twin ran)", yellow=True)
         else:
-            line = (f"SocketCAN tests ran inside the vcan VM ({group.timing or 'no timing'}; "
-                    f"wall {group.wall_s:.1f} s): {group.summary or 'no inner summary'}; log {group.log_path}")
+            line = (
+                f"SocketCAN tests ran inside the vcan VM ({group.timing or 'no timing'}; "
+                f"wall {group.wall_s:.1f} s): {group.summary or 'no inner summary'}; log {group.log_path}"
+            )
             bad = group.error is not None
-            write("=" if not bad else "!", line + (f"; VM error: {group.error}" if bad else ""),
-                  green=not bad, red=bad, bold=bad)
+            write(
+                "=" if not bad else "!",
+                line + (f"; VM error: {group.error}" if bad else ""),
+                green=not bad,
+                red=bad,
+                bold=bad,
+            )
     else:
         write("-", f"SocketCAN tests ran natively ({state.reason})")
 

@@ -24,16 +24,42 @@ CANFD_FDF = 0x04
 
 
 def sbw(*args: str, timeout_s: float = RUN_TIMEOUT_S) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "emulator", *args], cwd=REPO, env=CHILD_ENV,
-                          capture_output=True, text=True, timeout=timeout_s)
+    return subprocess.run(
+        [sys.executable, "-m", "emulator", *args],
+        cwd=REPO,
+        env=CHILD_ENV,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
 
 
 def start_node(name: str, scenario: Path | str, bus: str, out: Path, *extra: str) -> subprocess.Popen:
     """`sbw-hil node NAME ... --announce-ready` as its own process (it prints `ready` once its bus is open)."""
-    return subprocess.Popen([sys.executable, "-m", "emulator", "node", name, "--scenario", str(scenario),
-                             "--bus", bus, "--out", str(out), "--stats", str(out / "nodes" / f"{name}.json"),
-                             "--announce-ready", *extra],
-                            cwd=REPO, env=CHILD_ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "emulator",
+            "node",
+            name,
+            "--scenario",
+            str(scenario),
+            "--bus",
+            bus,
+            "--out",
+            str(out),
+            "--stats",
+            str(out / "nodes" / f"{name}.json"),
+            "--announce-ready",
+            *extra,
+        ],
+        cwd=REPO,
+        env=CHILD_ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 @dataclass
@@ -63,8 +89,13 @@ def frame_of(line: str) -> tuple[int, bytes, bool]:
 
 def cantools_decode(lines: list[str]) -> list[str]:
     """`cantools decode --single-line dbc/sbw.dbc` of the lines, one output line each."""
-    done = subprocess.run([str(Path(sys.executable).with_name("cantools")), "decode", "--single-line", str(DBC)],
-                          input="\n".join(lines) + "\n", capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [str(Path(sys.executable).with_name("cantools")), "decode", "--single-line", str(DBC)],
+        input="\n".join(lines) + "\n",
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr
     return [line for line in done.stdout.splitlines() if line.strip()]
 

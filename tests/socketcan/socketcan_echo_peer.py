@@ -20,8 +20,15 @@ def main() -> int:
             if msg is None:
                 print("TIMEOUT", flush=True)
                 return 3
-            bus.send(can.Message(arbitration_id=msg.arbitration_id + 1, is_extended_id=msg.is_extended_id,
-                                 data=msg.data, is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch))
+            bus.send(
+                can.Message(
+                    arbitration_id=msg.arbitration_id + 1,
+                    is_extended_id=msg.is_extended_id,
+                    data=msg.data,
+                    is_fd=msg.is_fd,
+                    bitrate_switch=msg.bitrate_switch,
+                )
+            )
     print(f"DONE {os.getpid()}", flush=True)
     return 0
 

@@ -16,11 +16,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-ARPHRD_CAN = 280          # /sys/class/net/DEV/type of a CAN device
+ARPHRD_CAN = 280  # /sys/class/net/DEV/type of a CAN device
 IFF_UP = 0x1
-IFF_ECHO = 0x40000        # the driver loops sent frames back (after the qdisc); vcan's echo=1
+IFF_ECHO = 0x40000  # the driver loops sent frames back (after the qdisc); vcan's echo=1
 CANFD_MTU = 72
-READY_WAIT_S = 20.0       # how long a started candump may take to bind (TCG VM: exec over 9p is slow)
+READY_WAIT_S = 20.0  # how long a started candump may take to bind (TCG VM: exec over 9p is slow)
 
 
 def _sysfs(dev: str, name: str) -> str | None:
@@ -45,8 +45,13 @@ def vcan_state(dev: str) -> VcanState:
     if dev_type is None:
         return VcanState(exists=False)
     flags = int(_sysfs(dev, "flags") or "0", 16)
-    return VcanState(exists=True, is_can=int(dev_type) == ARPHRD_CAN, up=bool(flags & IFF_UP),
-                     mtu=int(_sysfs(dev, "mtu") or "0"), echo=bool(flags & IFF_ECHO))
+    return VcanState(
+        exists=True,
+        is_can=int(dev_type) == ARPHRD_CAN,
+        up=bool(flags & IFF_UP),
+        mtu=int(_sysfs(dev, "mtu") or "0"),
+        echo=bool(flags & IFF_ECHO),
+    )
 
 
 def usable_vcan(dev: str) -> tuple[bool, str]:
@@ -75,9 +80,11 @@ def create_vcan(dev: str, mtu: int = CANFD_MTU) -> tuple[bool, str]:
         return False, "not root (creating a vcan device needs CAP_NET_ADMIN)"
     if shutil.which("modprobe"):
         _run(["modprobe", "vcan"])
-    for argv in (["ip", "link", "add", "dev", dev, "type", "vcan"],
-                 ["ip", "link", "set", dev, "mtu", str(mtu)],
-                 ["ip", "link", "set", dev, "up"]):
+    for argv in (
+        ["ip", "link", "add", "dev", dev, "type", "vcan"],
+        ["ip", "link", "set", dev, "mtu", str(mtu)],
+        ["ip", "link", "set", dev, "up"],
+    ):
         done = _run(argv)
         if done.returncode != 0:
             if argv[2] != "add":
@@ -122,13 +129,17 @@ class CandumpCapture:
         self.stderr = ""
 
     def start(self) -> "CandumpCapture":
-        self._process = subprocess.Popen(self._argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self._process = subprocess.Popen(
+            self._argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
         self._reader = threading.Thread(target=self._read, args=(self._process.stdout,), daemon=True)
         self._reader.start()
         deadline = time.monotonic() + READY_WAIT_S
         while not _waiting_in_select(self._process.pid):
             if self._process.poll() is not None:
-                raise RuntimeError(f"candump exited with {self._process.returncode}: {self._process.stderr.read()}")
+                raise RuntimeError(
+                    f"candump exited with {self._process.returncode}: {self._process.stderr.read()}"
+                )
             if time.monotonic() > deadline:
                 self.stop()
                 raise RuntimeError(f"candump did not bind within {READY_WAIT_S} s")
@@ -167,6 +178,7 @@ class CandumpCapture:
 
     def messages(self):
         import can  # python-can; imported lazily so the conftest stays light
+
         return list(can.io.CanutilsLogReader(io.StringIO("\n".join(self.lines) + "\n")))
 
     def __enter__(self) -> "CandumpCapture":
@@ -185,7 +197,9 @@ class CangwRules:
     def add(self, *args: str) -> None:
         done = _run(["cangw", "-A", *args])
         if done.returncode != 0:
-            raise RuntimeError(f"cangw -A {' '.join(args)} failed: {done.stderr.strip() or done.stdout.strip()}")
+            raise RuntimeError(
+                f"cangw -A {' '.join(args)} failed: {done.stderr.strip() or done.stdout.strip()}"
+            )
         self.added.append(list(args))
 
     def listing(self) -> str:

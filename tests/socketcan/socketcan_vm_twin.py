@@ -23,8 +23,8 @@ from pathlib import Path
 
 import pytest
 
-INNER_ENV = "SBW_HIL_SOCKETCAN_INNER"        # "1" in the inner run: never start another VM
-REPORT_ENV = "SBW_HIL_SOCKETCAN_REPORT"      # path of the inner run's JSON report
+INNER_ENV = "SBW_HIL_SOCKETCAN_INNER"  # "1" in the inner run: never start another VM
+REPORT_ENV = "SBW_HIL_SOCKETCAN_REPORT"  # path of the inner run's JSON report
 VM_TIMEOUT_ENV = "SBW_HIL_SOCKETCAN_VM_TIMEOUT"
 DEFAULT_VM_TIMEOUT_S = 900.0
 
@@ -48,10 +48,29 @@ class VmGroupRun:
 
     def command(self, report_path: Path) -> list[str]:
         timeout = os.environ.get(VM_TIMEOUT_ENV, str(DEFAULT_VM_TIMEOUT_S))
-        return [str(self.rootdir / "scripts" / "vcan-vm"), "--timeout", timeout, "--timing",
-                "--env", f"{INNER_ENV}=1", "--env", f"{REPORT_ENV}={report_path}",
-                "--", sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q", "-o", "addopts=-ra", "--durations=12",
-                "--rootdir", str(self.rootdir), *self.nodeids]
+        return [
+            str(self.rootdir / "scripts" / "vcan-vm"),
+            "--timeout",
+            timeout,
+            "--timing",
+            "--env",
+            f"{INNER_ENV}=1",
+            "--env",
+            f"{REPORT_ENV}={report_path}",
+            "--",
+            sys.executable,
+            "-m",
+            "pytest",
+            "-p",
+            "no:cacheprovider",
+            "-q",
+            "-o",
+            "addopts=-ra",
+            "--durations=12",
+            "--rootdir",
+            str(self.rootdir),
+            *self.nodeids,
+        ]
 
     def run(self) -> None:
         work = self.rootdir / ".vm"
@@ -60,8 +79,13 @@ class VmGroupRun:
         self.log_path = work / "socketcan-inner.log"
         report_path.unlink(missing_ok=True)
         t0 = time.monotonic()
-        done = subprocess.run(self.command(report_path), cwd=self.rootdir, stdin=subprocess.DEVNULL,
-                              capture_output=True, text=True)
+        done = subprocess.run(
+            self.command(report_path),
+            cwd=self.rootdir,
+            stdin=subprocess.DEVNULL,
+            capture_output=True,
+            text=True,
+        )
         self.wall_s = time.monotonic() - t0
         self.log_path.write_text(done.stdout + "\n--- stderr ---\n" + done.stderr)
         tail = [line for line in done.stdout.splitlines() if line.strip()]
@@ -77,8 +101,10 @@ class VmGroupRun:
         except (OSError, ValueError):
             self.results = {}
             if self.error is None:
-                self.error = (f"the inner pytest wrote no report (exit {done.returncode}); "
-                              f"stderr: {done.stderr.strip()[-800:]}")
+                self.error = (
+                    f"the inner pytest wrote no report (exit {done.returncode}); "
+                    f"stderr: {done.stderr.strip()[-800:]}"
+                )
 
     def result_for(self, nodeid: str) -> dict:
         if self.results is None:
@@ -86,8 +112,11 @@ class VmGroupRun:
         if nodeid in self.results:
             return self.results[nodeid]
         why = self.error or "the inner run did not report this test"
-        return {"outcome": "failed", "ran": False,
-                "text": f"[did not run inside the vcan VM] {why} (log: {self.log_path})"}
+        return {
+            "outcome": "failed",
+            "ran": False,
+            "text": f"[did not run inside the vcan VM] {why} (log: {self.log_path})",
+        }
 
 
 class VmTwinItem(pytest.Item):

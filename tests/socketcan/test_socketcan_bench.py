@@ -26,14 +26,24 @@ def demo_on_vcan(vcan_channel, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("demo-vcan")
     with CandumpCapture(vcan_channel) as capture:
-        done = sbw("run", "scenarios/demo.toml", "--bus", f"socketcan:{vcan_channel}", "--out", str(out / "run"),
-                   "--no-figures", "--quiet", *OVERRIDES)
+        done = sbw(
+            "run",
+            "scenarios/demo.toml",
+            "--bus",
+            f"socketcan:{vcan_channel}",
+            "--out",
+            str(out / "run"),
+            "--no-figures",
+            "--quiet",
+            *OVERRIDES,
+        )
         run = RunDir(out / "run")
         expected = len(run.log_lines()) if (out / "run" / "can.log").exists() else 0
         lines = capture.stop(expect=expected)
     assert done.returncode == 0, done.stderr
-    offline = sbw("offline", "scenarios/demo.toml", "--out", str(out / "offline"), "--no-figures", "--quiet",
-                  *OVERRIDES)
+    offline = sbw(
+        "offline", "scenarios/demo.toml", "--out", str(out / "offline"), "--no-figures", "--quiet", *OVERRIDES
+    )
     assert offline.returncode == 0, offline.stderr
     return run, lines, RunDir(out / "offline")
 

@@ -15,9 +15,11 @@ import pytest
 
 from socketcan_bench_support import RunDir, cantools_decode, frame_of, sbw
 
-FAULTS = ("faults=[{t=0.05,kind='frame_drop',message='SUP_MotorCmd',duration_s=0.004},"
-          "{t=0.08,kind='frame_delay',message='SUP_MotorCmd',duration_s=0.002,delay_ticks=2},"
-          "{t=0.11,kind='frame_corrupt',message='SUP_MotorCmd',duration_s=0.004}]")
+FAULTS = (
+    "faults=[{t=0.05,kind='frame_drop',message='SUP_MotorCmd',duration_s=0.004},"
+    "{t=0.08,kind='frame_delay',message='SUP_MotorCmd',duration_s=0.002,delay_ticks=2},"
+    "{t=0.11,kind='frame_corrupt',message='SUP_MotorCmd',duration_s=0.004}]"
+)
 OVERRIDES = ["--set", "duration_s=0.15", "--set", FAULTS]
 DROPPED, DELAYED, CORRUPTED = 5, 3, 5  # ticks 50-54, 80-82, 110-114 (windows include both ends)
 
@@ -28,14 +30,30 @@ def faults_on_vcan(vcan_channel, vcan_second_channel, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("faults-vcan")
     with CandumpCapture(vcan_channel) as main_capture, CandumpCapture(vcan_second_channel) as segment_capture:
-        done = sbw("run", "scenarios/faults/frame_loss.toml", "--bus", f"socketcan:{vcan_channel}",
-                   "--out", str(out / "run"), "--no-figures", "--quiet", *OVERRIDES)
+        done = sbw(
+            "run",
+            "scenarios/faults/frame_loss.toml",
+            "--bus",
+            f"socketcan:{vcan_channel}",
+            "--out",
+            str(out / "run"),
+            "--no-figures",
+            "--quiet",
+            *OVERRIDES,
+        )
         run = RunDir(out / "run")
         main_lines = main_capture.stop(expect=len(run.log_lines()) if done.returncode == 0 else None)
         segment_lines = segment_capture.stop()
     assert done.returncode == 0, done.stderr
-    offline = sbw("offline", "scenarios/faults/frame_loss.toml", "--out", str(out / "offline"), "--no-figures",
-                  "--quiet", *OVERRIDES)
+    offline = sbw(
+        "offline",
+        "scenarios/faults/frame_loss.toml",
+        "--out",
+        str(out / "offline"),
+        "--no-figures",
+        "--quiet",
+        *OVERRIDES,
+    )
     assert offline.returncode == 0, offline.stderr
     return run, RunDir(out / "offline"), main_lines, segment_lines
 
@@ -56,8 +74,8 @@ def test_ecu_e2e_counters_show_exactly_the_injected_faults(faults_on_vcan):
     for ecu in ("ecu1", "ecu2"):
         e2e = nodes[ecu]["e2e"]["SUP_MotorCmd"]
         assert e2e["WRONGCRC"] == CORRUPTED
-        assert e2e["LOST_FRAMES"] == DROPPED          # the alive counter skipped exactly the dropped frames
-        assert e2e["TIMEOUT"] == 0                    # 5 ticks < the ECUs' 10-tick command timeout
+        assert e2e["LOST_FRAMES"] == DROPPED  # the alive counter skipped exactly the dropped frames
+        assert e2e["TIMEOUT"] == 0  # 5 ticks < the ECUs' 10-tick command timeout
         assert e2e["REPEATED"] == 0
         expected = {k: v for k, v in off[ecu]["e2e"]["SUP_MotorCmd"].items() if k != "NONEWDATA"}
         assert {k: v for k, v in e2e.items() if k != "NONEWDATA"} == expected

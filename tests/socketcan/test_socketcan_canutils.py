@@ -21,9 +21,9 @@ def _without_fdf(frame_text: str) -> str:
 
 FRAMES = [  # (cansend argument, expected candump -L frame text)
     ("123#DEADBEEF", "123#DEADBEEF"),
-    ("12345678#0102", "12345678#0102"),                      # extended id: 8 hex digits
-    ("7FF#R", "7FF#R"),                                      # remote frame
-    ("456##1" + "A5" * 64, "456##1" + "A5" * 64),            # CAN FD, BRS, 64 bytes
+    ("12345678#0102", "12345678#0102"),  # extended id: 8 hex digits
+    ("7FF#R", "7FF#R"),  # remote frame
+    ("456##1" + "A5" * 64, "456##1" + "A5" * 64),  # CAN FD, BRS, 64 bytes
     ("0F0##0" + "00112233445566778899AABB", "0F0##000112233445566778899AABB"),  # CAN FD 12 bytes, no BRS
 ]
 
@@ -36,7 +36,9 @@ def test_cansend_frames_appear_in_candump_log_exactly(vcan_channel, candump_capt
     t_end = time.time()
     lines = capture.stop(expect=len(FRAMES))
     logged = [line.split(" ") for line in lines]
-    assert [(channel, _without_fdf(text)) for _, channel, text in logged] == [(vcan_channel, text) for _, text in FRAMES]
+    assert [(channel, _without_fdf(text)) for _, channel, text in logged] == [
+        (vcan_channel, text) for _, text in FRAMES
+    ]
     stamps = [float(line.split(" ")[0].strip("()")) for line in lines]
     assert stamps == sorted(stamps)
     assert t_start - 0.01 <= stamps[0] and stamps[-1] <= t_end + 0.01  # kernel receive times, 10 ms slack
@@ -48,11 +50,17 @@ def test_candump_log_parses_with_python_can_reader(vcan_channel, candump_capture
         subprocess.run(["cansend", vcan_channel, argument], check=True)
     capture.stop(expect=len(FRAMES))
     messages = capture.messages()
-    assert [(m.arbitration_id, m.is_extended_id, m.is_remote_frame, m.is_fd, m.bitrate_switch) for m in messages] == [
-        (0x123, False, False, False, False), (0x12345678, True, False, False, False),
-        (0x7FF, False, True, False, False), (0x456, False, False, True, True), (0x0F0, False, False, True, False)]
+    assert [
+        (m.arbitration_id, m.is_extended_id, m.is_remote_frame, m.is_fd, m.bitrate_switch) for m in messages
+    ] == [
+        (0x123, False, False, False, False),
+        (0x12345678, True, False, False, False),
+        (0x7FF, False, True, False, False),
+        (0x456, False, False, True, True),
+        (0x0F0, False, False, True, False),
+    ]
     assert bytes(messages[0].data) == bytes.fromhex("DEADBEEF")
-    assert bytes(messages[3].data) == b"\xA5" * 64
+    assert bytes(messages[3].data) == b"\xa5" * 64
     assert all(m.channel == vcan_channel for m in messages)
 
 
@@ -62,8 +70,15 @@ def test_candump_counts_every_frame_of_a_burst(vcan_channel, candump_capture):
     with can.Bus(interface="socketcan", channel=vcan_channel, fd=True) as bus:
         for index in range(500):
             fd = index % 2 == 1
-            bus.send(can.Message(arbitration_id=0x200 + index % 16, data=index.to_bytes(2, "big") * (16 if fd else 4),
-                                 is_extended_id=False, is_fd=fd, bitrate_switch=fd))
+            bus.send(
+                can.Message(
+                    arbitration_id=0x200 + index % 16,
+                    data=index.to_bytes(2, "big") * (16 if fd else 4),
+                    is_extended_id=False,
+                    is_fd=fd,
+                    bitrate_switch=fd,
+                )
+            )
     capture.stop(expect=500)
     messages = capture.messages()
     assert len(messages) == 500

@@ -22,8 +22,10 @@ FRAMES = 20
 
 def _latencies_ms(channel: str, count: int) -> list[float]:
     latencies = []
-    with can.Bus(interface="socketcan", channel=channel, fd=True, receive_own_messages=False) as receiver, \
-            can.Bus(interface="socketcan", channel=channel, fd=True) as sender:
+    with (
+        can.Bus(interface="socketcan", channel=channel, fd=True, receive_own_messages=False) as receiver,
+        can.Bus(interface="socketcan", channel=channel, fd=True) as sender,
+    ):
         for index in range(count):
             sent_at = time.time()
             sender.send(can.Message(arbitration_id=0x300, data=bytes([index]), is_extended_id=False))
@@ -45,8 +47,9 @@ def echo_vcan(scratch_vcan):
 
 
 def _netem(device: str, *args: str) -> None:
-    done = subprocess.run(["tc", "qdisc", "replace", "dev", device, "root", "netem", *args],
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        ["tc", "qdisc", "replace", "dev", device, "root", "netem", *args], capture_output=True, text=True
+    )
     if done.returncode != 0:
         pytest.fail(f"tc netem {' '.join(args)} failed (sch_netem missing?): {done.stderr.strip()}")
 
@@ -56,9 +59,9 @@ def test_netem_delay_delays_every_frame_on_an_echo_vcan(echo_vcan):
     _netem(echo_vcan, "delay", f"{DELAY_MS:g}ms")
     delayed = _latencies_ms(echo_vcan, FRAMES)
     assert len(baseline) == len(delayed) == FRAMES
-    assert statistics.median(baseline) < 10.0                      # no qdisc delay (TCG VM: ~1 ms)
-    assert min(delayed) >= DELAY_MS - 1.0                          # netem timer resolution, 1 ms slack
-    assert statistics.median(delayed) < DELAY_MS + 20.0            # + scheduling of a slow TCG guest
+    assert statistics.median(baseline) < 10.0  # no qdisc delay (TCG VM: ~1 ms)
+    assert min(delayed) >= DELAY_MS - 1.0  # netem timer resolution, 1 ms slack
+    assert statistics.median(delayed) < DELAY_MS + 20.0  # + scheduling of a slow TCG guest
 
 
 def test_netem_loss_drops_every_frame_on_an_echo_vcan(echo_vcan):

@@ -39,13 +39,19 @@ def test_namespace_has_only_lo_and_routes_multicast_to_it():
     links = subprocess.run([str(NETNS_RUN), "--", "ip", "-o", "link", "show"], capture_output=True, text=True)
     assert links.returncode == 0, links.stderr
     assert [line.split(":")[1].strip() for line in links.stdout.splitlines()] == ["lo"]
-    route = subprocess.run([str(NETNS_RUN), "--", "ip", "route", "get", "239.1.2.3"], capture_output=True, text=True)
+    route = subprocess.run(
+        [str(NETNS_RUN), "--", "ip", "route", "get", "239.1.2.3"], capture_output=True, text=True
+    )
     assert " dev lo " in route.stdout, route.stdout + route.stderr
 
 
 def test_multicast_datagram_loops_back_inside_and_status_passes_through():
-    done = subprocess.run([str(NETNS_RUN), "--", sys.executable, "-c", MULTICAST_ROUND_TRIP],
-                          capture_output=True, text=True, timeout=30)
+    done = subprocess.run(
+        [str(NETNS_RUN), "--", sys.executable, "-c", MULTICAST_ROUND_TRIP],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert (done.returncode, done.stdout.strip()) == (0, "sbw-hil"), done.stderr
-    status = subprocess.run([str(NETNS_RUN), "--", "sh", "-c", "test \"$NETNS_RUN\" = 1 && exit 5"])
+    status = subprocess.run([str(NETNS_RUN), "--", "sh", "-c", 'test "$NETNS_RUN" = 1 && exit 5'])
     assert status.returncode == 5

@@ -32,8 +32,9 @@ def _run_by_hand(vcan: str, out, nodes: list[str]) -> RunDir:
             procs[name] = start_node(name, SCENARIO, f"socketcan:{vcan}", out, *common)
         for name in nodes:
             _ready(procs[name])
-        procs["plant"] = start_node("plant", SCENARIO, f"socketcan:{vcan}", out, *common,
-                                    f"--expect={','.join(nodes)}")
+        procs["plant"] = start_node(
+            "plant", SCENARIO, f"socketcan:{vcan}", out, *common, f"--expect={','.join(nodes)}"
+        )
         _ready(procs["plant"])
         codes = {name: proc.wait(timeout=READY_TIMEOUT_S) for name, proc in procs.items()}
     finally:

@@ -13,8 +13,12 @@ PEER = Path(__file__).with_name("socketcan_echo_peer.py")
 def test_two_processes_exchange_classical_and_fd_frames(vcan_channel, candump_capture):
     count = 40
     capture = candump_capture(vcan_channel)
-    peer = subprocess.Popen([sys.executable, str(PEER), vcan_channel, str(count)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    peer = subprocess.Popen(
+        [sys.executable, str(PEER), vcan_channel, str(count)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         ready = peer.stdout.readline().split()
         assert ready[:1] == ["READY"], peer.stderr.read()
@@ -24,8 +28,13 @@ def test_two_processes_exchange_classical_and_fd_frames(vcan_channel, candump_ca
         with can.Bus(interface="socketcan", channel=vcan_channel, fd=True, receive_own_messages=False) as bus:
             for index in range(count):
                 fd = index % 2 == 1
-                sent = can.Message(arbitration_id=0x300 + 2 * index, is_extended_id=False, is_fd=fd,
-                                   bitrate_switch=fd, data=bytes([index]) * (64 if fd else 8))
+                sent = can.Message(
+                    arbitration_id=0x300 + 2 * index,
+                    is_extended_id=False,
+                    is_fd=fd,
+                    bitrate_switch=fd,
+                    data=bytes([index]) * (64 if fd else 8),
+                )
                 bus.send(sent)
                 reply = bus.recv(timeout=20.0)
                 assert reply is not None, f"no answer to frame {index} from process {peer_pid}"
@@ -40,4 +49,4 @@ def test_two_processes_exchange_classical_and_fd_frames(vcan_channel, candump_ca
         assert bytes(reply.data) == bytes(sent.data)
         assert (reply.is_fd, reply.bitrate_switch, reply.dlc) == (sent.is_fd, sent.bitrate_switch, sent.dlc)
     logged = capture.stop(expect=2 * count)
-    assert len(logged) == 2 * count          # the bus (candump, a third process) saw both directions
+    assert len(logged) == 2 * count  # the bus (candump, a third process) saw both directions

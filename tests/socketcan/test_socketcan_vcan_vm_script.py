@@ -25,8 +25,9 @@ def _vm_possible():
 
 def _vcan_vm(tmp_path, *args, timeout_s=300):
     env = dict(os.environ, TMPDIR=str(tmp_path), SBW_TEST_SECRET="kept-out")
-    return subprocess.run([str(VCAN_VM), *args], cwd=tmp_path, env=env, capture_output=True, text=True,
-                          timeout=timeout_s)
+    return subprocess.run(
+        [str(VCAN_VM), *args], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=timeout_s
+    )
 
 
 def _qemu_left_over(tmp_path) -> list[str]:
@@ -43,8 +44,10 @@ def _qemu_left_over(tmp_path) -> list[str]:
 
 
 def test_command_status_streams_environment_and_devices(tmp_path):
-    script = ('echo "out $SBW_TEST_PASSED ${SBW_TEST_SECRET:-unset} $VCAN_VM"; echo to-stderr >&2; pwd; '
-              'cat /sys/class/net/vcan0/mtu /sys/class/net/vcan1/mtu; exit 7')
+    script = (
+        'echo "out $SBW_TEST_PASSED ${SBW_TEST_SECRET:-unset} $VCAN_VM"; echo to-stderr >&2; pwd; '
+        "cat /sys/class/net/vcan0/mtu /sys/class/net/vcan1/mtu; exit 7"
+    )
     done = _vcan_vm(tmp_path, "--timing", "--env", "SBW_TEST_PASSED=yes", "--", "sh", "-c", script)
     assert done.returncode == 7, done.stderr
     assert done.stdout.splitlines() == ["out yes unset 1", str(tmp_path), "72", "72"]
@@ -52,7 +55,7 @@ def test_command_status_streams_environment_and_devices(tmp_path):
     timing = re.search(r"vcan-vm: timing: boot ([\d.]+) s, command ([\d.]+) s, total ([\d.]+) s", done.stderr)
     assert timing, done.stderr
     assert 0 < float(timing.group(1)) < 120
-    assert not list(tmp_path.glob("vcanvm-job-*"))        # job directory removed
+    assert not list(tmp_path.glob("vcanvm-job-*"))  # job directory removed
     assert not _qemu_left_over(tmp_path)
 
 
