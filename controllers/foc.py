@@ -95,9 +95,12 @@ class FocCurrentControl:
         self, config: FocConfig, d_loop: CurrentLoop | None = None, q_loop: CurrentLoop | None = None
     ) -> None:
         self.config = config
-        mk = lambda axis: make_current_loop(
-            config.kind, axis, config.motor, config.ts_s, stsmc_discretisation=config.stsmc_discretisation
-        )
+
+        def mk(axis):
+            return make_current_loop(
+                config.kind, axis, config.motor, config.ts_s, stsmc_discretisation=config.stsmc_discretisation
+            )
+
         self.d_loop = d_loop if d_loop is not None else mk("d")
         self.q_loop = q_loop if q_loop is not None else mk("q")
         self.vdc_v = config.vdc_v

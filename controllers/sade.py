@@ -18,8 +18,8 @@ With 50 generations and a learning period of 50 the strategy probabilities are u
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 

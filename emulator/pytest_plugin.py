@@ -23,9 +23,10 @@ from __future__ import annotations
 import itertools
 import json
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pytest
 
@@ -70,7 +71,7 @@ class Bench:
         self._extra_buses.append(bus)
         return bus
 
-    def start(self) -> "Bench":
+    def start(self) -> Bench:
         from emulator.runner.bench import run_threads
 
         def body():

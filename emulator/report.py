@@ -51,7 +51,7 @@ def write_figures(
     ax.set(
         xlabel="t (s)",
         ylabel="RMS current (A)",
-        title="RMS phase currents (window %g s)" % metrics.RMS_WINDOW_S,
+        title=f"RMS phase currents (window {metrics.RMS_WINDOW_S:g} s)",
     )
     ax.legend()
     save(fig, "rms_currents.png")

@@ -14,8 +14,8 @@ import os
 import statistics
 import time
 
-from emulator.physics._jit import is_compiled, reference_kernels
 from emulator.physics import kernels as default_kernels
+from emulator.physics._jit import is_compiled, reference_kernels
 from emulator.physics.parameters import PlantParams
 from emulator.physics.plant import Plant
 

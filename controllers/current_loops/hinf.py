@@ -102,7 +102,7 @@ class HinfCurrentLoop(CurrentLoop):
         self.reset()
 
     @classmethod
-    def from_stored(cls, plant: AxisPlant, ts_s: float, path: Path = DATA_FILE) -> "HinfCurrentLoop":
+    def from_stored(cls, plant: AxisPlant, ts_s: float, path: Path = DATA_FILE) -> HinfCurrentLoop:
         design = nearest_design(load_designs(path), plant, ts_s)
         num_z, den_z = design.discretise(ts_s)
         return cls(num_z, den_z, ts_s, design)

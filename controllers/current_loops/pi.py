@@ -32,7 +32,7 @@ class PiGains:
     zero: float
 
     @classmethod
-    def design(cls, plant: AxisPlant, ts_s: float, bandwidth_rad_s: float | None = None) -> "PiGains":
+    def design(cls, plant: AxisPlant, ts_s: float, bandwidth_rad_s: float | None = None) -> PiGains:
         disc = plant.discrete(ts_s)
         wb = current_loop_bandwidth_rad_s(ts_s) if bandwidth_rad_s is None else bandwidth_rad_s
         p = math.exp(-wb * ts_s)

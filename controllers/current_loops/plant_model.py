@@ -25,7 +25,7 @@ class MotorNominal:
     psi_f_wb: float = 0.07
     pole_pairs: int = 4
 
-    def axis(self, axis: str) -> "AxisPlant":
+    def axis(self, axis: str) -> AxisPlant:
         """The first-order R-L model of the ``"d"`` or ``"q"`` axis."""
         if axis == "d":
             return AxisPlant(self.r_ohm, self.ld_h)
@@ -45,7 +45,7 @@ class AxisPlant:
         if not (self.r_ohm > 0 and self.l_h > 0):
             raise ValueError("R and L must be positive")
 
-    def discrete(self, ts_s: float) -> "DiscreteAxis":
+    def discrete(self, ts_s: float) -> DiscreteAxis:
         """Zero-order-hold discretisation at sample time ``ts_s`` (s)."""
         check_sample_time(ts_s)
         a = math.exp(-self.r_ohm * ts_s / self.l_h)

@@ -8,8 +8,8 @@ a tick. Used by the tests, the benchmark script and (vectorised, in :mod:`contro
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from controllers.current_loops.base import CurrentLoop
 from controllers.current_loops.plant_model import AxisPlant

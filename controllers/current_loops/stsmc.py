@@ -109,7 +109,7 @@ class StsmcConfig:
             raise ValueError("alpha, gamma, beta and phi must be positive")
 
     @classmethod
-    def default(cls, plant: AxisPlant, ts_s: float, **overrides) -> "StsmcConfig":
+    def default(cls, plant: AxisPlant, ts_s: float, **overrides) -> StsmcConfig:
         """alpha = bandwidth target; (gamma, beta) = the stability floor of :func:`st_gain_bounds`."""
         b = st_gain_bounds(plant.l_h)
         kwargs = dict(alpha_per_s=current_loop_bandwidth_rad_s(ts_s), gamma=b.gamma_min, beta=b.beta_min)
@@ -181,9 +181,7 @@ class StsmcParams:
     ref_ff: bool
 
     @classmethod
-    def build(
-        cls, plant: AxisPlant, ts_s: float, config: StsmcConfig, gamma=None, beta=None
-    ) -> "StsmcParams":
+    def build(cls, plant: AxisPlant, ts_s: float, config: StsmcConfig, gamma=None, beta=None) -> StsmcParams:
         d = plant.discrete(ts_s)
         return cls(
             a=d.a,

@@ -13,7 +13,6 @@ import argparse
 
 from emulator.errors import UsageError
 
-
 #: the reference buses every report compares against
 REFERENCE_BUSES = ((500_000, None), (1_000_000, None), (500_000, 2_000_000), (1_000_000, 5_000_000))
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from emulator.protocol import ProtocolError
 from emulator.protocol.candump import format_line

@@ -7,7 +7,7 @@ would; the fast codec then never sees an out-of-range value from a node.
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from collections.abc import Mapping
 
 from emulator.protocol import Protocol, truncate_tick
 

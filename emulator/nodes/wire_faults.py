@@ -70,7 +70,7 @@ class WireFaults:
             self._by_id.setdefault(rule.frame_id, []).append(rule)
 
     @classmethod
-    def from_scenario(cls, proto: Protocol, scenario: dict) -> "WireFaults":
+    def from_scenario(cls, proto: Protocol, scenario: dict) -> WireFaults:
         rules = []
         for fault in scenario["faults"]:
             if fault["kind"] not in FRAME_KINDS:

@@ -15,8 +15,8 @@ Verdict: **held** if every comparison is better and distinguishable, **partly** 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from emulator.paper.experiments import CONTROLLER_LABELS, PAPER_FAULT, PAPER_SYNC
 from emulator.paper.tables import SYNC_COLUMNS, Stat, fault_stats, select, sync_stats
@@ -130,7 +130,7 @@ def _chatter_comparisons(results, experiments, baseline: str) -> list[Comparison
     out = []
     for exp in experiments:
 
-        def stat(variant):
+        def stat(variant, exp=exp):
             runs = select(results, exp, "main", variant)
             # the healthy motor is the one without the gate fault
             return Stat.of(r["extras"][f"chatter_m{3 - r['detection']['motor']}_a"] for r in runs)

@@ -8,8 +8,8 @@ counted in the cell; a cell with no value at all says why instead of staying emp
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
 
 from emulator.paper.experiments import (
     CONTROLLER_LABELS,
@@ -33,7 +33,7 @@ class Stat:
     n_null: int
 
     @classmethod
-    def of(cls, values: Iterable[float | None]) -> "Stat":
+    def of(cls, values: Iterable[float | None]) -> Stat:
         values = list(values)
         real = [float(v) for v in values if v is not None]
         if not real:

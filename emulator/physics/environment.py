@@ -16,8 +16,9 @@ angle ``theta_m`` at zero gear twist, and ``delta_f = theta_m / 256`` with the d
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 from emulator.physics.parameters import STEERING_WHEEL_TO_MOTOR_RATIO
 
@@ -149,7 +150,7 @@ class LoadProfile:
         self.entries = tuple(sorted(entries, key=lambda e: e.t_s))
 
     @classmethod
-    def from_entries(cls, entries: Iterable[Any]) -> "LoadProfile":
+    def from_entries(cls, entries: Iterable[Any]) -> LoadProfile:
         """Entries as ``(t, motor, torque)`` / ``(t, motor, torque, ramp_s)`` tuples or dicts with keys
         ``t``, ``motor`` (1, 2 or "both"), ``torque`` and optionally ``ramp_s``."""
         built = []
@@ -186,7 +187,7 @@ class LoadProfile:
         return cls(built)
 
     @classmethod
-    def paper(cls) -> "LoadProfile":
+    def paper(cls) -> LoadProfile:
         """The paper's profile: 10 N m on both motors at 0.1 s, 20 N m at 0.5 s."""
         return cls.from_entries([(0.1, "both", 10.0), (0.5, "both", 20.0)])
 

@@ -48,8 +48,9 @@ the supervisor's ratio 16 steering wheel -> motor holds by construction.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Mapping
+from typing import Any
 
 __all__ = [
     "MotorParams",
@@ -91,7 +92,7 @@ class MotorParams:
         """Kt = 1.5 p psi_f (amplitude-invariant Park, id = 0)."""
         return 1.5 * self.pole_pairs * self.psi_f
 
-    def scaled(self, factor: float) -> "MotorParams":
+    def scaled(self, factor: float) -> MotorParams:
         """The paper's mismatch: J, R, Ld and Lq times ``factor`` (0.75 in the paper)."""
         return replace(self, J=self.J * factor, R=self.R * factor, Ld=self.Ld * factor, Lq=self.Lq * factor)
 

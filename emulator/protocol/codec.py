@@ -23,8 +23,8 @@ Enumerated signals accept their value-table names (str) on encode; decode return
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Callable, Mapping
 
 from emulator.protocol.errors import DbcError, FrameLengthError, SignalRangeError, SignalSetError
 

@@ -11,10 +11,10 @@ has a SbwSegment; little-endian integer signals with a range.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import sys
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
 
 from emulator.protocol.busload import ScheduledMessage
 from emulator.protocol.codec import FastCodec, layout_from_cantools
@@ -163,7 +163,7 @@ class Protocol:
         self.names = tuple(sorted(self._specs, key=lambda n: self._specs[n].frame_id))
 
     @classmethod
-    def load(cls, dbc_dir: str | Path | None = None) -> "Protocol":
+    def load(cls, dbc_dir: str | Path | None = None) -> Protocol:
         """Parse every `*.dbc` of `dbc_dir` (default: the repo's `dbc/`) with cantools, strict."""
         import cantools  # here, not at import time: the load is the one place that needs it
 

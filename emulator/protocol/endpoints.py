@@ -8,8 +8,8 @@ decodes is OK, a cycle without one is NONEWDATA, and the state machine and timeo
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 from emulator.protocol.codec import FastCodec
 from emulator.protocol.e2e import (

@@ -112,8 +112,8 @@ def run_threads(
     control) -> NodeLogic) replaces a node's logic with the user's own; `external` nodes are not started
     here (the user runs them on the same bus and they answer the plant's handshake themselves)."""
     from emulator.nodes.factory import build_logic
-    from emulator.nodes.recorder import Recorder
     from emulator.nodes.gateway import Gateway
+    from emulator.nodes.recorder import Recorder
     from emulator.protocol import Protocol
     from emulator.runner.clock import PlantHost
     from emulator.runner.host import NodeHost

@@ -35,7 +35,7 @@ class BusSpec:
         """True where every node runs as its own OS process."""
         return self.interface in PROCESS_INTERFACES
 
-    def with_channel(self, channel: str) -> "BusSpec":
+    def with_channel(self, channel: str) -> BusSpec:
         return replace(self, channel=channel)
 
     def open(self, *, receive_own_messages: bool = False):

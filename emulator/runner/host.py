@@ -17,8 +17,8 @@ from __future__ import annotations
 import threading
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.protocol import Protocol

@@ -20,7 +20,7 @@ import time
 
 import can
 
-_CHANNELS: dict[str, list["LocalBus"]] = {}
+_CHANNELS: dict[str, list[LocalBus]] = {}
 _CHANNELS_LOCK = threading.Lock()
 
 

@@ -7,7 +7,6 @@ serial ports write (stdout, stderr). The guest sees it at the same path: its roo
 
 from __future__ import annotations
 
-import os
 import secrets
 import shlex
 import shutil

@@ -12,6 +12,7 @@ import os
 import shutil
 import subprocess
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 
 
@@ -20,7 +21,7 @@ class Requirement:
     """One Debian package and how to tell that it is installed."""
 
     package: str
-    present: "callable[[], bool]"
+    present: Callable[[], bool]
 
 
 def _has_command(name: str) -> bool:

@@ -8,7 +8,6 @@ ttys (a program inside sees a pipe-like file, as with subprocess). qemu never ou
 
 from __future__ import annotations
 
-import os
 import re
 import signal
 import subprocess

@@ -88,9 +88,10 @@ def test_handover_follows_the_log_curve(demo_lockstep):
 
 
 def test_every_frame_decodes_and_every_protected_frame_passes_p01(demo_lockstep):
-    import e2e.p01
     import subprocess
     import sys
+
+    import e2e.p01
 
     from emulator.protocol import Protocol, parse_line
 

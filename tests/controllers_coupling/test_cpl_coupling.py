@@ -62,7 +62,7 @@ def _two_motor_loop(
     rng = np.random.default_rng(seed)
     wc = 2 * math.pi / (20 * ts)
     rs, ls = (R_OHM * mismatch, R_OHM), (LQ_H * mismatch, LQ_H)
-    a = [math.exp(-r / l * ts) for r, l in zip(rs, ls)]
+    a = [math.exp(-r_ohm / l_h * ts) for r_ohm, l_h in zip(rs, ls)]
     cfg = CouplingConfig(kind=kind, ts_s=ts)
     couplings = [MeanDeviationCoupling(cfg), MeanDeviationCoupling(cfg)]
     i = [0.0, 0.0]

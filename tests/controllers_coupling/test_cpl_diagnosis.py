@@ -113,7 +113,10 @@ def test_half_wave_at_speed_detected_with_right_switch(f_e_hz, max_ticks, upper)
 
 def test_open_phase_upgrades_after_both_signs_seen():
     det = OpenSwitchDetector()
-    phase_open = lambda c: [0.0, c[1] + 0.5 * c[0], c[2] + 0.5 * c[0]]  # both switches of phase a open
+
+    def phase_open(c):
+        return [0.0, c[1] + 0.5 * c[0], c[2] + 0.5 * c[0]]  # both switches of phase a open
+
     theta = 0.0
     for k in range(300):
         currents = inverse_park(0.0, 15.0, theta)
@@ -138,7 +141,7 @@ def _busy_reference(seed):
         k += length
 
     table = []
-    for s0, length, kind, start, end in segments:
+    for _s0, length, kind, start, end in segments:
         for j in range(length):
             table.append(start + (end - start) * j / length if kind == 2 else start)  # ramp or step
     return lambda tick: table[tick]
@@ -149,7 +152,10 @@ def _busy_reference(seed):
 def test_no_false_alarm_over_long_healthy_runs(seed):
     # 60 s at 1 kHz per seed: standstill, slow and fast rotation, reversals (electrical speed profile)
     ref = _busy_reference(seed)
-    speed = lambda k: 2 * math.pi * 150.0 * math.sin(2 * math.pi * k * TS / 7.0) ** 3
+
+    def speed(k):
+        return 2 * math.pi * 150.0 * math.sin(2 * math.pi * k * TS / 7.0) ** 3
+
     det = OpenSwitchDetector()
     first, code = run(
         det, 60_000, ref, speed, noise_a=0.2, seed=seed, offset_a=(0.05, -0.03, 0.0), gain=(1.01, 0.99, 1.0)

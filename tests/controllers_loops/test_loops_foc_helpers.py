@@ -84,7 +84,7 @@ def test_foc_tracks_iq_on_a_spinning_dq_motor(kind):
     pending = (0.5, 0.5, 0.5)
     sub = 20
     h = ts / sub
-    for k in range(400):
+    for _k in range(400):
         ia, ib, ic = inverse_clarke(*inverse_park(i_d, i_q, theta))
         out = foc.step(ia, ib, ic, theta, we, 10.0)
         duties, pending = pending, (out.duty_a, out.duty_b, out.duty_c)

@@ -6,7 +6,7 @@ import pytest
 
 from controllers.current_loops import MotorNominal, make_current_loop
 from controllers.current_loops.reference_plant import simulate_axis
-from controllers.current_loops.stsmc import StsmcConfig, StsmcCurrentLoop, st_gain_bounds
+from controllers.current_loops.stsmc import st_gain_bounds
 from controllers.design_targets import current_loop_bandwidth_rad_s
 
 MOTOR = MotorNominal()
@@ -132,7 +132,10 @@ def test_implicit_stsmc_converges_in_finite_time_against_a_bounded_disturbance()
     over the delay ignores the disturbance), while the PI, at the same bandwidth, leaves more than three
     times that (measured 0.16 A)."""
     ts = 1e-4
-    dist = lambda t: 2.0 * math.sin(150.0 * t)
+
+    def dist(t):
+        return 2.0 * math.sin(150.0 * t)
+
     n = int(0.1 / ts)
     errs = {}
     for kind, disc in (("stsmc", "implicit"), ("pi", "explicit")):

@@ -8,7 +8,6 @@ the ripple around the zero crossings; measured worst case 2.5 %).
 
 import numpy as np
 import pytest
-
 from physics_harness import constant_speed_params, harmonics, run_open_loop
 
 RATED = constant_speed_params().motor1.rated_current_a

@@ -2,16 +2,15 @@
 equal to the pure-Python reference."""
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
+from physics_harness import SQRT3
 
 from emulator.physics import mechanics
 from emulator.physics._jit import is_compiled, reference_kernels
 from emulator.physics.parameters import PlantParams
 from emulator.physics.plant import Plant
-from physics_harness import SQRT3
 
 
 def _duties(params, theta_e, vd, vq):

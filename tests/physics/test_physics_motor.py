@@ -6,10 +6,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from physics_harness import SQRT3, constant_speed_params
 
 from emulator.physics.parameters import PlantParams, VehicleParams
 from emulator.physics.plant import Plant
-from physics_harness import SQRT3, constant_speed_params, feedforward_duties, run_open_loop
 
 
 def _duties_from_dq(params, theta_e, vd, vq):
@@ -149,7 +149,7 @@ def test_mismatch_keeps_tau_and_raises_dc_gain():
     duties = _duties_from_dq(params, 0.0, 10.0, 0.0)
     dt = 1e-5
     t, i1, i2 = [], [], []
-    for k in range(400):  # 4 ms = 10 tau
+    for _k in range(400):  # 4 ms = 10 tau
         plant.step(duties, True, duties, True, 0.0, 0.0, dt)
         t.append(plant.t_s)
         i1.append(plant.currents(1)[0])

@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -15,8 +16,6 @@ from emulator.protocol import (
     parse_line,
 )
 from emulator.protocol.candump import CandumpFormatError
-
-from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 DBC_DIR = REPO / "dbc"

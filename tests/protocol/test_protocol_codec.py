@@ -8,13 +8,13 @@ from hypothesis import strategies as st
 
 from emulator.protocol import (
     FrameLengthError,
+    Protocol,
     ProtocolError,
     SignalRangeError,
     SignalSetError,
     UnknownMessageError,
 )
 from emulator.protocol.database import default_dbc_dir
-from emulator.protocol import Protocol
 
 PROTO = Protocol.load(default_dbc_dir())  # module level: hypothesis strategies are built at import
 NAMES = PROTO.names

@@ -2,8 +2,8 @@
 
 import math
 
-import cantools
 import canmatrix.formats
+import cantools
 import pytest
 
 from emulator.protocol import PROTECTED_SENDERS
@@ -165,7 +165,7 @@ def test_protected_messages_have_the_p01_layout_and_unique_data_ids(cantools_dbs
 
 
 def test_periodic_messages_have_cycle_times_and_segments(cantools_dbs):
-    for name, db in cantools_dbs.items():
+    for _name, db in cantools_dbs.items():
         segment_choices = db.dbc.attribute_definitions["SbwSegment"].choices
         assert list(segment_choices) == ["control", "io"]
         for message in db.messages:
@@ -218,13 +218,13 @@ def test_currents_cover_100_a_at_10_ma(cantools_dbs):
 def test_angles_do_not_wrap_ambiguously(cantools_dbs):
     five_turns_beyond_720 = math.radians(720) + 5 * 2 * math.pi
     for name in ("ThetaM", "MotorAngleRef"):
-        for message, signal in _by_signal(cantools_dbs, name):
+        for _message, signal in _by_signal(cantools_dbs, name):
             assert signal.minimum <= -five_turns_beyond_720 and signal.maximum >= five_turns_beyond_720
-    for message, signal in _by_signal(cantools_dbs, "ThetaE"):
+    for _message, signal in _by_signal(cantools_dbs, "ThetaE"):
         assert signal.minimum == 0 and 2 * math.pi - 1e-3 < signal.maximum < 2 * math.pi
         assert signal.scale == pytest.approx(2 * math.pi / 65536)
     # a full steering-wheel lock (540 deg) is representable
-    for message, signal in _by_signal(cantools_dbs, "SteerAngle"):
+    for _message, signal in _by_signal(cantools_dbs, "SteerAngle"):
         assert signal.maximum >= math.radians(540) and signal.minimum <= -math.radians(540)
 
 

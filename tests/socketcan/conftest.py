@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-
 from socketcan_support import CandumpCapture, CangwRules, create_vcan, delete_vcan, usable_vcan
 from socketcan_vm_twin import INNER_ENV, REPORT_ENV, InnerReport, VmGroupRun, VmTwinItem
 

@@ -128,7 +128,7 @@ class CandumpCapture:
         self.lines: list[str] = []
         self.stderr = ""
 
-    def start(self) -> "CandumpCapture":
+    def start(self) -> CandumpCapture:
         self._process = subprocess.Popen(
             self._argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
         )
@@ -181,7 +181,7 @@ class CandumpCapture:
 
         return list(can.io.CanutilsLogReader(io.StringIO("\n".join(self.lines) + "\n")))
 
-    def __enter__(self) -> "CandumpCapture":
+    def __enter__(self) -> CandumpCapture:
         return self.start()
 
     def __exit__(self, *exc) -> None:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import os
 
 import pytest
-
 from socketcan_bench_support import RunDir, cantools_decode, frame_of, sbw
 
 DEMO_TICKS = 250  # past the 0.1 s load step; the late gate fault (0.4 s) is the virtual-bus tests' job

@@ -12,7 +12,6 @@ NONEWDATA, which counts receive cycles and so depends on how long a lockstep wai
 from __future__ import annotations
 
 import pytest
-
 from socketcan_bench_support import RunDir, cantools_decode, frame_of, sbw
 
 FAULTS = (

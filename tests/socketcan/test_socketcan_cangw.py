@@ -7,11 +7,9 @@ library. P01's CRC is the plain CRC-8 (polynomial 0x1D, start 0x00, no final XOR
 the data), so the data ID is folded into the start value: start = crc8(0x00, [id_low, id_high]).
 """
 
-import pytest
-
 import can
 import e2e.p01
-
+import pytest
 from socketcan_support import crc8_table
 
 DATA_ID = 0x0123

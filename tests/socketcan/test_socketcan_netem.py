@@ -10,10 +10,8 @@ import statistics
 import subprocess
 import time
 
-import pytest
-
 import can
-
+import pytest
 from socketcan_support import vcan_state
 
 DELAY_MS = 30.0

@@ -7,8 +7,6 @@ injector, each started on its own and reporting `ready`, then the plant, which w
 
 from __future__ import annotations
 
-import pytest
-
 from socketcan_bench_support import REPO, RunDir, start_node
 
 TICKS = 100
