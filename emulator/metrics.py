@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from emulator.protocol.bench import other_motor
+
 RMS_WINDOW_S = 0.02
 PEAK_WINDOW_S = 0.2
 STEADY_WINDOW_S = 0.05
@@ -148,7 +150,7 @@ def compute(
             "steady_mismatch": steady,
         }
         if ev.kind == "fault" and ev.faulty_motor is not None:
-            for role, motor in (("faulty", ev.faulty_motor), ("normal", 3 - ev.faulty_motor)):
+            for role, motor in (("faulty", ev.faulty_motor), ("normal", other_motor(ev.faulty_motor))):
                 series = irms[motor]
                 item[role] = {
                     "motor": motor,

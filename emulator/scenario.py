@@ -36,7 +36,6 @@ FAULT_KINDS = (
     "node_kill",
     "node_freeze",
 )
-NODE_NAMES = ("plant", "ecu1", "ecu2", "supervisor", "injector", "recorder")
 SWITCHES = ("S1", "S2", "S3", "S4", "S5", "S6")
 
 #: top-level scalar keys: name -> default

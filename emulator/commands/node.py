@@ -13,7 +13,7 @@ from pathlib import Path
 
 from emulator.commands._common import load_scenario
 from emulator.errors import UsageError
-from emulator.scenario import NODE_NAMES
+from emulator.protocol.bench import HELLO_OF, NODE_NAMES
 
 
 def add_arguments(parser) -> None:
@@ -199,7 +199,7 @@ def run(args) -> int:
     from emulator.nodes.factory import build_logic
     from emulator.protocol import Protocol
     from emulator.runner import busspec
-    from emulator.runner.bench import HELLO_OF, host_stats, write_lateness
+    from emulator.runner.bench import host_stats, write_lateness
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec = busspec.parse(args.bus)

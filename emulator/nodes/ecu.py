@@ -21,6 +21,7 @@ from controllers.steering import Mode
 from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.nodes.signals import clip_all, tick_field
 from emulator.protocol import Protocol
+from emulator.protocol.bench import other_motor
 
 CONTROLLER_CODES = {"pi": 0, "stsmc": 1, "hinf": 2, "sade-stsmc": 3}
 #: ECUx_Status.State (DBC value table)
@@ -32,7 +33,7 @@ FAULT_SUPERVISOR_LOST = 13
 class EcuLogic(NodeLogic):
     def __init__(self, proto: Protocol, scenario: dict, index: int, foc, coupling, detector) -> None:
         self.index = index
-        self.peer = 3 - index
+        self.peer = other_motor(index)
         self.name = f"ecu{index}"
         self.sense_name = f"PLANT_M{index}_Sense"
         self.peer_name = f"ECU{self.peer}_Status"

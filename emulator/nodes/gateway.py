@@ -13,6 +13,7 @@ import threading
 
 from emulator.nodes.wire_faults import WireFaults
 from emulator.protocol import Protocol
+from emulator.protocol.bench import BenchTickDecoder
 
 
 class Gateway:
@@ -35,13 +36,13 @@ class Gateway:
         self._held: list = []
         self._seq = 0
         self.now_tick = 0
-        self._tick_id = proto.frame_id("PLANT_Tick")
+        self._tick_decoder = BenchTickDecoder(proto)
         self.forward_errors = 0
 
     def _observe_tick(self, msg) -> None:
-        if msg.arbitration_id == self._tick_id and not msg.is_extended_id:
+        if self._tick_decoder.matches(msg.arbitration_id, msg.is_extended_id):
             try:
-                tick = int(self.proto.codec("PLANT_Tick").decode(bytes(msg.data))["Tick"])
+                tick = self._tick_decoder.decode(msg.data).tick
             except Exception:  # a bad frame on the bus is not the gateway's business
                 return
             with self._lock:

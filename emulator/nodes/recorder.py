@@ -96,16 +96,15 @@ class Recorder:
 
 def bench_end_detector(proto) -> Callable:
     """A predicate for `Recorder(end_of_run=...)`: the plant's PLANT_Tick with BenchState stopping."""
-    from emulator.runner.host import BENCH_STOPPING
+    from emulator.protocol.bench import BENCH_STOPPING, BenchTickDecoder
 
-    tick_id = proto.frame_id("PLANT_Tick")
-    codec = proto.codec("PLANT_Tick")
+    bench_tick = BenchTickDecoder(proto)
 
     def is_end(msg) -> bool:
-        if msg.arbitration_id != tick_id or msg.is_extended_id:
+        if not bench_tick.matches(msg.arbitration_id, msg.is_extended_id):
             return False
         try:
-            return int(codec.decode(bytes(msg.data))["BenchState"]) == BENCH_STOPPING
+            return bench_tick.decode(msg.data).state == BENCH_STOPPING
         except Exception:  # noqa: BLE001 - a malformed frame is not the end of the run
             return False
 

@@ -21,6 +21,7 @@ from controllers.steering import Mode
 from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.nodes.signals import clip_all, tick_field
 from emulator.protocol import Protocol
+from emulator.protocol.bench import other_motor
 
 #: ECUx_Status.FaultCode values that mean "this motor's drive is faulty" (open switches/phases, overcurrent);
 #: 12..15 (input lost, supervisor lost, peer lost, internal) are communication states, not motor faults
@@ -107,7 +108,7 @@ class SupervisorLogic(NodeLogic):
             if candidates:
                 self.faulty, self.fault_tick = candidates[0], k
         before = self.mode
-        if (self.lost[1] and self.lost[2]) or (self.faulty and self.lost[3 - self.faulty]):
+        if (self.lost[1] and self.lost[2]) or (self.faulty and self.lost[other_motor(self.faulty)]):
             self.mode = Mode.SAFE_STOP
         elif self.lost[1]:
             self.mode = Mode.SINGLE_ECU2

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 from emulator.paper.experiments import CONTROLLER_LABELS, PAPER_FAULT, PAPER_SYNC
 from emulator.paper.tables import SYNC_COLUMNS, Stat, fault_stats, select, sync_stats
+from emulator.protocol.bench import other_motor
 
 
 @dataclass(frozen=True)
@@ -133,7 +134,7 @@ def _chatter_comparisons(results, experiments, baseline: str) -> list[Comparison
         def stat(variant, exp=exp):
             runs = select(results, exp, "main", variant)
             # the healthy motor is the one without the gate fault
-            return Stat.of(r["extras"][f"chatter_m{3 - r['detection']['motor']}_a"] for r in runs)
+            return Stat.of(r["extras"][f"chatter_m{other_motor(r['detection']['motor'])}_a"] for r in runs)
 
         out.append(
             Comparison(

@@ -15,6 +15,7 @@ import numpy as np
 from emulator import metrics
 from emulator.paper.experiments import CONTROLLER_LABELS, CONTROLLERS, COUPLING_LABELS, COUPLINGS, EXPERIMENTS
 from emulator.paper.tables import select
+from emulator.protocol.bench import other_motor
 
 DPI = 80
 
@@ -83,7 +84,7 @@ def write_figures(results: list[dict], out_dir: Path) -> list[str]:
                     motor = (
                         runs[c]["detection"]["motor"]
                         if role == "faulty"
-                        else 3 - runs[c]["detection"]["motor"]
+                        else other_motor(runs[c]["detection"]["motor"])
                     )
                     t, irms = _irms(runs[c]["out_dir"])
                     ax.plot(t, irms[motor], color=colour, lw=1, label=f"{CONTROLLER_LABELS[c]} (oracle)")

@@ -21,6 +21,7 @@ from emulator.paper.tables import (
     select,
     sync_table,
 )
+from emulator.protocol.bench import other_motor
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -54,7 +55,7 @@ def _extra_table(results, experiment, rows: list[tuple[str, str, str]]) -> list[
         if not runs:
             continue
         st = fault_stats(results, experiment, group, (variant,))
-        chatter = Stat.of(r["extras"][f"chatter_m{3 - r['detection']['motor']}_a"] for r in runs)
+        chatter = Stat.of(r["extras"][f"chatter_m{other_motor(r['detection']['motor'])}_a"] for r in runs)
         angle = extras_stats(results, experiment, group, variant)["final_angle_error_deg"]
         lines.append(
             f"| {label} | {st[('normal', 'peak_irms')][variant].text()} | "

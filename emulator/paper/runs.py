@@ -29,6 +29,7 @@ except ModuleNotFoundError:  # pragma: no cover
 from emulator import scenario as scenario_mod
 from emulator.paper.experiments import EXPERIMENTS, Case
 from emulator.paper.seeds import seed_overrides
+from emulator.protocol.bench import other_motor
 
 
 @dataclass(frozen=True)
@@ -152,7 +153,7 @@ def detection_of(nodes: list[dict], data: dict[str, Any]) -> dict[str, Any]:
         "supervisor_fault_tick": sup.get("fault_tick"),
         "ecu_latency_s": latency(ecu.get("fault_tick")),
         "supervisor_latency_s": latency(sup.get("fault_tick")),
-        "other_ecu_fault_tick": by_name.get(f"ecu{3 - int(fault['motor'])}", {}).get("fault_tick"),
+        "other_ecu_fault_tick": by_name.get(f"ecu{other_motor(int(fault['motor']))}", {}).get("fault_tick"),
     }
 
 

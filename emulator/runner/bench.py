@@ -22,12 +22,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from emulator.errors import UsageError
+from emulator.protocol.bench import HELLO_OF
 from emulator.runner.busspec import BusSpec
 from emulator.scenario import Scenario
 
 #: start order (the plant is the clock, so it starts last); the recorder is not a bus speaker
 NODE_ORDER = ("recorder", "ecu1", "ecu2", "supervisor", "injector", "plant")
-HELLO_OF = {"ecu1": "ECU1_Hello", "ecu2": "ECU2_Hello", "supervisor": "SUP_Hello", "injector": "FI_Hello"}
 DBC_NODE_OF = {"plant": "PLANT", "ecu1": "ECU1", "ecu2": "ECU2", "supervisor": "SUP", "injector": "FI"}
 READY_TIMEOUT_S = 180.0  # a node process in the test VM imports numpy and cantools over 9p: slow
 

@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from emulator.errors import UsageError
-from emulator.runner.host import BENCH_RUNNING, BENCH_STOPPING, BENCH_WAITING, HostStats, NodeHost
+from emulator.protocol.bench import BENCH_RUNNING, BENCH_STOPPING, BENCH_WAITING, bench_tick_signals
+from emulator.runner.host import HostStats, NodeHost
 
 HANDSHAKE_PERIOD_S = 0.05
 
@@ -89,7 +90,7 @@ class PlantHost(NodeHost):
         self._guard(self.logic.receive, msg.arbitration_id, bytes(msg.data), self._k)
 
     def _bench_tick(self, state: int, k: int) -> None:
-        self.send([self.logic.encode("PLANT_Tick", {"Tick": k, "BenchState": state})])
+        self.send([self.logic.encode("PLANT_Tick", bench_tick_signals(k, state))])
 
     def handshake(self) -> None:
         deadline = time.monotonic() + self.handshake_timeout_s

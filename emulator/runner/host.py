@@ -22,9 +22,14 @@ from dataclasses import dataclass, field
 
 from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.protocol import Protocol
-
-BENCH_WAITING, BENCH_RUNNING, BENCH_STOPPING = 0, 1, 2
-NODE_READY = 1
+from emulator.protocol.bench import (
+    BENCH_RUNNING,
+    BENCH_STOPPING,
+    BENCH_WAITING,
+    NODE_READY,
+    PROTOCOL_VERSION,
+    BenchTickDecoder,
+)
 
 
 @dataclass
@@ -66,7 +71,7 @@ class NodeHost:
         self.bench_state = BENCH_WAITING
         self.frozen_until = 0.0
         self.killed = False
-        self._tick_id = self.proto.frame_id("PLANT_Tick")
+        self._tick_decoder = BenchTickDecoder(self.proto)
 
     # ------------------------------------------------------------------ sending
     def send(self, outgoing: list[Outgoing]) -> None:
@@ -96,18 +101,20 @@ class NodeHost:
             return None
 
     def _on_bench_tick(self, data: bytes) -> None:
-        signals = self.proto.codec("PLANT_Tick").decode(data)
-        state = int(signals["BenchState"])
+        bench_tick = self._tick_decoder.decode(data)
+        state = bench_tick.state
         if state == BENCH_WAITING and self.bench_state == BENCH_WAITING:
             outgoing = list(self._guard(self.logic.on_handshake) or [])
             if self.hello_name is not None:
                 outgoing.append(
-                    self.logic.encode(self.hello_name, {"NodeState": NODE_READY, "ProtocolVersion": 1})
+                    self.logic.encode(
+                        self.hello_name, {"NodeState": NODE_READY, "ProtocolVersion": PROTOCOL_VERSION}
+                    )
                 )
             self.send(outgoing)
         elif state == BENCH_RUNNING:
             self.bench_state = BENCH_RUNNING
-            self._guard(self.logic.on_bench_tick, int(signals["Tick"]))
+            self._guard(self.logic.on_bench_tick, bench_tick.tick)
         elif state == BENCH_STOPPING:
             self.bench_state = BENCH_STOPPING
 
@@ -129,7 +136,7 @@ class NodeHost:
                 self.frozen_until = 0.0
             msg = self.bus.recv(timeout=self.poll_s)
             if msg is not None and not msg.is_error_frame and not msg.is_remote_frame:
-                if msg.arbitration_id == self._tick_id and not msg.is_extended_id:
+                if self._tick_decoder.matches(msg.arbitration_id, msg.is_extended_id):
                     try:
                         self._on_bench_tick(bytes(msg.data))
                     except ProtocolError:

@@ -18,8 +18,8 @@ from pathlib import Path
 
 from emulator.nodes.base import Outgoing
 from emulator.nodes.wire_faults import WireFaults
+from emulator.protocol.bench import BENCH_RUNNING, BENCH_STOPPING, bench_tick_signals
 from emulator.protocol.candump import format_line
-from emulator.runner.host import BENCH_RUNNING, BENCH_STOPPING
 from emulator.scenario import Scenario
 
 LOG_EPOCH_S = 1.7e9  # can.log timestamps of an offline run: this epoch + bench time
@@ -123,7 +123,7 @@ class OfflineBench:
             self._release_held(k)
             frames = self.plant.publish(k)
             state = BENCH_RUNNING if k < n else BENCH_STOPPING
-            self._send([self.plant.encode("PLANT_Tick", {"Tick": k, "BenchState": state})] + frames, k)
+            self._send([self.plant.encode("PLANT_Tick", bench_tick_signals(k, state))] + frames, k)
             if k >= n:
                 break
             self.injector.on_bench_tick(k)
