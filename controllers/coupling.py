@@ -75,12 +75,12 @@ class CouplingConfig:
     """Configuration of one motor's mean-deviation coupling (currents in A, times in s, rates in rad/s).
 
     ``current_bandwidth_rad_s``: closed-loop bandwidth wc of the ECU's current law; None = the common
-    target of ``controllers.design_targets`` for ``ts_s``. ``de_full_scale_a_per_s``: None =
+    target of ``controllers.design_targets`` for ``tick_s``. ``de_full_scale_a_per_s``: None =
     ``e_full_scale_a * wc``. ``pid_gains``: (Kp, Ki, Kd) of ``kind="pid"`` in the fuzzy domains' units.
     """
 
     kind: str = "fuzzy-pid"
-    ts_s: float = 1e-3
+    tick_s: float = 1e-3
     current_bandwidth_rad_s: float | None = None
     kp_scale: float = 0.15
     ki_scale: float = 0.1
@@ -96,8 +96,8 @@ class CouplingConfig:
     def __post_init__(self) -> None:
         if self.kind not in COUPLING_KINDS:
             raise ValueError(f"coupling kind {self.kind!r} not one of {COUPLING_KINDS}")
-        if not (5e-5 * (1 - 1e-9) <= self.ts_s <= 2e-3 * (1 + 1e-9)):
-            raise ValueError(f"ts_s={self.ts_s} outside [5e-5, 2e-3] s")
+        if not (5e-5 * (1 - 1e-9) <= self.tick_s <= 2e-3 * (1 + 1e-9)):
+            raise ValueError(f"tick_s={self.tick_s} outside [5e-5, 2e-3] s")
         for name in ("e_full_scale_a", "output_limit_a", "release_time_s"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0")
@@ -114,7 +114,7 @@ class CouplingConfig:
         """wc used for the gain scales and the derivative filter (rad/s)."""
         if self.current_bandwidth_rad_s is not None:
             return self.current_bandwidth_rad_s
-        return current_loop_bandwidth_rad_s(self.ts_s)
+        return current_loop_bandwidth_rad_s(self.tick_s)
 
     def effective_gains(self, kp: float, ki: float, kd: float) -> tuple[float, float, float]:
         """Fuzzy-domain gains -> the gains applied (A/A, 1/s, s)."""
@@ -123,7 +123,7 @@ class CouplingConfig:
 
 
 class MeanDeviationCoupling:
-    """One motor's mean-deviation compensation, fixed sample time ``config.ts_s``; plain floats per tick.
+    """One motor's mean-deviation compensation, fixed sample time ``config.tick_s``; plain floats per tick.
 
     ``gains`` holds the last fuzzy-domain (Kp, Ki, Kd); ``output_a`` the last compensation (A).
     """
@@ -139,12 +139,12 @@ class MeanDeviationCoupling:
         self._e_to_fuzzy = 3.0 / c.e_full_scale_a
         self._de_to_fuzzy = 3.0 / de_full
         self._kp_unit = c.kp_scale
-        self._ki_unit = c.ki_scale * wc * c.ts_s  # per tick
+        self._ki_unit = c.ki_scale * wc * c.tick_s  # per tick
         self._kd_unit = c.kd_scale / wc
         tau = 1.0 / wc
-        self._filter_a = tau / (tau + c.ts_s)
-        self._filter_b = 1.0 / (tau + c.ts_s)
-        self._release = math.exp(-c.ts_s / c.release_time_s)
+        self._filter_a = tau / (tau + c.tick_s)
+        self._filter_b = 1.0 / (tau + c.tick_s)
+        self._release = math.exp(-c.tick_s / c.release_time_s)
         self.reset()
 
     def reset(self) -> None:
@@ -203,7 +203,7 @@ def difference_loop_spectral_radius(
     compensation (used for the gain margin). < 1 means stable.
     """
     c = config
-    ts = c.ts_s
+    ts = c.tick_s
     wc = c.bandwidth_rad_s
     kp, ki, kd = c.effective_gains(*gains)
     kp_pi, ki_pi = lq_h * wc, r_ohm * wc

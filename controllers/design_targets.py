@@ -23,13 +23,13 @@ TS_MAX_S = 2e-3
 SAMPLES_PER_BANDWIDTH = 20.0
 
 
-def current_loop_bandwidth_rad_s(ts_s: float) -> float:
-    """Closed-loop current bandwidth target (rad/s) for sample time ``ts_s`` (s): ``2*pi/(20*ts)``."""
-    check_sample_time(ts_s)
-    return 2.0 * math.pi / (SAMPLES_PER_BANDWIDTH * ts_s)
+def current_loop_bandwidth_rad_s(tick_s: float) -> float:
+    """Closed-loop current bandwidth target (rad/s) for sample time ``tick_s`` (s): ``2*pi/(20*ts)``."""
+    check_sample_time(tick_s)
+    return 2.0 * math.pi / (SAMPLES_PER_BANDWIDTH * tick_s)
 
 
-def check_sample_time(ts_s: float) -> None:
-    """Raise ValueError unless ``TS_MIN_S <= ts_s <= TS_MAX_S`` (small relative tolerance)."""
-    if not (math.isfinite(ts_s) and TS_MIN_S * (1 - 1e-9) <= ts_s <= TS_MAX_S * (1 + 1e-9)):
-        raise ValueError(f"sample time {ts_s!r} s outside the supported [{TS_MIN_S}, {TS_MAX_S}] s")
+def check_sample_time(tick_s: float) -> None:
+    """Raise ValueError unless ``TS_MIN_S <= tick_s <= TS_MAX_S`` (small relative tolerance)."""
+    if not (math.isfinite(tick_s) and TS_MIN_S * (1 - 1e-9) <= tick_s <= TS_MAX_S * (1 + 1e-9)):
+        raise ValueError(f"sample time {tick_s!r} s outside the supported [{TS_MIN_S}, {TS_MAX_S}] s")

@@ -62,13 +62,14 @@ def limit_dq_voltage(vd: float, vq: float, v_max: float) -> tuple[float, float]:
 
 @dataclass(frozen=True)
 class FocConfig:
-    """kind: "pi", "stsmc", "hinf" or "sade-stsmc" (both axes); ts_s: tick (s); vdc_v: DC link (V);
+    """kind: "pi", "stsmc", "hinf" or "sade-stsmc" (both axes); tick_s: tick (s); vdc_v: DC link (V, the
+    inverter's: no default here, the bench passes the scenario's `[inverter] vdc`);
     modulation_limit: fraction of the SVPWM linear range used; angle_advance_ticks: 1.5 (see module)."""
 
     kind: str
     motor: MotorNominal
-    ts_s: float
-    vdc_v: float = 48.0
+    tick_s: float
+    vdc_v: float
     decoupling: bool = True
     modulation_limit: float = 1.0
     angle_advance_ticks: float = 1.5
@@ -98,7 +99,11 @@ class FocCurrentControl:
 
         def mk(axis):
             return make_current_loop(
-                config.kind, axis, config.motor, config.ts_s, stsmc_discretisation=config.stsmc_discretisation
+                config.kind,
+                axis,
+                config.motor,
+                config.tick_s,
+                stsmc_discretisation=config.stsmc_discretisation,
             )
 
         self.d_loop = d_loop if d_loop is not None else mk("d")
@@ -135,7 +140,7 @@ class FocCurrentControl:
         v_max = cfg.modulation_limit * self.vdc_v * INV_SQRT3
         vd = self.d_loop.step(id_ref, i_d, vd_ff, v_max)
         vq = self.q_loop.step(iq_ref, i_q, vq_ff, math.sqrt(max(v_max * v_max - vd * vd, 1e-12)))
-        theta = theta_e + cfg.angle_advance_ticks * omega_e * cfg.ts_s
+        theta = theta_e + cfg.angle_advance_ticks * omega_e * cfg.tick_s
         c, s = math.cos(theta), math.sin(theta)
         v_alpha = vd * c - vq * s
         v_beta = vd * s + vq * c

@@ -28,9 +28,6 @@ from enum import IntEnum
 
 from controllers.load_transfer import LoadTransfer
 
-STEERING_TO_MOTOR_RATIO = 16.0
-"""Motor angle per steering-wheel angle (45 deg at the steering wheel = 720 deg at the motor)."""
-
 
 class Mode(IntEnum):
     """Operating mode (trace column ``mode``, bus signal ``SUP_MotorCmd.Mode``)."""
@@ -41,23 +38,24 @@ class Mode(IntEnum):
     SAFE_STOP = 3
 
 
-def steering_to_motor_angle(steer_angle_rad: float, ratio: float = STEERING_TO_MOTOR_RATIO) -> float:
-    """Motor angle reference (rad) for a steering-wheel angle (rad)."""
+def steering_to_motor_angle(steer_angle_rad: float, ratio: float) -> float:
+    """Motor angle reference (rad) for a steering-wheel angle (rad); ``ratio`` is the scenario's
+    `[steering] ratio` (16 on this bench: 45 deg at the steering wheel = 720 deg at the motor)."""
     return ratio * steer_angle_rad
 
 
 @dataclass(frozen=True)
 class ReferenceShaperConfig:
     """``max_rate_rad_s``: motor-side rate limit (None = none); ``prefilter_s``: first-order time constant
-    (0 = none); ``ts_s``: tick (s)."""
+    (0 = none); ``tick_s``: tick (s)."""
 
-    ts_s: float = 1e-3
+    tick_s: float = 1e-3
     max_rate_rad_s: float | None = None
     prefilter_s: float = 0.0
 
     def __post_init__(self) -> None:
-        if not self.ts_s > 0.0:
-            raise ValueError("ts_s must be > 0")
+        if not self.tick_s > 0.0:
+            raise ValueError("tick_s must be > 0")
         if self.max_rate_rad_s is not None and not self.max_rate_rad_s > 0.0:
             raise ValueError("max_rate_rad_s must be > 0 or None")
         if self.prefilter_s < 0.0:
@@ -70,8 +68,8 @@ class ReferenceShaper:
     def __init__(self, config: ReferenceShaperConfig | None = None):
         self.config = config or ReferenceShaperConfig()
         c = self.config
-        self._alpha = c.ts_s / (c.prefilter_s + c.ts_s) if c.prefilter_s > 0.0 else 1.0
-        self._max_step = c.max_rate_rad_s * c.ts_s if c.max_rate_rad_s is not None else math.inf
+        self._alpha = c.tick_s / (c.prefilter_s + c.tick_s) if c.prefilter_s > 0.0 else 1.0
+        self._max_step = c.max_rate_rad_s * c.tick_s if c.max_rate_rad_s is not None else math.inf
         self.reset()
 
     def reset(self, angle_rad: float = 0.0) -> None:
@@ -86,7 +84,7 @@ class ReferenceShaper:
         self._limited += m if delta > m else -m if delta < -m else delta
         previous = self._filtered
         self._filtered += self._alpha * (self._limited - self._filtered)
-        return self._filtered, (self._filtered - previous) / self.config.ts_s
+        return self._filtered, (self._filtered - previous) / self.config.tick_s
 
 
 @dataclass(frozen=True)
@@ -94,7 +92,7 @@ class AngleControllerGains:
     """Gains of the cascade: ``kp_pos_per_s`` (rad/s per rad), ``kp_speed_a_s_per_rad`` (A per rad/s),
     ``ki_speed_a_per_rad`` (A per rad of integrated speed error), limits and filter."""
 
-    ts_s: float
+    tick_s: float
     kp_pos_per_s: float
     kp_speed_a_s_per_rad: float
     ki_speed_a_per_rad: float
@@ -107,7 +105,7 @@ class AngleControllerGains:
 def design(
     j_total_kgm2: float,
     kt_nm_per_a: float,
-    ts_s: float,
+    tick_s: float,
     speed_bandwidth_hz: float,
     current_limit_a: float,
     *,
@@ -120,24 +118,24 @@ def design(
 
     ``j_total_kgm2``: inertia reflected to one motor shaft (both rotors + gears + rack + wheels);
     ``kt_nm_per_a``: torque constant of one motor (1.5 p psi_f), the loop's output being the *total*
-    current of both motors; ``ts_s``: supervisor tick; ``speed_bandwidth_hz``: speed-loop crossover;
+    current of both motors; ``tick_s``: supervisor tick; ``speed_bandwidth_hz``: speed-loop crossover;
     ``current_limit_a``: limit of the total demand. ``speed_filter_s`` None = 1/(10 wc).
     """
     for name, value in (
         ("j_total_kgm2", j_total_kgm2),
         ("kt_nm_per_a", kt_nm_per_a),
-        ("ts_s", ts_s),
+        ("tick_s", tick_s),
         ("speed_bandwidth_hz", speed_bandwidth_hz),
         ("current_limit_a", current_limit_a),
     ):
         if not (math.isfinite(value) and value > 0.0):
             raise ValueError(f"{name} must be finite and > 0, got {value!r}")
     wc = 2.0 * math.pi * speed_bandwidth_hz
-    if wc * ts_s > 0.3:
-        raise ValueError(f"speed bandwidth {speed_bandwidth_hz} Hz too high for ts={ts_s} s (wc*ts > 0.3)")
+    if wc * tick_s > 0.3:
+        raise ValueError(f"speed bandwidth {speed_bandwidth_hz} Hz too high for ts={tick_s} s (wc*ts > 0.3)")
     kp_speed = j_total_kgm2 * wc / kt_nm_per_a
     return AngleControllerGains(
-        ts_s=ts_s,
+        tick_s=tick_s,
         kp_pos_per_s=wc / position_ratio,
         kp_speed_a_s_per_rad=kp_speed,
         ki_speed_a_per_rad=kp_speed * wc / integral_ratio,
@@ -153,7 +151,7 @@ class AngleController:
     def __init__(self, gains: AngleControllerGains):
         self.gains = gains
         g = gains
-        self._filter = g.speed_filter_s / (g.speed_filter_s + g.ts_s)
+        self._filter = g.speed_filter_s / (g.speed_filter_s + g.tick_s)
         self.reset()
 
     def reset(self, angle_rad: float | None = None) -> None:
@@ -174,7 +172,7 @@ class AngleController:
             raise ValueError("angle inputs must be finite")
         if omega_meas_rad_s is None:
             if self._theta_prev is not None:
-                raw = (angle_meas_rad - self._theta_prev) / g.ts_s
+                raw = (angle_meas_rad - self._theta_prev) / g.tick_s
                 self._omega_est = self._filter * self._omega_est + (1.0 - self._filter) * raw
             self._theta_prev = angle_meas_rad
             omega = self._omega_est
@@ -189,7 +187,7 @@ class AngleController:
         limit = g.current_limit_a
         unclamped = p_term + self._integral_a
         if not ((unclamped >= limit and e_w > 0.0) or (unclamped <= -limit and e_w < 0.0)):
-            self._integral_a += g.ki_speed_a_per_rad * e_w * g.ts_s
+            self._integral_a += g.ki_speed_a_per_rad * e_w * g.tick_s
             self._integral_a = (
                 limit
                 if self._integral_a > limit

@@ -59,9 +59,9 @@ class OfflineScenario:
     omega_e_rad_s: float = 150.0
     v_limit_v: float = 48.0 / math.sqrt(3.0)
 
-    def signals(self, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
+    def signals(self, tick_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(i_ref_a, v_dist_v) per tick."""
-        t = np.arange(int(round(self.duration_s / ts_s))) * ts_s
+        t = np.arange(int(round(self.duration_s / tick_s))) * tick_s
         i_ref = np.where(t >= self.step2_t_s, self.step2_a, np.where(t >= self.step1_t_s, self.step1_a, 0.0))
         dist = np.where(t >= self.dist_step_t_s, self.dist_step_v, 0.0)
         dist = dist + np.where(
@@ -82,7 +82,7 @@ class GainScores:
 def evaluate_gains(
     gains: np.ndarray,
     plant: AxisPlant,
-    ts_s: float,
+    tick_s: float,
     *,
     discretisation: str = "explicit",
     scenario: OfflineScenario = OfflineScenario(),
@@ -91,10 +91,10 @@ def evaluate_gains(
     """Simulate the STSMC with each row (gamma, beta) of ``gains`` ((N, 2)) on the offline model."""
     gains = np.atleast_2d(np.asarray(gains, dtype=float))
     n = gains.shape[0]
-    cfg = StsmcConfig.default(plant, ts_s, discretisation=discretisation)
-    params = StsmcParams.build(plant, ts_s, cfg, gamma=gains[:, 0], beta=gains[:, 1])
-    truth = (true_plant or plant).discrete(ts_s)
-    i_ref, dist = scenario.signals(ts_s)
+    cfg = StsmcConfig.default(plant, tick_s, discretisation=discretisation)
+    params = StsmcParams.build(plant, tick_s, cfg, gamma=gains[:, 0], beta=gains[:, 1])
+    truth = (true_plant or plant).discrete(tick_s)
+    i_ref, dist = scenario.signals(tick_s)
     zeros = np.zeros(n)
     state = (zeros, zeros, zeros, zeros)
     i = zeros
@@ -108,8 +108,8 @@ def evaluate_gains(
         effort += np.abs(v)
         i = truth.a * i + truth.b_a_per_v * (v_fb_applied - dist[k])
         v_fb_applied = v - ff
-    iae *= ts_s
-    effort *= ts_s
+    iae *= tick_s
+    effort *= tick_s
     j = WEIGHT_ERROR * iae + WEIGHT_EFFORT * effort
     bad = ~np.isfinite(j)
     j[bad] = np.inf
@@ -118,17 +118,17 @@ def evaluate_gains(
 
 def objective(
     plant: AxisPlant,
-    ts_s: float,
+    tick_s: float,
     discretisation: str = "explicit",
     scenario: OfflineScenario = OfflineScenario(),
 ):
     """f((N, 2) gains) -> N values of J, for :func:`controllers.sade.sade`."""
-    return lambda g: evaluate_gains(g, plant, ts_s, discretisation=discretisation, scenario=scenario).j
+    return lambda g: evaluate_gains(g, plant, tick_s, discretisation=discretisation, scenario=scenario).j
 
 
 def tune(
     plant: AxisPlant,
-    ts_s: float,
+    tick_s: float,
     discretisation: str = "explicit",
     *,
     pop: int = 30,
@@ -140,7 +140,7 @@ def tune(
     """One SADE run; returns a JSON-ready record with the tuned gains and their scores.
     ``progress(n)``, if given, is called with the number of candidates of every objective call."""
     bounds = st_gain_bounds(plant.l_h)
-    f = objective(plant, ts_s, discretisation, scenario)
+    f = objective(plant, tick_s, discretisation, scenario)
     if progress is not None:
         inner = f
 
@@ -151,16 +151,16 @@ def tune(
     t0 = time.perf_counter()
     res = sade(f, bounds.as_list(), pop=pop, generations=generations, seed=seed)
     wall = time.perf_counter() - t0
-    best = evaluate_gains(res.x[None, :], plant, ts_s, discretisation=discretisation, scenario=scenario)
+    best = evaluate_gains(res.x[None, :], plant, tick_s, discretisation=discretisation, scenario=scenario)
     floor = evaluate_gains(
         np.array([[bounds.gamma_min, bounds.beta_min]]),
         plant,
-        ts_s,
+        tick_s,
         discretisation=discretisation,
         scenario=scenario,
     )
     return {
-        "ts_s": ts_s,
+        "tick_s": tick_s,
         "discretisation": discretisation,
         "gamma": float(res.x[0]),
         "beta": float(res.x[1]),

@@ -20,12 +20,13 @@ def plant_params(data: dict[str, Any]) -> PlantParams:
         raise UsageError(str(exc)) from None
 
 
-def resolve_physics_tables(raw: dict[str, Any]) -> dict[str, Any]:
-    """Every physics table with every default filled in (for scenario.toml)."""
+def resolve_physics_tables(raw: dict[str, Any]) -> tuple[PlantParams, dict[str, Any]]:
+    """The PlantParams of the physics tables, and every table with every default filled in (for
+    scenario.toml)."""
     for name, table in raw.items():
         if table is not None and not isinstance(table, dict):
             raise UsageError(f"[{name}] must be a table")
     params = plant_params({k: v for k, v in raw.items() if v})
     out = {name: asdict(getattr(params, name)) for name in _TABLES}
     out["plant"] = {"substep_s": params.substep_s, "model": params.model}
-    return out
+    return params, out

@@ -1,17 +1,19 @@
-"""Scenario files (TOML): loading, `--set` overrides, validation with one clear error, resolved dump.
+"""Scenario files (TOML): loading, `--set` overrides, validation with one clear error, typed result.
 
-The schema is CONTRACTS.md's: top-level keys `name`, `duration_s`, `tick_s`, `seed`, `controller`,
-`coupling`, `isolation` (plus `clock` and `description`), physics tables (`[motor1]`, `[motor2]`,
-`[inverter]`, `[mechanics]`, `[vehicle]`, `[sensors]`, `[plant]`) validated by the physics layer, bench
-tables validated here (`[steering]`, `[[load]]`, `[supervisor]`, `[ecu]`, `[bench]`) and the fault schedule
-`[[faults]]`. Every error names the bad key and what is allowed; the CLI turns it into one line, exit 2.
+Top-level keys `name`, `duration_s`, `tick_s`, `seed`, `controller`, `coupling`, `isolation` (plus
+`clock` and `description`), physics tables (`[motor1]`, `[motor2]`, `[inverter]`, `[mechanics]`,
+`[vehicle]`, `[sensors]`, `[plant]`) validated by the physics layer, bench tables validated here
+(`[steering]`, `[[load]]`, `[supervisor]`, `[ecu]`, `[bench]`) and the fault schedule `[[faults]]`
+(docs/scenarios.md). Every error names the bad key and what is allowed; the CLI turns it into one line,
+exit 2. The result is a frozen `Scenario` of frozen dataclasses, validated once, which the nodes are
+built from; `Scenario.data` is the same thing as a resolved dict (what `scenario.toml` holds).
 """
 
 from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -21,21 +23,19 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib  # type: ignore[no-redef]
 
 from emulator.errors import UsageError
+from emulator.physics.parameters import STEERING_WHEEL_TO_MOTOR_RATIO, PlantParams
+from emulator.protocol.bench import FAULTABLE_NODES
 
 CONTROLLERS = ("pi", "stsmc", "hinf", "sade-stsmc")
 COUPLINGS = ("none", "pid", "fuzzy-pid")
 ISOLATIONS = ("oracle", "detected")
 CLOCKS = ("lockstep", "realtime")
-FAULT_KINDS = (
-    "gate_open",
-    "frame_drop",
-    "frame_corrupt",
-    "frame_wrong_value",
-    "frame_delay",
-    "frame_repeat",
-    "node_kill",
-    "node_freeze",
-)
+STEERING_KINDS = ("step", "dlc", "hold")
+STSMC_DISCRETISATIONS = ("explicit", "implicit")
+GATE_FAULT = "gate_open"
+FRAME_FAULTS = ("frame_drop", "frame_corrupt", "frame_wrong_value", "frame_delay", "frame_repeat")
+NODE_FAULTS = ("node_kill", "node_freeze")
+FAULT_KINDS = (GATE_FAULT, *FRAME_FAULTS, *NODE_FAULTS)
 SWITCHES = ("S1", "S2", "S3", "S4", "S5", "S6")
 
 #: top-level scalar keys: name -> default
@@ -52,69 +52,138 @@ TOP_DEFAULTS: dict[str, Any] = {
 }
 PHYSICS_TABLES = ("motor1", "motor2", "inverter", "mechanics", "vehicle", "sensors", "plant")
 
-STEERING_DEFAULTS: dict[str, Any] = {
-    "kind": "step",  # "step" (t0_s, angle_deg), "dlc" (ISO 3888-1 with a driver model), "hold"
-    "t0_s": 0.0,  # step time, s
-    "angle_deg": 45.0,  # steering-wheel step height, deg (45 deg = 720 deg at the motor)
-    "ratio": 16.0,  # motor angle / steering-wheel angle (paper: 45 deg -> 720 deg)
+
+@dataclass(frozen=True)
+class SteeringConfig:
+    """`[steering]`: the driver's steering-wheel input."""
+
+    kind: str = "step"  #: "step" (t0_s, angle_deg), "dlc" (ISO 3888-1 with a driver model), "hold"
+    t0_s: float = 0.0  #: step time, s
+    angle_deg: float = 45.0  #: steering-wheel step height, deg (45 deg = 720 deg at the motor)
+    ratio: float = STEERING_WHEEL_TO_MOTOR_RATIO  #: motor angle / steering-wheel angle
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    """`[supervisor]`: the angle cascade, the E2E watch of the ECUs and the load transfer."""
+
+    status_timeout_ticks: int = 10  #: ECU status E2E timeout before the ECU is declared lost, ticks
+    transfer_steps: int = 11  #: logarithmic load transfer steps (paper eq. 10: n = 11)
+    transfer_duration_s: float = 0.05  #: time over which the transfer runs, s (paper: 0.15 -> 0.2 s)
+    speed_bandwidth_hz: float = 20.0  #: motor speed loop crossover of the angle cascade, Hz
+    max_speed_rad_s: float = 150.0  #: motor speed limit of the angle cascade, rad/s
+    max_rate_rad_s: float = 0.0  #: rate limit of the motor angle reference, rad/s (0 = none)
+    prefilter_s: float = 0.0  #: first-order prefilter of the motor angle reference, s (0 = none)
+    current_limit_a: float = 40.0  #: q-current demand limit per motor, A (the motors' peak rating)
+
+
+@dataclass(frozen=True)
+class EcuConfig:
+    """`[ecu]`: both motor ECUs."""
+
+    command_timeout_ticks: int = 10  #: SUP_MotorCmd E2E timeout -> all gates off, ticks
+    peer_timeout_ticks: int = 5  #: peer status timeout -> coupling off (hold before that), ticks
+    detector: bool = True  #: run the open-switch detector on the sampled currents
+    stsmc_discretisation: str = "explicit"  #: "explicit" (the paper's sat(s/phi) form) or "implicit"
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """`[bench]`: how the bench runs the nodes."""
+
+    lockstep_timeout_s: float = 0.5  #: wall time a lockstep node waits for a frame before holding it
+
+
+@dataclass(frozen=True)
+class LoadStep:
+    """One `[[load]]` entry: an external load torque on one motor or both, ramped in over `ramp_s`."""
+
+    t_s: float  #: start time, s (key `t`)
+    motor: int | str  #: 1, 2 or "both"
+    torque_nm: float  #: load torque at the motor shaft, N m
+    ramp_s: float = 0.0  #: ramp time, s (0 = a step)
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """One `[[faults]]` entry. Which optional fields a kind uses: gate_open `motor`, `switches`;
+    frame_* `message`, `duration_s` (0 = one frame), `delay_ticks` (frame_delay), `signal`, `value`
+    (frame_wrong_value); node_kill / node_freeze `node`, `duration_s` (freeze)."""
+
+    t_s: float  #: when, s (key `t`); after the end of the run it never happens
+    kind: str
+    motor: int | None = None
+    switches: tuple[str, ...] = ()
+    message: str | None = None
+    node: str | None = None
+    duration_s: float = 0.0
+    delay_ticks: int = 1
+    signal: str | None = None
+    value: float | None = None
+
+    @property
+    def is_gate_fault(self) -> bool:
+        return self.kind == GATE_FAULT
+
+    @property
+    def is_frame_fault(self) -> bool:
+        return self.kind in FRAME_FAULTS
+
+    @property
+    def is_node_fault(self) -> bool:
+        return self.kind in NODE_FAULTS
+
+
+def _field_defaults(cls: type) -> dict[str, Any]:
+    return {f.name: f.default for f in fields(cls)}
+
+
+#: the bench tables: TOML table name -> its dataclass
+BENCH_TABLES: dict[str, type] = {
+    "steering": SteeringConfig,
+    "supervisor": SupervisorConfig,
+    "ecu": EcuConfig,
+    "bench": BenchConfig,
 }
-SUPERVISOR_DEFAULTS: dict[str, Any] = {
-    "status_timeout_ticks": 10,  # ECU status E2E timeout before the ECU is declared lost, ticks
-    "transfer_steps": 11,  # logarithmic load transfer steps (paper eq. 10: n = 11)
-    "transfer_duration_s": 0.05,  # time over which the transfer runs (paper: 0.15 -> 0.2 s)
-    "speed_bandwidth_hz": 20.0,  # motor speed loop crossover of the angle cascade, Hz
-    "max_speed_rad_s": 150.0,  # motor speed limit of the angle cascade, rad/s
-    "max_rate_rad_s": 0.0,  # rate limit of the motor angle reference, rad/s (0 = none)
-    "prefilter_s": 0.0,  # first-order prefilter of the motor angle reference, s (0 = none)
-    "current_limit_a": 40.0,  # q-current demand limit per motor, A (the motors' peak rating)
-}
-ECU_DEFAULTS: dict[str, Any] = {
-    "command_timeout_ticks": 10,  # SUP_MotorCmd E2E timeout -> all gates off
-    "peer_timeout_ticks": 5,  # peer status timeout -> coupling off (hold before that)
-    "detector": True,  # run the open-switch detector on the sampled currents
-    "stsmc_discretisation": "explicit",  # "explicit" (the paper's sat(s/phi) form) or "implicit"
-}
-BENCH_DEFAULTS: dict[str, Any] = {
-    "lockstep_timeout_s": 0.5,  # wall time a lockstep node waits for a frame before holding it
-}
-LOAD_ENTRY_KEYS = {"t": float, "motor": object, "torque_nm": float, "ramp_s": float}
-FAULT_KEYS = {
-    "t",
-    "kind",
-    "motor",
-    "switch",
-    "switches",
-    "message",
-    "node",
-    "duration_s",
-    "every",
-    "count",
+LOAD_ENTRY_KEYS = ("t", "motor", "torque_nm", "ramp_s")
+FAULT_KEYS = {"t", "kind", "motor", "switch", "switches", "message", "node", "duration_s"} | {
     "delay_ticks",
     "signal",
     "value",
-    "name",
 }
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated scenario. `data` is the fully resolved dict (what `scenario.toml` holds)."""
+    """A validated scenario: typed tables for the nodes, and `data`, the same as a resolved dict."""
 
-    data: dict[str, Any]
+    name: str
+    description: str
+    duration_s: float  #: run length, s
+    tick_s: float  #: the bench tick (CAN cycle and current-loop period), s
+    seed: int
+    controller: str
+    coupling: str
+    isolation: str
+    clock: str
+    plant: PlantParams
+    steering: SteeringConfig
+    supervisor: SupervisorConfig
+    ecu: EcuConfig
+    bench: BenchConfig
+    load: tuple[LoadStep, ...]
+    faults: tuple[FaultSpec, ...]
+    data: dict[str, Any] = field(compare=False, repr=False)
     source: str = ""
-
-    def __getattr__(self, key: str) -> Any:  # top-level keys as attributes
-        data = object.__getattribute__(self, "data")
-        if key in data:
-            return data[key]
-        raise AttributeError(key)
 
     @property
     def n_ticks(self) -> int:
-        return int(round(self.data["duration_s"] / self.data["tick_s"]))
+        """Ticks in the run: round(duration_s / tick_s)."""
+        return int(round(self.duration_s / self.tick_s))
 
-    def table(self, name: str) -> dict[str, Any]:
-        return self.data.get(name, {})
+    def tick_of(self, t_s: float) -> int:
+        """The bench tick of time t_s."""
+        return int(round(t_s / self.tick_s))
 
     def to_toml(self) -> str:
         import tomli_w
@@ -181,7 +250,7 @@ def _merge_table(where: str, given: Any, defaults: dict[str, Any]) -> dict[str, 
             _check_number(f"{where}.{key}", value, integer=isinstance(default, int))
         elif isinstance(default, str) and not isinstance(value, str):
             raise UsageError(f"{where}.{key} must be a string, got {value!r}")
-        merged[key] = value
+        merged[key] = float(value) if isinstance(default, float) else value
     return merged
 
 
@@ -242,7 +311,7 @@ def _validate_faults(entries: Any) -> list[dict[str, Any]]:
         _check_enum(f"{where}.kind", kind, FAULT_KINDS)
         fault = dict(entry)
         fault["t"] = float(entry["t"])
-        if kind == "gate_open":
+        if kind == GATE_FAULT:
             _motor_of(f"{where}.motor", entry.get("motor"), allow_both=False)
             switches = entry.get("switches", [entry["switch"]] if "switch" in entry else None)
             if not switches:
@@ -251,23 +320,44 @@ def _validate_faults(entries: Any) -> list[dict[str, Any]]:
                 _check_enum(f"{where}.switch", s, SWITCHES)
             fault["switches"] = list(switches)
             fault.pop("switch", None)
-        elif kind.startswith("frame_"):
+        elif kind in FRAME_FAULTS:
             if not isinstance(entry.get("message"), str):
                 raise UsageError(f"{where}: {kind} needs 'message' (a message name of dbc/)")
             _check_number(f"{where}.duration_s", entry.get("duration_s", 0.0))
             fault.setdefault("duration_s", 0.0)
-        elif kind in ("node_kill", "node_freeze"):
-            _check_enum(f"{where}.node", entry.get("node"), ("ecu1", "ecu2", "supervisor"))
+            if "delay_ticks" in entry:
+                _check_number(f"{where}.delay_ticks", entry["delay_ticks"], integer=True)
+        elif kind in NODE_FAULTS:
+            _check_enum(f"{where}.node", entry.get("node"), FAULTABLE_NODES)
             fault.setdefault("duration_s", 0.0)
         out.append(fault)
     return sorted(out, key=lambda e: e["t"])
 
 
+def _fault_spec(fault: dict[str, Any]) -> FaultSpec:
+    return FaultSpec(
+        t_s=fault["t"],
+        kind=fault["kind"],
+        motor=fault.get("motor"),
+        switches=tuple(fault.get("switches", ())),
+        message=fault.get("message"),
+        node=fault.get("node"),
+        duration_s=float(fault.get("duration_s", 0.0)),
+        delay_ticks=int(fault.get("delay_ticks", 1)),
+        signal=fault.get("signal"),
+        value=fault.get("value"),
+    )
+
+
+def _load_step(entry: dict[str, Any]) -> LoadStep:
+    return LoadStep(
+        t_s=entry["t"], motor=entry["motor"], torque_nm=entry["torque_nm"], ramp_s=entry["ramp_s"]
+    )
+
+
 def validate(raw: dict[str, Any], source: str = "") -> Scenario:
     """Check every key and value; fill in the defaults; return the resolved scenario."""
-    known = (
-        set(TOP_DEFAULTS) | set(PHYSICS_TABLES) | {"steering", "load", "supervisor", "ecu", "bench", "faults"}
-    )
+    known = set(TOP_DEFAULTS) | set(PHYSICS_TABLES) | set(BENCH_TABLES) | {"load", "faults"}
     unknown = sorted(set(raw) - known)
     if unknown:
         raise UsageError(f"unknown key '{unknown[0]}'; allowed top-level keys: {', '.join(sorted(known))}")
@@ -291,17 +381,37 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
 
     from emulator.physics_config import resolve_physics_tables
 
-    data.update(resolve_physics_tables({k: raw.get(k) for k in PHYSICS_TABLES}))
-    steering = _merge_table("steering", raw.get("steering"), STEERING_DEFAULTS)
-    _check_enum("steering.kind", steering["kind"], ("step", "dlc", "hold"))
-    data["steering"] = steering
-    data["supervisor"] = _merge_table("supervisor", raw.get("supervisor"), SUPERVISOR_DEFAULTS)
-    data["ecu"] = _merge_table("ecu", raw.get("ecu"), ECU_DEFAULTS)
-    _check_enum("ecu.stsmc_discretisation", data["ecu"]["stsmc_discretisation"], ("explicit", "implicit"))
-    data["bench"] = _merge_table("bench", raw.get("bench"), BENCH_DEFAULTS)
+    plant, physics_tables = resolve_physics_tables({k: raw.get(k) for k in PHYSICS_TABLES})
+    data.update(physics_tables)
+    tables = {
+        name: cls(**_merge_table(name, raw.get(name), _field_defaults(cls)))
+        for name, cls in BENCH_TABLES.items()
+    }
+    _check_enum("steering.kind", tables["steering"].kind, STEERING_KINDS)
+    _check_enum("ecu.stsmc_discretisation", tables["ecu"].stsmc_discretisation, STSMC_DISCRETISATIONS)
+    data.update({name: asdict(table) for name, table in tables.items()})
     data["load"] = _validate_load(raw.get("load"))
     data["faults"] = _validate_faults(raw.get("faults"))
-    return Scenario(data=data, source=source)
+    return Scenario(
+        name=data["name"],
+        description=data["description"],
+        duration_s=data["duration_s"],
+        tick_s=data["tick_s"],
+        seed=int(data["seed"]),
+        controller=data["controller"],
+        coupling=data["coupling"],
+        isolation=data["isolation"],
+        clock=data["clock"],
+        plant=plant,
+        steering=tables["steering"],
+        supervisor=tables["supervisor"],
+        ecu=tables["ecu"],
+        bench=tables["bench"],
+        load=tuple(_load_step(e) for e in data["load"]),
+        faults=tuple(_fault_spec(f) for f in data["faults"]),
+        data=data,
+        source=source,
+    )
 
 
 def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:

@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     ):
         loop = make_current_loop(kind, "q", motor, ts, stsmc_discretisation=disc)
         us = per_call_us(lambda k: loop.step(5.0 + (k % 7) * 0.1, 4.9, 3.0, 27.7))
-        foc = FocCurrentControl(FocConfig(kind, motor, ts, stsmc_discretisation=disc))
+        foc = FocCurrentControl(FocConfig(kind, motor, ts, vdc_v=150.0, stsmc_discretisation=disc))
         us_foc = per_call_us(lambda k: foc.step(3.0, -1.0, -2.0, 0.001 * k, 150.0, 5.0))
         print(f"law {kind:10s} {disc:8s}: {us:6.2f} us/call   whole FOC tick: {us_foc:6.2f} us/call")
     from controllers.coupling import fuzzy_gains
@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     from controllers.coupling import CouplingConfig, MeanDeviationCoupling
 
-    coupling = MeanDeviationCoupling(CouplingConfig(kind="fuzzy-pid", ts_s=ts))
+    coupling = MeanDeviationCoupling(CouplingConfig(kind="fuzzy-pid", tick_s=ts))
     us = per_call_us(lambda k: coupling.step(10.0, 9.5 + 0.01 * (k % 5), True))
     print(f"MeanDeviationCoupling(fuzzy-pid).step: {us:6.2f} us/call")
     from controllers.tuning import tune

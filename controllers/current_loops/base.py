@@ -15,7 +15,7 @@ class CurrentLoop(ABC):
     Every law handles the limit with its own anti-windup and remembers what it actually commanded.
     """
 
-    ts_s: float
+    tick_s: float
 
     @abstractmethod
     def reset(self) -> None:

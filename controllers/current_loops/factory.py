@@ -15,12 +15,12 @@ def make_current_loop(
     kind: str,
     axis: str,
     motor: MotorNominal,
-    ts_s: float,
+    tick_s: float,
     *,
     stsmc_discretisation: str = "explicit",
     **stsmc_overrides,
 ) -> CurrentLoop:
-    """Build the ``axis`` ("d" or "q") loop of ``kind`` for ``motor`` (nominal) at sample time ``ts_s`` (s).
+    """Build the ``axis`` ("d" or "q") loop of ``kind`` for ``motor`` (nominal) at sample time ``tick_s`` (s).
 
     ``stsmc``: alpha = bandwidth target, (gamma, beta) = the stability floor of the stated disturbance
     bound; ``sade-stsmc``: the same law with (gamma, beta) read from ``controllers/data/
@@ -29,15 +29,15 @@ def make_current_loop(
     """
     plant = motor.axis(axis)
     if kind == "pi":
-        return PiCurrentLoop(PiGains.design(plant, ts_s), ts_s)
+        return PiCurrentLoop(PiGains.design(plant, tick_s), tick_s)
     if kind == "hinf":
-        return HinfCurrentLoop.from_stored(plant, ts_s)
+        return HinfCurrentLoop.from_stored(plant, tick_s)
     if kind in ("stsmc", "sade-stsmc"):
         overrides = dict(discretisation=stsmc_discretisation)
         if kind == "sade-stsmc":
             from controllers.current_loops.sade_gains import load_sade_gains
 
-            overrides.update(load_sade_gains(ts_s, stsmc_discretisation))
+            overrides.update(load_sade_gains(tick_s, stsmc_discretisation))
         overrides.update(stsmc_overrides)
-        return StsmcCurrentLoop(plant, ts_s, StsmcConfig.default(plant, ts_s, **overrides))
+        return StsmcCurrentLoop(plant, tick_s, StsmcConfig.default(plant, tick_s, **overrides))
     raise ValueError(f"unknown current-loop kind {kind!r}; choose one of {KINDS}")

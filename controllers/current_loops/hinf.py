@@ -35,18 +35,18 @@ DATA_FILE = Path(__file__).resolve().parent.parent / "data" / "hinf_current_loop
 
 @dataclass(frozen=True)
 class HinfDesign:
-    """One stored design: continuous controller for the axis plant (r_ohm, l_h) at sample time ts_s."""
+    """One stored design: continuous controller for the axis plant (r_ohm, l_h) at sample time tick_s."""
 
-    ts_s: float
+    tick_s: float
     num_s: tuple[float, ...]
     den_s: tuple[float, ...]
     gamma: float
     r_ohm: float
     l_h: float
 
-    def discretise(self, ts_s: float) -> tuple[list[float], list[float]]:
-        """Tustin at ``ts_s``, prewarped at the bandwidth target of ``ts_s``."""
-        return tustin(list(self.num_s), list(self.den_s), ts_s, current_loop_bandwidth_rad_s(ts_s))
+    def discretise(self, tick_s: float) -> tuple[list[float], list[float]]:
+        """Tustin at ``tick_s``, prewarped at the bandwidth target of ``tick_s``."""
+        return tustin(list(self.num_s), list(self.den_s), tick_s, current_loop_bandwidth_rad_s(tick_s))
 
 
 def load_designs(path: Path = DATA_FILE) -> list[HinfDesign]:
@@ -54,7 +54,7 @@ def load_designs(path: Path = DATA_FILE) -> list[HinfDesign]:
     plant = data["plant"]
     return [
         HinfDesign(
-            ts_s=d["ts_s"],
+            tick_s=d["tick_s"],
             num_s=tuple(d["num_s"]),
             den_s=tuple(d["den_s"]),
             gamma=d["gamma"],
@@ -65,9 +65,9 @@ def load_designs(path: Path = DATA_FILE) -> list[HinfDesign]:
     ]
 
 
-def nearest_design(designs: list[HinfDesign], plant: AxisPlant, ts_s: float) -> HinfDesign:
-    """The design for ``plant`` whose ts is nearest ``ts_s`` in log scale; ValueError if the plant differs."""
-    check_sample_time(ts_s)
+def nearest_design(designs: list[HinfDesign], plant: AxisPlant, tick_s: float) -> HinfDesign:
+    """The design for ``plant`` whose ts is nearest ``tick_s`` in log scale; ValueError if the plant differs."""
+    check_sample_time(tick_s)
     ok = [
         d
         for d in designs
@@ -78,15 +78,15 @@ def nearest_design(designs: list[HinfDesign], plant: AxisPlant, ts_s: float) -> 
             f"no stored H-infinity design for R={plant.r_ohm} ohm, L={plant.l_h} H; run "
             f"scripts/synth_hinf.py --r-ohm {plant.r_ohm} --l-h {plant.l_h}"
         )
-    return min(ok, key=lambda d: abs(math.log(d.ts_s / ts_s)))
+    return min(ok, key=lambda d: abs(math.log(d.tick_s / tick_s)))
 
 
 def discrete_loop_gain(
-    num_z: list[float], den_z: list[float], plant: AxisPlant, ts_s: float, w_rad_s: float
+    num_z: list[float], den_z: list[float], plant: AxisPlant, tick_s: float, w_rad_s: float
 ) -> complex:
     """``K(z) P(z)`` at ``z = exp(j w ts)`` with the bench's plant ``P = b / (z (z - a))`` (delay included)."""
-    disc = plant.discrete(ts_s)
-    z = complex(math.cos(w_rad_s * ts_s), math.sin(w_rad_s * ts_s))
+    disc = plant.discrete(tick_s)
+    z = complex(math.cos(w_rad_s * tick_s), math.sin(w_rad_s * tick_s))
     return poly_eval(num_z, z) / poly_eval(den_z, z) * disc.b_a_per_v / (z * (z - disc.a))
 
 
@@ -94,18 +94,18 @@ class HinfCurrentLoop(CurrentLoop):
     """Linear controller ``u = K(z) e`` (plus feedforward) with state-freezing anti-windup."""
 
     def __init__(
-        self, num_z: list[float], den_z: list[float], ts_s: float, design: HinfDesign | None = None
+        self, num_z: list[float], den_z: list[float], tick_s: float, design: HinfDesign | None = None
     ) -> None:
-        self.ts_s = ts_s
+        self.tick_s = tick_s
         self.design = design
         self._ss = DiscreteStateSpace(num_z, den_z)
         self.reset()
 
     @classmethod
-    def from_stored(cls, plant: AxisPlant, ts_s: float, path: Path = DATA_FILE) -> HinfCurrentLoop:
-        design = nearest_design(load_designs(path), plant, ts_s)
-        num_z, den_z = design.discretise(ts_s)
-        return cls(num_z, den_z, ts_s, design)
+    def from_stored(cls, plant: AxisPlant, tick_s: float, path: Path = DATA_FILE) -> HinfCurrentLoop:
+        design = nearest_design(load_designs(path), plant, tick_s)
+        num_z, den_z = design.discretise(tick_s)
+        return cls(num_z, den_z, tick_s, design)
 
     def reset(self) -> None:
         self._x = [0.0] * self._ss.order

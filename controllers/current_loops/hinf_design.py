@@ -38,13 +38,13 @@ class HinfWeights:
     delay_samples: float = 1.5
 
 
-def synthesize(plant: AxisPlant, ts_s: float, scale: float, weights: HinfWeights = HinfWeights()):
+def synthesize(plant: AxisPlant, tick_s: float, scale: float, weights: HinfWeights = HinfWeights()):
     """hinfsyn on the generalised plant; returns (K as control.StateSpace, achieved gamma)."""
     import control as ct
 
     w = weights
-    wc = scale * current_loop_bandwidth_rad_s(ts_s)
-    pnum, pden = ct.pade(w.delay_samples * ts_s, w.pade_order)
+    wc = scale * current_loop_bandwidth_rad_s(tick_s)
+    pnum, pden = ct.pade(w.delay_samples * tick_s, w.pade_order)
     blocks = [
         ct.ss(ct.tf([1.0], [plant.l_h, plant.r_ohm]), inputs="vin", outputs="i", name="G0"),
         ct.ss(ct.tf(pnum, pden), inputs="u", outputs="ud", name="D"),
@@ -69,7 +69,7 @@ def synthesize(plant: AxisPlant, ts_s: float, scale: float, weights: HinfWeights
     return k, float(gamma)
 
 
-def reduce_controller(k, ts_s: float) -> tuple[list[float], list[float]]:
+def reduce_controller(k, tick_s: float) -> tuple[list[float], list[float]]:
     """Remove spurious fast poles/zeros (DC gain kept) and make the slowest pole an exact integrator."""
     import control as ct
     import numpy as np
@@ -79,8 +79,8 @@ def reduce_controller(k, ts_s: float) -> tuple[list[float], list[float]]:
     den = np.atleast_1d(np.squeeze(tf.den[0][0]))
     zeros, poles = np.roots(num), np.roots(den)
     gain = num[np.flatnonzero(num)[0]] / den[0]
-    fast = 20.0 / ts_s
-    wb = current_loop_bandwidth_rad_s(ts_s)
+    fast = 20.0 / tick_s
+    wb = current_loop_bandwidth_rad_s(tick_s)
     for z in zeros[np.abs(zeros) > fast]:
         gain *= -z  # (s - z) ~ -z at low frequency
     for p in poles[np.abs(poles) > fast]:
@@ -98,14 +98,14 @@ def reduce_controller(k, ts_s: float) -> tuple[list[float], list[float]]:
     return [float(x) for x in num_r], [float(x) for x in den_r]
 
 
-def discrete_margins(num_s, den_s, plant: AxisPlant, ts_s: float, n_points: int = 20000) -> dict:
+def discrete_margins(num_s, den_s, plant: AxisPlant, tick_s: float, n_points: int = 20000) -> dict:
     """Measured -3 dB closed-loop bandwidth (rad/s), gain margin (dB) and phase margin (deg) of the
     discrete loop; also the controller's discrete poles' largest magnitude and the peak |S|, |T|."""
     import numpy as np
 
-    num_z, den_z = tustin(list(num_s), list(den_s), ts_s, current_loop_bandwidth_rad_s(ts_s))
-    w = np.logspace(math.log10(1.0), math.log10(math.pi / ts_s * 0.9999), n_points)
-    lg = np.array([discrete_loop_gain(num_z, den_z, plant, ts_s, wi) for wi in w])
+    num_z, den_z = tustin(list(num_s), list(den_s), tick_s, current_loop_bandwidth_rad_s(tick_s))
+    w = np.logspace(math.log10(1.0), math.log10(math.pi / tick_s * 0.9999), n_points)
+    lg = np.array([discrete_loop_gain(num_z, den_z, plant, tick_s, wi) for wi in w])
     t = lg / (1.0 + lg)
     s = 1.0 / (1.0 + lg)
     below = np.flatnonzero(np.abs(t) < 1.0 / math.sqrt(2.0))
@@ -118,7 +118,7 @@ def discrete_margins(num_s, den_s, plant: AxisPlant, ts_s: float, n_points: int 
     pc = [i for i in pc if abs(abs(np.mod(phase[i] + math.pi, 2 * math.pi) - math.pi) - math.pi) < 0.2]
     gm = float(-20.0 * np.log10(mag[pc[0]])) if pc else float("inf")
     # closed-loop stability from the characteristic polynomial den_K * z (z - a) + num_K * b
-    disc = plant.discrete(ts_s)
+    disc = plant.discrete(tick_s)
     char = np.polyadd(np.polymul(den_z, [1.0, -disc.a, 0.0]), np.polymul(num_z, [disc.b_a_per_v]))
     return {
         "bandwidth_rad_s": bw,
@@ -132,22 +132,22 @@ def discrete_margins(num_s, den_s, plant: AxisPlant, ts_s: float, n_points: int 
 
 
 def design_for_ts(
-    plant: AxisPlant, ts_s: float, weights: HinfWeights = HinfWeights(), tol: float = 0.02
+    plant: AxisPlant, tick_s: float, weights: HinfWeights = HinfWeights(), tol: float = 0.02
 ) -> dict:
     """Find the weight scale whose measured discrete bandwidth equals the target; return a record.
 
     The bandwidth is not monotonic in the scale everywhere (hinfsyn's optimum switches branch), so: a
     coarse log scan over [0.2, 1.0], then bisection inside the first bracket around the target.
     """
-    wb = current_loop_bandwidth_rad_s(ts_s)
+    wb = current_loop_bandwidth_rad_s(tick_s)
 
     def attempt(scale: float) -> dict:
-        k, gamma = synthesize(plant, ts_s, scale, weights)
-        num_s, den_s = reduce_controller(k, ts_s)
-        m = discrete_margins(num_s, den_s, plant, ts_s)
+        k, gamma = synthesize(plant, tick_s, scale, weights)
+        num_s, den_s = reduce_controller(k, tick_s)
+        m = discrete_margins(num_s, den_s, plant, tick_s)
         ok = m["closed_loop_pole_radius"] < 1.0
         return {
-            "ts_s": ts_s,
+            "tick_s": tick_s,
             "num_s": num_s,
             "den_s": den_s,
             "gamma": gamma,
@@ -174,7 +174,7 @@ def design_for_ts(
             break
     best = min(tried, key=lambda r: abs(r["_err"]))
     if abs(best["_err"]) > 2.5 * tol:
-        raise RuntimeError(f"no stable H-inf design within {2.5 * tol:.0%} of the bandwidth at ts={ts_s}")
+        raise RuntimeError(f"no stable H-inf design within {2.5 * tol:.0%} of the bandwidth at ts={tick_s}")
     best.pop("_err")
     return best
 

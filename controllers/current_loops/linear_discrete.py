@@ -37,7 +37,7 @@ def poly_eval(p: list[float], x: complex) -> complex:
     return acc
 
 
-def tustin(num_s: list[float], den_s: list[float], ts_s: float, prewarp_rad_s: float | None = None):
+def tustin(num_s: list[float], den_s: list[float], tick_s: float, prewarp_rad_s: float | None = None):
     """Bilinear map ``s = c (z - 1)/(z + 1)``, ``c = 2/ts`` or ``w/tan(w ts/2)`` when prewarped at w.
 
     Returns (num_z, den_z) of equal length, den_z[0] == 1.
@@ -45,7 +45,7 @@ def tustin(num_s: list[float], den_s: list[float], ts_s: float, prewarp_rad_s: f
     n = len(den_s) - 1
     if len(num_s) - 1 > n:
         raise ValueError("improper transfer function")
-    c = 2.0 / ts_s if prewarp_rad_s is None else prewarp_rad_s / math.tan(prewarp_rad_s * ts_s / 2.0)
+    c = 2.0 / tick_s if prewarp_rad_s is None else prewarp_rad_s / math.tan(prewarp_rad_s * tick_s / 2.0)
 
     def mapped(poly_s: list[float]) -> list[float]:
         deg = len(poly_s) - 1

@@ -32,21 +32,21 @@ class PiGains:
     zero: float
 
     @classmethod
-    def design(cls, plant: AxisPlant, ts_s: float, bandwidth_rad_s: float | None = None) -> PiGains:
-        disc = plant.discrete(ts_s)
-        wb = current_loop_bandwidth_rad_s(ts_s) if bandwidth_rad_s is None else bandwidth_rad_s
-        p = math.exp(-wb * ts_s)
+    def design(cls, plant: AxisPlant, tick_s: float, bandwidth_rad_s: float | None = None) -> PiGains:
+        disc = plant.discrete(tick_s)
+        wb = current_loop_bandwidth_rad_s(tick_s) if bandwidth_rad_s is None else bandwidth_rad_s
+        p = math.exp(-wb * tick_s)
         if not 0.5 <= p < 1.0:
-            raise ValueError(f"bandwidth {wb} rad/s too high for ts {ts_s} s (needs exp(-wb ts) >= 0.5)")
+            raise ValueError(f"bandwidth {wb} rad/s too high for ts {tick_s} s (needs exp(-wb ts) >= 0.5)")
         return cls(kp_v_per_a=p * (1.0 - p) / disc.b_a_per_v, zero=disc.a)
 
 
 class PiCurrentLoop(CurrentLoop):
     """PI law of the module docstring."""
 
-    def __init__(self, gains: PiGains, ts_s: float) -> None:
+    def __init__(self, gains: PiGains, tick_s: float) -> None:
         self.gains = gains
-        self.ts_s = ts_s
+        self.tick_s = tick_s
         self.reset()
 
     def reset(self) -> None:

@@ -45,11 +45,13 @@ class AxisPlant:
         if not (self.r_ohm > 0 and self.l_h > 0):
             raise ValueError("R and L must be positive")
 
-    def discrete(self, ts_s: float) -> DiscreteAxis:
-        """Zero-order-hold discretisation at sample time ``ts_s`` (s)."""
-        check_sample_time(ts_s)
-        a = math.exp(-self.r_ohm * ts_s / self.l_h)
-        return DiscreteAxis(ts_s=ts_s, a=a, b_a_per_v=(1.0 - a) / self.r_ohm, r_ohm=self.r_ohm, l_h=self.l_h)
+    def discrete(self, tick_s: float) -> DiscreteAxis:
+        """Zero-order-hold discretisation at sample time ``tick_s`` (s)."""
+        check_sample_time(tick_s)
+        a = math.exp(-self.r_ohm * tick_s / self.l_h)
+        return DiscreteAxis(
+            tick_s=tick_s, a=a, b_a_per_v=(1.0 - a) / self.r_ohm, r_ohm=self.r_ohm, l_h=self.l_h
+        )
 
 
 @dataclass(frozen=True)
@@ -61,7 +63,7 @@ class DiscreteAxis:
     1 ms (the electrical time constant, 0.41 ms, is shorter than the tick).
     """
 
-    ts_s: float
+    tick_s: float
     a: float
     b_a_per_v: float
     r_ohm: float
@@ -69,4 +71,4 @@ class DiscreteAxis:
 
     @property
     def l_eff_h(self) -> float:
-        return self.r_ohm * self.ts_s / (1.0 - self.a)
+        return self.r_ohm * self.tick_s / (1.0 - self.a)

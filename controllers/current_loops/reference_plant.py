@@ -28,7 +28,7 @@ class AxisRun:
 def simulate_axis(
     loop: CurrentLoop,
     plant: AxisPlant,
-    ts_s: float,
+    tick_s: float,
     n_ticks: int,
     i_ref_a: Callable[[float], float],
     v_dist_v: Callable[[float], float] = lambda t: 0.0,
@@ -36,12 +36,12 @@ def simulate_axis(
     v_ff_v: float = 0.0,
 ) -> AxisRun:
     """Closed loop of ``loop`` on the true ``plant`` for ``n_ticks`` ticks; v_limit 27.7 V = 48 V/sqrt(3)."""
-    disc = plant.discrete(ts_s)
+    disc = plant.discrete(tick_s)
     run = AxisRun()
     i = 0.0
     v_applied_fb = 0.0  # feedback part commanded in the previous tick, acting now
     for k in range(n_ticks):
-        t = k * ts_s
+        t = k * tick_s
         ref = i_ref_a(t)
         v = loop.step(ref, i, v_ff_v, v_limit_v)
         run.t_s.append(t)

@@ -109,10 +109,10 @@ class StsmcConfig:
             raise ValueError("alpha, gamma, beta and phi must be positive")
 
     @classmethod
-    def default(cls, plant: AxisPlant, ts_s: float, **overrides) -> StsmcConfig:
+    def default(cls, plant: AxisPlant, tick_s: float, **overrides) -> StsmcConfig:
         """alpha = bandwidth target; (gamma, beta) = the stability floor of :func:`st_gain_bounds`."""
         b = st_gain_bounds(plant.l_h)
-        kwargs = dict(alpha_per_s=current_loop_bandwidth_rad_s(ts_s), gamma=b.gamma_min, beta=b.beta_min)
+        kwargs = dict(alpha_per_s=current_loop_bandwidth_rad_s(tick_s), gamma=b.gamma_min, beta=b.beta_min)
         kwargs.update(overrides)
         return cls(**kwargs)
 
@@ -181,14 +181,16 @@ class StsmcParams:
     ref_ff: bool
 
     @classmethod
-    def build(cls, plant: AxisPlant, ts_s: float, config: StsmcConfig, gamma=None, beta=None) -> StsmcParams:
-        d = plant.discrete(ts_s)
+    def build(
+        cls, plant: AxisPlant, tick_s: float, config: StsmcConfig, gamma=None, beta=None
+    ) -> StsmcParams:
+        d = plant.discrete(tick_s)
         return cls(
             a=d.a,
             b=d.b_a_per_v,
             r=d.r_ohm,
             l_eff=d.l_eff_h,
-            ts=ts_s,
+            ts=tick_s,
             alpha=config.alpha_per_s,
             gamma=config.gamma if gamma is None else gamma,
             beta=config.beta if beta is None else beta,
@@ -204,10 +206,10 @@ ZERO_STATE = (0.0, 0.0, 0.0, 0.0)
 class StsmcCurrentLoop(CurrentLoop):
     """STSMC law of the module docstring (plain floats)."""
 
-    def __init__(self, plant: AxisPlant, ts_s: float, config: StsmcConfig) -> None:
+    def __init__(self, plant: AxisPlant, tick_s: float, config: StsmcConfig) -> None:
         self.config = config
-        self.ts_s = ts_s
-        self._params = StsmcParams.build(plant, ts_s, config)
+        self.tick_s = tick_s
+        self._params = StsmcParams.build(plant, tick_s, config)
         self.reset()
 
     def reset(self) -> None:

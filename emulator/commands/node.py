@@ -14,6 +14,7 @@ from pathlib import Path
 from emulator.commands._common import load_scenario
 from emulator.errors import UsageError
 from emulator.protocol.bench import HELLO_OF, NODE_NAMES
+from emulator.scenario import Scenario
 
 
 def add_arguments(parser) -> None:
@@ -151,7 +152,7 @@ class _SegmentGateway:
 
     FORWARD_END_TIMEOUT_S = 5.0
 
-    def __init__(self, proto, scenario: dict, main_spec, segments: dict, n_ticks: int) -> None:
+    def __init__(self, proto, scenario: Scenario, main_spec, segments: dict, n_ticks: int) -> None:
         from emulator.nodes.gateway import Gateway
 
         self.n_ticks = n_ticks
@@ -215,7 +216,7 @@ def run(args) -> int:
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, on_signal)
     realtime = scen.clock == "realtime"
-    timeout = float(scen.bench["lockstep_timeout_s"])
+    timeout = scen.bench.lockstep_timeout_s
     start = time.time()
     bus = spec.open()
     stats: dict = {"start_time": start}
@@ -264,7 +265,7 @@ def run(args) -> int:
             if args.gateway and args.name != "injector":
                 raise UsageError("--gateway is for the injector only")
             gateway = (
-                _SegmentGateway(Protocol.load(), scen.data, spec, _parse_gateways(args.gateway), scen.n_ticks)
+                _SegmentGateway(Protocol.load(), scen, spec, _parse_gateways(args.gateway), scen.n_ticks)
                 if args.gateway
                 else None
             )

@@ -22,6 +22,7 @@ from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.nodes.signals import clip_all, tick_field
 from emulator.protocol import Protocol
 from emulator.protocol.bench import other_motor
+from emulator.scenario import Scenario
 
 CONTROLLER_CODES = {"pi": 0, "stsmc": 1, "hinf": 2, "sade-stsmc": 3}
 #: ECUx_Status.State (DBC value table)
@@ -31,7 +32,7 @@ FAULT_SUPERVISOR_LOST = 13
 
 
 class EcuLogic(NodeLogic):
-    def __init__(self, proto: Protocol, scenario: dict, index: int, foc, coupling, detector) -> None:
+    def __init__(self, proto: Protocol, scenario: Scenario, index: int, foc, coupling, detector) -> None:
         self.index = index
         self.peer = other_motor(index)
         self.name = f"ecu{index}"
@@ -40,14 +41,13 @@ class EcuLogic(NodeLogic):
         self.inputs = {self.sense_name: 0, "SUP_MotorCmd": -1, self.peer_name: -1}
         self.trigger = self.sense_name
         super().__init__(proto)
-        self.tick_s = float(scenario["tick_s"])
-        ecu_cfg = scenario["ecu"]
-        self.command_timeout = int(ecu_cfg["command_timeout_ticks"])
-        self.peer_timeout = int(ecu_cfg["peer_timeout_ticks"])
-        self.transfer_steps = int(scenario["supervisor"]["transfer_steps"])
-        self.pole_pairs = int(scenario["motor1" if index == 1 else "motor2"]["pole_pairs"])
-        self.controller_code = CONTROLLER_CODES[scenario["controller"]]
-        self.coupling_code = COUPLING_CODES[scenario["coupling"]]
+        self.tick_s = scenario.tick_s
+        self.command_timeout = scenario.ecu.command_timeout_ticks
+        self.peer_timeout = scenario.ecu.peer_timeout_ticks
+        self.transfer_steps = scenario.supervisor.transfer_steps
+        self.pole_pairs = scenario.plant.motor(index).pole_pairs
+        self.controller_code = CONTROLLER_CODES[scenario.controller]
+        self.coupling_code = COUPLING_CODES[scenario.coupling]
         self.foc = foc
         self.coupling = coupling
         self.detector = detector

@@ -30,66 +30,62 @@ def build_ecu(index: int, scenario: Scenario, proto: Protocol):
     from controllers.foc import FocConfig, FocCurrentControl
     from emulator.nodes.ecu import EcuLogic
 
-    data = scenario.data
     nominal, _ = _nominal_motor()
     foc = FocCurrentControl(
         FocConfig(
-            kind=data["controller"],
+            kind=scenario.controller,
             motor=nominal,
-            ts_s=data["tick_s"],
-            vdc_v=float(data["inverter"]["vdc"]),
-            stsmc_discretisation=data["ecu"]["stsmc_discretisation"],
+            tick_s=scenario.tick_s,
+            vdc_v=scenario.plant.inverter.vdc,
+            stsmc_discretisation=scenario.ecu.stsmc_discretisation,
         )
     )
-    coupling = MeanDeviationCoupling(CouplingConfig(kind=data["coupling"], ts_s=data["tick_s"]))
-    detector = OpenSwitchDetector() if data["ecu"]["detector"] else None
-    return EcuLogic(proto, data, index, foc, coupling, detector)
+    coupling = MeanDeviationCoupling(CouplingConfig(kind=scenario.coupling, tick_s=scenario.tick_s))
+    detector = OpenSwitchDetector() if scenario.ecu.detector else None
+    return EcuLogic(proto, scenario, index, foc, coupling, detector)
 
 
 def build_supervisor(scenario: Scenario, proto: Protocol):
     from controllers import steering
     from emulator.nodes.supervisor import SupervisorLogic
 
-    data = scenario.data
-    cfg = data["supervisor"]
-    mech = data["mechanics"]
+    cfg = scenario.supervisor
+    mech = scenario.plant.mechanics
     _, motor = _nominal_motor()
-    rack_to_motor = mech["G"] / mech["r_p"]  # rad of motor per m of rack
-    wheel_to_motor = mech["G"] * mech["r_L"] / mech["r_p"]
-    j_total = 2.0 * motor.J + mech["M_r"] / rack_to_motor**2 + 2.0 * mech["J_fw"] / wheel_to_motor**2
-    total_limit = 2.0 * float(cfg["current_limit_a"])
+    rack_to_motor = mech.G / mech.r_p  # rad of motor per m of rack
+    wheel_to_motor = mech.motor_per_wheel_ratio
+    j_total = 2.0 * motor.J + mech.M_r / rack_to_motor**2 + 2.0 * mech.J_fw / wheel_to_motor**2
     gains = steering.design(
         j_total,
         motor.torque_constant_nm_per_a,
-        data["tick_s"],
-        float(cfg["speed_bandwidth_hz"]),
-        total_limit,
-        speed_limit_rad_s=float(cfg["max_speed_rad_s"]),
+        scenario.tick_s,
+        cfg.speed_bandwidth_hz,
+        2.0 * cfg.current_limit_a,
+        speed_limit_rad_s=cfg.max_speed_rad_s,
     )
     shaper = steering.ReferenceShaper(
         steering.ReferenceShaperConfig(
-            ts_s=data["tick_s"],
-            max_rate_rad_s=float(cfg["max_rate_rad_s"]) or None,
-            prefilter_s=float(cfg["prefilter_s"]),
+            tick_s=scenario.tick_s,
+            max_rate_rad_s=cfg.max_rate_rad_s or None,
+            prefilter_s=cfg.prefilter_s,
         )
     )
-    splitter = steering.DemandSplitter(
-        transfer_s=float(cfg["transfer_duration_s"]), n_steps=int(cfg["transfer_steps"])
-    )
-    return SupervisorLogic(proto, data, steering.AngleController(gains), shaper, splitter, rack_to_motor)
+    splitter = steering.DemandSplitter(transfer_s=cfg.transfer_duration_s, n_steps=cfg.transfer_steps)
+    return SupervisorLogic(proto, scenario, steering.AngleController(gains), shaper, splitter, rack_to_motor)
 
 
-def _steering_input(data: dict):
+def _steering_input(scenario: Scenario):
     from emulator.physics.environment import DoubleLaneChange, SteeringStep
 
-    cfg = data["steering"]
-    if cfg["kind"] == "hold":
+    cfg = scenario.steering
+    if cfg.kind == "hold":
         return lambda t, plant: (0.0, 0.0)
-    if cfg["kind"] == "step":
-        step = SteeringStep(t0_s=float(cfg["t0_s"]), angle_rad=math.radians(float(cfg["angle_deg"])))
+    if cfg.kind == "step":
+        step = SteeringStep(t0_s=cfg.t0_s, angle_rad=math.radians(cfg.angle_deg))
         return lambda t, plant: step.steer(t)
     driver = DoubleLaneChange(
-        speed_mps=float(data["vehicle"]["speed_mps"]), steering_ratio=256.0 / float(cfg["ratio"])
+        speed_mps=scenario.plant.vehicle.speed_mps,
+        steering_ratio=scenario.plant.mechanics.motor_per_wheel_ratio / cfg.ratio,
     )
 
     def dlc(t, plant):
@@ -103,25 +99,20 @@ def build_plant(scenario: Scenario, proto: Protocol, out_dir: Path | None):
     from emulator.nodes.plant import PlantLogic
     from emulator.physics.environment import LoadProfile
     from emulator.physics.plant import Plant
-    from emulator.physics_config import plant_params
 
-    data = scenario.data
-    plant = Plant(plant_params(data), seed=int(data["seed"]))
+    plant = Plant(scenario.plant, seed=scenario.seed)
     profile = LoadProfile.from_entries(
-        [
-            {"t": e["t"], "motor": e["motor"], "torque": e["torque_nm"], "ramp_s": e["ramp_s"]}
-            for e in data["load"]
-        ]
+        [{"t": e.t_s, "motor": e.motor, "torque": e.torque_nm, "ramp_s": e.ramp_s} for e in scenario.load]
     )
     trace_path = Path(out_dir) / "trace.csv" if out_dir is not None else None
     return PlantLogic(
         proto,
-        data,
+        scenario,
         plant,
-        _steering_input(data),
+        _steering_input(scenario),
         profile.torques,
         trace_path,
-        rms_window_ticks(RMS_WINDOW_S, data["tick_s"]),
+        rms_window_ticks(RMS_WINDOW_S, scenario.tick_s),
     )
 
 
@@ -136,5 +127,5 @@ def build_logic(name: str, scenario: Scenario, proto: Protocol, *, control=None,
     if name == "injector":
         from emulator.nodes.injector import InjectorLogic
 
-        return InjectorLogic(proto, scenario.data, control)
+        return InjectorLogic(proto, scenario, control)
     raise ValueError(f"no logic for node {name!r}")

@@ -14,13 +14,14 @@ import threading
 from emulator.nodes.wire_faults import WireFaults
 from emulator.protocol import Protocol
 from emulator.protocol.bench import BenchTickDecoder
+from emulator.scenario import Scenario
 
 
 class Gateway:
     def __init__(
         self,
         proto: Protocol,
-        scenario: dict,
+        scenario: Scenario,
         main_bus,
         segment_buses: dict,
         poll_s: float = 0.05,

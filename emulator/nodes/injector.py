@@ -15,7 +15,7 @@ from typing import Protocol as TypingProtocol
 
 from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.protocol import Protocol
-from emulator.scenario import SWITCHES
+from emulator.scenario import SWITCHES, Scenario
 
 #: FI_FaultNotice.Kind values (the DBC value table of that signal)
 FAULT_KIND_CODES = {"gate_open": 1, "node_kill": 8, "node_freeze": 9}
@@ -27,7 +27,7 @@ class NodeControl(TypingProtocol):
     def freeze(self, node: str, duration_s: float) -> None: ...
 
 
-def open_mask(switches: list[str]) -> int:
+def open_mask(switches: tuple[str, ...] | list[str]) -> int:
     """S1..S6 -> bit0..bit5."""
     mask = 0
     for name in switches:
@@ -40,49 +40,40 @@ class InjectorLogic(NodeLogic):
     inputs: dict = {}
     trigger = None
 
-    def __init__(self, proto: Protocol, scenario: dict, control: NodeControl | None = None) -> None:
+    def __init__(self, proto: Protocol, scenario: Scenario, control: NodeControl | None = None) -> None:
         super().__init__(proto)
-        self.tick_s = float(scenario["tick_s"])
-        self.isolation = scenario["isolation"]
-        self.faults = scenario["faults"]
+        self.scenario = scenario
+        self.isolation = scenario.isolation
+        self.faults = scenario.faults
         self.control = control
         self._node_faults = sorted(
-            ((self.tick_of(f["t"]), f) for f in self.faults if f["kind"] in ("node_kill", "node_freeze")),
+            ((scenario.tick_of(f.t_s), f) for f in self.faults if f.is_node_fault),
             key=lambda item: item[0],
         )
         self.executed: list[dict] = []
 
-    def tick_of(self, t_s: float) -> int:
-        return int(round(t_s / self.tick_s))
-
     def on_handshake(self) -> list[Outgoing]:
         frames = []
         for fault in self.faults:
-            tick = self.tick_of(fault["t"])
-            if fault["kind"] == "gate_open":
+            tick = self.scenario.tick_of(fault.t_s)
+            if fault.is_gate_fault:
                 frames.append(
                     self.encode(
                         "FI_GateFault",
-                        {
-                            "Motor": int(fault["motor"]),
-                            "OpenMask": open_mask(fault["switches"]),
-                            "Tick": tick,
-                        },
+                        {"Motor": int(fault.motor or 0), "OpenMask": open_mask(fault.switches), "Tick": tick},
                     )
                 )
-            if self.isolation == "oracle" and fault["kind"] in FAULT_KIND_CODES:
-                motor = fault.get("motor") or (
-                    int(fault["node"][-1]) if str(fault.get("node", "")).startswith("ecu") else 0
-                )
+            if self.isolation == "oracle" and fault.kind in FAULT_KIND_CODES:
+                motor = fault.motor or (int(fault.node[-1]) if (fault.node or "").startswith("ecu") else 0)
                 if motor:
-                    mask = open_mask(fault["switches"]) if fault["kind"] == "gate_open" else 0
+                    mask = open_mask(fault.switches) if fault.is_gate_fault else 0
                     frames.append(
                         self.encode(
                             "FI_FaultNotice",
                             {
-                                "Motor": int(motor),
+                                "Motor": motor,
                                 "OpenMask": mask,
-                                "Kind": FAULT_KIND_CODES[fault["kind"]],
+                                "Kind": FAULT_KIND_CODES[fault.kind],
                                 "Tick": tick,
                             },
                         )
@@ -94,11 +85,12 @@ class InjectorLogic(NodeLogic):
             tick, fault = self._node_faults.pop(0)
             if self.control is None:
                 continue
-            if fault["kind"] == "node_kill":
-                self.control.kill(fault["node"])
+            node = str(fault.node)
+            if fault.kind == "node_kill":
+                self.control.kill(node)
             else:
-                self.control.freeze(fault["node"], float(fault.get("duration_s", 0.0)) or 0.1)
-            self.executed.append({"tick": k, "kind": fault["kind"], "node": fault["node"]})
+                self.control.freeze(node, fault.duration_s or 0.1)
+            self.executed.append({"tick": k, "kind": fault.kind, "node": node})
 
     def step(self, k: int, realtime: bool = False) -> list[Outgoing]:
         return []

@@ -23,6 +23,7 @@ from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.nodes.signals import clip_all, tick_field
 from emulator.nodes.trace import MovingRms, TraceWriter
 from emulator.protocol import Protocol, unwrap_tick
+from emulator.scenario import Scenario
 
 WATCHDOG_TICKS = 3
 
@@ -42,7 +43,7 @@ class PlantLogic(NodeLogic):
     def __init__(
         self,
         proto: Protocol,
-        scenario: dict,
+        scenario: Scenario,
         plant,
         steering: Callable,
         load: Callable,
@@ -53,10 +54,10 @@ class PlantLogic(NodeLogic):
         self.plant = plant
         self.steering = steering
         self.load = load
-        self.tick_s = float(scenario["tick_s"])
-        self.n_ticks = int(round(scenario["duration_s"] / self.tick_s))
-        self.ratio = float(scenario["steering"]["ratio"])
-        self.vdc = float(scenario["inverter"]["vdc"])
+        self.tick_s = scenario.tick_s
+        self.n_ticks = scenario.n_ticks
+        self.ratio = scenario.steering.ratio
+        self.vdc = scenario.plant.inverter.vdc
         self.duty_rx = {m: proto.receiver(f"ECU{m}_Duty", WATCHDOG_TICKS * self.tick_s) for m in (1, 2)}
         self.status_rx = {m: proto.receiver(f"ECU{m}_Status", WATCHDOG_TICKS * self.tick_s) for m in (1, 2)}
         self.cmd_rx = proto.receiver("SUP_MotorCmd", WATCHDOG_TICKS * self.tick_s)

@@ -22,6 +22,7 @@ from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.nodes.signals import clip_all, tick_field
 from emulator.protocol import Protocol
 from emulator.protocol.bench import other_motor
+from emulator.scenario import Scenario
 
 #: ECUx_Status.FaultCode values that mean "this motor's drive is faulty" (open switches/phases, overcurrent);
 #: 12..15 (input lost, supervisor lost, peer lost, internal) are communication states, not motor faults
@@ -42,19 +43,18 @@ class SupervisorLogic(NodeLogic):
     def __init__(
         self,
         proto: Protocol,
-        scenario: dict,
+        scenario: Scenario,
         angle_controller,
         shaper,
         splitter,
         rack_to_motor_rad_per_m: float,
     ) -> None:
         super().__init__(proto)
-        self.tick_s = float(scenario["tick_s"])
-        cfg = scenario["supervisor"]
-        self.ratio = float(scenario["steering"]["ratio"])
-        self.isolation = scenario["isolation"]
-        self.timeout = int(cfg["status_timeout_ticks"])
-        self.coupling_kind = scenario["coupling"]
+        self.tick_s = scenario.tick_s
+        self.ratio = scenario.steering.ratio
+        self.isolation = scenario.isolation
+        self.timeout = scenario.supervisor.status_timeout_ticks
+        self.coupling_kind = scenario.coupling
         self.angle = angle_controller
         self.shaper = shaper
         self.splitter = splitter

@@ -24,8 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from emulator.protocol import Protocol, ProtocolError
-
-FRAME_KINDS = ("frame_drop", "frame_corrupt", "frame_wrong_value", "frame_repeat", "frame_delay")
+from emulator.scenario import Scenario
 
 
 @dataclass
@@ -70,37 +69,32 @@ class WireFaults:
             self._by_id.setdefault(rule.frame_id, []).append(rule)
 
     @classmethod
-    def from_scenario(cls, proto: Protocol, scenario: dict) -> WireFaults:
+    def from_scenario(cls, proto: Protocol, scenario: Scenario) -> WireFaults:
         rules = []
-        for fault in scenario["faults"]:
-            if fault["kind"] not in FRAME_KINDS:
+        for fault in scenario.faults:
+            if not fault.is_frame_fault or fault.message is None:
                 continue
-            name = fault["message"]
+            name = fault.message
             try:
                 frame_id = proto.frame_id(name)
             except KeyError:
                 from emulator.errors import UsageError
 
                 raise UsageError(f"fault message '{name}' is not in dbc/") from None
-            duration = float(fault.get("duration_s", 0.0))
             rules.append(
                 FrameRule(
-                    kind=fault["kind"],
+                    kind=fault.kind,
                     message=name,
                     frame_id=frame_id,
-                    t_start=float(fault["t"]),
-                    t_end=float(fault["t"]) + duration,
-                    one_shot=duration <= 0.0,
-                    delay_ticks=int(fault.get("delay_ticks", 1)),
-                    signal=fault.get("signal"),
-                    value=fault.get("value"),
+                    t_start=fault.t_s,
+                    t_end=fault.t_s + fault.duration_s,
+                    one_shot=fault.duration_s <= 0.0,
+                    delay_ticks=fault.delay_ticks,
+                    signal=fault.signal,
+                    value=fault.value,
                 )
             )
-        return cls(proto=proto, tick_s=float(scenario["tick_s"]), rules=rules, seed=int(scenario["seed"]))
-
-    def senders(self) -> set[str]:
-        """DBC sender nodes whose messages a rule targets (each goes on its own segment)."""
-        return {self.proto.sender_of(rule.message) for rule in self.rules}
+        return cls(proto=proto, tick_s=scenario.tick_s, rules=rules, seed=scenario.seed)
 
     def _active(self, rule: FrameRule, t: float) -> bool:
         if t < rule.t_start - 1e-12:

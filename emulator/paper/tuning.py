@@ -80,7 +80,7 @@ def run_tuning(
     from controllers.current_loops.stsmc import st_gain_bounds
     from controllers.tuning import OfflineScenario, evaluate_gains, objective, tune
 
-    ts_s = float(data["tick_s"])
+    tick_s = float(data["tick_s"])
     disc = data["ecu"]["stsmc_discretisation"]
     plant = nominal_q_axis()
     offline = replace(OfflineScenario(), v_limit_v=float(data["inverter"]["vdc"]) / math.sqrt(3.0))
@@ -92,11 +92,11 @@ def run_tuning(
         bar = tqdm(total=2 * budget, unit="eval", desc="SADE, then scipy DE", leave=False)
     tick = (lambda n: bar.update(n)) if bar is not None else None
     sade_rec = tune(
-        plant, ts_s, disc, pop=pop, generations=generations, seed=seed, scenario=offline, progress=tick
+        plant, tick_s, disc, pop=pop, generations=generations, seed=seed, scenario=offline, progress=tick
     )
     bounds = st_gain_bounds(plant.l_h)
     de = scipy_de(
-        objective(plant, ts_s, disc, offline),
+        objective(plant, tick_s, disc, offline),
         bounds.as_list(),
         pop=pop,
         generations=generations,
@@ -105,12 +105,12 @@ def run_tuning(
     )
     if bar is not None:
         bar.close()
-    de_scores = evaluate_gains(np.array([de["x"]]), plant, ts_s, discretisation=disc, scenario=offline)
+    de_scores = evaluate_gains(np.array([de["x"]]), plant, tick_s, discretisation=disc, scenario=offline)
     de.update(iae_a_s=float(de_scores.iae[0]), effort_v_s=float(de_scores.effort[0]))
     g = np.linspace(bounds.gamma_min, bounds.gamma_max, FLATNESS_GRID)
     b = np.linspace(bounds.beta_min, bounds.beta_max, FLATNESS_GRID)
     grid = np.array([(x, y) for x in g for y in b])
-    scores = evaluate_gains(grid, plant, ts_s, discretisation=disc, scenario=offline)
+    scores = evaluate_gains(grid, plant, tick_s, discretisation=disc, scenario=offline)
     finite = np.isfinite(scores.j)
     flat = {
         "grid": FLATNESS_GRID,
@@ -124,7 +124,7 @@ def run_tuning(
     }
     return {
         "scenario": data["name"],
-        "ts_s": ts_s,
+        "tick_s": tick_s,
         "discretisation": disc,
         "offline_scenario": asdict(offline),
         "budget_evaluations": budget,
@@ -145,10 +145,10 @@ def write_gains(record: dict[str, Any], path: Path) -> None:
     doc["gains"] = [
         e
         for e in doc.get("gains", [])
-        if not (math.isclose(e["ts_s"], entry["ts_s"]) and e["discretisation"] == entry["discretisation"])
+        if not (math.isclose(e["tick_s"], entry["tick_s"]) and e["discretisation"] == entry["discretisation"])
     ]
     doc["gains"].append(entry)
-    doc["gains"].sort(key=lambda e: (e["discretisation"], e["ts_s"]))
+    doc["gains"].sort(key=lambda e: (e["discretisation"], e["tick_s"]))
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
 
@@ -172,7 +172,7 @@ def convergence_figure(record: dict[str, Any], path: Path) -> None:
     ax.set(
         xlabel="generation",
         ylabel="best J = int(|e| + 0.1 |u|) dt",
-        title=f"STSMC gain tuning, ts {record['ts_s'] * 1e3:g} ms, {record['discretisation']}",
+        title=f"STSMC gain tuning, ts {record['tick_s'] * 1e3:g} ms, {record['discretisation']}",
     )
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -200,7 +200,7 @@ def tuning_lines(record: dict[str, Any], figure: str | None = None) -> list[str]
         )
     lines = [
         f"Objective J = int(|e| + 0.1 |u|) dt on the offline current-loop model of `controllers/tuning.py` "
-        f"(ts {record['ts_s'] * 1e3:g} ms, {record['discretisation']} STSMC, voltage limit "
+        f"(ts {record['tick_s'] * 1e3:g} ms, {record['discretisation']} STSMC, voltage limit "
         f"{record['offline_scenario']['v_limit_v']:.1f} V), budget {record['budget_evaluations']} evaluations each.",
         "",
         "| tuner | gamma | beta | J | int abs(e) dt (A s) | int abs(u) dt (V s) | evaluations | wall (s) |",

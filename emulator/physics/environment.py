@@ -20,7 +20,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from emulator.physics.parameters import STEERING_WHEEL_TO_MOTOR_RATIO
+from emulator.physics.parameters import STEERING_WHEEL_TO_MOTOR_RATIO, MechanicsParams
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,7 @@ class DoubleLaneChange:
         speed_mps: float = 60.0 / 3.6,
         preview_s: float = 0.6,
         wheelbase_m: float = 2.6,
-        steering_ratio: float = 256.0 / STEERING_WHEEL_TO_MOTOR_RATIO,
+        steering_ratio: float = MechanicsParams().motor_per_wheel_ratio / STEERING_WHEEL_TO_MOTOR_RATIO,
         max_wheel_rad: float = math.radians(10.0),
     ):
         if not (speed_mps > 0 and preview_s > 0 and wheelbase_m > 0 and steering_ratio > 0):

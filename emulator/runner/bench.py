@@ -61,15 +61,14 @@ class NodeRecord:
 
 def segment_nodes(scenario: Scenario) -> set[str]:
     """Nodes whose frames a frame-fault rule targets: each is started on its own segment."""
-    from emulator.nodes.wire_faults import FRAME_KINDS
     from emulator.protocol import Protocol
 
     proto = None
-    out = set()
+    out: set[str] = set()
     for fault in scenario.faults:
-        if fault["kind"] in FRAME_KINDS:
+        if fault.is_frame_fault and fault.message is not None:
             proto = proto or Protocol.load()
-            sender = proto.sender_of(fault["message"])
+            sender = proto.sender_of(fault.message)
             out.update(n for n, dbc in DBC_NODE_OF.items() if dbc == sender)
     return out
 
@@ -121,7 +120,7 @@ def run_threads(
     shared = Protocol.load()  # immutable lookups and codecs; E2E state lives in per-node senders/receivers
     proto_for = lambda: shared  # noqa: E731
     segments = segment_nodes(scenario)
-    timeout = float(scenario.bench["lockstep_timeout_s"])
+    timeout = scenario.bench.lockstep_timeout_s
     control = _ThreadControl()
     stop = threading.Event()
     records: dict[str, NodeRecord] = {}
@@ -137,7 +136,7 @@ def run_threads(
     if segments:
         main_bus = open_bus(bus)
         segment_buses = {node: open_bus(segment_channel(bus, node)) for node in segments}
-        gateway = Gateway(proto_for(), scenario.data, main_bus, segment_buses, stop_event=stop)
+        gateway = Gateway(proto_for(), scenario, main_bus, segment_buses, stop_event=stop)
     hosts = {}
     factories = logic_factories or {}
     for name in ("injector", "ecu1", "ecu2", "supervisor"):

@@ -55,7 +55,7 @@ class OfflineBench:
             for name in ("ecu1", "ecu2", "supervisor")
         }
         self.injector = build_logic("injector", scenario, self.proto, control=self.control)
-        self.wire = WireFaults.from_scenario(self.proto, scenario.data)
+        self.wire = WireFaults.from_scenario(self.proto, scenario)
         self.sender_of = {}
         self._log = open(out_dir / "can.log", "w", encoding="ascii") if out_dir is not None else None
         self._held: list = []

@@ -43,13 +43,13 @@ def test_gain_bounds_eq_46_47():
 
 @pytest.mark.parametrize("ts", [5e-5, 1e-4, 1e-3, 2e-3])
 def test_difference_loop_gain_margin(ts):
-    fuzzy = difference_loop_gain_margin(CouplingConfig(kind="fuzzy-pid", ts_s=ts))
-    pid = difference_loop_gain_margin(CouplingConfig(kind="pid", ts_s=ts))
+    fuzzy = difference_loop_gain_margin(CouplingConfig(kind="fuzzy-pid", tick_s=ts))
+    pid = difference_loop_gain_margin(CouplingConfig(kind="pid", tick_s=ts))
     assert fuzzy >= 1.8, fuzzy  # measured 1.90 .. 2.19
     assert pid >= 3.5, pid  # measured 3.93 .. 4.54
     # the gains taken literally (Kp in A/A, Ki in 1/s, Kd in s) are unstable in the sampled loop
-    wc = CouplingConfig(ts_s=ts).bandwidth_rad_s
-    literal = CouplingConfig(kind="fuzzy-pid", ts_s=ts, kp_scale=1.0, ki_scale=1.0 / wc, kd_scale=wc)
+    wc = CouplingConfig(tick_s=ts).bandwidth_rad_s
+    literal = CouplingConfig(kind="fuzzy-pid", tick_s=ts, kp_scale=1.0, ki_scale=1.0 / wc, kd_scale=wc)
     assert difference_loop_gain_margin(literal) == 0.0
 
 
@@ -63,7 +63,7 @@ def _two_motor_loop(
     wc = 2 * math.pi / (20 * ts)
     rs, ls = (R_OHM * mismatch, R_OHM), (LQ_H * mismatch, LQ_H)
     a = [math.exp(-r_ohm / l_h * ts) for r_ohm, l_h in zip(rs, ls)]
-    cfg = CouplingConfig(kind=kind, ts_s=ts)
+    cfg = CouplingConfig(kind=kind, tick_s=ts)
     couplings = [MeanDeviationCoupling(cfg), MeanDeviationCoupling(cfg)]
     i = [0.0, 0.0]
     integ = [0.0, 0.0]
@@ -124,7 +124,7 @@ def test_pid_compensations_are_opposite_and_zero_when_equal():
 
 
 def test_disable_decays_without_a_step_and_reset_clears():
-    cfg = CouplingConfig(kind="fuzzy-pid", ts_s=1e-3)
+    cfg = CouplingConfig(kind="fuzzy-pid", tick_s=1e-3)
     c = MeanDeviationCoupling(cfg)
     for _ in range(300):
         u = c.step(8.0, 10.0, True)
@@ -141,7 +141,7 @@ def test_disable_decays_without_a_step_and_reset_clears():
 
 
 def test_anti_windup_and_clamp():
-    cfg = CouplingConfig(kind="fuzzy-pid", ts_s=1e-3, output_limit_a=1.0, integral_limit_a=0.8)
+    cfg = CouplingConfig(kind="fuzzy-pid", tick_s=1e-3, output_limit_a=1.0, integral_limit_a=0.8)
     c = MeanDeviationCoupling(cfg)
     for _ in range(3000):  # 3 s of a large deviation
         u = c.step(0.0, 20.0, True)
@@ -156,7 +156,7 @@ def test_config_validation():
     with pytest.raises(ValueError):
         CouplingConfig(kind="fuzzy")
     with pytest.raises(ValueError):
-        CouplingConfig(ts_s=5e-3)
+        CouplingConfig(tick_s=5e-3)
     with pytest.raises(ValueError):
         MeanDeviationCoupling(CouplingConfig()).step(float("nan"), 0.0, True)
 

@@ -14,6 +14,7 @@ from controllers.steering import (
     split_demand,
     steering_to_motor_angle,
 )
+from emulator.physics.parameters import STEERING_WHEEL_TO_MOTOR_RATIO
 
 # plain numbers of a plausible actuator (not the plant's file): two rotors + gears + rack reflected to the
 # motor shaft, Kt = 1.5 p psi_f = 1.5 * 4 * 0.08 for one motor
@@ -36,7 +37,7 @@ def _simulate(
     w_current = 2 * math.pi / (20 * TS)
     theta = omega = current = 0.0
     pending = [0.0, 0.0]
-    target = steering_to_motor_angle(math.radians(45.0))
+    target = steering_to_motor_angle(math.radians(45.0), STEERING_WHEEL_TO_MOTOR_RATIO)
     rows = []
     sub = 10
     dt = TS / sub
@@ -63,7 +64,9 @@ def _window(rows, t0, t1):
 
 
 def test_ratio():
-    assert math.degrees(steering_to_motor_angle(math.radians(45.0))) == pytest.approx(720.0)
+    assert math.degrees(
+        steering_to_motor_angle(math.radians(45.0), STEERING_WHEEL_TO_MOTOR_RATIO)
+    ) == pytest.approx(720.0)
 
 
 @pytest.mark.parametrize("use_measured_speed", [True, False])

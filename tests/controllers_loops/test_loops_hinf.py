@@ -21,10 +21,10 @@ def test_every_stored_design_has_gamma_below_one_and_margins():
     assert len(designs) >= 10
     for d in designs:
         assert 0.0 < d.gamma < 1.0  # the weighted S / KS / SG objectives are all met
-        m = discrete_margins(d.num_s, d.den_s, PLANT, d.ts_s, n_points=4000)
+        m = discrete_margins(d.num_s, d.den_s, PLANT, d.tick_s, n_points=4000)
         assert m["closed_loop_pole_radius"] < 1.0
         assert m["gain_margin_db"] >= 6.0 and m["phase_margin_deg"] >= 45.0
-        assert m["bandwidth_rad_s"] == pytest.approx(current_loop_bandwidth_rad_s(d.ts_s), rel=0.06)
+        assert m["bandwidth_rad_s"] == pytest.approx(current_loop_bandwidth_rad_s(d.tick_s), rel=0.06)
 
 
 def test_reduced_controller_is_more_than_a_pi_and_has_integral_action():
@@ -59,7 +59,7 @@ def test_resynthesis_matches_the_stored_design(ts):
     from controllers.current_loops.hinf_design import reduce_controller, synthesize
     from controllers.current_loops.linear_discrete import poly_eval, tustin
 
-    record = next(d for d in json.loads(DATA_FILE.read_text())["designs"] if d["ts_s"] == ts)
+    record = next(d for d in json.loads(DATA_FILE.read_text())["designs"] if d["tick_s"] == ts)
     k, gamma = synthesize(PLANT, ts, record["weight_scale"])
     num_s, den_s = reduce_controller(k, ts)
     assert gamma == pytest.approx(record["gamma"], rel=0.01)
