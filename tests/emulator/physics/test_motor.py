@@ -6,10 +6,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from physics_harness import SQRT3, constant_speed_params
 
 from emulator.physics.parameters import PlantParams, VehicleParams
 from emulator.physics.plant import Plant
+from tests.emulator.physics.physics_harness import SQRT3, constant_speed_params
 
 
 def _duties_from_dq(params, theta_e, vd, vq):

@@ -6,7 +6,7 @@ import pytest
 
 from emulator.protocol import Protocol
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 DBC_DIR = REPO / "dbc"
 
 

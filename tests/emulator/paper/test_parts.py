@@ -15,7 +15,7 @@ from emulator.paper.runs import build_scenario
 from emulator.paper.seeds import SPREAD
 from emulator.paper.tables import Stat, cell
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 
 
 def test_stat_mean_std_and_nulls():

@@ -17,7 +17,7 @@ from emulator.protocol import (
 )
 from emulator.protocol.candump import CandumpFormatError
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 DBC_DIR = REPO / "dbc"
 
 

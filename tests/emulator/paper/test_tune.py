@@ -9,7 +9,7 @@ from pathlib import Path
 
 from controllers.current_loops.sade_gains import GAINS_FILE, load_sade_gains
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 
 
 def test_tune_writes_gains_the_loop_reads(tmp_path):

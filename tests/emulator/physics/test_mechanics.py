@@ -5,12 +5,12 @@ import math
 
 import numpy as np
 import pytest
-from physics_harness import SQRT3
 
 from emulator.physics import mechanics
 from emulator.physics._jit import is_compiled, reference_kernels
 from emulator.physics.parameters import PlantParams
 from emulator.physics.plant import Plant
+from tests.emulator.physics.physics_harness import SQRT3
 
 
 def _duties(params, theta_e, vd, vq):

@@ -8,7 +8,8 @@ the ripple around the zero crossings; measured worst case 2.5 %).
 
 import numpy as np
 import pytest
-from physics_harness import constant_speed_params, harmonics, run_open_loop
+
+from tests.emulator.physics.physics_harness import constant_speed_params, harmonics, run_open_loop
 
 RATED = constant_speed_params().motor1.rated_current_a
 CASES = [(speed, iq, mask) for speed in (20.0, 80.0) for iq in (20.0, -20.0) for mask in (0, 1)]

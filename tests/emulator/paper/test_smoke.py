@@ -16,9 +16,9 @@ try:
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
-from tests.paper.independent_metrics import read_columns, recompute
+from tests.emulator.paper.independent_metrics import read_columns, recompute
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 pytestmark = pytest.mark.slow
 
 
