@@ -72,7 +72,7 @@ class Bench:
         return bus
 
     def start(self) -> Bench:
-        from emulator.runner.bench import run_threads
+        from emulator.runner.threads import run_threads
 
         def body():
             try:

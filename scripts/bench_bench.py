@@ -56,8 +56,8 @@ def offline_speed(scenario: Path, repeats: int) -> tuple[float, float]:
 
 def lockstep_run(scenario: Path, channel: str, interface: str = "virtual"):
     from emulator import scenario as scenario_mod
-    from emulator.runner.bench import run_threads
     from emulator.runner.busspec import BusSpec
+    from emulator.runner.threads import run_threads
 
     scen = scenario_mod.load(scenario)
     with tempfile.TemporaryDirectory() as out:

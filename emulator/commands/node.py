@@ -5,7 +5,6 @@ terminals, or leave one node out and plug in their own (it must answer the plant
 from __future__ import annotations
 
 import json
-import os
 import signal
 import threading
 import time
@@ -52,40 +51,6 @@ def add_arguments(parser) -> None:
         help="injector only: NODE runs on the segment bus SPEC; the injector forwards it to "
         "--bus through the scenario's frame-fault rules (repeatable)",
     )
-
-
-class _ProcessControl:
-    """Node faults on OS processes: SIGKILL, or SIGSTOP then SIGCONT after the freeze."""
-
-    def __init__(self, pids: dict[str, int]) -> None:
-        self.pids = pids
-
-    def kill(self, node: str) -> None:
-        pid = self.pids.get(node)
-        if pid:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-
-    def freeze(self, node: str, duration_s: float) -> None:
-        pid = self.pids.get(node)
-        if not pid:
-            return
-        try:
-            os.kill(pid, signal.SIGSTOP)
-        except ProcessLookupError:
-            return
-        timer = threading.Timer(duration_s, lambda: _signal_quietly(pid, signal.SIGCONT))
-        timer.daemon = True
-        timer.start()
-
-
-def _signal_quietly(pid: int, sig: int) -> None:
-    try:
-        os.kill(pid, sig)
-    except ProcessLookupError:
-        pass
 
 
 def _parse_pids(items: list[str]) -> dict[str, int]:
@@ -200,7 +165,8 @@ def run(args) -> int:
     from emulator.nodes.factory import build_logic
     from emulator.protocol import Protocol
     from emulator.runner import busspec
-    from emulator.runner.bench import host_stats, write_lateness
+    from emulator.runner.processes import ProcessNodeControl
+    from emulator.runner.records import host_stats, write_lateness
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec = busspec.parse(args.bus)
@@ -261,7 +227,7 @@ def run(args) -> int:
         else:
             from emulator.runner.host import NodeHost
 
-            control = _ProcessControl(_parse_pids(args.pid)) if args.name == "injector" else None
+            control = ProcessNodeControl(_parse_pids(args.pid)) if args.name == "injector" else None
             if args.gateway and args.name != "injector":
                 raise UsageError("--gateway is for the injector only")
             gateway = (

@@ -21,14 +21,14 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from emulator.report import write_report
-    from emulator.runner import bench, busspec
+    from emulator.runner import busspec, processes, threads
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec = busspec.parse(args.bus)
     out = run_dir_for(args, scen)
     realtime = scen.clock == "realtime"
     progress = not args.quiet and sys.stderr.isatty()
-    runner = bench.run_processes if spec.multiprocess else bench.run_threads
+    runner = processes.run_processes if spec.multiprocess else threads.run_threads
     records = runner(scen, spec, realtime, out, progress=progress)
     write_nodes(out, [r.as_json() for r in records])
     write_report(out, figures=not args.no_figures)

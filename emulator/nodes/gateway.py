@@ -8,9 +8,9 @@ bus, each blocking in `recv`; the rules are shared under a lock.
 
 from __future__ import annotations
 
-import heapq
 import threading
 
+from emulator.nodes.held_frames import HeldFrames
 from emulator.nodes.wire_faults import WireFaults
 from emulator.protocol import Protocol
 from emulator.protocol.bench import BenchTickDecoder
@@ -34,8 +34,7 @@ class Gateway:
         self.poll_s = poll_s
         self.stop_event = stop_event or threading.Event()
         self._lock = threading.Lock()
-        self._held: list = []
-        self._seq = 0
+        self._held: HeldFrames[tuple[list[str], object]] = HeldFrames()
         self.now_tick = 0
         self._tick_decoder = BenchTickDecoder(proto)
         self.forward_errors = 0
@@ -48,10 +47,8 @@ class Gateway:
                 return
             with self._lock:
                 self.now_tick = max(self.now_tick, tick)
-                due = []
-                while self._held and self._held[0][0] <= self.now_tick:
-                    due.append(heapq.heappop(self._held))
-            for _, _, target_names, out in due:
+                due = self._held.due(self.now_tick)
+            for target_names, out in due:
                 self._send_to(target_names, out)
 
     def _send_to(self, target_names, msg) -> None:
@@ -97,8 +94,7 @@ class Gateway:
                     self._send_to(others, out)
                 else:
                     with self._lock:
-                        self._seq += 1
-                        heapq.heappush(self._held, (release, self._seq, others, out))
+                        self._held.hold(release, (others, out))
 
     def run(self) -> None:
         threads = [threading.Thread(target=self._pump_main, daemon=True)]

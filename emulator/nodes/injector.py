@@ -11,20 +11,13 @@
 
 from __future__ import annotations
 
-from typing import Protocol as TypingProtocol
-
 from emulator.nodes.base import NodeLogic, Outgoing
+from emulator.nodes.control import NodeControl
 from emulator.protocol import Protocol
 from emulator.scenario import SWITCHES, Scenario
 
 #: FI_FaultNotice.Kind values (the DBC value table of that signal)
 FAULT_KIND_CODES = {"gate_open": 1, "node_kill": 8, "node_freeze": 9}
-
-
-class NodeControl(TypingProtocol):
-    def kill(self, node: str) -> None: ...
-
-    def freeze(self, node: str, duration_s: float) -> None: ...
 
 
 def open_mask(switches: tuple[str, ...] | list[str]) -> int:

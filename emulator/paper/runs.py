@@ -2,8 +2,8 @@
 
 Each run builds its scenario from the case's file (+ overrides, + the seed's noise and spread, + the smoke
 duration), then runs it
-- ``lockstep`` / ``realtime`` on a bus: :func:`emulator.runner.bench.run_threads` on a virtual bus with a
-  channel of its own (``virtual``), or :func:`emulator.runner.bench.run_processes` (every node its own OS
+- ``lockstep`` / ``realtime`` on a bus: :func:`emulator.runner.threads.run_threads` on a virtual bus with a
+  channel of its own (``virtual``), or :func:`emulator.runner.processes.run_processes` (every node its own OS
   process: socketcan, udp_multicast; one run at a time, the bus is shared);
 - ``offline`` (only on request): :class:`emulator.runner.offline.OfflineBench`, same trace, no bus.
 The run directory is a normal one (trace.csv, can.log, metrics.json, nodes.json, scenario.toml,
@@ -87,7 +87,8 @@ def run_one(spec: RunSpec, choice: BenchChoice) -> dict[str, Any]:
     """Run one (case, seed); returns its summary (also written as summary.json in the run directory)."""
     from emulator.report import write_report
     from emulator.runner import busspec
-    from emulator.runner.bench import run_processes, run_threads
+    from emulator.runner.processes import run_processes
+    from emulator.runner.threads import run_threads
 
     scen = build_scenario(spec.case, spec.seed, spec.duration_s, choice.clock)
     out = Path(spec.out_dir)

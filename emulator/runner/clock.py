@@ -34,6 +34,16 @@ class ClockStats(HostStats):
     deadline_misses: int | None = None
     lateness_us: list[float] = field(default_factory=list)
 
+    def as_dict(self) -> dict:
+        out = super().as_dict()
+        out.update(
+            ticks=self.ticks,
+            loop_wall_s=self.loop_wall_s,
+            deadline_misses=self.deadline_misses,
+            tick_lateness_us=self.lateness_summary(),
+        )
+        return out
+
     def lateness_summary(self) -> dict | None:
         if not self.lateness_us:
             return None

@@ -44,6 +44,18 @@ class HostStats:
     end_wall: float = 0.0
     extra: dict = field(default_factory=dict)
 
+    def as_dict(self) -> dict:
+        """The counters of nodes.json."""
+        return {
+            "frames_sent": self.frames_sent,
+            "send_errors": self.send_errors,
+            "handler_errors": self.handler_errors,
+            "first_error": self.first_error,
+            "ticks_run": self.ticks_run,
+            "cpu_s": self.cpu_s,
+            "wall_s": self.end_wall - self.start_wall,
+        }
+
 
 class NodeHost:
     """Runs a non-clock node (ecu, supervisor, injector) on a bus until the bench stops."""
@@ -72,6 +84,15 @@ class NodeHost:
         self.frozen_until = 0.0
         self.killed = False
         self._tick_decoder = BenchTickDecoder(self.proto)
+
+    # ------------------------------------------------------------------ node faults (threads)
+    def kill(self) -> None:
+        """Stop at once, as a killed process would (the loop ends at its next frame or poll)."""
+        self.killed = True
+
+    def freeze(self, duration_s: float) -> None:
+        """Receive and run nothing for `duration_s` of wall time, as a SIGSTOPped process."""
+        self.frozen_until = time.monotonic() + duration_s
 
     # ------------------------------------------------------------------ sending
     def send(self, outgoing: list[Outgoing]) -> None:

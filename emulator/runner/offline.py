@@ -13,10 +13,10 @@ lockstep trace.
 
 from __future__ import annotations
 
-import heapq
 from pathlib import Path
 
 from emulator.nodes.base import Outgoing
+from emulator.nodes.held_frames import HeldFrames
 from emulator.nodes.wire_faults import WireFaults
 from emulator.protocol.bench import BENCH_RUNNING, BENCH_STOPPING, bench_tick_signals
 from emulator.protocol.candump import format_line
@@ -25,12 +25,15 @@ from emulator.scenario import Scenario
 LOG_EPOCH_S = 1.7e9  # can.log timestamps of an offline run: this epoch + bench time
 
 
-class _OfflineControl:
-    def __init__(self) -> None:
+class OfflineNodeControl:
+    """Node faults offline (a `NodeControl`): a killed node is no longer called, a frozen one is skipped
+    until the tick its freeze ends."""
+
+    def __init__(self, tick_s: float) -> None:
         self.killed: set[str] = set()
         self.frozen_until_tick: dict[str, int] = {}
         self.tick = 0
-        self.tick_s = 1e-3
+        self.tick_s = tick_s
 
     def kill(self, node: str) -> None:
         self.killed.add(node)
@@ -46,8 +49,7 @@ class OfflineBench:
 
         self.scenario = scenario
         self.channel = channel
-        self.control = _OfflineControl()
-        self.control.tick_s = scenario.tick_s
+        self.control = OfflineNodeControl(scenario.tick_s)
         self.proto = Protocol.load()  # shared: immutable; E2E state lives in each node's senders/receivers
         self.plant = build_logic("plant", scenario, self.proto, out_dir=out_dir)
         self.nodes = {
@@ -56,10 +58,8 @@ class OfflineBench:
         }
         self.injector = build_logic("injector", scenario, self.proto, control=self.control)
         self.wire = WireFaults.from_scenario(self.proto, scenario)
-        self.sender_of = {}
         self._log = open(out_dir / "can.log", "w", encoding="ascii") if out_dir is not None else None
-        self._held: list = []
-        self._seq = 0
+        self._held: HeldFrames[tuple[int, bytes, bool]] = HeldFrames()
         self.frames = 0
         self._victims = self._victim_ids()
 
@@ -79,8 +79,7 @@ class OfflineBench:
             results = [(data, k)]
         for payload, release in results:
             if release > k:
-                self._seq += 1
-                heapq.heappush(self._held, (release, self._seq, frame_id, payload, is_fd))
+                self._held.hold(release, (frame_id, payload, is_fd))
             else:
                 self._put(frame_id, payload, is_fd, k)
 
@@ -106,8 +105,7 @@ class OfflineBench:
             self._deliver(out.frame_id, out.data, out.is_fd, k)
 
     def _release_held(self, k: int) -> None:
-        while self._held and self._held[0][0] <= k:
-            _, _, frame_id, payload, is_fd = heapq.heappop(self._held)
+        for frame_id, payload, is_fd in self._held.due(k):
             self._put(frame_id, payload, is_fd, k)
 
     def run(self, progress: bool = False) -> dict:
