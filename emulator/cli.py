@@ -19,28 +19,14 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def _load(module_name: str):
-    try:
-        return importlib.import_module(f"emulator.commands.{module_name}")
-    except ModuleNotFoundError as exc:
-        if exc.name == f"emulator.commands.{module_name}":
-            return None
-        raise
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="sbw-hil", description=__doc__)
     parser.add_argument("--version", action="version", version=f"sbw-hil {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, (module_name, help_text) in COMMANDS.items():
-        module = _load(module_name)
-        if module is None:
-            help_text += " [not built yet]"
+        module = importlib.import_module(f"emulator.commands.{module_name}")
         command_parser = sub.add_parser(name, help=help_text, description=help_text)
-        if module is not None:
-            module.add_arguments(command_parser)
-        else:
-            command_parser.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+        module.add_arguments(command_parser)
         command_parser.set_defaults(_module=module, _name=name)
     return parser
 
@@ -50,9 +36,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
-        return 2
-    if args._module is None:
-        sys.stderr.write(f"sbw-hil: error: '{args._name}' is not built yet\n")
         return 2
     try:
         return int(args._module.run(args) or 0)

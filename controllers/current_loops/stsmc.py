@@ -215,11 +215,6 @@ class StsmcCurrentLoop(CurrentLoop):
     def reset(self) -> None:
         self._state = ZERO_STATE
 
-    @property
-    def sliding_variable_state(self) -> tuple[float, float]:
-        """(int(e) dt in A s, nu in A/s) for tests and traces."""
-        return self._state[0], self._state[1]
-
     def step(self, i_ref_a: float, i_meas_a: float, v_ff_v: float, v_limit_v: float) -> float:
         v, self._state = stsmc_step(
             FloatMath, self._state, i_ref_a, i_meas_a, v_ff_v, v_limit_v, self._params

@@ -16,6 +16,8 @@ has reached its last step with zero demand, switches its gates off. Safe stop: g
 
 from __future__ import annotations
 
+from enum import IntEnum
+
 from controllers.foc import clarke, park
 from controllers.steering import Mode
 from emulator.nodes.base import NodeLogic, Outgoing
@@ -25,8 +27,20 @@ from emulator.protocol.bench import other_motor
 from emulator.scenario import Scenario
 
 CONTROLLER_CODES = {"pi": 0, "stsmc": 1, "hinf": 2, "sade-stsmc": 3}
-#: ECUx_Status.State (DBC value table)
-STATE_INIT, STATE_READY, STATE_RUN, STATE_DEGRADED, STATE_HANDOVER, STATE_GATES_OFF, STATE_FAULT = range(7)
+
+
+class EcuState(IntEnum):
+    """ECUx_Status.State (the DBC value table of that signal)."""
+
+    INIT = 0
+    READY = 1
+    RUN = 2
+    DEGRADED = 3
+    HANDOVER = 4
+    GATES_OFF = 5
+    FAULT = 6
+
+
 COUPLING_CODES = {"none": 0, "pid": 1, "fuzzy-pid": 2}
 FAULT_SUPERVISOR_LOST = 13
 
@@ -59,7 +73,7 @@ class EcuLogic(NodeLogic):
         self.cmd_age = 1 << 30
         self.peer_iq = 0.0
         self.peer_age = 1 << 30
-        self.state = STATE_INIT
+        self.state = EcuState.INIT
         self.fault_code = 0
         self.fault_tick: int | None = None
         self.sensor_holds = 0
@@ -112,28 +126,28 @@ class EcuLogic(NodeLogic):
     def _decide(self) -> tuple[bool, float, bool]:
         """(gates on, own q-current demand in A, coupling enabled) from the command and the peer."""
         if self.cmd is None:
-            self.state = STATE_INIT
+            self.state = EcuState.INIT
             return False, 0.0, False
         if self.cmd_age > self.command_timeout:
-            self.state = STATE_GATES_OFF
+            self.state = EcuState.GATES_OFF
             return False, 0.0, False
         mode = int(self.cmd["Mode"])
         demand = float(self.cmd[f"IqDemand{self.index}"])
         if mode == Mode.SAFE_STOP:
-            self.state = STATE_GATES_OFF
+            self.state = EcuState.GATES_OFF
             return False, 0.0, False
         if mode in (Mode.SINGLE_ECU1, Mode.SINGLE_ECU2) and mode != self.index:
             done = int(self.cmd["LoadTransferStep"]) >= self.transfer_steps and abs(demand) < 1e-9
-            self.state = STATE_GATES_OFF if done else STATE_HANDOVER
+            self.state = EcuState.GATES_OFF if done else EcuState.HANDOVER
             return (not done), demand, False
         peer_fresh = self.peer_age <= self.peer_timeout
         coupling_on = mode == Mode.DUAL and bool(int(self.cmd["CouplingEnable"])) and peer_fresh
         if self.fault_code:
-            self.state = STATE_FAULT
+            self.state = EcuState.FAULT
         elif mode == Mode.DUAL and not peer_fresh:
-            self.state = STATE_DEGRADED
+            self.state = EcuState.DEGRADED
         else:
-            self.state = STATE_RUN
+            self.state = EcuState.RUN
         return True, demand, coupling_on
 
     def _outputs(

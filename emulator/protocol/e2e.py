@@ -73,10 +73,6 @@ class E2EState(enum.IntEnum):
     INVALID = 3
 
 
-#: statuses whose frame carries trustworthy, new data
-USABLE_STATUSES = frozenset({P01Status.OK, P01Status.OKSOMELOST, P01Status.INITIAL})
-
-
 def p01_protect(buffer: bytearray, data_id: int, counter: int) -> None:
     """Write `counter` into the low nibble of byte 1 and the P01 CRC into byte 0, in place."""
     if not 0 <= counter < COUNTER_MODULUS:

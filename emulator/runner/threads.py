@@ -56,7 +56,6 @@ def run_threads(
     from emulator.runner.host import NodeHost
 
     shared = Protocol.load()  # immutable lookups and codecs; E2E state lives in per-node senders/receivers
-    proto_for = lambda: shared  # noqa: E731
     segments = segment_nodes(scenario)
     timeout = scenario.bench.lockstep_timeout_s
     control = ThreadNodeControl()
@@ -74,7 +73,7 @@ def run_threads(
     if segments:
         main_bus = open_bus(bus)
         segment_buses = {node: open_bus(segment_channel(bus, node)) for node in segments}
-        gateway = Gateway(proto_for(), scenario, main_bus, segment_buses, stop_event=stop)
+        gateway = Gateway(shared, scenario, main_bus, segment_buses, stop_event=stop)
     hosts = {}
     factories = logic_factories or {}
     for name in ("injector", "ecu1", "ecu2", "supervisor"):
@@ -82,9 +81,9 @@ def run_threads(
             continue
         spec = segment_channel(bus, name) if name in segments else bus
         if name in factories:
-            logic = factories[name](scenario, proto_for(), control)
+            logic = factories[name](scenario, shared, control)
         else:
-            logic = build_logic(name, scenario, proto_for(), control=control)
+            logic = build_logic(name, scenario, shared, control=control)
         hosts[name] = NodeHost(
             logic,
             open_bus(spec),
@@ -96,7 +95,7 @@ def run_threads(
         records[name] = NodeRecord(name, os.getpid(), str(spec))
     control.hosts = hosts
     plant_spec = segment_channel(bus, "plant") if "plant" in segments else bus
-    plant_logic = build_logic("plant", scenario, proto_for(), out_dir=out_dir)
+    plant_logic = build_logic("plant", scenario, shared, out_dir=out_dir)
     plant = PlantHost(
         plant_logic,
         open_bus(plant_spec),
