@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -134,13 +135,15 @@ class _SegmentGateway:
 
     FORWARD_END_TIMEOUT_S = 5.0
 
-    def __init__(self, proto, scenario: dict, main_spec, segments: dict, n_ticks: int) -> None:
+    def __init__(self, proto, scenario: dict, main_spec, segments: dict, n_ticks: int, bench_ids) -> None:
         from emulator.nodes.gateway import Gateway
 
         self.n_ticks = n_ticks
         specs = [main_spec, *segments.values()]
-        self.buses = [spec.open() if spec.interface != "udp_multicast" else _OwnEchoFilter(spec.open())
-                      for spec in specs]
+        # unfiltered: a gateway forwards every frame between a segment and the bus
+        opened = [spec.open(bench_ids=bench_ids) for spec in specs]
+        self.buses = [bus if spec.interface != "udp_multicast" else _OwnEchoFilter(bus)
+                      for spec, bus in zip(specs, opened)]
         self.gateway = Gateway(proto, scenario, self.buses[0], dict(zip(segments, self.buses[1:])))
         self.thread = threading.Thread(target=self.gateway.run, name="gateway", daemon=True)
 
@@ -177,6 +180,7 @@ def run(args) -> int:
     from emulator.protocol import Protocol
     from emulator.runner import busspec
     from emulator.runner.bench import HELLO_OF, host_stats, write_lateness
+    from emulator.runner.host import node_receive_ids, plant_receive_ids
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec = busspec.parse(args.bus)
@@ -194,13 +198,15 @@ def run(args) -> int:
     realtime = scen.clock == "realtime"
     timeout = float(scen.bench["lockstep_timeout_s"])
     start = time.time()
-    bus = spec.open()
+    proto = Protocol.load()
+    bench_ids = [m.frame_id for m in proto.specs()]
+    bus = None
     stats: dict = {"start_time": start}
     try:
         if args.name == "recorder":
             from emulator.nodes.recorder import Recorder, bench_end_detector
 
-            proto = Protocol.load()
+            bus = spec.open(bench_ids=bench_ids)  # no filter: the recorder logs every frame, foreign ones too
             recorder = Recorder(bus, out / "can.log", channel_name=spec.channel, stop_event=stop,
                                 end_of_run=bench_end_detector(proto))
             _announce(args)
@@ -213,10 +219,12 @@ def run(args) -> int:
             for n in expected:
                 if n not in HELLO_OF:
                     raise UsageError(f"--expect: unknown node {n!r}; allowed: {', '.join(HELLO_OF)}")
-            logic = build_logic("plant", scen, Protocol.load(), out_dir=out)
+            hellos = [HELLO_OF[n] for n in expected]
+            logic = build_logic("plant", scen, proto, out_dir=out)
+            bus = spec.open(receive_ids=plant_receive_ids(logic, hellos), bench_ids=bench_ids)
             host = PlantHost(logic, bus, realtime=realtime, lockstep_timeout_s=2 * timeout,
-                             n_ticks=scen.n_ticks, tick_s=scen.tick_s,
-                             expected_hellos=[HELLO_OF[n] for n in expected], stop_event=stop)
+                             n_ticks=scen.n_ticks, tick_s=scen.tick_s, expected_hellos=hellos, stop_event=stop,
+                             progress_out=sys.stdout if args.announce_ready else None)
             _announce(args)
             host.run()
             stats.update(host_stats(host))
@@ -228,10 +236,11 @@ def run(args) -> int:
             control = _ProcessControl(_parse_pids(args.pid)) if args.name == "injector" else None
             if args.gateway and args.name != "injector":
                 raise UsageError("--gateway is for the injector only")
-            gateway = _SegmentGateway(Protocol.load(), scen.data, spec, _parse_gateways(args.gateway),
-                                      scen.n_ticks) \
+            gateway = _SegmentGateway(proto, scen.data, spec, _parse_gateways(args.gateway), scen.n_ticks,
+                                      bench_ids) \
                 if args.gateway else None
-            logic = build_logic(args.name, scen, Protocol.load(), control=control)
+            logic = build_logic(args.name, scen, proto, control=control)
+            bus = spec.open(receive_ids=node_receive_ids(logic), bench_ids=bench_ids)
             host = NodeHost(logic, bus, realtime=realtime, lockstep_timeout_s=timeout, stop_event=stop,
                             hello_name=HELLO_OF[args.name])
             if gateway is not None:
@@ -244,7 +253,8 @@ def run(args) -> int:
                     stats["gateway"] = gateway.stop()
             stats.update(host_stats(host))
     finally:
-        bus.shutdown()
+        if bus is not None:
+            bus.shutdown()
         stats["end_time"] = time.time()
         stats.update(_process_usage())
         stats["stopped_by_signal"] = bool(signalled)

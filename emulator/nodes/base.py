@@ -15,8 +15,9 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
-from emulator.protocol import Protocol, ProtocolError, p01_crc_ok
+from emulator.protocol import Protocol, ProtocolError, p01_crc_ok, unwrap_tick
 
 
 @dataclass
@@ -29,12 +30,13 @@ class Outgoing:
     is_fd: bool
 
 
-@dataclass
-class Pending:
-    """A received frame waiting to be consumed at its tick."""
+class Pending(NamedTuple):
+    """A received frame waiting to be consumed at its tick (a tuple: one is made per received frame)."""
 
     tick: int | None
     data: bytes
+    #: the P01 CRC was checked once, on arrival (True for unprotected messages)
+    crc_ok: bool
 
 
 @dataclass
@@ -53,6 +55,28 @@ class RxCounters:
     bad_payload: int = 0
     ignored: int = 0
     late_or_missing: dict[str, int] = field(default_factory=dict)
+
+
+class _RxLayout(NamedTuple):
+    """Where an input's tick sits in its payload, and its E2E data ID (None: unprotected)."""
+
+    name: str
+    length: int
+    data_id: int | None
+    tick_start: int
+    tick_mask: int
+    #: width of the Tick signal; 0 when the message has none (the frame is then due at once)
+    tick_bits: int
+
+    @classmethod
+    def of(cls, proto: Protocol, name: str) -> "_RxLayout":
+        spec = proto.spec(name)
+        if spec.tick_signal is None:
+            return cls(name, spec.length, proto.data_id(name), 0, 0, 0)
+        tick = proto.codec(name).layout(spec.tick_signal)
+        if not tick.is_identity or tick.signed:
+            raise ValueError(f"{name}: the Tick signal must be an unsigned integer with scale 1")
+        return cls(name, spec.length, proto.data_id(name), tick.start, (1 << tick.length) - 1, tick.length)
 
 
 #: after this many consecutive timed-out waits an input is treated as absent (not waited for) until
@@ -80,41 +104,46 @@ class NodeLogic(ABC):
         self.pending: dict[str, deque[Pending]] = {name: deque() for name in self.inputs}
         self.input_state: dict[str, InputState] = {name: InputState() for name in self.inputs}
         self.rx = RxCounters()
-        self._wanted_ids = {proto.frame_id(name): name for name in self.inputs}
-        self._data_ids = {name: proto.data_id(name) for name in self.inputs}
+        #: frame ID -> what `receive` needs to file a frame, looked up once here instead of per frame
+        self._rx_layout = {proto.frame_id(name): _RxLayout.of(proto, name) for name in self.inputs}
         self.last_tick_seen = -1
         self._senders: dict = {}
 
     # ----------------------------------------------------------------- reception (any thread of the host)
+    def consumed_frame_ids(self) -> frozenset[int]:
+        """Frame IDs of the messages this logic consumes (its `inputs`): what a host's bus filter passes."""
+        return frozenset(self._rx_layout)
+
     def receive(self, frame_id: int, data: bytes, now_tick: int) -> None:
-        """Store one received frame. Never raises on bad traffic: it is counted and ignored."""
+        """Store one received frame. Never raises on bad traffic: it is counted and ignored.
+
+        The P01 CRC of a protected frame is checked here, once; the result travels with the frame to its
+        receiver (`consume`), which does not compute it again."""
         self.rx.frames += 1
-        name = self._wanted_ids.get(frame_id)
-        if name is None:
+        layout = self._rx_layout.get(frame_id)
+        if layout is None:
             if not self.proto.knows(frame_id):
                 self.rx.unknown_id += 1
             else:
                 self.rx.ignored += 1
             return
-        try:
-            tick = self.proto.peek_tick(name, data, reference_tick=now_tick)
-            data_id = self._data_ids[name]
-            if data_id is not None and tick is not None and not p01_crc_ok(data, data_id):
-                tick = None  # a frame whose CRC fails carries no trustworthy tick: deliver it at once
-        except ProtocolError as exc:
-            if exc.kind == "length":
-                self.rx.bad_length += 1
-            else:
-                self.rx.bad_payload += 1
+        name, length, data_id, tick_start, tick_mask, tick_bits = layout
+        if len(data) != length:
+            self.rx.bad_length += 1
             return
+        crc_ok = True if data_id is None else p01_crc_ok(data, data_id)
+        tick = None
+        if tick_bits and crc_ok:  # a frame whose CRC fails carries no trustworthy tick: deliver it at once
+            raw = (int.from_bytes(data, "little") >> tick_start) & tick_mask
+            tick = raw if tick_bits >= 32 else unwrap_tick(raw, now_tick, tick_bits)
         if tick is not None and tick > self.last_tick_seen and name == self.trigger:
             self.last_tick_seen = tick
-        self.pending[name].append(Pending(tick, data))
+        self.pending[name].append(Pending(tick, data, crc_ok))
         # an absent input becomes present again in take(), at a tick fixed by the frame's own tag, never
         # here: when a frame *arrives* depends on scheduling, and lockstep must not
 
-    def take(self, name: str, k: int, realtime: bool) -> list[bytes]:
-        """Payloads of `name` due at tick k, oldest first; all of them in realtime.
+    def take(self, name: str, k: int, realtime: bool) -> list[Pending]:
+        """Frames of `name` due at tick k, oldest first; all of them in realtime.
 
         Lockstep: tag <= k + offset. While an input is absent (its sender went silent, see
         `note_timeout`) it is not waited for and its frames are due `RETURN_DELAY_TICKS` later
@@ -127,12 +156,12 @@ class NodeLogic(ABC):
         out = []
         if realtime or offset is None:
             while queue:
-                out.append(queue.popleft().data)
+                out.append(queue.popleft())
             return out
         state = self.input_state[name]
         due = k + offset - (RETURN_DELAY_TICKS if state.absent else 0)
         while queue and (queue[0].tick is None or queue[0].tick <= due):
-            out.append(queue.popleft().data)
+            out.append(queue.popleft())
         if out:
             state.consecutive_missing = 0
             state.absent = False
@@ -143,9 +172,9 @@ class NodeLogic(ABC):
         close the receive cycle, and return the newest usable signals, or None."""
         now_s = k * self.tick_s
         newest = None
-        for data in self.take(name, k, realtime):
+        for _, data, crc_ok in self.take(name, k, realtime):
             try:
-                result = receiver.receive(data, now_s)
+                result = receiver.receive(data, now_s, crc_ok)
             except ProtocolError:
                 self.rx.bad_length += 1
                 continue
@@ -159,9 +188,9 @@ class NodeLogic(ABC):
         are out of range is counted and dropped."""
         codec = self.proto.codec(name)
         out = []
-        for data in self.take(name, k, realtime):
+        for pending in self.take(name, k, realtime):
             try:
-                out.append(codec.decode(data, strict=True))
+                out.append(codec.decode(pending.data, strict=True))
             except ProtocolError:
                 self.rx.bad_payload += 1
         return out

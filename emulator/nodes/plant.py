@@ -167,6 +167,10 @@ class PlantLogic(NodeLogic):
             self.advance(k)
         return out
 
+    def close(self) -> None:
+        """Write the trace out (the host calls this at the end of the run, also an early end)."""
+        self.trace.close()
+
     def stats(self) -> dict:
         out = super().stats()
         out["e2e"] = {f"ECU{m}_Duty": self.duty_rx[m].counts.as_dict() for m in (1, 2)}

@@ -129,8 +129,9 @@ class P01Checker:
         self.last_counter: int | None = None
         self.lost_frames = 0
 
-    def check(self, data: bytes | bytearray) -> P01Status:
-        if not p01_crc_ok(data, self.data_id):
+    def check(self, data: bytes | bytearray, crc_ok: bool | None = None) -> P01Status:
+        """`crc_ok`: the CRC result when the caller has checked it already (it is then not computed again)."""
+        if not (p01_crc_ok(data, self.data_id) if crc_ok is None else crc_ok):
             return P01Status.WRONGCRC
         counter = data[1] & 0x0F
         if self.last_counter is None:

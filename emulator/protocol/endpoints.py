@@ -108,12 +108,13 @@ class Receiver:
         if self._first_call_s is None:
             self._first_call_s = now_s
 
-    def receive(self, data: bytes | bytearray, now_s: float) -> RxResult:
-        """Check and decode one frame (raises only `FrameLengthError` for a payload of the wrong length)."""
+    def receive(self, data: bytes | bytearray, now_s: float, crc_ok: bool | None = None) -> RxResult:
+        """Check and decode one frame (raises only `FrameLengthError` for a payload of the wrong length).
+        `crc_ok`: the P01 CRC result if the caller checked it already (`NodeLogic.receive` does, once)."""
         self._touch(now_s)
         values = self.codec.decode(data)  # FrameLengthError propagates: the frame is not this message
         self._frames_since_poll += 1
-        status = self.checker.check(data) if self.checker else P01Status.OK
+        status = self.checker.check(data, crc_ok) if self.checker else P01Status.OK
         usable = status is P01Status.OK or status is P01Status.OKSOMELOST or status is P01Status.INITIAL
         if status is P01Status.WRONGCRC:
             values = None

@@ -103,7 +103,7 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
     from emulator.nodes.gateway import Gateway
     from emulator.protocol import Protocol
     from emulator.runner.clock import PlantHost
-    from emulator.runner.host import NodeHost
+    from emulator.runner.host import NodeHost, node_receive_ids, plant_receive_ids
 
     shared = Protocol.load()  # immutable lookups and codecs; E2E state lives in per-node senders/receivers
     proto_for = lambda: shared  # noqa: E731
@@ -114,8 +114,10 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
     records: dict[str, NodeRecord] = {}
     buses = []
 
-    def open_bus(spec: BusSpec):
-        b = spec.open()
+    bench_ids = [m.frame_id for m in shared.specs()]
+
+    def open_bus(spec: BusSpec, receive_ids=None):
+        b = spec.open(receive_ids=receive_ids, bench_ids=bench_ids)
         buses.append(b)
         return b
 
@@ -135,15 +137,16 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
             logic = factories[name](scenario, proto_for(), control)
         else:
             logic = build_logic(name, scenario, proto_for(), control=control)
-        hosts[name] = NodeHost(logic, open_bus(spec), realtime=realtime, lockstep_timeout_s=timeout,
+        hosts[name] = NodeHost(logic, open_bus(spec, node_receive_ids(logic)), realtime=realtime, lockstep_timeout_s=timeout,
                                stop_event=stop, hello_name=HELLO_OF[name])
         records[name] = NodeRecord(name, os.getpid(), str(spec))
     control.hosts = hosts
     plant_spec = segment_channel(bus, "plant") if "plant" in segments else bus
     plant_logic = build_logic("plant", scenario, proto_for(), out_dir=out_dir)
-    plant = PlantHost(plant_logic, open_bus(plant_spec), realtime=realtime,
-                      lockstep_timeout_s=2 * timeout, n_ticks=scenario.n_ticks, tick_s=scenario.tick_s,
-                      expected_hellos=[HELLO_OF[n] for n in (*hosts, *external)], stop_event=stop)
+    hellos = [HELLO_OF[n] for n in (*hosts, *external)]
+    plant = PlantHost(plant_logic, open_bus(plant_spec, plant_receive_ids(plant_logic, hellos)),
+                      realtime=realtime, lockstep_timeout_s=2 * timeout, n_ticks=scenario.n_ticks,
+                      tick_s=scenario.tick_s, expected_hellos=hellos, stop_event=stop)
     records["plant"] = NodeRecord("plant", os.getpid(), str(plant_spec))
     records["recorder"] = NodeRecord("recorder", os.getpid(), str(bus))
 

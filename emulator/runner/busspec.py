@@ -11,6 +11,7 @@ import os
 import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Iterable
 
 from emulator.errors import UsageError
 
@@ -38,41 +39,49 @@ class BusSpec:
     def with_channel(self, channel: str) -> "BusSpec":
         return replace(self, channel=channel)
 
-    def open(self, *, receive_own_messages: bool = False):
-        """Open the python-can bus. Raises UsageError with one line if the interface is unusable."""
+    def open(self, *, receive_ids: Iterable[int] | None = None, bench_ids: Iterable[int] | None = None,
+             receive_own_messages: bool = False):
+        """Open the python-can bus. Raises UsageError with one line if the interface is unusable.
+
+        `receive_ids`: the standard frame IDs the node consumes; the bus delivers nothing else, filtered as
+        early as the interface allows (SocketCAN: kernel acceptance filters; udp_multicast: the node joins
+        only those messages' groups; local/virtual: before the frame is queued or copied; any other
+        interface: python-can's `can_filters`). None (the recorder, gateways): every frame.
+        `bench_ids`: every frame ID of the DBC, for the udp_multicast layout (loaded from dbc/ if not given).
+        """
         import can
 
+        ids = None if receive_ids is None else sorted(set(receive_ids))
         kwargs: dict = {"interface": self.interface, "channel": self.channel,
                         "receive_own_messages": receive_own_messages}
         if self.interface in ("socketcan", "udp_multicast"):
             kwargs["fd"] = self.fd
-        if self.interface == "virtual":
-            kwargs["rx_queue_size"] = 0  # unbounded: a full queue would block the sender
+        if ids is not None and self.interface not in ("local", "virtual", "udp_multicast"):
+            # extended=False: the kernel (socketcan) also matches the EFF flag, so 29-bit frames never pass
+            kwargs["can_filters"] = [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in ids]
         try:
             if self.interface == "local":
                 from emulator.runner.localbus import LocalBus
 
-                return LocalBus(self.channel, receive_own_messages=receive_own_messages)
-            bus = can.Bus(**kwargs)
+                return LocalBus(self.channel, receive_own_messages=receive_own_messages, receive_ids=ids)
+            if self.interface == "virtual":
+                from emulator.runner.virtualbus import FilteredVirtualBus
+
+                # rx_queue_size 0: unbounded, a full queue would block the sender
+                return FilteredVirtualBus(self.channel, receive_ids=ids, rx_queue_size=0,
+                                          receive_own_messages=receive_own_messages)
+            if self.interface == "udp_multicast":
+                from emulator.runner.udpbus import LayoutUdpMulticastBus
+
+                if bench_ids is None:
+                    from emulator.protocol import Protocol
+
+                    bench_ids = [spec.frame_id for spec in Protocol.load().specs()]
+                return LayoutUdpMulticastBus(self.channel, bench_ids=bench_ids, receive_ids=ids, fd=self.fd,
+                                             receive_own_messages=receive_own_messages)
+            return can.Bus(**kwargs)
         except (can.CanError, OSError, ValueError, ImportError) as exc:
             raise UsageError(f"cannot open bus {self}: {exc}") from None
-        if self.interface == "udp_multicast":
-            _only_own_group(bus)
-        return bus
-
-
-IP_MULTICAST_ALL = 49  # Linux <linux/in.h>; not exported by Python's socket module
-
-
-def _only_own_group(bus) -> None:
-    """python-can binds every udp_multicast socket to the same port on INADDR_ANY, and Linux then delivers
-    the datagrams of *every* group joined on the host (IP_MULTICAST_ALL defaults to 1): two groups (a
-    victim's segment, another bench) would see each other's frames. Restrict the socket to its group."""
-    import socket
-
-    sock = getattr(getattr(bus, "_multicast", None), "_socket", None)
-    if sock is not None and sock.family == socket.AF_INET:
-        sock.setsockopt(socket.IPPROTO_IP, IP_MULTICAST_ALL, 0)
 
 
 def _warn_if_multicast_can_leave() -> None:

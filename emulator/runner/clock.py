@@ -24,6 +24,11 @@ from emulator.errors import UsageError
 from emulator.runner.host import BENCH_RUNNING, BENCH_STOPPING, BENCH_WAITING, HostStats, NodeHost
 
 HANDSHAKE_PERIOD_S = 0.05
+#: realtime: the last part of the wait before a deadline is spent polling the bus (recv with timeout 0)
+#: instead of sleeping in select(), whose wake-up can come tens of us late
+SPIN_BEFORE_DEADLINE_S = 50e-6
+#: how often the plant reports its tick counter to `progress_out`, wall s
+PROGRESS_PERIOD_S = 0.2
 
 
 @dataclass
@@ -46,7 +51,9 @@ class PlantHost(NodeHost):
 
     def __init__(self, logic, bus, *, realtime: bool, lockstep_timeout_s: float, n_ticks: int, tick_s: float,
                  expected_hellos: list[str], handshake_timeout_s: float = 120.0,
-                 stop_event: threading.Event | None = None) -> None:
+                 stop_event: threading.Event | None = None, progress_out=None) -> None:
+        """`progress_out`: a text stream that gets a line `tick K` (ticks done) about every 0.2 s of wall
+        time, for a parent process's progress bar."""
         super().__init__(logic, bus, realtime=realtime, lockstep_timeout_s=lockstep_timeout_s,
                          stop_event=stop_event, hello_name=None)
         self.n_ticks = n_ticks
@@ -56,6 +63,8 @@ class PlantHost(NodeHost):
         self.stats = ClockStats()
         self._hello_ids = {self.proto.frame_id(name): name for name in expected_hellos}
         self.hellos_seen: set[str] = set()
+        self.progress_out = progress_out
+        self._next_progress = 0.0
 
     def _dispatch(self, msg) -> None:
         if msg is None or msg.is_error_frame or msg.is_remote_frame:
@@ -89,15 +98,23 @@ class PlantHost(NodeHost):
             self._dispatch(self.bus.recv(timeout=0.01))
 
     def run(self) -> ClockStats:
+        from emulator.runner.realtime import paused_gc
+
         self._k = 0
         self.stats.start_wall = time.time()
         self.handshake()
         cpu0 = time.thread_time()
         loop0 = time.perf_counter()
-        if self.realtime:
-            self._run_realtime()
-        else:
-            self._run_lockstep()
+        try:
+            with paused_gc():
+                if self.realtime:
+                    self._run_realtime()
+                else:
+                    self._run_lockstep()
+        finally:
+            close = getattr(self.logic, "close", None)
+            if close is not None:
+                close()  # the trace is written out (also when the run stops early)
         self.stats.loop_wall_s = time.perf_counter() - loop0
         for _ in range(3):
             self._bench_tick(BENCH_STOPPING, self.n_ticks)
@@ -106,8 +123,20 @@ class PlantHost(NodeHost):
         self.stats.ticks = self.n_ticks
         return self.stats
 
+    def _report_progress(self, k: int) -> None:
+        now = time.perf_counter()
+        if now >= self._next_progress:
+            self._next_progress = now + PROGRESS_PERIOD_S
+            try:
+                self.progress_out.write(f"tick {k}\n")
+                self.progress_out.flush()
+            except (OSError, ValueError):  # nobody reads any more: stop reporting, never stop the bench
+                self.progress_out = None
+
     def _tick(self, k: int) -> None:
         self._k = k
+        if self.progress_out is not None and not k & 63:
+            self._report_progress(k)
         outgoing = self._guard(self.logic.publish, k, self.realtime) or []
         if k < self.n_ticks:
             self._bench_tick(BENCH_RUNNING, k)
@@ -138,11 +167,18 @@ class PlantHost(NodeHost):
             if self.stop_event.is_set():
                 break
             deadline = t0 + k * self.tick_s
-            while True:  # take what has arrived; wait for more only while the deadline is ahead
+            recv = self.bus.recv
+            while True:  # take what has arrived; sleep for more while the deadline is ahead, then poll
                 remaining = deadline - time.perf_counter()
-                msg = self.bus.recv(timeout=max(0.0, remaining))
-                if msg is None and remaining <= 0:
-                    break
+                if remaining <= 0:
+                    msg = recv(timeout=0)
+                    if msg is None:
+                        break
+                else:
+                    wait = remaining - SPIN_BEFORE_DEADLINE_S
+                    msg = recv(timeout=wait if wait > 0 else 0)
+                    if msg is None:
+                        continue
                 self._dispatch(msg)
             lateness = time.perf_counter() - deadline
             self.stats.lateness_us.append(lateness * 1e6)

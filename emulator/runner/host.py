@@ -40,6 +40,16 @@ class HostStats:
     extra: dict = field(default_factory=dict)
 
 
+def node_receive_ids(logic: NodeLogic) -> frozenset[int]:
+    """What a non-clock node's bus must deliver: the messages its logic consumes and the bench clock."""
+    return logic.consumed_frame_ids() | {logic.proto.frame_id("PLANT_Tick")}
+
+
+def plant_receive_ids(logic: NodeLogic, expected_hellos) -> frozenset[int]:
+    """What the plant's bus must deliver: the messages its logic consumes and the hellos it waits for."""
+    return logic.consumed_frame_ids() | {logic.proto.frame_id(name) for name in expected_hellos}
+
+
 class NodeHost:
     """Runs a non-clock node (ecu, supervisor, injector) on a bus until the bench stops."""
 

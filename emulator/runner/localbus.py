@@ -9,7 +9,8 @@ as read-only (every node of this project does; use `virtual` for code that mutat
 
 Semantics otherwise follow python-can's virtual bus: one channel name = one bus, frames go to every other
 bus instance on the channel (and to the sender with `receive_own_messages=True`), unbounded queues, the
-sender stamps `timestamp`. `sbw-hil run --bus local[:CHANNEL]`; python-can users: `interface="sbw_local"`.
+sender stamps `timestamp`. `receive_ids` (the frame IDs a node consumes) filters before the put, so a
+node's queue holds only what it consumes (extended-ID frames never pass a filter). `sbw-hil run --bus local[:CHANNEL]`; python-can users: `interface="sbw_local"`.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 import queue
 import threading
 import time
+from typing import Iterable
 
 import can
 
@@ -25,11 +27,14 @@ _CHANNELS_LOCK = threading.Lock()
 
 
 class LocalBus(can.BusABC):
-    def __init__(self, channel: str = "sbw", receive_own_messages: bool = False, **kwargs) -> None:
+    def __init__(self, channel: str = "sbw", receive_own_messages: bool = False,
+                 receive_ids: Iterable[int] | None = None, **kwargs) -> None:
         self.channel_info = f"sbw_local channel {channel!r}"
         self._channel = str(channel)
         self._own = bool(receive_own_messages)
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        #: standard frame IDs this bus takes (None: every frame); the sender tests it before the put
+        self._accepts = frozenset(receive_ids) if receive_ids is not None else None
         self._open = True
         with _CHANNELS_LOCK:
             _CHANNELS.setdefault(self._channel, []).append(self)
@@ -52,8 +57,9 @@ class LocalBus(can.BusABC):
             raise can.CanOperationError("bus is shut down")
         msg.timestamp = time.time()
         msg.channel = self._channel
+        frame_id = None if msg.is_extended_id else msg.arbitration_id
         for member in tuple(self._members):
-            if member is not self or self._own:
+            if (member is not self or self._own) and (member._accepts is None or frame_id in member._accepts):
                 member._queue.put(msg)
 
     def shutdown(self) -> None:

@@ -60,15 +60,19 @@ class OfflineBench:
         self._seq = 0
         self.frames = 0
         self._victims = self._victim_ids()
+        self._consumers: dict[int, list] = {}
 
     def _victim_ids(self) -> set[int]:
         return {rule.frame_id for rule in self.wire.rules}
 
-    def _receivers(self):
-        yield self.plant
-        for name, logic in self.nodes.items():
-            if name not in self.control.killed:
-                yield logic
+    def _consumers_of(self, frame_id: int) -> list[tuple[str, object]]:
+        """The logics that consume a frame ID (a bus's receive filter does the same on a bus), cached."""
+        consumers = self._consumers.get(frame_id)
+        if consumers is None:
+            logics = [("plant", self.plant), *self.nodes.items()]
+            consumers = self._consumers[frame_id] = [(name, logic) for name, logic in logics
+                                                     if frame_id in logic.consumed_frame_ids()]
+        return consumers
 
     def _deliver(self, frame_id: int, data: bytes, is_fd: bool, k: int) -> None:
         if frame_id in self._victims:
@@ -87,8 +91,10 @@ class OfflineBench:
         if self._log is not None:
             self._log.write(format_line(LOG_EPOCH_S + k * self.scenario.tick_s, self.channel, frame_id, data,
                                         is_fd=is_fd, bitrate_switch=is_fd) + "\n")
-        for logic in self._receivers():
-            logic.receive(frame_id, data, k)
+        killed = self.control.killed
+        for name, logic in self._consumers_of(frame_id):
+            if name not in killed:
+                logic.receive(frame_id, data, k)
 
     def _send(self, frames: list[Outgoing], k: int) -> None:
         for out in frames:

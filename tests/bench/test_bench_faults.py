@@ -64,12 +64,14 @@ def test_frame_loss_is_counted_held_then_degraded(frame_loss):
 
 
 def test_flood_of_bad_frames_changes_nothing(sbw_bench):
-    """10,000 frames/s of unknown IDs, wrong lengths and random payloads for 2 s: lockstep completes."""
+    """10,000 frames/s of unknown IDs, wrong lengths and random payloads from before the bench starts
+    until the plant says it stops: lockstep completes, the recorder logs every flood frame."""
     import can
 
     bench = sbw_bench(REPO / "scenarios/demo.toml", set=["duration_s=0.5"])
-    bench.start()
     flooder = bench.open_bus()
+    tick_id = bench.protocol.frame_id("PLANT_Tick")
+    tick_codec = bench.protocol.codec("PLANT_Tick")
     rng = np.random.default_rng(7)
     known = sorted(bench.protocol.spec(n).frame_id for n in bench.protocol.names)
     stop = threading.Event()
@@ -78,10 +80,16 @@ def test_flood_of_bad_frames_changes_nothing(sbw_bench):
     def flood():
         import time
 
-        t_end = time.monotonic() + 2.0
+        t_end = time.monotonic() + 300.0
         period = 1e-4
         next_t = time.monotonic()
         while time.monotonic() < t_end and not stop.is_set():
+            seen = flooder.recv(0)
+            while seen is not None:  # the plant's stopping tick ends the flood (the recorder still runs)
+                if seen.arbitration_id == tick_id and len(seen.data) == tick_codec.length and \
+                        tick_codec.decode(bytes(seen.data))["BenchState"] == 2:
+                    return
+                seen = flooder.recv(0)
             kind = sent[0] % 3
             if kind == 0:
                 frame_id = int(rng.integers(0x200, 0x700))  # unknown IDs
@@ -98,6 +106,7 @@ def test_flood_of_bad_frames_changes_nothing(sbw_bench):
 
     th = threading.Thread(target=flood)
     th.start()
+    bench.start()
     result = bench.wait(timeout_s=600)
     stop.set()
     th.join()
