@@ -73,7 +73,9 @@ class StGainBounds:
         return [(self.gamma_min, self.gamma_max), (self.beta_min, self.beta_max)]
 
 
-def st_gain_bounds(l_h: float, bound: DisturbanceBound = DisturbanceBound(), span: float = 10.0) -> StGainBounds:
+def st_gain_bounds(
+    l_h: float, bound: DisturbanceBound = DisturbanceBound(), span: float = 10.0
+) -> StGainBounds:
     """Stability box of eqs. 24-28 from the disturbance bound.
 
     Levant's sufficient condition for ``ds/dt = -gamma sqrt|s| sgn s - nu + delta``, ``|d delta/dt| <= D``:
@@ -107,10 +109,10 @@ class StsmcConfig:
             raise ValueError("alpha, gamma, beta and phi must be positive")
 
     @classmethod
-    def default(cls, plant: AxisPlant, ts_s: float, **overrides) -> "StsmcConfig":
+    def default(cls, plant: AxisPlant, tick_s: float, **overrides) -> StsmcConfig:
         """alpha = bandwidth target; (gamma, beta) = the stability floor of :func:`st_gain_bounds`."""
         b = st_gain_bounds(plant.l_h)
-        kwargs = dict(alpha_per_s=current_loop_bandwidth_rad_s(ts_s), gamma=b.gamma_min, beta=b.beta_min)
+        kwargs = dict(alpha_per_s=current_loop_bandwidth_rad_s(tick_s), gamma=b.gamma_min, beta=b.beta_min)
         kwargs.update(overrides)
         return cls(**kwargs)
 
@@ -179,12 +181,23 @@ class StsmcParams:
     ref_ff: bool
 
     @classmethod
-    def build(cls, plant: AxisPlant, ts_s: float, config: StsmcConfig, gamma=None, beta=None) -> "StsmcParams":
-        d = plant.discrete(ts_s)
-        return cls(a=d.a, b=d.b_a_per_v, r=d.r_ohm, l_eff=d.l_eff_h, ts=ts_s, alpha=config.alpha_per_s,
-                   gamma=config.gamma if gamma is None else gamma, beta=config.beta if beta is None else beta,
-                   phi=config.phi_a, implicit=config.discretisation == "implicit",
-                   ref_ff=config.reference_derivative_ff)
+    def build(
+        cls, plant: AxisPlant, tick_s: float, config: StsmcConfig, gamma=None, beta=None
+    ) -> StsmcParams:
+        d = plant.discrete(tick_s)
+        return cls(
+            a=d.a,
+            b=d.b_a_per_v,
+            r=d.r_ohm,
+            l_eff=d.l_eff_h,
+            ts=tick_s,
+            alpha=config.alpha_per_s,
+            gamma=config.gamma if gamma is None else gamma,
+            beta=config.beta if beta is None else beta,
+            phi=config.phi_a,
+            implicit=config.discretisation == "implicit",
+            ref_ff=config.reference_derivative_ff,
+        )
 
 
 ZERO_STATE = (0.0, 0.0, 0.0, 0.0)
@@ -193,10 +206,10 @@ ZERO_STATE = (0.0, 0.0, 0.0, 0.0)
 class StsmcCurrentLoop(CurrentLoop):
     """STSMC law of the module docstring (plain floats)."""
 
-    def __init__(self, plant: AxisPlant, ts_s: float, config: StsmcConfig) -> None:
+    def __init__(self, plant: AxisPlant, tick_s: float, config: StsmcConfig) -> None:
         self.config = config
-        self.ts_s = ts_s
-        self._params = StsmcParams.build(plant, ts_s, config)
+        self.tick_s = tick_s
+        self._params = StsmcParams.build(plant, tick_s, config)
         self.reset()
 
     def reset(self) -> None:
@@ -208,5 +221,7 @@ class StsmcCurrentLoop(CurrentLoop):
         return self._state[0], self._state[1]
 
     def step(self, i_ref_a: float, i_meas_a: float, v_ff_v: float, v_limit_v: float) -> float:
-        v, self._state = stsmc_step(FloatMath, self._state, i_ref_a, i_meas_a, v_ff_v, v_limit_v, self._params)
+        v, self._state = stsmc_step(
+            FloatMath, self._state, i_ref_a, i_meas_a, v_ff_v, v_limit_v, self._params
+        )
         return v

@@ -20,9 +20,8 @@ from typing import NamedTuple
 from emulator.protocol import Protocol, ProtocolError, p01_crc_ok, unwrap_tick
 
 
-@dataclass
-class Outgoing:
-    """A frame a node wants sent: message name and already-encoded payload."""
+class Outgoing(NamedTuple):
+    """A frame a node wants sent: message name and already-encoded payload (a tuple: one per frame)."""
 
     name: str
     frame_id: int
@@ -69,7 +68,7 @@ class _RxLayout(NamedTuple):
     tick_bits: int
 
     @classmethod
-    def of(cls, proto: Protocol, name: str) -> "_RxLayout":
+    def of(cls, proto: Protocol, name: str) -> _RxLayout:
         spec = proto.spec(name)
         if spec.tick_signal is None:
             return cls(name, spec.length, proto.data_id(name), 0, 0, 0)
@@ -223,12 +222,18 @@ class NodeLogic(ABC):
     def step(self, k: int, realtime: bool = False) -> list[Outgoing]:
         """Run tick k on the inputs due; return the frames to send."""
 
-    def encode(self, name: str, signals: dict) -> Outgoing:
-        """Encode one frame; protected messages get this node's own E2E counter and CRC."""
-        sender = self._senders.get(name)
-        if sender is None:
-            sender = self._senders[name] = self.proto.sender(name)
-        return Outgoing(name, self.proto.frame_id(name), sender.encode(signals), self.proto.is_fd(name))
+    def encode(self, name: str, signals: dict, *, saturate: bool = False) -> Outgoing:
+        """Encode one frame; protected messages get this node's own E2E counter and CRC. `saturate`: float
+        values are clipped to their DBC range first (non-finite -> 0.0), as `signals.clip_all` does."""
+        entry = self._senders.get(name)
+        if entry is None:
+            entry = self._senders[name] = (
+                self.proto.sender(name),
+                self.proto.frame_id(name),
+                self.proto.is_fd(name),
+            )
+        sender, frame_id, is_fd = entry
+        return Outgoing(name, frame_id, sender.encode(signals, saturate=saturate), is_fd)
 
     # ----------------------------------------------------------------- bench hooks (hosts call these)
     def on_handshake(self) -> list[Outgoing]:

@@ -19,8 +19,10 @@ from __future__ import annotations
 from controllers.foc import clarke, park
 from controllers.steering import Mode
 from emulator.nodes.base import NodeLogic, Outgoing
-from emulator.nodes.signals import clip_all, tick_field
+from emulator.nodes.signals import tick_field
 from emulator.protocol import Protocol
+from emulator.protocol.bench import other_motor
+from emulator.scenario import Scenario
 
 CONTROLLER_CODES = {"pi": 0, "stsmc": 1, "hinf": 2, "sade-stsmc": 3}
 #: ECUx_Status.State (DBC value table)
@@ -30,23 +32,22 @@ FAULT_SUPERVISOR_LOST = 13
 
 
 class EcuLogic(NodeLogic):
-    def __init__(self, proto: Protocol, scenario: dict, index: int, foc, coupling, detector) -> None:
+    def __init__(self, proto: Protocol, scenario: Scenario, index: int, foc, coupling, detector) -> None:
         self.index = index
-        self.peer = 3 - index
+        self.peer = other_motor(index)
         self.name = f"ecu{index}"
         self.sense_name = f"PLANT_M{index}_Sense"
         self.peer_name = f"ECU{self.peer}_Status"
         self.inputs = {self.sense_name: 0, "SUP_MotorCmd": -1, self.peer_name: -1}
         self.trigger = self.sense_name
         super().__init__(proto)
-        self.tick_s = float(scenario["tick_s"])
-        ecu_cfg = scenario["ecu"]
-        self.command_timeout = int(ecu_cfg["command_timeout_ticks"])
-        self.peer_timeout = int(ecu_cfg["peer_timeout_ticks"])
-        self.transfer_steps = int(scenario["supervisor"]["transfer_steps"])
-        self.pole_pairs = int(scenario["motor1" if index == 1 else "motor2"]["pole_pairs"])
-        self.controller_code = CONTROLLER_CODES[scenario["controller"]]
-        self.coupling_code = COUPLING_CODES[scenario["coupling"]]
+        self.tick_s = scenario.tick_s
+        self.command_timeout = scenario.ecu.command_timeout_ticks
+        self.peer_timeout = scenario.ecu.peer_timeout_ticks
+        self.transfer_steps = scenario.supervisor.transfer_steps
+        self.pole_pairs = scenario.plant.motor(index).pole_pairs
+        self.controller_code = CONTROLLER_CODES[scenario.controller]
+        self.coupling_code = COUPLING_CODES[scenario.coupling]
         self.foc = foc
         self.coupling = coupling
         self.detector = detector
@@ -135,29 +136,52 @@ class EcuLogic(NodeLogic):
             self.state = STATE_RUN
         return True, demand, coupling_on
 
-    def _outputs(self, k: int, duties, gates_on: bool, iq: float, id_: float, iq_ref: float) -> list[Outgoing]:
+    def _outputs(
+        self, k: int, duties, gates_on: bool, iq: float, id_: float, iq_ref: float
+    ) -> list[Outgoing]:
         duty_name = f"ECU{self.index}_Duty"
-        duty = self.encode(duty_name, clip_all(self.proto, duty_name, {
-            "Tick": tick_field(self.proto, duty_name, k),
-            "DutyA": duties[0], "DutyB": duties[1], "DutyC": duties[2], "GateEnable": int(gates_on)}))
+        duty = self.encode(
+            duty_name,
+            {
+                "Tick": tick_field(self.proto, duty_name, k),
+                "DutyA": duties[0],
+                "DutyB": duties[1],
+                "DutyC": duties[2],
+                "GateEnable": int(gates_on),
+            },
+            saturate=True,
+        )
         status_name = f"ECU{self.index}_Status"
         sample = self.sample or {}
-        reported = self.fault_code or (FAULT_SUPERVISOR_LOST if self.cmd is not None
-                                       and self.cmd_age > self.command_timeout else 0)
-        status = self.encode(status_name, clip_all(self.proto, status_name, {
-            "Tick": tick_field(self.proto, status_name, k), "IqMeas": iq, "IdMeas": id_, "IqRef": iq_ref,
-            "OmegaM": float(sample.get("OmegaM", 0.0)), "ThetaM": float(sample.get("ThetaM", 0.0)),
-            "FaultCode": reported, "State": self.state, "Controller": self.controller_code,
-            "Coupling": self.coupling_code}))
+        reported = self.fault_code or (
+            FAULT_SUPERVISOR_LOST if self.cmd is not None and self.cmd_age > self.command_timeout else 0
+        )
+        status = self.encode(
+            status_name,
+            {
+                "Tick": tick_field(self.proto, status_name, k),
+                "IqMeas": iq,
+                "IdMeas": id_,
+                "IqRef": iq_ref,
+                "OmegaM": float(sample.get("OmegaM", 0.0)),
+                "ThetaM": float(sample.get("ThetaM", 0.0)),
+                "FaultCode": reported,
+                "State": self.state,
+                "Controller": self.controller_code,
+                "Coupling": self.coupling_code,
+            },
+            saturate=True,
+        )
         return [duty, status]
 
     def stats(self) -> dict:
         out = super().stats()
-        out["e2e"] = {"SUP_MotorCmd": self.cmd_rx.counts.as_dict(),
-                      self.peer_name: self.peer_rx.counts.as_dict(),
-                      self.sense_name: self.sense_rx.counts.as_dict()}
+        out["e2e"] = {
+            "SUP_MotorCmd": self.cmd_rx.counts.as_dict(),
+            self.peer_name: self.peer_rx.counts.as_dict(),
+            self.sense_name: self.sense_rx.counts.as_dict(),
+        }
         out["sensor_holds"] = self.sensor_holds
         out["fault_code"] = self.fault_code
         out["fault_tick"] = self.fault_tick
         return out
-

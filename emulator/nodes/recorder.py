@@ -8,18 +8,30 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from emulator.protocol import ProtocolError
 from emulator.protocol.candump import format_line
 
 
 class Recorder:
-    def __init__(self, bus, path: str | Path, channel_name: str, stop_event: threading.Event | None = None,
-                 poll_s: float = 0.05, end_of_run: Callable | None = None) -> None:
+    def __init__(
+        self,
+        bus,
+        path: str | Path,
+        channel_name: str,
+        stop_event: threading.Event | None = None,
+        poll_s: float = 0.05,
+        end_of_run: Callable | None = None,
+        known_ids: frozenset[int] | None = None,
+    ) -> None:
         """`end_of_run(msg) -> bool`: a frame that ends the run (the plant's stopping tick); the recorder then
-        drains what is still in flight (until the bus is quiet for 0.2 s) and stops by itself."""
+        drains what is still in flight (until the bus is quiet for 0.2 s) and stops by itself.
+        `known_ids`: the DBC's frame IDs; every other frame (and every extended one) is counted as
+        `foreign_frames` (the nodes' bus filters never let such frames reach them: this is where they show)."""
+        self.known_ids = known_ids
+        self.foreign_frames = 0
         self.end_of_run = end_of_run
         self.bus = bus
         self.path = Path(path)
@@ -42,11 +54,20 @@ class Recorder:
         if msg.is_fd:
             self.fd_frames += 1
         self.frames += 1
+        if self.known_ids is not None and (msg.is_extended_id or msg.arbitration_id not in self.known_ids):
+            self.foreign_frames += 1
         ts = msg.timestamp if msg.timestamp else time.time()
         try:
-            line = format_line(ts, self.channel_name, msg.arbitration_id, bytes(msg.data), is_fd=msg.is_fd,
-                               bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator,
-                               is_extended=msg.is_extended_id)
+            line = format_line(
+                ts,
+                self.channel_name,
+                msg.arbitration_id,
+                bytes(msg.data),
+                is_fd=msg.is_fd,
+                bitrate_switch=msg.bitrate_switch,
+                error_state_indicator=msg.error_state_indicator,
+                is_extended=msg.is_extended_id,
+            )
         except ProtocolError:  # a frame candump could not print either (e.g. 9+ bytes, classical): count it
             self.unloggable += 1
             return
@@ -71,23 +92,27 @@ class Recorder:
         self.end_time = time.time()
 
     def stats(self) -> dict:
-        return {"frames_received": self.frames, "fd_frames": self.fd_frames, "error_frames": self.error_frames,
-                "unloggable": self.unloggable,
-                "log": str(self.path)}
+        return {
+            "frames_received": self.frames,
+            "fd_frames": self.fd_frames,
+            "error_frames": self.error_frames,
+            "unloggable": self.unloggable,
+            "foreign_frames": self.foreign_frames if self.known_ids is not None else None,
+            "log": str(self.path),
+        }
 
 
 def bench_end_detector(proto) -> Callable:
     """A predicate for `Recorder(end_of_run=...)`: the plant's PLANT_Tick with BenchState stopping."""
-    from emulator.runner.host import BENCH_STOPPING
+    from emulator.protocol.bench import BENCH_STOPPING, BenchTickDecoder
 
-    tick_id = proto.frame_id("PLANT_Tick")
-    codec = proto.codec("PLANT_Tick")
+    bench_tick = BenchTickDecoder(proto)
 
     def is_end(msg) -> bool:
-        if msg.arbitration_id != tick_id or msg.is_extended_id:
+        if not bench_tick.matches(msg.arbitration_id, msg.is_extended_id):
             return False
         try:
-            return int(codec.decode(bytes(msg.data))["BenchState"]) == BENCH_STOPPING
+            return bench_tick.decode(msg.data).state == BENCH_STOPPING
         except Exception:  # noqa: BLE001 - a malformed frame is not the end of the run
             return False
 

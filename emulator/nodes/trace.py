@@ -16,8 +16,27 @@ import numpy as np
 
 #: the contract's columns (CONTRACTS.md), in this order; the plant's extra columns follow
 BASE_COLUMNS = ("t", "tick", "mode", "steer_ref", "motor_angle_ref", "rack_x", "delta_f")
-MOTOR_COLUMNS = ("ia", "ib", "ic", "id", "iq", "iq_ref", "theta_m", "vd", "vq", "va", "vb", "vc", "theta_e",
-                 "omega_m", "torque", "load_torque", "irms", "fault", "ecu_fault")
+MOTOR_COLUMNS = (
+    "ia",
+    "ib",
+    "ic",
+    "id",
+    "iq",
+    "iq_ref",
+    "theta_m",
+    "vd",
+    "vq",
+    "va",
+    "vb",
+    "vc",
+    "theta_e",
+    "omega_m",
+    "torque",
+    "load_torque",
+    "irms",
+    "fault",
+    "ecu_fault",
+)
 
 
 def contract_columns() -> list[str]:
@@ -135,7 +154,7 @@ class TraceWriter:
                 first_row += len(block)
             self._spill.close()
             self._spill_path.unlink()
-        self._write_block(self._chunk[:self._in_chunk], first_row)
+        self._write_block(self._chunk[: self._in_chunk], first_row)
         self._fh.close()
         self._fh = None
 

@@ -16,10 +16,11 @@ angle ``theta_m`` at zero gear twist, and ``delta_f = theta_m / 256`` with the d
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
-from emulator.physics.parameters import STEERING_WHEEL_TO_MOTOR_RATIO
+from emulator.physics.parameters import STEERING_WHEEL_TO_MOTOR_RATIO, MechanicsParams
 
 
 @dataclass(frozen=True)
@@ -30,7 +31,9 @@ class SteeringStep:
     angle_rad: float = math.radians(45.0)
     rise_s: float = 0.0
 
-    def steer(self, t_s: float, x_m: float = 0.0, y_m: float = 0.0, psi_rad: float = 0.0) -> tuple[float, float]:
+    def steer(
+        self, t_s: float, x_m: float = 0.0, y_m: float = 0.0, psi_rad: float = 0.0
+    ) -> tuple[float, float]:
         """(steering-wheel angle rad, rate rad/s) at time t_s; the vehicle position is ignored."""
         if t_s < self.t0_s:
             return 0.0, 0.0
@@ -86,10 +89,16 @@ class DoubleLaneChange:
     wheel / 16 motor per steering wheel).
     """
 
-    def __init__(self, track: Iso3888Track | None = None, *, speed_mps: float = 60.0 / 3.6,
-                 preview_s: float = 0.6, wheelbase_m: float = 2.6,
-                 steering_ratio: float = 256.0 / STEERING_WHEEL_TO_MOTOR_RATIO,
-                 max_wheel_rad: float = math.radians(10.0)):
+    def __init__(
+        self,
+        track: Iso3888Track | None = None,
+        *,
+        speed_mps: float = 60.0 / 3.6,
+        preview_s: float = 0.6,
+        wheelbase_m: float = 2.6,
+        steering_ratio: float = MechanicsParams().motor_per_wheel_ratio / STEERING_WHEEL_TO_MOTOR_RATIO,
+        max_wheel_rad: float = math.radians(10.0),
+    ):
         if not (speed_mps > 0 and preview_s > 0 and wheelbase_m > 0 and steering_ratio > 0):
             raise ValueError("speed_mps, preview_s, wheelbase_m and steering_ratio must be positive")
         self.track = track or Iso3888Track()
@@ -141,7 +150,7 @@ class LoadProfile:
         self.entries = tuple(sorted(entries, key=lambda e: e.t_s))
 
     @classmethod
-    def from_entries(cls, entries: Iterable[Any]) -> "LoadProfile":
+    def from_entries(cls, entries: Iterable[Any]) -> LoadProfile:
         """Entries as ``(t, motor, torque)`` / ``(t, motor, torque, ramp_s)`` tuples or dicts with keys
         ``t``, ``motor`` (1, 2 or "both"), ``torque`` and optionally ``ramp_s``."""
         built = []
@@ -149,8 +158,10 @@ class LoadProfile:
             if isinstance(entry, Mapping):
                 unknown = set(entry) - {"t", "motor", "torque", "ramp_s"}
                 if unknown:
-                    raise ValueError(f"load entry {k}: unknown key {sorted(unknown)[0]!r}; allowed: "
-                                     "t, motor, torque, ramp_s")
+                    raise ValueError(
+                        f"load entry {k}: unknown key {sorted(unknown)[0]!r}; allowed: "
+                        "t, motor, torque, ramp_s"
+                    )
                 try:
                     t, motor, torque = entry["t"], entry["motor"], entry["torque"]
                 except KeyError as missing:
@@ -176,7 +187,7 @@ class LoadProfile:
         return cls(built)
 
     @classmethod
-    def paper(cls) -> "LoadProfile":
+    def paper(cls) -> LoadProfile:
         """The paper's profile: 10 N m on both motors at 0.1 s, 20 N m at 0.5 s."""
         return cls.from_entries([(0.1, "both", 10.0), (0.5, "both", 20.0)])
 

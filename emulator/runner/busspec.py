@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Iterable
 
 from emulator.errors import UsageError
 
@@ -36,11 +36,16 @@ class BusSpec:
         """True where every node runs as its own OS process."""
         return self.interface in PROCESS_INTERFACES
 
-    def with_channel(self, channel: str) -> "BusSpec":
+    def with_channel(self, channel: str) -> BusSpec:
         return replace(self, channel=channel)
 
-    def open(self, *, receive_ids: Iterable[int] | None = None, bench_ids: Iterable[int] | None = None,
-             receive_own_messages: bool = False):
+    def open(
+        self,
+        *,
+        receive_ids: Iterable[int] | None = None,
+        bench_ids: Iterable[int] | None = None,
+        receive_own_messages: bool = False,
+    ):
         """Open the python-can bus. Raises UsageError with one line if the interface is unusable.
 
         `receive_ids`: the standard frame IDs the node consumes; the bus delivers nothing else, filtered as
@@ -52,8 +57,11 @@ class BusSpec:
         import can
 
         ids = None if receive_ids is None else sorted(set(receive_ids))
-        kwargs: dict = {"interface": self.interface, "channel": self.channel,
-                        "receive_own_messages": receive_own_messages}
+        kwargs: dict = {
+            "interface": self.interface,
+            "channel": self.channel,
+            "receive_own_messages": receive_own_messages,
+        }
         if self.interface in ("socketcan", "udp_multicast"):
             kwargs["fd"] = self.fd
         if ids is not None and self.interface not in ("local", "virtual", "udp_multicast"):
@@ -68,17 +76,19 @@ class BusSpec:
                 from emulator.runner.virtualbus import FilteredVirtualBus
 
                 # rx_queue_size 0: unbounded, a full queue would block the sender
-                return FilteredVirtualBus(self.channel, receive_ids=ids, rx_queue_size=0,
-                                          receive_own_messages=receive_own_messages)
+                return FilteredVirtualBus(
+                    self.channel, receive_ids=ids, rx_queue_size=0, receive_own_messages=receive_own_messages
+                )
             if self.interface == "udp_multicast":
                 from emulator.runner.udpbus import LayoutUdpMulticastBus
 
-                if bench_ids is None:
-                    from emulator.protocol import Protocol
-
-                    bench_ids = [spec.frame_id for spec in Protocol.load().specs()]
-                return LayoutUdpMulticastBus(self.channel, bench_ids=bench_ids, receive_ids=ids, fd=self.fd,
-                                             receive_own_messages=receive_own_messages)
+                return LayoutUdpMulticastBus(
+                    self.channel,
+                    bench_ids=bench_ids,
+                    receive_ids=ids,
+                    fd=self.fd,
+                    receive_own_messages=receive_own_messages,
+                )
             return can.Bus(**kwargs)
         except (can.CanError, OSError, ValueError, ImportError) as exc:
             raise UsageError(f"cannot open bus {self}: {exc}") from None
@@ -91,9 +101,11 @@ def _warn_if_multicast_can_leave() -> None:
 
     others = [name for _, name in socket.if_nameindex() if name != "lo"]  # this process's namespace
     if others:
-        sys.stderr.write(f"sbw-hil: warning: udp_multicast traffic can leave this machine through "
-                         f"{', '.join(sorted(others))}; run the bench inside a private network namespace "
-                         "(scripts/netns-run -- sbw-hil run ...)\n")
+        sys.stderr.write(
+            f"sbw-hil: warning: udp_multicast traffic can leave this machine through "
+            f"{', '.join(sorted(others))}; run the bench inside a private network namespace "
+            "(scripts/netns-run -- sbw-hil run ...)\n"
+        )
 
 
 def _interface_exists(name: str) -> bool:
@@ -116,9 +128,11 @@ def parse(spec: str | None) -> BusSpec:
         if not channel:
             raise UsageError("--bus socketcan needs an interface, e.g. socketcan:vcan0")
         if not _interface_exists(channel):
-            raise UsageError(f"--bus {spec}: no network interface '{channel}' "
-                             f"(create it: modprobe vcan; ip link add dev {channel} type vcan; "
-                             f"ip link set up {channel})")
+            raise UsageError(
+                f"--bus {spec}: no network interface '{channel}' "
+                f"(create it: modprobe vcan; ip link add dev {channel} type vcan; "
+                f"ip link set up {channel})"
+            )
         return BusSpec("socketcan", channel)
     if interface == "udp_multicast":
         if not channel:
@@ -128,9 +142,11 @@ def parse(spec: str | None) -> BusSpec:
     import can
 
     if interface not in can.VALID_INTERFACES:
-        raise UsageError(f"--bus {spec}: unknown interface '{interface}'; use virtual[:CHANNEL], "
-                         f"local[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or one of python-can's "
-                         f"interfaces")
+        raise UsageError(
+            f"--bus {spec}: unknown interface '{interface}'; use virtual[:CHANNEL], "
+            f"local[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or one of python-can's "
+            f"interfaces"
+        )
     if not channel:
         raise UsageError(f"--bus {spec}: give a channel as {interface}:CHANNEL")
     return BusSpec(interface, channel)

@@ -18,17 +18,22 @@ from __future__ import annotations
 import queue
 import threading
 import time
-from typing import Iterable
+from collections.abc import Iterable
 
 import can
 
-_CHANNELS: dict[str, list["LocalBus"]] = {}
+_CHANNELS: dict[str, list[LocalBus]] = {}
 _CHANNELS_LOCK = threading.Lock()
 
 
 class LocalBus(can.BusABC):
-    def __init__(self, channel: str = "sbw", receive_own_messages: bool = False,
-                 receive_ids: Iterable[int] | None = None, **kwargs) -> None:
+    def __init__(
+        self,
+        channel: str = "sbw",
+        receive_own_messages: bool = False,
+        receive_ids: Iterable[int] | None = None,
+        **kwargs,
+    ) -> None:
         self.channel_info = f"sbw_local channel {channel!r}"
         self._channel = str(channel)
         self._own = bool(receive_own_messages)

@@ -18,8 +18,8 @@ from pathlib import Path
 
 from emulator.nodes.base import Outgoing
 from emulator.nodes.wire_faults import WireFaults
+from emulator.protocol.bench import BENCH_RUNNING, BENCH_STOPPING, bench_tick_signals
 from emulator.protocol.candump import format_line
-from emulator.runner.host import BENCH_RUNNING, BENCH_STOPPING
 from emulator.scenario import Scenario
 
 LOG_EPOCH_S = 1.7e9  # can.log timestamps of an offline run: this epoch + bench time
@@ -50,10 +50,12 @@ class OfflineBench:
         self.control.tick_s = scenario.tick_s
         self.proto = Protocol.load()  # shared: immutable; E2E state lives in each node's senders/receivers
         self.plant = build_logic("plant", scenario, self.proto, out_dir=out_dir)
-        self.nodes = {name: build_logic(name, scenario, self.proto, control=self.control)
-                      for name in ("ecu1", "ecu2", "supervisor")}
+        self.nodes = {
+            name: build_logic(name, scenario, self.proto, control=self.control)
+            for name in ("ecu1", "ecu2", "supervisor")
+        }
         self.injector = build_logic("injector", scenario, self.proto, control=self.control)
-        self.wire = WireFaults.from_scenario(self.proto, scenario.data)
+        self.wire = WireFaults.from_scenario(self.proto, scenario)
         self.sender_of = {}
         self._log = open(out_dir / "can.log", "w", encoding="ascii") if out_dir is not None else None
         self._held: list = []
@@ -70,8 +72,9 @@ class OfflineBench:
         consumers = self._consumers.get(frame_id)
         if consumers is None:
             logics = [("plant", self.plant), *self.nodes.items()]
-            consumers = self._consumers[frame_id] = [(name, logic) for name, logic in logics
-                                                     if frame_id in logic.consumed_frame_ids()]
+            consumers = self._consumers[frame_id] = [
+                (name, logic) for name, logic in logics if frame_id in logic.consumed_frame_ids()
+            ]
         return consumers
 
     def _deliver(self, frame_id: int, data: bytes, is_fd: bool, k: int) -> None:
@@ -89,8 +92,17 @@ class OfflineBench:
     def _put(self, frame_id: int, data: bytes, is_fd: bool, k: int) -> None:
         self.frames += 1
         if self._log is not None:
-            self._log.write(format_line(LOG_EPOCH_S + k * self.scenario.tick_s, self.channel, frame_id, data,
-                                        is_fd=is_fd, bitrate_switch=is_fd) + "\n")
+            self._log.write(
+                format_line(
+                    LOG_EPOCH_S + k * self.scenario.tick_s,
+                    self.channel,
+                    frame_id,
+                    data,
+                    is_fd=is_fd,
+                    bitrate_switch=is_fd,
+                )
+                + "\n"
+            )
         killed = self.control.killed
         for name, logic in self._consumers_of(frame_id):
             if name not in killed:
@@ -118,7 +130,7 @@ class OfflineBench:
             self._release_held(k)
             frames = self.plant.publish(k)
             state = BENCH_RUNNING if k < n else BENCH_STOPPING
-            self._send([self.plant.encode("PLANT_Tick", {"Tick": k, "BenchState": state})] + frames, k)
+            self._send([self.plant.encode("PLANT_Tick", bench_tick_signals(k, state))] + frames, k)
             if k >= n:
                 break
             self.injector.on_bench_tick(k)

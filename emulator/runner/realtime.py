@@ -22,7 +22,7 @@ import ctypes
 import ctypes.util
 import gc
 import os
-from typing import Iterable, Iterator
+from collections.abc import Iterable, Iterator
 
 PR_SET_TIMERSLACK = 29
 MCL_CURRENT, MCL_FUTURE = 1, 2

@@ -14,16 +14,19 @@ bus (same socket set-up, same msgpack wire format, same receive path) with a tra
 
 A victim's own segment (frame faults) is the next group G + 1 with its own layout (G + 1 + 256 (i + 1)),
 so segments never share a group while there are fewer than 256 of them. Linux limits the groups one socket
-may join (`net.ipv4.igmp_max_memberships`, 20 by default): the DBC's 17 messages plus G fit. A plain
-python-can `udp_multicast` bus on G sees only foreign frames and the recorder sees what it sends; use
-`interface="sbw_udp_multicast"` (this class, a python-can plugin) for your own tools on the bench.
+may join (`net.ipv4.igmp_max_memberships`, 20 by default): the DBC's 17 messages plus G fit.
+
+A plain python-can `udp_multicast` bus on G (a user's own tool) keeps Linux's default IP_MULTICAST_ALL = 1:
+it gets the datagrams of every group joined by any socket on the host, i.e. the whole bench, and what it
+sends travels on G, where the recorder logs it and no filtered node sees it. A plain bus cannot reach a
+filtered node; `interface="sbw_udp_multicast"` (this class, a python-can plugin) sends like the bench does.
 """
 
 from __future__ import annotations
 
 import ipaddress
 import socket
-from typing import Iterable
+from collections.abc import Iterable
 
 import can
 from can.interfaces.udp_multicast import UdpMulticastBus
@@ -49,11 +52,22 @@ def message_groups(base: str, bench_ids: Iterable[int]) -> dict[int, str]:
 class LayoutUdpMulticastBus(UdpMulticastBus):
     """python-can's udp_multicast bus with one group per message (module docstring). IPv4 groups only."""
 
-    def __init__(self, channel: str = UdpMulticastBus.DEFAULT_GROUP_IPv4, port: int = 43113, *,
-                 bench_ids: Iterable[int] = (), receive_ids: Iterable[int] | None = None, **kwargs) -> None:
+    def __init__(
+        self,
+        channel: str = UdpMulticastBus.DEFAULT_GROUP_IPv4,
+        port: int = 43113,
+        *,
+        bench_ids: Iterable[int] | None = None,
+        receive_ids: Iterable[int] | None = None,
+        **kwargs,
+    ) -> None:
         super().__init__(channel, port=port, **kwargs)
         self._port = port
         self._base = str(channel)
+        if bench_ids is None:  # opened by name through python-can (the plugin): the repo's DBC
+            from emulator.protocol import Protocol
+
+            bench_ids = [spec.frame_id for spec in Protocol.load().specs()]
         self._groups = message_groups(self._base, bench_ids)
         sock = self._multicast._socket
         if sock.family != socket.AF_INET:
@@ -61,8 +75,11 @@ class LayoutUdpMulticastBus(UdpMulticastBus):
         # every socket is bound to the same port on INADDR_ANY: without this, Linux delivers the datagrams of
         # every group joined by *any* socket on the host, which would undo the layout
         sock.setsockopt(socket.IPPROTO_IP, IP_MULTICAST_ALL, 0)
-        wanted = set(self._groups.values()) if receive_ids is None else \
-            {self._groups[i] for i in receive_ids if i in self._groups}
+        wanted = (
+            set(self._groups.values())
+            if receive_ids is None
+            else {self._groups[i] for i in receive_ids if i in self._groups}
+        )
         for group in sorted(wanted):
             self._membership(socket.IP_ADD_MEMBERSHIP, group)
         if receive_ids is not None:
@@ -77,7 +94,8 @@ class LayoutUdpMulticastBus(UdpMulticastBus):
         except OSError as exc:
             raise can.CanInitializationError(
                 f"cannot join multicast group {group} ({exc}; the layout needs one group per message: "
-                f"raise net.ipv4.igmp_max_memberships if the limit is hit)") from None
+                f"raise net.ipv4.igmp_max_memberships if the limit is hit)"
+            ) from None
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         group = None if msg.is_extended_id else self._groups.get(msg.arbitration_id)

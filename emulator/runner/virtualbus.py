@@ -12,15 +12,15 @@ from __future__ import annotations
 
 import queue
 import time
+from collections.abc import Iterable
 from copy import deepcopy
-from typing import Iterable
 from weakref import WeakKeyDictionary
 
 import can
 from can.interfaces.virtual import VirtualBus
 
 #: queue of a filtered bus -> the standard frame IDs it accepts (queues of unfiltered buses are absent)
-_ACCEPTS: "WeakKeyDictionary[queue.Queue, frozenset[int]]" = WeakKeyDictionary()
+_ACCEPTS: WeakKeyDictionary[queue.Queue, frozenset[int]] = WeakKeyDictionary()
 
 
 class FilteredVirtualBus(VirtualBus):

@@ -6,10 +6,15 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from emulator.protocol import (FrameLengthError, ProtocolError, SignalRangeError, SignalSetError,
-                               UnknownMessageError)
+from emulator.protocol import (
+    FrameLengthError,
+    Protocol,
+    ProtocolError,
+    SignalRangeError,
+    SignalSetError,
+    UnknownMessageError,
+)
 from emulator.protocol.database import default_dbc_dir
-from emulator.protocol import Protocol
 
 PROTO = Protocol.load(default_dbc_dir())  # module level: hypothesis strategies are built at import
 NAMES = PROTO.names
@@ -73,7 +78,9 @@ def test_out_of_range_and_non_finite_rejected_on_send(name):
     sender = PROTO.sender(name)
     e2e = PROTO.spec(name).e2e
     base = {s.name: max(s.minimum, min(0, s.maximum)) for s in codec.signals}
-    payload_signals = {k: v for k, v in base.items() if not e2e or k not in (e2e.crc_signal, e2e.counter_signal)}
+    payload_signals = {
+        k: v for k, v in base.items() if not e2e or k not in (e2e.crc_signal, e2e.counter_signal)
+    }
     for s in codec.signals:
         if e2e and s.name in (e2e.crc_signal, e2e.counter_signal):
             continue
@@ -139,3 +146,50 @@ def test_unknown_names_and_ids():
     with pytest.raises(UnknownMessageError):
         PROTO.name_of(0x7FF)
     assert not PROTO.knows(0x7FF)
+
+
+def _wide_values(codec):
+    """Strategy: every signal given, floats anywhere (out of range, NaN, +-inf, numpy floats), ints in range."""
+    import numpy as np
+
+    parts = {}
+    for s in codec.signals:
+        if s.is_identity:
+            parts[s.name] = st.integers(int(math.ceil(s.minimum)), int(math.floor(s.maximum)))
+        else:
+            span = s.maximum - s.minimum
+            plain = st.one_of(
+                st.floats(s.minimum - span, s.maximum + span),
+                st.sampled_from([math.nan, math.inf, -math.inf]),
+            )
+            parts[s.name] = st.one_of(plain, plain.map(np.float64))
+    return st.fixed_dictionaries(parts)
+
+
+@pytest.mark.parametrize("name", NAMES)
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_encode_saturating_is_clip_all_then_encode(name, data):
+    from emulator.nodes.signals import clip_all
+
+    codec = PROTO.codec(name)
+    spec = PROTO.spec(name)
+    values = data.draw(_wide_values(codec))
+    expected = codec.encode(clip_all(PROTO, name, values))
+    if spec.e2e is not None:  # the saturating variant leaves the CRC and counter to the sender
+        for field in (spec.e2e.crc_signal, spec.e2e.counter_signal):
+            values.pop(field)
+        expected = codec.encode(
+            {**clip_all(PROTO, name, values), spec.e2e.crc_signal: 0, spec.e2e.counter_signal: 0}
+        )
+    assert codec.encode_saturating(values) == expected
+
+
+def test_encode_saturating_refuses_a_missing_or_unknown_signal():
+    codec = PROTO.codec("PLANT_Vehicle")
+    values = codec.decode(bytes(codec.length))
+    del values["RackPos"]
+    with pytest.raises(SignalSetError, match="missing RackPos"):
+        codec.encode_saturating(values)
+    with pytest.raises(SignalSetError, match="unknown Bogus"):
+        codec.encode_saturating({**codec.decode(bytes(codec.length)), "Bogus": 1.0})
