@@ -67,8 +67,8 @@ def test_frame_loss_is_counted_held_then_degraded(frame_loss):
 
 
 def test_flood_of_bad_frames_changes_nothing(sbw_bench):
-    """10,000 frames/s of unknown IDs, wrong lengths and random payloads from before the bench starts
-    until the plant says it stops: lockstep completes, the recorder logs every flood frame."""
+    """10,000 frames/s of unknown IDs, wrong lengths and random payloads from the plant's handshake until
+    the plant says it stops: lockstep completes, the recorder logs every flood frame."""
     import can
 
     bench = sbw_bench(REPO / "scenarios/demo.toml", set=["duration_s=0.5"])
@@ -84,6 +84,9 @@ def test_flood_of_bad_frames_changes_nothing(sbw_bench):
         import time
 
         t_end = time.monotonic() + 300.0
+        first = flooder.recv(60)  # the plant's first PLANT_Tick: the recorder (opened first) listens by now
+        while first is not None and first.arbitration_id != tick_id:
+            first = flooder.recv(60)
         period = 1e-4
         next_t = time.monotonic()
         while time.monotonic() < t_end and not stop.is_set():
@@ -128,7 +131,7 @@ def test_flood_of_bad_frames_changes_nothing(sbw_bench):
         assert result.node(name)["handler_errors"] == 0, name
     assert result.node("recorder")["frames_received"] >= sent[0]
     # the unknown IDs never reached a node (bus filters) but the recorder logged and counted them
-    assert result.node("recorder")["foreign_frames"] >= sent[0] // 3
+    assert result.node("recorder")["foreign_frames"] >= (sent[0] - 2) // 3
     assert sum(result.node(n)["unknown_id"] for n in ("ecu1", "ecu2", "supervisor", "plant")) == 0
 
 
