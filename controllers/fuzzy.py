@@ -229,19 +229,30 @@ class FuzzyGainTable:
 
     __slots__ = ("points", "_lo", "_inv_step", "_last", "_kp", "_ki", "_kd")
 
-    def __init__(self, inference: FuzzyPidInference | None = None, points: int = 61):
+    def __init__(
+        self, inference: FuzzyPidInference | None = None, points: int = 61, values: np.ndarray | None = None
+    ):
+        """`values`: the grid as `grid_values()` returns it (e.g. kept from an earlier build); the
+        inference is then not run."""
         if points < 2:
             raise ValueError("points must be >= 2")
-        inference = inference or FuzzyPidInference()
         lo, hi = INPUT_RANGE
-        axis = np.linspace(lo, hi, points)
-        ee, dd = np.meshgrid(axis, axis, indexing="ij")
-        values = inference.gains_grid(ee.ravel(), dd.ravel())
+        if values is None:
+            inference = inference or FuzzyPidInference()
+            axis = np.linspace(lo, hi, points)
+            ee, dd = np.meshgrid(axis, axis, indexing="ij")
+            values = inference.gains_grid(ee.ravel(), dd.ravel())
+        elif np.shape(values) != (len(OUTPUT_RANGES), points * points):
+            raise ValueError(f"values must have shape (3, {points * points}), got {np.shape(values)}")
         self.points = points
         self._lo = lo
         self._inv_step = (points - 1) / (hi - lo)
         self._last = points - 2
         self._kp, self._ki, self._kd = (tuple(float(v) for v in row) for row in values)
+
+    def grid_values(self) -> np.ndarray:
+        """The sampled exact inference, shape (3, points**2): Kp, Ki, Kd rows, e-major."""
+        return np.array([self._kp, self._ki, self._kd])
 
     def gains(self, e: float, de: float) -> tuple[float, float, float]:
         """(Kp, Ki, Kd) by bilinear interpolation; inputs clipped to [-3, 3]."""

@@ -39,6 +39,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--stats", metavar="FILE", help="write this node's counters as JSON at exit")
     parser.add_argument("--announce-ready", action="store_true", help="print 'ready' once the bus is open")
     parser.add_argument(
+        "--cpus",
+        metavar="LIST",
+        help="realtime only: pin this node to these CPUs (comma-separated; default: not pinned)",
+    )
+    parser.add_argument(
         "--pid",
         action="append",
         default=[],
@@ -205,6 +210,7 @@ def run(args) -> int:
     from emulator.runner import busspec
     from emulator.runner.bench import host_stats, write_lateness
     from emulator.runner.host import node_receive_ids, plant_receive_ids
+    from emulator.runner.realtime import paused_gc
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec = busspec.parse(args.bus)
@@ -263,6 +269,7 @@ def run(args) -> int:
                 stop_event=stop,
                 progress_out=sys.stdout if args.announce_ready else None,
             )
+            stats.update(_realtime_hygiene(args, realtime, REALTIME_PRIORITY_PLANT))
             _announce(args)
             host.run()
             stats.update(host_stats(host))
@@ -291,9 +298,11 @@ def run(args) -> int:
             )
             if gateway is not None:
                 gateway.start()
+            stats.update(_realtime_hygiene(args, realtime, REALTIME_PRIORITY_NODE))
             _announce(args)
             try:
-                host.run()
+                with paused_gc():
+                    host.run()
             finally:
                 if gateway is not None:
                     stats["gateway"] = gateway.stop()
@@ -308,6 +317,26 @@ def run(args) -> int:
             Path(args.stats).parent.mkdir(parents=True, exist_ok=True)
             Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n", encoding="utf-8")
     return 1 if stats.get("handler_errors") else 0
+
+
+#: SCHED_FIFO priorities in realtime mode: the clock above the nodes that answer it (the recorder, a logger,
+#: stays an ordinary process)
+REALTIME_PRIORITY_PLANT = 50
+REALTIME_PRIORITY_NODE = 40
+
+
+def _realtime_hygiene(args, realtime: bool, priority: int) -> dict:
+    """In realtime mode: SCHED_FIFO, mlockall, timer slack, CPU affinity (`--cpus`), each where permitted;
+    what was applied goes into nodes.json (`realtime`)."""
+    if not realtime:
+        return {}
+    from emulator.runner.realtime import apply_realtime_hygiene
+
+    try:
+        cpus = [int(c) for c in args.cpus.split(",")] if args.cpus else None
+    except ValueError:
+        raise UsageError(f"--cpus expects CPU numbers separated by commas, got {args.cpus!r}") from None
+    return {"realtime": apply_realtime_hygiene(priority, cpus)}
 
 
 def _announce(args) -> None:

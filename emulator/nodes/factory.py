@@ -40,7 +40,13 @@ def build_ecu(index: int, scenario: Scenario, proto: Protocol):
             stsmc_discretisation=scenario.ecu.stsmc_discretisation,
         )
     )
-    coupling = MeanDeviationCoupling(CouplingConfig(kind=scenario.coupling, tick_s=scenario.tick_s))
+    coupling_config = CouplingConfig(kind=scenario.coupling, tick_s=scenario.tick_s)
+    table = None
+    if coupling_config.kind == "fuzzy-pid":
+        from emulator.nodes.gain_table_cache import cached_gain_table
+
+        table = cached_gain_table(coupling_config.table_points)
+    coupling = MeanDeviationCoupling(coupling_config, table)
     detector = OpenSwitchDetector() if scenario.ecu.detector else None
     return EcuLogic(proto, scenario, index, foc, coupling, detector)
 

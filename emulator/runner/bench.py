@@ -394,8 +394,9 @@ def run_processes(
             start(name)
         _await_ready(list(PARALLEL_NODES), procs)
         start("plant")
-        _await_ready(["plant"], procs)
-        _wait_plant(procs["plant"], out_dir / "trace.csv", scenario.n_ticks, progress)
+        ticks_done: dict[str, int] = {}
+        _await_ready(["plant"], procs, ticks_done)
+        _wait_plant(procs["plant"], ticks_done, scenario.n_ticks, progress)
         for name in PARALLEL_NODES:
             _stop_after_the_plant(procs[name])
         _stop_after_the_plant(procs["recorder"])
@@ -420,15 +421,20 @@ def run_processes(
     return [records[n] for n in NODE_ORDER]
 
 
-def _await_ready(names: list[str], procs: dict[str, subprocess.Popen]) -> None:
+def _await_ready(
+    names: list[str], procs: dict[str, subprocess.Popen], ticks_done: dict[str, int] | None = None
+) -> None:
     """Wait until every named child printed `ready` (its bus is open), all at once; then drain each
-    child's stdout for good so it never blocks on a full pipe."""
+    child's stdout for good so it never blocks on a full pipe. The plant's later lines `tick K` (its tick
+    counter) go into `ticks_done[name]`."""
     answers: dict[str, str] = {}
 
     def read(name: str) -> None:
         answers[name] = procs[name].stdout.readline().strip()
         if answers[name] == "ready":
-            procs[name].stdout.read()
+            for line in procs[name].stdout:
+                if ticks_done is not None and line.startswith("tick "):
+                    ticks_done[name] = int(line[5:])
 
     readers = {name: threading.Thread(target=read, args=(name,), daemon=True) for name in names}
     for reader in readers.values():
@@ -444,8 +450,8 @@ def _await_ready(names: list[str], procs: dict[str, subprocess.Popen]) -> None:
             )
 
 
-def _wait_plant(proc: subprocess.Popen, trace_path: Path, n_ticks: int, progress: bool) -> None:
-    """Wait for the plant process; with `progress`, a bar from the trace rows it has written."""
+def _wait_plant(proc: subprocess.Popen, ticks_done: dict[str, int], n_ticks: int, progress: bool) -> None:
+    """Wait for the plant process; with `progress`, a bar from the tick counter it reports on stdout."""
     if not progress:
         proc.wait()
         return
@@ -454,17 +460,9 @@ def _wait_plant(proc: subprocess.Popen, trace_path: Path, n_ticks: int, progress
     with tqdm(total=n_ticks, unit="tick", desc="bench", leave=False, file=sys.stderr) as bar:
         while proc.poll() is None:
             time.sleep(0.2)
-            rows = _count_lines(trace_path) - 1
-            if rows > bar.n:
-                bar.update(min(rows, n_ticks) - bar.n)
-
-
-def _count_lines(path: Path) -> int:
-    try:
-        with open(path, "rb") as fh:
-            return sum(chunk.count(b"\n") for chunk in iter(lambda: fh.read(1 << 16), b""))
-    except OSError:
-        return 0
+            done = min(ticks_done.get("plant", 0), n_ticks)
+            if done > bar.n:
+                bar.update(done - bar.n)
 
 
 def _stop_after_the_plant(proc: subprocess.Popen) -> None:

@@ -1,0 +1,74 @@
+"""Lockstep on vcan0 under a 10 k frames/s flood of random extended-ID frames (`cangen -e -g 0.1 ...`).
+
+Every node but the recorder has kernel acceptance filters (python-can `can_filters`), so the flood never
+reaches a node's Python code: the bench starts and finishes, its trace equals the unflooded `--bus
+virtual` trace byte for byte, and the recorder's can.log holds the foreign frames (counted in nodes.json).
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import pytest
+from socketcan_bench_support import RunDir, sbw
+
+TICKS = 250
+OVERRIDES = ["--set", f"duration_s={TICKS / 1000}"]
+FLOOD = ["cangen", "-e", "-g", "0.1", "-I", "r", "-L", "r", "-D", "r", "-i"]
+
+
+@pytest.fixture(scope="module")
+def flooded_and_virtual(vcan_channel, tmp_path_factory):
+    if shutil.which("cangen") is None:
+        pytest.skip("cangen (can-utils) is not installed")
+    out = tmp_path_factory.mktemp("flood")
+    flood = subprocess.Popen(
+        [*FLOOD[:1], vcan_channel, *FLOOD[1:]], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    try:
+        flooded = sbw(
+            "run",
+            "scenarios/demo.toml",
+            "--bus",
+            f"socketcan:{vcan_channel}",
+            "--out",
+            str(out / "flooded"),
+            "--no-figures",
+            "--quiet",
+            *OVERRIDES,
+        )
+    finally:
+        flood.terminate()
+        flood.wait(10)
+    assert flooded.returncode == 0, flooded.stderr
+    virtual = sbw(
+        "run",
+        "scenarios/demo.toml",
+        "--bus",
+        "virtual",
+        "--out",
+        str(out / "virtual"),
+        "--no-figures",
+        "--quiet",
+        *OVERRIDES,
+    )
+    assert virtual.returncode == 0, virtual.stderr
+    return RunDir(out / "flooded"), RunDir(out / "virtual")
+
+
+def test_the_flooded_run_finishes_with_the_unflooded_trace(flooded_and_virtual):
+    flooded, virtual = flooded_and_virtual
+    assert flooded.nodes()["plant"]["trace_rows"] == TICKS
+    assert (flooded.path / "trace.csv").read_bytes() == (virtual.path / "trace.csv").read_bytes()
+
+
+def test_the_foreign_frames_are_in_can_log_and_never_reached_a_node(flooded_and_virtual):
+    flooded, _ = flooded_and_virtual
+    nodes = flooded.nodes()
+    extended = [line for line in flooded.log_lines() if len(line.split()[2].split("#")[0]) == 8]
+    assert len(extended) > 10 * TICKS  # the flood ran while the bench did
+    assert nodes["recorder"]["foreign_frames"] >= len(extended)
+    for name in ("plant", "ecu1", "ecu2", "supervisor", "injector"):
+        assert nodes[name]["unknown_id"] == 0, name  # the kernel filters kept them out
+        assert nodes[name]["handler_errors"] == 0, name
