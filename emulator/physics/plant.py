@@ -43,6 +43,40 @@ def _motor_row(motor: MotorParams) -> list[float]:
     return [motor.R, motor.Ld, motor.Lq, motor.psi_f, float(motor.pole_pairs), motor.J, motor.B]
 
 
+#: trace column names of motor 1 and 2, in the order `Plant.trace_values` fills them
+_TRACE_KEYS = tuple(
+    tuple(
+        f"m{motor}_{name}"
+        for name in (
+            "ia",
+            "ib",
+            "ic",
+            "id",
+            "iq",
+            "theta_m",
+            "vd",
+            "vq",
+            "va",
+            "vb",
+            "vc",
+            "theta_e",
+            "omega_m",
+            "torque",
+            "torque_avg",
+            "gear_torque",
+            "gear_torque_avg",
+            "ext_torque",
+            "load_torque",
+            "fault",
+            "ia_meas",
+            "ib_meas",
+            "ic_meas",
+        )
+    )
+    for motor in (1, 2)
+)
+
+
 class Plant:
     """Two-motor steer-by-wire plant. Deterministic for given parameters, seed and inputs.
 
@@ -332,42 +366,74 @@ class Plant:
             "front_lateral_force": float(force),
             "aligning_moment": float(moment),
         }
-        for motor in (1, 2):
-            i = motor - 1
-            pre = f"m{motor}_"
-            m = self.params.motor(motor)
-            i_d, i_q = self.currents(motor)
-            ia, ib, ic = self.phase_currents(motor)
-            avg = self.last_step_averages(motor)
-            gear = self.gear_torque(motor)
-            theta_m = self.motor_angle(motor)
-            values.update(
-                {
-                    pre + "ia": ia,
-                    pre + "ib": ib,
-                    pre + "ic": ic,
-                    pre + "id": i_d,
-                    pre + "iq": i_q,
-                    pre + "theta_m": theta_m,
-                    pre + "vd": avg["vd"],
-                    pre + "vq": avg["vq"],
-                    pre + "va": avg["va"],
-                    pre + "vb": avg["vb"],
-                    pre + "vc": avg["vc"],
-                    pre + "theta_e": (m.pole_pairs * theta_m) % (2.0 * math.pi),
-                    pre + "omega_m": self.motor_speed(motor),
-                    pre + "torque": self.electromagnetic_torque(motor),
-                    pre + "torque_avg": avg["torque"],
-                    pre + "gear_torque": gear,
-                    pre + "gear_torque_avg": avg["gear_torque"],
-                    pre + "ext_torque": float(self._ext[i]),
-                    pre + "load_torque": gear + float(self._ext[i]),
-                    pre + "fault": 1.0 if self._forced_open[i] else 0.0,
-                }
-            )
+        k = self._k
+        mech = self._mech
+        two_pi = 2.0 * math.pi
+        root = 0.5 * math.sqrt(3.0)
+        for i, m in enumerate((self.params.motor1, self.params.motor2)):
+            # the same arithmetic as currents(), phase_currents(), last_step_averages(), gear_torque(),
+            # motor_angle(), motor_speed() and electromagnetic_torque(), without the per-call lookups
+            # (this runs once per tick; the trace bytes are unchanged, tests/bench)
+            (
+                ia_key,
+                ib_key,
+                ic_key,
+                id_key,
+                iq_key,
+                theta_m_key,
+                vd_key,
+                vq_key,
+                va_key,
+                vb_key,
+                vc_key,
+                theta_e_key,
+                omega_key,
+                torque_key,
+                torque_avg_key,
+                gear_key,
+                gear_avg_key,
+                ext_key,
+                load_key,
+                fault_key,
+                ia_meas_key,
+                ib_meas_key,
+                ic_meas_key,
+            ) = _TRACE_KEYS[i]
+            elec_d, elec_q = self._elec[i]
+            i_d, i_q = float(elec_d), float(elec_q)
+            theta_e = m.pole_pairs * mech[2 * i]
+            c, sn = math.cos(theta_e), math.sin(theta_e)
+            alpha_i = c * elec_d - sn * elec_q
+            beta_i = sn * elec_d + c * elec_q
+            half, rooted = 0.5 * alpha_i, root * beta_i
+            row = self._acc[i]
+            gear = float(k.gear_torque(i, mech, self._mechp))
+            theta_m = float(mech[2 * i])
+            ext = float(self._ext[i])
+            values[ia_key] = float(alpha_i)
+            values[ib_key] = float(-half + rooted)
+            values[ic_key] = float(-half - rooted)
+            values[id_key] = i_d
+            values[iq_key] = i_q
+            values[theta_m_key] = theta_m
+            values[vd_key] = float(row[k.A_VD])
+            values[vq_key] = float(row[k.A_VQ])
+            values[va_key] = float(row[k.A_VA])
+            values[vb_key] = float(row[k.A_VB])
+            values[vc_key] = float(row[k.A_VC])
+            values[theta_e_key] = (m.pole_pairs * theta_m) % two_pi
+            values[omega_key] = float(mech[2 * i + 1])
+            values[torque_key] = 1.5 * m.pole_pairs * (m.psi_f * i_q + (m.Ld - m.Lq) * i_d * i_q)
+            values[torque_avg_key] = float(row[k.A_TORQUE])
+            values[gear_key] = gear
+            values[gear_avg_key] = float(row[k.A_GEAR])
+            values[ext_key] = ext
+            values[load_key] = gear + ext
+            values[fault_key] = 1.0 if self._forced_open[i] else 0.0
             sample = self._last_sample[i]
-            for key in ("ia", "ib", "ic"):
-                values[pre + key + "_meas"] = getattr(sample, key) if sample is not None else 0.0
+            values[ia_meas_key] = sample.ia if sample is not None else 0.0
+            values[ib_meas_key] = sample.ib if sample is not None else 0.0
+            values[ic_meas_key] = sample.ic if sample is not None else 0.0
         return values
 
     # ------------------------------------------------------------------ helpers
