@@ -15,6 +15,10 @@ from emulator.protocol import ProtocolError
 from emulator.protocol.candump import format_line
 
 
+#: the longest the recorder goes on logging after the end of the run (or stop()), s
+DRAIN_LIMIT_S = 2.0
+
+
 class Recorder:
     def __init__(
         self,
@@ -84,7 +88,10 @@ class Recorder:
                     self._write(fh, msg)
                     if self.end_of_run is not None and self.end_of_run(msg):
                         break
-            while True:  # drain what is already queued, then stop
+            # drain what is still in flight, then stop: until the bus is quiet, or DRAIN_LIMIT_S at most
+            # (a bus that never goes quiet, e.g. under a flood of foreign frames, must not keep it alive)
+            drain_end = time.monotonic() + DRAIN_LIMIT_S
+            while time.monotonic() < drain_end:
                 msg = self.bus.recv(timeout=0.2 if self.end_of_run is not None else 0.05)
                 if msg is None:
                     break

@@ -41,7 +41,10 @@ def flooded_and_virtual(vcan_channel, tmp_path_factory):
     finally:
         flood.terminate()
         flood.wait(10)
-    assert flooded.returncode == 0, flooded.stderr
+    nodes = out / "flooded" / "nodes.json"
+    assert flooded.returncode == 0, flooded.stderr + (
+        nodes.read_text() if nodes.exists() else "no nodes.json"
+    )
     virtual = sbw(
         "run",
         "scenarios/demo.toml",

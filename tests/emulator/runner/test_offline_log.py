@@ -17,6 +17,11 @@ def test_every_offline_log_line_is_what_format_line_writes(tmp_path):
     for line in lines:
         frame = parse_line(line)
         expected = format_line(
-            frame.timestamp_s, "offline", frame.frame_id, frame.data, is_fd=frame.is_fd, bitrate_switch=frame.is_fd
+            frame.timestamp_s,
+            "offline",
+            frame.frame_id,
+            frame.data,
+            is_fd=frame.is_fd,
+            bitrate_switch=frame.is_fd,
         )
         assert line == expected
