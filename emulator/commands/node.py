@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -36,6 +37,11 @@ def add_arguments(parser) -> None:
     )
     parser.add_argument("--stats", metavar="FILE", help="write this node's counters as JSON at exit")
     parser.add_argument("--announce-ready", action="store_true", help="print 'ready' once the bus is open")
+    parser.add_argument(
+        "--cpus",
+        metavar="LIST",
+        help="realtime only: pin this node to these CPUs (comma-separated; default: not pinned)",
+    )
     parser.add_argument(
         "--pid",
         action="append",
@@ -117,14 +123,16 @@ class _SegmentGateway:
 
     FORWARD_END_TIMEOUT_S = 5.0
 
-    def __init__(self, proto, scenario: Scenario, main_spec, segments: dict, n_ticks: int) -> None:
+    def __init__(self, proto, scenario: Scenario, main_spec, segments: dict, n_ticks: int, bench_ids) -> None:
         from emulator.nodes.gateway import Gateway
 
         self.n_ticks = n_ticks
         specs = [main_spec, *segments.values()]
+        # unfiltered: a gateway forwards every frame between a segment and the bus
+        opened = [spec.open(bench_ids=bench_ids) for spec in specs]
         self.buses = [
-            spec.open() if spec.interface != "udp_multicast" else _OwnEchoFilter(spec.open())
-            for spec in specs
+            bus if spec.interface != "udp_multicast" else _OwnEchoFilter(bus)
+            for spec, bus in zip(specs, opened)
         ]
         self.gateway = Gateway(proto, scenario, self.buses[0], dict(zip(segments, self.buses[1:])))
         self.thread = threading.Thread(target=self.gateway.run, name="gateway", daemon=True)
@@ -165,7 +173,9 @@ def run(args) -> int:
     from emulator.nodes.factory import build_logic
     from emulator.protocol import Protocol
     from emulator.runner import busspec
+    from emulator.runner.host import node_receive_ids, plant_receive_ids
     from emulator.runner.processes import ProcessNodeControl
+    from emulator.runner.realtime import paused_gc
     from emulator.runner.records import host_stats, write_lateness
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
@@ -184,19 +194,22 @@ def run(args) -> int:
     realtime = scen.clock == "realtime"
     timeout = scen.bench.lockstep_timeout_s
     start = time.time()
-    bus = spec.open()
+    proto = Protocol.load()
+    bench_ids = [m.frame_id for m in proto.specs()]
+    bus = None
     stats: dict = {"start_time": start}
     try:
         if args.name == "recorder":
             from emulator.nodes.recorder import Recorder, bench_end_detector
 
-            proto = Protocol.load()
+            bus = spec.open(bench_ids=bench_ids)  # no filter: the recorder logs every frame, foreign ones too
             recorder = Recorder(
                 bus,
                 out / "can.log",
                 channel_name=spec.channel,
                 stop_event=stop,
                 end_of_run=bench_end_detector(proto),
+                known_ids=frozenset(bench_ids),
             )
             _announce(args)
             recorder.run()
@@ -208,7 +221,9 @@ def run(args) -> int:
             for n in expected:
                 if n not in HELLO_OF:
                     raise UsageError(f"--expect: unknown node {n!r}; allowed: {', '.join(HELLO_OF)}")
-            logic = build_logic("plant", scen, Protocol.load(), out_dir=out)
+            hellos = [HELLO_OF[n] for n in expected]
+            logic = build_logic("plant", scen, proto, out_dir=out)
+            bus = spec.open(receive_ids=plant_receive_ids(logic, hellos), bench_ids=bench_ids)
             host = PlantHost(
                 logic,
                 bus,
@@ -216,9 +231,11 @@ def run(args) -> int:
                 lockstep_timeout_s=2 * timeout,
                 n_ticks=scen.n_ticks,
                 tick_s=scen.tick_s,
-                expected_hellos=[HELLO_OF[n] for n in expected],
+                expected_hellos=hellos,
                 stop_event=stop,
+                progress_out=sys.stdout if args.announce_ready else None,
             )
+            stats.update(_realtime_hygiene(args, realtime, REALTIME_PRIORITY_PLANT))
             _announce(args)
             host.run()
             stats.update(host_stats(host))
@@ -231,11 +248,12 @@ def run(args) -> int:
             if args.gateway and args.name != "injector":
                 raise UsageError("--gateway is for the injector only")
             gateway = (
-                _SegmentGateway(Protocol.load(), scen, spec, _parse_gateways(args.gateway), scen.n_ticks)
+                _SegmentGateway(proto, scen, spec, _parse_gateways(args.gateway), scen.n_ticks, bench_ids)
                 if args.gateway
                 else None
             )
-            logic = build_logic(args.name, scen, Protocol.load(), control=control)
+            logic = build_logic(args.name, scen, proto, control=control)
+            bus = spec.open(receive_ids=node_receive_ids(logic), bench_ids=bench_ids)
             host = NodeHost(
                 logic,
                 bus,
@@ -246,15 +264,18 @@ def run(args) -> int:
             )
             if gateway is not None:
                 gateway.start()
+            stats.update(_realtime_hygiene(args, realtime, REALTIME_PRIORITY_NODE))
             _announce(args)
             try:
-                host.run()
+                with paused_gc():
+                    host.run()
             finally:
                 if gateway is not None:
                     stats["gateway"] = gateway.stop()
             stats.update(host_stats(host))
     finally:
-        bus.shutdown()
+        if bus is not None:
+            bus.shutdown()
         stats["end_time"] = time.time()
         stats.update(_process_usage())
         stats["stopped_by_signal"] = bool(signalled)
@@ -262,6 +283,26 @@ def run(args) -> int:
             Path(args.stats).parent.mkdir(parents=True, exist_ok=True)
             Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n", encoding="utf-8")
     return 1 if stats.get("handler_errors") else 0
+
+
+#: SCHED_FIFO priorities in realtime mode: the clock above the nodes that answer it (the recorder, a logger,
+#: stays an ordinary process)
+REALTIME_PRIORITY_PLANT = 50
+REALTIME_PRIORITY_NODE = 40
+
+
+def _realtime_hygiene(args, realtime: bool, priority: int) -> dict:
+    """In realtime mode: SCHED_FIFO, mlockall, timer slack, CPU affinity (`--cpus`), each where permitted;
+    what was applied goes into nodes.json (`realtime`)."""
+    if not realtime:
+        return {}
+    from emulator.runner.realtime import apply_realtime_hygiene
+
+    try:
+        cpus = [int(c) for c in args.cpus.split(",")] if args.cpus else None
+    except ValueError:
+        raise UsageError(f"--cpus expects CPU numbers separated by commas, got {args.cpus!r}") from None
+    return {"realtime": apply_realtime_hygiene(priority, cpus)}
 
 
 def _announce(args) -> None:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from controllers.steering import Mode
 from emulator.nodes.base import NodeLogic, Outgoing
-from emulator.nodes.signals import clip_all, tick_field
+from emulator.nodes.signals import tick_field
 from emulator.protocol import Protocol
 from emulator.protocol.bench import other_motor
 from emulator.scenario import Scenario
@@ -137,21 +137,18 @@ class SupervisorLogic(NodeLogic):
         return [
             self.encode(
                 "SUP_MotorCmd",
-                clip_all(
-                    self.proto,
-                    "SUP_MotorCmd",
-                    {
-                        "Tick": tick_field(self.proto, "SUP_MotorCmd", k),
-                        "Mode": self.mode,
-                        "IqDemand1": iq1,
-                        "IqDemand2": iq2,
-                        "CouplingEnable": int(self.mode == Mode.DUAL and self.coupling_kind != "none"),
-                        "LoadTransferStep": min(step, 15),
-                        "ECU1E2EState": int(self.status_rx[1].state),
-                        "ECU2E2EState": int(self.status_rx[2].state),
-                        "MotorAngleRef": ref,
-                    },
-                ),
+                {
+                    "Tick": tick_field(self.proto, "SUP_MotorCmd", k),
+                    "Mode": self.mode,
+                    "IqDemand1": iq1,
+                    "IqDemand2": iq2,
+                    "CouplingEnable": int(self.mode == Mode.DUAL and self.coupling_kind != "none"),
+                    "LoadTransferStep": min(step, 15),
+                    "ECU1E2EState": int(self.status_rx[1].state),
+                    "ECU2E2EState": int(self.status_rx[2].state),
+                    "MotorAngleRef": ref,
+                },
+                saturate=True,
             )
         ]
 

@@ -53,7 +53,7 @@ def run_threads(
     from emulator.nodes.recorder import Recorder
     from emulator.protocol import Protocol
     from emulator.runner.clock import PlantHost
-    from emulator.runner.host import NodeHost
+    from emulator.runner.host import NodeHost, node_receive_ids, plant_receive_ids
 
     shared = Protocol.load()  # immutable lookups and codecs; E2E state lives in per-node senders/receivers
     segments = segment_nodes(scenario)
@@ -63,12 +63,16 @@ def run_threads(
     records: dict[str, NodeRecord] = {}
     buses = []
 
-    def open_bus(spec: BusSpec):
-        b = spec.open()
+    bench_ids = [m.frame_id for m in shared.specs()]
+
+    def open_bus(spec: BusSpec, receive_ids=None):
+        b = spec.open(receive_ids=receive_ids, bench_ids=bench_ids)
         buses.append(b)
         return b
 
-    recorder = Recorder(open_bus(bus), out_dir / "can.log", channel_name=bus.channel)
+    recorder = Recorder(
+        open_bus(bus), out_dir / "can.log", channel_name=bus.channel, known_ids=frozenset(bench_ids)
+    )
     gateway = None
     if segments:
         main_bus = open_bus(bus)
@@ -86,7 +90,7 @@ def run_threads(
             logic = build_logic(name, scenario, shared, control=control)
         hosts[name] = NodeHost(
             logic,
-            open_bus(spec),
+            open_bus(spec, node_receive_ids(logic)),
             realtime=realtime,
             lockstep_timeout_s=timeout,
             stop_event=stop,
@@ -96,14 +100,15 @@ def run_threads(
     control.hosts = hosts
     plant_spec = segment_channel(bus, "plant") if "plant" in segments else bus
     plant_logic = build_logic("plant", scenario, shared, out_dir=out_dir)
+    hellos = [HELLO_OF[n] for n in (*hosts, *external)]
     plant = PlantHost(
         plant_logic,
-        open_bus(plant_spec),
+        open_bus(plant_spec, plant_receive_ids(plant_logic, hellos)),
         realtime=realtime,
         lockstep_timeout_s=2 * timeout,
         n_ticks=scenario.n_ticks,
         tick_s=scenario.tick_s,
-        expected_hellos=[HELLO_OF[n] for n in (*hosts, *external)],
+        expected_hellos=hellos,
         stop_event=stop,
     )
     records["plant"] = NodeRecord("plant", os.getpid(), str(plant_spec))
