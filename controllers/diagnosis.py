@@ -1,57 +1,67 @@
-"""Open-switch fault diagnosis of one inverter from the ECU's own sampled phase currents.
+"""Open-switch fault diagnosis of one inverter from the ECU's own current samples and voltage commands.
 
-``OpenSwitchDetector.step(ia, ib, ic, theta_e, id_ref, iq_ref)`` runs once per tick and latches a
-``FaultCode``. Two detectors run side by side; the first to confirm latches.
+``OpenSwitchDetector(motor, sample_period_s).step(...)`` runs on every current sample and latches a
+``FaultCode`` (the DBC's ``ECUx_Status.FaultCode`` table). It knows only the nominal motor (R, L, psi_f)
+and what the ECU itself commanded; every threshold is a current (A), a time (s) or a ratio, never a
+number of samples, so the same configuration serves a 1 kHz and a 20 kHz current loop.
 
-The expected dq current is the dq reference of ``reference_delay_ticks`` ticks ago (the current answers
-the reference with the bus's one-tick computation delay) through a first-order lag of
-``tracking_tau_ticks`` (default 1/(wc ts) with the common current bandwidth wc = 2 pi fs / 20 of
-``controllers.design_targets``), rotated to phase currents by inverse Park with the *present* sampled angle.
+Why not the reference: a high-gain current law accommodates an open switch. After an open S3 under
+SADE-STSMC the angle loop parks the rotor where the current the motor can still make lies almost on the
+q axis; the phase-b current the *reference* asks for is then small and a reference-based detector never
+accumulates evidence. The law's *voltage command* still asks for the current the open switch blocks:
+that is what this detector compares with the measurement.
 
-1. Residual / stuck-phase detector (works at standstill, where a steering actuator holds position with DC
-   phase currents). Phase x is "stuck" in a tick when
-   - the measured current vector is established: |i_meas| >= ``min_current_a`` (amplitude-invariant
-     Clarke), so a reference step whose current has not built up yet is ignored;
-   - the expected phase current is a substantial part of the vector:
-     |i_x,exp| >= ``min_current_a`` and >= ``expected_fraction`` * |i_exp|;
-   - the measured phase current is near zero relative to the measured vector:
-     |i_x,meas| <= ``zero_band_a`` + ``zero_fraction`` * |i_meas|.
-   A healthy drive can only meet the last two together if the measured vector is off the expected one by
-   more than acos(zero_fraction)-asin(expected_fraction) (about 18 deg with the defaults), which dq
-   current control at steady state or after a magnitude step does not do. A stuck phase with a positive
-   expected current means the *upper* switch (S1/S3/S5) is open (the phase cannot source current), with
-   a negative one the *lower* switch (S2/S4/S6). The per-(phase, sign) counter counts up while stuck and
-   down by ``counter_decay`` otherwise; ``confirm_ticks`` confirms.
-2. Normalised average residual over whole electrical periods (works at speed, where a phase passes
-   through zero every half period so a stuck phase is not continuously visible): the residual
-   r_x = i_x,meas - i_x,exp is integrated over electrical angle (weight |d theta_e|) until at least one
-   electrical revolution *and* ``min_window_ticks`` have passed, then divided by the angle-weighted mean
-   of |i_exp|. A healthy drive gives about 0 (a dq tracking transient averages out over the window); an
-   open upper switch of phase a removes the positive half-wave of ia, a mean residual of about -1/pi of the
-   amplitude (negative -> upper switch, positive -> lower switch). A window that has not covered one
-   revolution after ``max_window_ticks`` is dropped (so the method needs more than
-   2 pi / (max_window_ticks ts) electrical rad/s: 15.7 rad/s at 1 kHz), and one whose mean expected
-   magnitude is below ``min_current_a`` gives no verdict, and so does one that starts less than
-   ``settle_ticks`` after the dq reference last moved by more than ``max_reference_change`` of its
-   magnitude (a tracking transient, not a fault signature, and the current loop of the bench is not the
-   first-order model above);
-   ``average_confirm_windows`` consecutive windows with the same verdict confirm.
+1. Model residual (every sample, moving or standing still). A current observer runs the nominal
+   isotropic model ``L di/dt = v - R i - j w psi_f e^(j theta)`` (alpha-beta, L = (Ld + Lq)/2) exactly
+   over one sample period from its corrected estimate, driven by the voltage the ECU commanded
+   ``computation_delay_samples`` samples before the interval (the duty computed at sample k-1 acts
+   during the interval from sample k to k+1), with that interval's back-EMF rotating at the measured
+   speed. The prediction is then corrected toward the measurement with a gain ``1 - exp(-Ts /
+   observer_correction_s)`` (a continuous-time correction time constant, so the residual has about the
+   same size at any sample rate). Phase x is *blocked* in a sample when
+   - the residual ``r = i_meas - i_pred`` lies on phase x's axis (``|r - r_x u_x| <= zero_band_a +
+     off_axis_fraction |r|``): one floating leg changes only its own leg voltage, so the current it
+     takes away is along its own axis, and the other two phases carry what the model says;
+   - the predicted phase current is a substantial part of the predicted vector:
+     ``|i_x,pred| >= max(min_current_a, predicted_fraction |i_pred|)``,
+   - and the measured phase current stays near zero:
+     ``|i_x,meas| <= zero_band_a + zero_fraction |i_meas|``.
+   A healthy drive meets these together only with a model error of about half the current vector
+   pointing along one phase axis;
+   parameter errors (the +-3 % spread, a 0.75 mismatch of R and L) scale the residual with the current
+   itself, so a phase near zero is predicted near zero too. Blocked with a positive predicted current
+   means the *upper* switch (S1/S3/S5) cannot source it, with a negative one the *lower* (S2/S4/S6).
+   Evidence per (phase, sign) grows by the sample period while blocked and shrinks by ``decay_ratio``
+   times it otherwise; ``confirm_s`` of evidence confirms.
+2. Normalised average of the model residual over the last electrical revolution (while moving; a
+   sliding window of the samples that cover 2 pi of electrical angle turned in one direction, at most
+   ``average_max_window_s`` long). Residuals of parameter errors and dead time rotate with the current
+   and average out over a revolution; a missing half-wave does not. ``eps_x = sum(r_x |dtheta|) /
+   sum(|i_pred| |dtheta|)``; the phase with the largest ``|eps|`` is the suspect if ``|eps| >=
+   average_threshold`` (negative: upper switch) and the window's mean predicted current is at least
+   ``min_current_a``; the verdict must hold for ``average_confirm_s``.
 
-After a switch fault is latched, the detector keeps watching: if the opposite switch of the same phase is
-also confirmed, the code becomes "open phase" (both switches open); ``latched_tick`` stays the first one.
-The thresholds are chosen, not measured on a bench: the tests check them on synthetic signals; the bench
-issue measures detection time and false-alarm rate on the plant.
+Isolation: the first confirmed switch latches ``open_Sx`` (``latched_tick`` and ``latched_time_s``
+stay that first report). The detector keeps watching: both switches of one phase confirmed is
+``open_phase_x``; switches of two or more phases confirmed is ``open_multiple``. Samples taken while the
+gates are off, or whose interval followed a gate-off or a held (stale) sample, only restart the
+observer.
 """
 
 from __future__ import annotations
 
+import cmath
 import math
+from collections import deque
 from dataclasses import dataclass
 from enum import IntEnum
+
+from controllers.current_loops.plant_model import MotorNominal
 
 _TWO_PI = 2.0 * math.pi
 _SQRT3_2 = 0.5 * math.sqrt(3.0)
 _INV_SQRT3 = 1.0 / math.sqrt(3.0)
+_AXES = tuple(cmath.exp(2j * math.pi * x / 3.0) for x in range(3))  # phase a, b, c axes in alpha-beta
 
 
 class FaultCode(IntEnum):
@@ -68,6 +78,7 @@ class FaultCode(IntEnum):
     OPEN_PHASE_A = 7
     OPEN_PHASE_B = 8
     OPEN_PHASE_C = 9
+    OPEN_MULTIPLE = 10
 
 
 def switch_code(phase: int, upper: bool) -> FaultCode:
@@ -75,175 +86,221 @@ def switch_code(phase: int, upper: bool) -> FaultCode:
     return FaultCode(1 + 2 * phase + (0 if upper else 1))
 
 
+def code_of_open_switches(switches: set[int]) -> FaultCode:
+    """The code that names a set of open switches (0 = S1 .. 5 = S6): one switch, one phase, or several."""
+    if not switches:
+        return FaultCode.NONE
+    phases = {s // 2 for s in switches}
+    if len(phases) > 1:
+        return FaultCode.OPEN_MULTIPLE
+    if len(switches) == 2:
+        return FaultCode(FaultCode.OPEN_PHASE_A + phases.pop())
+    (only,) = switches
+    return switch_code(only // 2, only % 2 == 0)
+
+
 @dataclass(frozen=True)
 class DetectorConfig:
-    """Thresholds and windows (currents in A, angles in rad, speeds electrical rad/s)."""
+    """Thresholds in physical units: currents A, times s, ratios 1. No sample counts."""
 
-    min_current_a: float = 2.0
-    expected_fraction: float = 0.5
-    zero_band_a: float = 0.3
-    zero_fraction: float = 0.1
-    confirm_ticks: int = 5
-    counter_decay: int = 2
-    reference_delay_ticks: int = 1
-    tracking_tau_ticks: float = 20.0 / (2.0 * math.pi)
-    max_reference_change: float = 0.2
-    settle_ticks: int = 30
-    min_window_ticks: int = 20
-    max_window_ticks: int = 400
-    average_threshold: float = 0.15
-    average_confirm_windows: int = 1
+    computation_delay_samples: int = 1  #: the duty computed at sample k acts from sample k + this on
+    observer_correction_s: float = 0.4e-3  #: time constant of the observer's pull to the measurement, s
+    min_current_a: float = 3.0  #: smallest predicted phase current that counts as blocked, A
+    predicted_fraction: float = 0.5  #: and the part of the predicted vector it must be
+    zero_band_a: float = 0.5  #: "near zero" for a measured phase current: this (5 x 0.1 A noise) ...
+    zero_fraction: float = 0.1  #: ... plus this fraction of the measured vector
+    off_axis_fraction: float = 0.3  #: residual off the phase's axis: at most zero_band_a + this of it
+    confirm_s: float = 3e-3  #: evidence that confirms a blocked phase, s
+    decay_ratio: float = 0.5  #: evidence lost per second of not-blocked, s/s
+    average_threshold: float = 0.35  #: |normalised average residual| that names a phase
+    average_min_current_a: float = 1.0  #: smallest mean predicted current of a window with a verdict, A
+    average_confirm_s: float = 2e-3  #: time the same average verdict must hold, s
+    average_max_window_s: float = 0.1  #: longest window (slower turning: no average verdict), s
 
     def __post_init__(self) -> None:
-        if self.confirm_ticks < 1 or self.counter_decay < 0 or self.reference_delay_ticks < 0:
-            raise ValueError("confirm_ticks >= 1, counter_decay >= 0, reference_delay_ticks >= 0")
-        if not 0.0 < self.expected_fraction <= 1.0 or not 0.0 <= self.zero_fraction < 1.0:
-            raise ValueError("expected_fraction in (0, 1], zero_fraction in [0, 1)")
-        if self.min_window_ticks < 1 or self.max_window_ticks < self.min_window_ticks:
-            raise ValueError("1 <= min_window_ticks <= max_window_ticks")
-        if self.tracking_tau_ticks < 0.0 or self.max_reference_change <= 0.0:
-            raise ValueError("tracking_tau_ticks >= 0 and max_reference_change > 0")
-        if self.average_confirm_windows < 1:
-            raise ValueError("average_confirm_windows must be >= 1")
+        if self.computation_delay_samples < 0:
+            raise ValueError("computation_delay_samples must be >= 0")
+        positive = ("observer_correction_s", "min_current_a", "confirm_s", "average_min_current_a",
+                    "average_threshold", "average_confirm_s", "average_max_window_s")
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+        fractions = (self.zero_fraction, self.off_axis_fraction)
+        if not 0.0 < self.predicted_fraction <= 1.0 or not all(0.0 <= f < 1.0 for f in fractions):
+            raise ValueError("predicted_fraction in (0, 1], zero_fraction and off_axis_fraction in [0, 1)")
+        if not (self.zero_band_a >= 0.0 and self.decay_ratio >= 0.0):
+            raise ValueError("zero_band_a and decay_ratio must be >= 0")
+
+
+def _phases(x: complex) -> tuple[float, float, float]:
+    """Phase quantities (zero sequence 0) of an alpha-beta vector (amplitude invariant)."""
+    half = 0.5 * x.real
+    root = _SQRT3_2 * x.imag
+    return x.real, -half + root, -half - root
 
 
 class OpenSwitchDetector:
-    """Per-tick open-switch detector (plain floats). ``code`` and ``latched_tick`` hold the verdict."""
+    """Per-sample open-switch detector of one inverter; see the module docstring.
 
-    def __init__(self, config: DetectorConfig | None = None):
+    ``code``, ``latched_tick`` (sample index of the first report), ``latched_time_s`` and ``detected_by``
+    hold the verdict.
+    """
+
+    def __init__(self, motor: MotorNominal, sample_period_s: float, config: DetectorConfig | None = None):
+        if not (math.isfinite(sample_period_s) and sample_period_s > 0.0):
+            raise ValueError(f"sample_period_s must be a positive number of seconds, got {sample_period_s!r}")
+        self.motor = motor
+        self.sample_period_s = float(sample_period_s)
         self.config = config or DetectorConfig()
+        h = self.sample_period_s
+        l_h = 0.5 * (motor.ld_h + motor.lq_h)
+        self._r = motor.r_ohm
+        self._psi_over_l = motor.psi_f_wb / l_h
+        self._inv_tau = motor.r_ohm / l_h
+        self._a = math.exp(-h * self._inv_tau)
+        self._gain = 1.0 - math.exp(-h / self.config.observer_correction_s)
         self.reset()
 
     def reset(self) -> None:
-        c = self.config
         self.tick = 0
         self.code = FaultCode.NONE
         self.latched_tick: int | None = None
+        self.latched_time_s: float | None = None
         self.detected_by: str | None = None
-        self._counters = [0] * 6  # index 2 * phase + (0 upper, 1 lower)
-        self._confirmed = [False] * 6
-        self._refs = [(0.0, 0.0)] * (c.reference_delay_ticks + 1)
-        self._track = 1.0 / (1.0 + c.tracking_tau_ticks)  # backward-Euler first-order lag per tick
-        self._id_exp = 0.0
-        self._iq_exp = 0.0
-        self._anchor = (0.0, 0.0)  # dq reference at its last significant change
-        self._steady_since = 0  # tick of that change
-        self._window_start = 0
-        self._theta_prev: float | None = None
-        self._window_ticks = 0
-        self._window_angle = 0.0
-        self._window_mag = 0.0
-        self._window_res = [0.0, 0.0, 0.0]
-        self._average_votes = [0] * 6
+        self._confirmed: set[int] = set()  # switch index 0..5 = S1..S6
+        self._evidence = [0.0] * 6
+        self._commands: deque = deque(maxlen=self.config.computation_delay_samples + 1)
+        self._estimate: complex | None = None  # corrected observer current at the previous sample
+        self._theta_prev = 0.0
+        self._omega_prev = 0.0
+        self._window: deque = deque()
+        self._window_sums = [0.0, 0.0, 0.0, 0.0, 0.0]  # angle, r_a, r_b, r_c, |i_pred| (all x |dtheta|)
+        self._window_direction = 0.0
+        self._average_suspect: int | None = None
+        self._average_since = 0.0
+        self.residual = 0j  #: last innovation i_meas - i_pred (alpha-beta, A), for traces and tests
+        self.predicted = 0j  #: last prediction (alpha-beta, A)
 
-    def step(self, ia_a: float, ib_a: float, ic_a: float, theta_e_rad: float,
-             id_ref_a: float, iq_ref_a: float) -> FaultCode:
-        """One tick with the sampled phase currents (A), the sampled electrical angle (rad) and this
-        tick's dq current references (A, after coupling). Returns the (latched) fault code."""
-        self._refs.append((id_ref_a, iq_ref_a))
-        id_del, iq_del = self._refs.pop(0)
-        self._id_exp += self._track * (id_del - self._id_exp)
-        self._iq_exp += self._track * (iq_del - self._iq_exp)
-        id_exp, iq_exp = self._id_exp, self._iq_exp
-        cos_t = math.cos(theta_e_rad)
-        sin_t = math.sin(theta_e_rad)
-        # inverse Park (amplitude invariant) of the delayed reference
-        alpha = id_exp * cos_t - iq_exp * sin_t
-        beta = id_exp * sin_t + iq_exp * cos_t
-        expected = (alpha, -0.5 * alpha + _SQRT3_2 * beta, -0.5 * alpha - _SQRT3_2 * beta)
-        mag_exp = math.sqrt(alpha * alpha + beta * beta)
-        measured = (ia_a, ib_a, ic_a)
-        m_alpha = (2.0 * ia_a - ib_a - ic_a) / 3.0
-        m_beta = (ib_a - ic_a) * _INV_SQRT3
-        mag_meas = math.sqrt(m_alpha * m_alpha + m_beta * m_beta)
-        if not (math.isfinite(mag_meas) and math.isfinite(mag_exp)):
+    # ------------------------------------------------------------------ the sample
+    def step(self, ia_a: float, ib_a: float, ic_a: float, theta_e_rad: float, omega_e_rad_s: float,
+             vdc_v: float, duties: tuple[float, float, float], gates_on: bool, fresh: bool = True) -> FaultCode:
+        """One current sample: the sampled phase currents (A), electrical angle (rad) and speed (rad/s),
+        the DC link (V), the duties (0..1, legs a b c) the ECU commands at this sample and whether its
+        gates are on; ``fresh`` False = a held (repeated) sample. Returns the latched fault code."""
+        values = (ia_a, ib_a, ic_a, theta_e_rad, omega_e_rad_s, vdc_v, duties[0], duties[1], duties[2])
+        if not all(math.isfinite(v) for v in values):
             raise ValueError("detector inputs must be finite")
-
-        self._stuck_phase_update(measured, expected, mag_meas, mag_exp)
-        self._average_update(measured, expected, mag_exp, theta_e_rad, iq_del, id_del)
+        c = self.config
+        h = self.sample_period_s
+        # the command that acted over the interval that ended at this sample
+        applied = self._commands[0] if len(self._commands) == self._commands.maxlen else None
+        self._commands.append((duties, gates_on, vdc_v) if (gates_on and fresh) else None)
+        i_meas = complex((2.0 * ia_a - ib_a - ic_a) / 3.0, (ib_a - ic_a) * _INV_SQRT3)
+        estimate = self._estimate
+        valid = fresh and gates_on and applied is not None and estimate is not None
+        if valid:
+            omega = 0.5 * (self._omega_prev + omega_e_rad_s)
+            (da, db, dc), _, vdc_applied = applied
+            v = vdc_applied * complex((2.0 * da - db - dc) / 3.0, (db - dc) * _INV_SQRT3)
+            a = self._a
+            emf = (1j * omega * self._psi_over_l * cmath.exp(1j * self._theta_prev)
+                   * (cmath.exp(1j * omega * h) - a) / complex(self._inv_tau, omega))
+            pred = a * estimate + (1.0 - a) * v / self._r - emf
+            residual = i_meas - pred
+            self.predicted, self.residual = pred, residual
+            self._estimate = pred + self._gain * residual
+            self._blocked_update((ia_a, ib_a, ic_a), abs(i_meas), pred, residual)
+            self._average_update(residual, pred, theta_e_rad)
+        else:
+            self._estimate = i_meas if (fresh and gates_on) else None
+            self._clear_window()
+        self._theta_prev = theta_e_rad
+        self._omega_prev = omega_e_rad_s
         self.tick += 1
         return self.code
 
-    def _stuck_phase_update(self, measured, expected, mag_meas: float, mag_exp: float) -> None:
+    # ------------------------------------------------------------------ method 1: blocked phase
+    def _blocked_update(self, measured: tuple[float, float, float], mag_meas: float, pred: complex,
+                        residual: complex) -> None:
         c = self.config
-        counters = self._counters
-        decay = c.counter_decay
-        if mag_meas < c.min_current_a:  # current not established: nothing can be stuck
-            for k in range(6):
-                counters[k] = counters[k] - decay if counters[k] > decay else 0
-            return
+        h = self.sample_period_s
+        evidence = self._evidence
+        predicted = _phases(pred)
+        exp_limit = max(c.min_current_a, c.predicted_fraction * abs(pred))
         zero_limit = c.zero_band_a + c.zero_fraction * mag_meas
-        exp_limit = c.expected_fraction * mag_exp
-        if exp_limit < c.min_current_a:
-            exp_limit = c.min_current_a
+        off_axis_limit = c.zero_band_a + c.off_axis_fraction * abs(residual)
         for phase in range(3):
-            i_exp = expected[phase]
-            near_zero = -zero_limit <= measured[phase] <= zero_limit
-            k = 2 * phase
-            for kk, stuck, upper in ((k, near_zero and i_exp >= exp_limit, True),
-                                     (k + 1, near_zero and i_exp <= -exp_limit, False)):
-                if stuck:
-                    counters[kk] += 1
-                    if counters[kk] >= c.confirm_ticks:
-                        self._confirm(phase, upper, "stuck-phase")
+            axis = _AXES[phase]
+            along = (residual * axis.conjugate()).real
+            single = abs(residual - along * axis) <= off_axis_limit  # the residual lies on this phase's axis
+            near_zero = single and -zero_limit <= measured[phase] <= zero_limit
+            p = predicted[phase]
+            for switch, blocked in ((2 * phase, near_zero and p >= exp_limit),
+                                    (2 * phase + 1, near_zero and p <= -exp_limit)):
+                if blocked:
+                    evidence[switch] += h
+                    if evidence[switch] >= c.confirm_s:
+                        self._confirm(switch, "model-residual")
                 else:
-                    counters[kk] = counters[kk] - decay if counters[kk] > decay else 0
+                    evidence[switch] = max(0.0, evidence[switch] - c.decay_ratio * h)
 
-    def _average_update(self, measured, expected, mag_exp: float, theta_e: float, iq_ref: float,
-                        id_ref: float) -> None:
+    # ------------------------------------------------------------------ method 2: average over a revolution
+    def _average_update(self, residual: complex, pred: complex, theta_e: float) -> None:
         c = self.config
-        ad, aq = self._anchor
-        allowed = c.max_reference_change * max(math.sqrt(ad * ad + aq * aq), c.min_current_a)
-        if abs(id_ref - ad) > allowed or abs(iq_ref - aq) > allowed:
-            self._anchor = (id_ref, iq_ref)
-            self._steady_since = self.tick
-        previous = self._theta_prev
-        self._theta_prev = theta_e
-        if previous is None:
+        step = (theta_e - self._theta_prev + math.pi) % _TWO_PI - math.pi  # electrical rad this sample
+        if step == 0.0:
+            self._average_verdict(None)
             return
-        speed = abs((theta_e - previous + math.pi) % _TWO_PI - math.pi)  # electrical rad this tick
-        self._window_ticks += 1
-        self._window_angle += speed
-        self._window_mag += mag_exp * speed
-        res = self._window_res
-        res[0] += (measured[0] - expected[0]) * speed
-        res[1] += (measured[1] - expected[1]) * speed
-        res[2] += (measured[2] - expected[2]) * speed
-        if self._window_angle < _TWO_PI or self._window_ticks < c.min_window_ticks:
-            if self._window_ticks >= c.max_window_ticks:  # too slow for this method: start over
-                self._clear_window()
+        if step * self._window_direction < 0.0:  # turned back: a revolution in one direction starts anew
+            self._clear_window()
+        self._window_direction = step
+        weight = abs(step)
+        r = _phases(residual)
+        entry = (weight, r[0] * weight, r[1] * weight, r[2] * weight, abs(pred) * weight)
+        sums = self._window_sums
+        for j in range(5):
+            sums[j] += entry[j]
+        window = self._window
+        window.append(entry)
+        max_len = max(1, int(c.average_max_window_s / self.sample_period_s))
+        while len(window) > max_len or (len(window) > 1 and sums[0] - window[0][0] >= _TWO_PI):
+            old = window.popleft()
+            for j in range(5):
+                sums[j] -= old[j]
+        if sums[0] < _TWO_PI or sums[4] < c.average_min_current_a * sums[0]:
+            self._average_verdict(None)
             return
-        mean_mag = self._window_mag / self._window_angle
-        steady = self._steady_since <= self._window_start - c.settle_ticks
-        usable = mean_mag >= c.min_current_a and steady
-        verdict = None
-        if usable:
-            normalised = [r / self._window_mag for r in res]
-            worst = max(range(3), key=lambda p: abs(normalised[p]))
-            if abs(normalised[worst]) >= c.average_threshold:
-                verdict = (worst, normalised[worst] < 0.0)
-        self._clear_window()
-        for k in range(6):
-            if verdict is not None and k == 2 * verdict[0] + (0 if verdict[1] else 1):
-                self._average_votes[k] += 1
-                if self._average_votes[k] >= c.average_confirm_windows:
-                    self._confirm(verdict[0], verdict[1], "average-residual")
-            else:
-                self._average_votes[k] = 0
+        eps = [sums[1 + p] / sums[4] for p in range(3)]
+        worst = max(range(3), key=lambda p: abs(eps[p]))
+        if abs(eps[worst]) < c.average_threshold:
+            self._average_verdict(None)
+            return
+        self._average_verdict(2 * worst + (0 if eps[worst] < 0.0 else 1))
+
+    def _average_verdict(self, switch: int | None) -> None:
+        if switch is None or switch != self._average_suspect:
+            self._average_suspect = switch
+            self._average_since = 0.0
+            return
+        self._average_since += self.sample_period_s
+        if self._average_since >= self.config.average_confirm_s:
+            self._confirm(switch, "average-residual")
 
     def _clear_window(self) -> None:
-        self._window_ticks = 0
-        self._window_angle = 0.0
-        self._window_mag = 0.0
-        self._window_res = [0.0, 0.0, 0.0]
-        self._window_start = self.tick
+        self._window.clear()
+        self._window_sums = [0.0, 0.0, 0.0, 0.0, 0.0]
+        self._window_direction = 0.0
+        self._average_suspect = None
+        self._average_since = 0.0
 
-    def _confirm(self, phase: int, upper: bool, method: str) -> None:
-        k = 2 * phase + (0 if upper else 1)
-        self._confirmed[k] = True
-        if self.code == FaultCode.NONE:
-            self.code = switch_code(phase, upper)
+    # ------------------------------------------------------------------ isolation
+    def _confirm(self, switch: int, method: str) -> None:
+        if switch in self._confirmed:
+            return
+        self._confirmed.add(switch)
+        self.code = code_of_open_switches(self._confirmed)
+        if self.latched_tick is None:
             self.latched_tick = self.tick
+            self.latched_time_s = self.tick * self.sample_period_s
             self.detected_by = method
-        elif self._confirmed[2 * phase] and self._confirmed[2 * phase + 1]:
-            self.code = FaultCode(FaultCode.OPEN_PHASE_A + phase)

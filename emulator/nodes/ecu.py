@@ -54,6 +54,7 @@ class EcuLogic(NodeLogic):
         self.peer_rx = proto.receiver(self.peer_name, self.peer_timeout * self.tick_s)
         self.sense_rx = proto.receiver(self.sense_name, self.command_timeout * self.tick_s)
         self.sample = None
+        self.sample_fresh = False
         self.cmd = None
         self.cmd_age = 1 << 30
         self.peer_iq = 0.0
@@ -66,6 +67,7 @@ class EcuLogic(NodeLogic):
     # ------------------------------------------------------------------ inputs
     def _read_sensor(self, k: int, realtime: bool) -> None:
         sample = self.consume(self.sense_name, self.sense_rx, k, realtime)
+        self.sample_fresh = sample is not None
         if sample is not None:
             self.sample = sample
         else:
@@ -96,16 +98,19 @@ class EcuLogic(NodeLogic):
         id_meas, iq_meas = park(*clarke(ia, ib, ic), theta_e)
         comp = self.coupling.step(iq_meas, self.peer_iq, coupling_on)
         iq_ref = iq_demand + comp if gates_on else 0.0
-        if self.detector is not None and gates_on:
-            code = self.detector.step(ia, ib, ic, theta_e, 0.0, iq_ref)
-            if code and not self.fault_code:
-                self.fault_code, self.fault_tick = int(code), k
         if gates_on:
             out = self.foc.step(ia, ib, ic, theta_e, omega_e, iq_ref, 0.0)
             duties = (out.duty_a, out.duty_b, out.duty_c)
         else:
             self.foc.reset()
             duties = (0.5, 0.5, 0.5)
+        if self.detector is not None:  # every current sample: its own currents and its own voltage command
+            code = self.detector.step(ia, ib, ic, theta_e, omega_e, float(s["Vdc"]), duties, gates_on,
+                                      self.sample_fresh)
+            if code and code != self.fault_code:  # first report latches the tick; a refinement updates the code
+                self.fault_code = int(code)
+                if self.fault_tick is None:
+                    self.fault_tick = k
         return self._outputs(k, duties, gates_on, iq_meas, id_meas, iq_ref)
 
     def _decide(self) -> tuple[bool, float, bool]:

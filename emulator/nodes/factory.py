@@ -36,7 +36,8 @@ def build_ecu(index: int, scenario: Scenario, proto: Protocol):
                                       vdc_v=float(data["inverter"]["vdc"]),
                                       stsmc_discretisation=data["ecu"]["stsmc_discretisation"]))
     coupling = MeanDeviationCoupling(CouplingConfig(kind=data["coupling"], ts_s=data["tick_s"]))
-    detector = OpenSwitchDetector() if data["ecu"]["detector"] else None
+    # one current sample per tick on today's single-rate bench
+    detector = OpenSwitchDetector(nominal, float(data["tick_s"])) if data["ecu"]["detector"] else None
     return EcuLogic(proto, data, index, foc, coupling, detector)
 
 

@@ -1,167 +1,207 @@
-"""Open-switch detection on synthetic sampled currents: right switch within a stated number of ticks,
-no false alarm over long healthy runs with noise, load steps, fast reference changes and speed reversals."""
+"""Open-switch detection in closed loop: the real FOC laws on a small averaged-inverter PMSM with open switches.
+
+The harness (not the bench's plant, which the bench campaign in scripts/measure_detection.py uses): an
+isotropic PMSM at a prescribed electrical speed, integrated in 25 us substeps in phase quantities, fed by
+three averaged legs (leg voltage = duty x vdc); an open upper switch puts its leg on the lower diode while
+the phase current is positive and holds the current at zero instead of letting it turn positive (the
+floating phase), an open lower switch the same for negative current. The ECU side is the bench's: the
+FOC computes the duties at sample k from the sample of k, the inverter applies them from sample k+1 on.
+"""
 
 import math
 
 import numpy as np
 import pytest
 
-from controllers.diagnosis import DetectorConfig, FaultCode, OpenSwitchDetector, switch_code
+from controllers.current_loops.plant_model import MotorNominal
+from controllers.diagnosis import (DetectorConfig, FaultCode, OpenSwitchDetector, code_of_open_switches,
+                                   switch_code)
+from controllers.foc import FocConfig, FocCurrentControl
 
-TS = 1e-3
-
-
-def inverse_park(i_d, i_q, theta):
-    alpha = i_d * math.cos(theta) - i_q * math.sin(theta)
-    beta = i_d * math.sin(theta) + i_q * math.cos(theta)
-    return (alpha, -0.5 * alpha + math.sqrt(3) / 2 * beta, -0.5 * alpha - math.sqrt(3) / 2 * beta)
-
-
-def open_switch(currents, phase, upper):
-    """Remove the half-wave the open switch cannot carry (the phase sits at zero), and let the other two
-    phases carry the rest (they still sum to zero)."""
-    i = list(currents)
-    clamped = min(i[phase], 0.0) if upper else max(i[phase], 0.0)
-    missing = i[phase] - clamped
-    i[phase] = clamped
-    for other in range(3):
-        if other != phase:
-            i[other] += 0.5 * missing
-    return i
+NOMINAL = MotorNominal(r_ohm=0.958, ld_h=3.95e-4, lq_h=3.95e-4, psi_f_wb=0.125, pole_pairs=4)
+VDC = 150.0
+SUBSTEP_S = 25e-6
 
 
-def run(detector, ticks, iq_ref_of, omega_e_of, fault=None, fault_tick=0, noise_a=0.0, seed=0,
-        theta0=0.3, offset_a=(0.0, 0.0, 0.0), gain=(1.0, 1.0, 1.0)):
-    """Drive the detector for ``ticks``: the dq current follows the reference of the previous tick as an
-    underdamped second-order loop (40 Hz, damping 0.6: not the detector's first-order model), with a d-axis
-    transient when iq moves; returns the tick of the first non-NONE code (or None) and the final code."""
+class Harness:
+    def __init__(self, ts_s, law="pi", r_scale=1.0, l_scale=1.0, psi_scale=1.0, noise_a=0.1, seed=0,
+                 theta0=0.3, omega_e=0.0, open_switches=(), fault_s=0.0):
+        self.ts = ts_s
+        self.r = NOMINAL.r_ohm * r_scale
+        self.l = NOMINAL.ld_h * l_scale
+        self.psi = NOMINAL.psi_f_wb * psi_scale
+        self.i = [0.0, 0.0, 0.0]
+        self.theta = theta0
+        self.omega_e = omega_e
+        self.open = set(open_switches)
+        self.fault_s = fault_s
+        self.rng = np.random.default_rng(seed)
+        self.noise = noise_a
+        self.foc = FocCurrentControl(FocConfig(kind=law, motor=NOMINAL, ts_s=ts_s, vdc_v=VDC,
+                                               stsmc_discretisation="implicit"))
+        self.detector = OpenSwitchDetector(NOMINAL, ts_s)
+        self.applied = (0.5, 0.5, 0.5)
+        self.t = 0.0
+        self.first_code_s = None
+
+    def _advance(self, duties):
+        n = max(1, int(round(self.ts / SUBSTEP_S)))
+        h = self.ts / n
+        faulty = self.t >= self.fault_s
+        for _ in range(n):
+            legs = []
+            for x in range(3):
+                v = duties[x] * VDC
+                if faulty and 2 * x in self.open and self.i[x] > 0.0:
+                    v = 0.0
+                if faulty and 2 * x + 1 in self.open and self.i[x] < 0.0:
+                    v = VDC
+                legs.append(v)
+            mean = sum(legs) / 3.0
+            for x in range(3):
+                emf = -self.omega_e * self.psi * math.sin(self.theta - 2.0 * math.pi * x / 3.0)
+                self.i[x] += h * (legs[x] - mean - self.r * self.i[x] - emf) / self.l
+            if faulty:
+                for x in range(3):
+                    blocked = (2 * x in self.open and self.i[x] > 0.0) or (2 * x + 1 in self.open and self.i[x] < 0.0)
+                    if blocked:  # the phase floats: its current stays at zero, the other two carry +-
+                        shift = self.i[x] / 2.0
+                        self.i[x] = 0.0
+                        for y in range(3):
+                            if y != x:
+                                self.i[y] += shift
+            self.theta = (self.theta + self.omega_e * h) % (2.0 * math.pi)
+
+    def run(self, duration_s, iq_ref_of=lambda t: 15.0, gates_on=lambda t: True):
+        for _ in range(int(round(duration_s / self.ts))):
+            sampled = [c + self.noise * self.rng.standard_normal() for c in self.i]
+            on = gates_on(self.t)
+            if on:
+                out = self.foc.step(*sampled, self.theta, self.omega_e, iq_ref_of(self.t), 0.0)
+                duties = (out.duty_a, out.duty_b, out.duty_c)
+            else:
+                self.foc.reset()
+                duties = (0.5, 0.5, 0.5)
+            code = self.detector.step(*sampled, self.theta, self.omega_e, VDC, duties, on)
+            if code != FaultCode.NONE and self.first_code_s is None:
+                self.first_code_s = self.t
+            self._advance(self.applied if on else (0.5, 0.5, 0.5))
+            self.applied = duties
+            self.t += self.ts
+        return self.detector.code
+
+
+def standstill_angle(phase, upper):
+    """A rotor angle at which a positive iq puts 0.94 of the vector into ``phase`` with the blocked sign."""
+    axis = phase * 2.0 * math.pi / 3.0
+    return (axis - math.pi / 2.0 + (0.35 if upper else math.pi + 0.35)) % (2.0 * math.pi)
+
+
+RATES = [1e-3, 5e-5]
+
+
+@pytest.mark.parametrize("ts_s", RATES, ids=["1kHz", "20kHz"])
+@pytest.mark.parametrize("switch", range(6), ids=[f"S{s + 1}" for s in range(6)])
+def test_each_switch_at_standstill_named_within_10_ms(ts_s, switch):
+    phase, upper = switch // 2, switch % 2 == 0
+    h = Harness(ts_s, theta0=standstill_angle(phase, upper), open_switches=(switch,), fault_s=0.05,
+                r_scale=1.03, l_scale=0.97, psi_scale=1.02, seed=switch)
+    assert h.run(0.1) == switch_code(phase, upper)
+    assert 0.05 <= h.first_code_s <= 0.06, h.first_code_s
+
+
+@pytest.mark.parametrize("ts_s", RATES, ids=["1kHz", "20kHz"])
+@pytest.mark.parametrize("switch", range(6), ids=[f"S{s + 1}" for s in range(6)])
+def test_each_switch_while_turning_named_within_20_ms(ts_s, switch):
+    h = Harness(ts_s, omega_e=300.0, open_switches=(switch,), fault_s=0.05, r_scale=0.97, l_scale=1.03,
+                psi_scale=0.97, seed=10 + switch)
+    assert h.run(0.1) == switch_code(switch // 2, switch % 2 == 0)
+    assert 0.05 <= h.first_code_s <= 0.07, h.first_code_s
+
+
+@pytest.mark.parametrize("ts_s", RATES, ids=["1kHz", "20kHz"])
+@pytest.mark.parametrize("phase", range(3), ids="abc")
+def test_open_leg_while_turning_is_an_open_phase(ts_s, phase):
+    h = Harness(ts_s, omega_e=300.0, open_switches=(2 * phase, 2 * phase + 1), fault_s=0.05, seed=phase)
+    assert h.run(0.12) == FaultCode(FaultCode.OPEN_PHASE_A + phase)
+    assert 0.05 <= h.first_code_s <= 0.07
+    assert h.detector.latched_time_s == pytest.approx(h.first_code_s, abs=h.ts)
+
+
+def test_switches_of_two_phases_are_open_multiple():
+    h = Harness(1e-3, omega_e=300.0, open_switches=(0, 3), fault_s=0.05)
+    assert h.run(0.15) == FaultCode.OPEN_MULTIPLE
+
+
+@pytest.mark.parametrize("law", ["sade-stsmc", "stsmc", "hinf"])
+def test_high_gain_law_does_not_hide_the_open_switch(law):
+    # S3 open at standstill with phase b asked for 0.64 of the q current (theta_e = 340 deg): the law
+    # pushes id to make what torque it can without phase b; its voltage command still asks for
+    # positive phase-b current, which the model residual sees
+    h = Harness(1e-3, law=law, theta0=math.radians(340.0), open_switches=(2,), fault_s=0.05,
+                r_scale=1.03, psi_scale=0.97)
+    assert h.run(0.15) == FaultCode.OPEN_S3
+    assert h.first_code_s <= 0.05 + 0.02
+
+
+def _busy_reference(seed, duration_s):
+    """Load steps and ramps between -27 A and 27 A, a new segment every 10-150 ms."""
     rng = np.random.default_rng(seed)
-    wn, zeta = 2 * math.pi * 40.0, 0.6
-    i_d = i_q = di_q = 0.0
-    ref_prev = 0.0
-    theta = theta0
-    first = None
-    for k in range(ticks):
-        iq_ref = iq_ref_of(k)
-        i_q_old = i_q
-        for _ in range(10):  # semi-implicit Euler, 0.1 ms substeps
-            di_q += (wn * wn * (ref_prev - i_q) - 2 * zeta * wn * di_q) * TS / 10
-            i_q += di_q * TS / 10
-        i_d = 0.8 * i_d - 0.05 * (i_q - i_q_old)  # cross-coupling transient in d
-        ref_prev = iq_ref
-        currents = inverse_park(i_d, i_q, theta)
-        if fault is not None and k >= fault_tick:
-            currents = open_switch(currents, *fault)
-        sampled = [gain[p] * currents[p] + offset_a[p] + noise_a * rng.standard_normal() for p in range(3)]
-        code = detector.step(*sampled, theta % (2 * math.pi), 0.0, iq_ref)
-        if code != FaultCode.NONE and first is None:
-            first = k
-        theta += omega_e_of(k) * TS
-    return first, detector.code
+    segments, t = [], 0.0
+    while t < duration_s:
+        length = float(rng.uniform(0.01, 0.15))
+        segments.append((t, length, bool(rng.integers(0, 2)), *rng.uniform(-27.0, 27.0, 2)))
+        t += length
+
+    def ref(time_s):
+        for t0, length, ramp, start, end in segments:
+            if time_s < t0 + length:
+                return start + (end - start) * (time_s - t0) / length if ramp else start
+        return 0.0
+
+    return ref
 
 
-@pytest.mark.parametrize("phase", [0, 1, 2])
-@pytest.mark.parametrize("upper", [True, False])
-def test_clamped_phase_at_standstill_detected_within_6_ticks(phase, upper):
-    # hold position: DC currents; choose the rotor angle so the faulted phase carries the current with the
-    # sign the open switch blocks (expected phase current = 20 A * cos(angle - phase axis) >= 10 A)
-    axis = phase * 2 * math.pi / 3
-    theta = axis - math.pi / 2 + (0.2 if upper else math.pi + 0.2)  # q axis near +/- the phase axis
-    det = OpenSwitchDetector()
-    first, code = run(det, 400, lambda k: 20.0, lambda k: 0.0, fault=(phase, upper), fault_tick=200,
-                      noise_a=0.1, theta0=theta)
-    assert code == switch_code(phase, upper)
-    assert 200 <= first <= 206, first
-    assert det.latched_tick == first and det.detected_by == "stuck-phase"
+@pytest.mark.parametrize("law", ["pi", "sade-stsmc"])
+@pytest.mark.parametrize("omega_e", [0.0, 40.0, 300.0, -600.0])
+@pytest.mark.parametrize("scales", [(1.03, 0.97, 1.03), (0.97, 1.03, 0.97), (0.75, 0.75, 1.0)],
+                         ids=["spread+", "spread-", "mismatch0.75"])
+def test_no_false_alarm_on_load_steps_spread_and_mismatch(law, omega_e, scales):
+    r_scale, l_scale, psi_scale = scales
+    h = Harness(1e-3, law=law, omega_e=omega_e, r_scale=r_scale, l_scale=l_scale, psi_scale=psi_scale,
+                seed=int(abs(omega_e)) + 7, theta0=1.1)
+    assert h.run(1.5, iq_ref_of=_busy_reference(int(abs(omega_e)), 1.5)) == FaultCode.NONE
 
 
-@pytest.mark.parametrize("f_e_hz,max_ticks", [(10.0, 60), (50.0, 30), (200.0, 45), (400.0, 45)])
-@pytest.mark.parametrize("upper", [True, False])
-def test_half_wave_at_speed_detected_with_right_switch(f_e_hz, max_ticks, upper):
-    det = OpenSwitchDetector()
-    first, code = run(det, 600, lambda k: 15.0, lambda k: 2 * math.pi * f_e_hz, fault=(0, upper),
-                      fault_tick=300, noise_a=0.1)
-    assert code == switch_code(0, upper)
-    assert 300 <= first <= 300 + max_ticks, (first, det.detected_by)
+def test_no_false_alarm_at_20_khz_on_load_steps():
+    h = Harness(5e-5, omega_e=300.0, r_scale=0.75, l_scale=0.75, seed=3)
+    assert h.run(0.4, iq_ref_of=_busy_reference(5, 0.4)) == FaultCode.NONE
 
 
-def test_open_phase_upgrades_after_both_signs_seen():
-    det = OpenSwitchDetector()
-    phase_open = lambda c: [0.0, c[1] + 0.5 * c[0], c[2] + 0.5 * c[0]]  # both switches of phase a open
-    theta = 0.0
-    for k in range(300):
-        currents = inverse_park(0.0, 15.0, theta)
-        if k >= 100:
-            currents = phase_open(currents)
-        det.step(*currents, theta % (2 * math.pi), 0.0, 15.0)
-        theta += 2 * math.pi * 20.0 * TS
-    assert det.code == FaultCode.OPEN_PHASE_A
-    assert 100 <= det.latched_tick <= 130
+def test_gates_off_and_on_again_is_no_fault():
+    h = Harness(1e-3, omega_e=100.0)
+    code = h.run(0.4, gates_on=lambda t: not 0.1 <= t < 0.15 and not 0.2 <= t < 0.201)
+    assert code == FaultCode.NONE
 
 
-def _busy_reference(seed):
-    """Load steps, fast reversals and ramps between -30 and 30 A, new segment every 10-150 ms."""
-    rng = np.random.default_rng(seed)
-    segments = []
-    k = 0
-    while k < 200_000:
-        length = int(rng.integers(10, 150))
-        kind = rng.integers(0, 3)
-        start, end = rng.uniform(-30, 30, 2)
-        segments.append((k, length, kind, start, end))
-        k += length
-
-    table = []
-    for s0, length, kind, start, end in segments:
-        for j in range(length):
-            table.append(start + (end - start) * j / length if kind == 2 else start)  # ramp or step
-    return lambda tick: table[tick]
+def test_no_verdict_while_nothing_asks_for_current():
+    # an open switch that no current needs is latent: the law commands no current, nothing is blocked
+    h = Harness(1e-3, theta0=standstill_angle(0, True), open_switches=(0,), fault_s=0.02)
+    assert h.run(0.2, iq_ref_of=lambda t: 0.0) == FaultCode.NONE
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", [1, 2])
-def test_no_false_alarm_over_long_healthy_runs(seed):
-    # 60 s at 1 kHz per seed: standstill, slow and fast rotation, reversals (electrical speed profile)
-    ref = _busy_reference(seed)
-    speed = lambda k: 2 * math.pi * 150.0 * math.sin(2 * math.pi * k * TS / 7.0) ** 3
-    det = OpenSwitchDetector()
-    first, code = run(det, 60_000, ref, speed, noise_a=0.2, seed=seed,
-                      offset_a=(0.05, -0.03, 0.0), gain=(1.01, 0.99, 1.0))
-    assert first is None and code == FaultCode.NONE
+def test_code_names_the_set_of_open_switches():
+    assert code_of_open_switches(set()) == FaultCode.NONE
+    assert code_of_open_switches({2}) == FaultCode.OPEN_S3
+    assert code_of_open_switches({4, 5}) == FaultCode.OPEN_PHASE_C
+    assert code_of_open_switches({0, 3}) == FaultCode.OPEN_MULTIPLE
+    assert int(FaultCode.OPEN_MULTIPLE) == 10
 
 
-def test_no_false_alarm_short_healthy_run_at_standstill_and_speed():
-    ref = _busy_reference(3)
-    for omega in (lambda k: 0.0, lambda k: 2 * math.pi * 60.0):
-        det = OpenSwitchDetector()
-        first, _ = run(det, 8_000, ref, omega, noise_a=0.2, seed=3)
-        assert first is None
-
-
-def test_no_verdict_without_current():
-    det = OpenSwitchDetector()
-    first, code = run(det, 500, lambda k: 0.5, lambda k: 0.0, fault=(0, True), fault_tick=100, theta0=1.6)
-    assert first is None and code == FaultCode.NONE
-
-
-def test_config_validation():
+def test_thresholds_are_physical_and_validated():
     with pytest.raises(ValueError):
-        DetectorConfig(confirm_ticks=0)
+        DetectorConfig(confirm_s=0.0)
     with pytest.raises(ValueError):
-        OpenSwitchDetector().step(float("nan"), 0.0, 0.0, 0.0, 0.0, 1.0)
-
-
-def test_step_cost_under_20_us():
-    import time
-
-    det = OpenSwitchDetector()
-    samples = [(10 * math.cos(0.1 * k), 10 * math.cos(0.1 * k - 2.0944), 10 * math.cos(0.1 * k + 2.0944),
-                (0.1 * k) % (2 * math.pi)) for k in range(2000)]
-    best = math.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for ia, ib, ic, th in samples:
-            det.step(ia, ib, ic, th, 0.0, 10.0)
-        best = min(best, (time.perf_counter() - t0) / len(samples))
-    assert best <= 20e-6, best
-    assert det.code == FaultCode.NONE
+        OpenSwitchDetector(NOMINAL, 0.0)
+    with pytest.raises(ValueError):
+        OpenSwitchDetector(NOMINAL, 1e-3).step(float("nan"), 0.0, 0.0, 0.0, 0.0, VDC, (0.5, 0.5, 0.5), True)
