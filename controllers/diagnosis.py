@@ -120,8 +120,15 @@ class DetectorConfig:
     def __post_init__(self) -> None:
         if self.computation_delay_samples < 0:
             raise ValueError("computation_delay_samples must be >= 0")
-        positive = ("observer_correction_s", "min_current_a", "confirm_s", "average_min_current_a",
-                    "average_threshold", "average_confirm_s", "average_max_window_s")
+        positive = (
+            "observer_correction_s",
+            "min_current_a",
+            "confirm_s",
+            "average_min_current_a",
+            "average_threshold",
+            "average_confirm_s",
+            "average_max_window_s",
+        )
         for name in positive:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -183,15 +190,24 @@ class OpenSwitchDetector:
         self.predicted = 0j  #: last prediction (alpha-beta, A)
 
     # ------------------------------------------------------------------ the sample
-    def step(self, ia_a: float, ib_a: float, ic_a: float, theta_e_rad: float, omega_e_rad_s: float,
-             vdc_v: float, duties: tuple[float, float, float], gates_on: bool, fresh: bool = True) -> FaultCode:
+    def step(
+        self,
+        ia_a: float,
+        ib_a: float,
+        ic_a: float,
+        theta_e_rad: float,
+        omega_e_rad_s: float,
+        vdc_v: float,
+        duties: tuple[float, float, float],
+        gates_on: bool,
+        fresh: bool = True,
+    ) -> FaultCode:
         """One current sample: the sampled phase currents (A), electrical angle (rad) and speed (rad/s),
         the DC link (V), the duties (0..1, legs a b c) the ECU commands at this sample and whether its
         gates are on; ``fresh`` False = a held (repeated) sample. Returns the latched fault code."""
         values = (ia_a, ib_a, ic_a, theta_e_rad, omega_e_rad_s, vdc_v, duties[0], duties[1], duties[2])
         if not all(math.isfinite(v) for v in values):
             raise ValueError("detector inputs must be finite")
-        c = self.config
         h = self.sample_period_s
         # the command that acted over the interval that ended at this sample
         applied = self._commands[0] if len(self._commands) == self._commands.maxlen else None
@@ -204,8 +220,14 @@ class OpenSwitchDetector:
             (da, db, dc), _, vdc_applied = applied
             v = vdc_applied * complex((2.0 * da - db - dc) / 3.0, (db - dc) * _INV_SQRT3)
             a = self._a
-            emf = (1j * omega * self._psi_over_l * cmath.exp(1j * self._theta_prev)
-                   * (cmath.exp(1j * omega * h) - a) / complex(self._inv_tau, omega))
+            emf = (
+                1j
+                * omega
+                * self._psi_over_l
+                * cmath.exp(1j * self._theta_prev)
+                * (cmath.exp(1j * omega * h) - a)
+                / complex(self._inv_tau, omega)
+            )
             pred = a * estimate + (1.0 - a) * v / self._r - emf
             residual = i_meas - pred
             self.predicted, self.residual = pred, residual
@@ -221,8 +243,9 @@ class OpenSwitchDetector:
         return self.code
 
     # ------------------------------------------------------------------ method 1: blocked phase
-    def _blocked_update(self, measured: tuple[float, float, float], mag_meas: float, pred: complex,
-                        residual: complex) -> None:
+    def _blocked_update(
+        self, measured: tuple[float, float, float], mag_meas: float, pred: complex, residual: complex
+    ) -> None:
         c = self.config
         h = self.sample_period_s
         evidence = self._evidence
@@ -236,8 +259,10 @@ class OpenSwitchDetector:
             single = abs(residual - along * axis) <= off_axis_limit  # the residual lies on this phase's axis
             near_zero = single and -zero_limit <= measured[phase] <= zero_limit
             p = predicted[phase]
-            for switch, blocked in ((2 * phase, near_zero and p >= exp_limit),
-                                    (2 * phase + 1, near_zero and p <= -exp_limit)):
+            for switch, blocked in (
+                (2 * phase, near_zero and p >= exp_limit),
+                (2 * phase + 1, near_zero and p <= -exp_limit),
+            ):
                 if blocked:
                     evidence[switch] += h
                     if evidence[switch] >= c.confirm_s:

@@ -33,12 +33,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import statistics
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -60,7 +59,10 @@ HEALTHY = {
 }
 ACTIVE_A = 1.0  #: the twin carries at least this in the faulted phase, with the blocked sign, A
 CLAMPED_A = 0.05  #: and the faulty run holds it within this of zero, A
-FAULT_CODES = {**{s: 1 + i for i, s in enumerate(SWITCHES)}, **{f"leg_{p}": 7 + i for i, p in enumerate(LEGS)}}
+FAULT_CODES = {
+    **{s: 1 + i for i, s in enumerate(SWITCHES)},
+    **{f"leg_{p}": 7 + i for i, p in enumerate(LEGS)},
+}
 
 
 @dataclass
@@ -109,8 +111,9 @@ def run_job(job: Job) -> Result:
     t0 = time.perf_counter()
     bench.run()
     e1, e2 = bench.nodes["ecu1"], bench.nodes["ecu2"]
-    return Result(job, e1.fault_code, e1.fault_tick, e2.fault_code, e2.fault_tick, currents,
-                  time.perf_counter() - t0)
+    return Result(
+        job, e1.fault_code, e1.fault_tick, e2.fault_code, e2.fault_tick, currents, time.perf_counter() - t0
+    )
 
 
 def fault_entries(target: str, t: float) -> str:
@@ -129,11 +132,33 @@ def make_jobs(args) -> list[Job]:
                 continue
             for seed in range(1, args.seeds + 1):
                 over = common + [f'controller="{law}"', f"duration_s={duration!r}"]
-                jobs.append(Job("fault", path, over + ["faults=[]"], law, seed, cond, "", t_fault, True,
-                                f"twin {cond}"))
+                jobs.append(
+                    Job(
+                        "fault",
+                        path,
+                        over + ["faults=[]"],
+                        law,
+                        seed,
+                        cond,
+                        "",
+                        t_fault,
+                        True,
+                        f"twin {cond}",
+                    )
+                )
                 for target in targets:
-                    jobs.append(Job("fault", path, over + [fault_entries(target, t_fault)], law, seed, cond,
-                                    target, t_fault))
+                    jobs.append(
+                        Job(
+                            "fault",
+                            path,
+                            over + [fault_entries(target, t_fault)],
+                            law,
+                            seed,
+                            cond,
+                            target,
+                            t_fault,
+                        )
+                    )
         for name, (path, duration) in HEALTHY.items():
             for seed in range(1, args.healthy_seeds + 1):
                 over = common + [f'controller="{law}"', f"duration_s={duration!r}"]
@@ -141,8 +166,12 @@ def make_jobs(args) -> list[Job]:
         if args.dead_time_s > 0:
             for name in ("e1", "e2"):
                 path, duration = HEALTHY[name]
-                over = common + [f'controller="{law}"', f"duration_s={duration!r}", 'plant.model="switching"',
-                                 f"inverter.dead_time_s={args.dead_time_s!r}"]
+                over = common + [
+                    f'controller="{law}"',
+                    f"duration_s={duration!r}",
+                    'plant.model="switching"',
+                    f"inverter.dead_time_s={args.dead_time_s!r}",
+                ]
                 jobs.append(Job("healthy", path, over, law, 1, label=f"{name} switch-level dead time"))
     return jobs
 
@@ -166,23 +195,41 @@ def analyse(results: list[Result], tick_s: float) -> dict:
     for r in results:
         j = r.job
         if j.kind == "healthy" or j.twin:
-            healthy.append({"law": j.law, "label": j.label, "seed": j.seed,
-                            "alarms": int(bool(r.ecu1_code)) + int(bool(r.ecu2_code)),
-                            "codes": [r.ecu1_code, r.ecu2_code]})
+            healthy.append(
+                {
+                    "law": j.law,
+                    "label": j.label,
+                    "seed": j.seed,
+                    "alarms": int(bool(r.ecu1_code)) + int(bool(r.ecu2_code)),
+                    "codes": [r.ecu1_code, r.ecu2_code],
+                }
+            )
             continue
         twin = twins[(j.law, j.condition, j.seed)]
         k_fault = int(round(j.fault_t / tick_s))
         active = first_blocked_tick(r.currents, twin.currents, j.target, k_fault)
         expected = FAULT_CODES[j.target]
-        entry = {"law": j.law, "condition": j.condition, "seed": j.seed, "target": j.target,
-                 "code": r.ecu1_code, "expected": expected, "ecu2_code": r.ecu2_code,
-                 "active_tick": active, "fault_tick": k_fault,
-                 "latency_s": (r.ecu1_tick - k_fault) * tick_s if r.ecu1_tick is not None else None,
-                 "latency_from_active_s": (r.ecu1_tick - active) * tick_s
-                 if r.ecu1_tick is not None and active is not None else None}
+        entry = {
+            "law": j.law,
+            "condition": j.condition,
+            "seed": j.seed,
+            "target": j.target,
+            "code": r.ecu1_code,
+            "expected": expected,
+            "ecu2_code": r.ecu2_code,
+            "active_tick": active,
+            "fault_tick": k_fault,
+            "latency_s": (r.ecu1_tick - k_fault) * tick_s if r.ecu1_tick is not None else None,
+            "latency_from_active_s": (r.ecu1_tick - active) * tick_s
+            if r.ecu1_tick is not None and active is not None
+            else None,
+        }
         if active is None:
-            entry["outcome"] = "latent" if not r.ecu1_code else ("latent, code " + ("right" if r.ecu1_code == expected
-                                                                                    else "WRONG"))
+            entry["outcome"] = (
+                "latent"
+                if not r.ecu1_code
+                else ("latent, code " + ("right" if r.ecu1_code == expected else "WRONG"))
+            )
         elif not r.ecu1_code:
             entry["outcome"] = "MISSED"
         else:
@@ -201,13 +248,17 @@ def _fmt_ms(values: list[float]) -> str:
 def summary(data: dict) -> str:
     lines = []
     faulty = data["faulty"]
-    lines.append("| law | condition | fault | runs | active | right code | wrong | missed | latent | "
-                 "latency from fault, median / max (ms) | from activity, median / max (ms) | ECU2 alarms |")
+    lines.append(
+        "| law | condition | fault | runs | active | right code | wrong | missed | latent | "
+        "latency from fault, median / max (ms) | from activity, median / max (ms) | ECU2 alarms |"
+    )
     lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for law in LAWS:
         for cond in CONDITIONS:
-            for group, pick in (("switch", lambda e: not e["target"].startswith("leg_")),
-                                ("leg", lambda e: e["target"].startswith("leg_"))):
+            for group, pick in (
+                ("switch", lambda e: not e["target"].startswith("leg_")),
+                ("leg", lambda e: e["target"].startswith("leg_")),
+            ):
                 rows = [e for e in faulty if e["law"] == law and e["condition"] == cond and pick(e)]
                 if not rows:
                     continue
@@ -218,9 +269,11 @@ def summary(data: dict) -> str:
                 latent = [e for e in rows if e["active_tick"] is None]
                 lat = [e["latency_s"] for e in right]
                 lat_a = [e["latency_from_active_s"] for e in right]
-                lines.append(f"| {law} | {cond} | {'S1..S6' if group == 'switch' else 'legs a, b, c'} | {len(rows)} | "
-                             f"{len(act)} | {len(right)} | {len(wrong)} | {len(missed)} | {len(latent)} | "
-                             f"{_fmt_ms(lat)} | {_fmt_ms(lat_a)} | {sum(1 for e in rows if e['ecu2_code'])} |")
+                lines.append(
+                    f"| {law} | {cond} | {'S1..S6' if group == 'switch' else 'legs a, b, c'} | {len(rows)} | "
+                    f"{len(act)} | {len(right)} | {len(wrong)} | {len(missed)} | {len(latent)} | "
+                    f"{_fmt_ms(lat)} | {_fmt_ms(lat_a)} | {sum(1 for e in rows if e['ecu2_code'])} |"
+                )
     healthy = data["healthy"]
     lines.append("")
     lines.append("| healthy runs | runs | drives | false alarms |")
@@ -237,11 +290,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5, help="seeds 1..N of the faulty runs")
     parser.add_argument("--healthy-seeds", type=int, default=5, help="seeds 1..N of each healthy scenario")
-    parser.add_argument("--tick-s", type=float, default=1e-3, help="bench tick = current-loop sample period, s")
+    parser.add_argument(
+        "--tick-s", type=float, default=1e-3, help="bench tick = current-loop sample period, s"
+    )
     parser.add_argument("--no-legs", dest="legs", action="store_false", help="leave out the open legs")
     parser.add_argument("--conditions", nargs="*", choices=tuple(CONDITIONS), help="only these conditions")
-    parser.add_argument("--dead-time-s", type=float, default=0.0,
-                        help="also run e1 and e2 per law with the switch-level inverter and this dead time")
+    parser.add_argument(
+        "--dead-time-s",
+        type=float,
+        default=0.0,
+        help="also run e1 and e2 per law with the switch-level inverter and this dead time",
+    )
     parser.add_argument("--jobs", type=int, default=2, help="worker processes")
     parser.add_argument("--json", type=Path, help="write every run's outcome here")
     args = parser.parse_args(argv)
@@ -255,7 +314,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"\r{i + 1}/{len(jobs)} runs", end="", file=sys.stderr)
     wall = time.perf_counter() - t0
     data = analyse(results, args.tick_s)
-    data["command"] = "python scripts/measure_detection.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    data["command"] = "python scripts/measure_detection.py " + " ".join(
+        argv if argv is not None else sys.argv[1:]
+    )
     data["runs"] = len(jobs)
     data["wall_s"] = wall
     print(f"\n{len(jobs)} runs at tick_s = {args.tick_s:g} s in {wall:.0f} s wall ({args.jobs} processes)")

@@ -17,14 +17,19 @@ from __future__ import annotations
 import threading
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.protocol import Protocol
-
-BENCH_WAITING, BENCH_RUNNING, BENCH_STOPPING = 0, 1, 2
-NODE_READY = 1
+from emulator.protocol.bench import (
+    BENCH_RUNNING,
+    BENCH_STOPPING,
+    BENCH_WAITING,
+    NODE_READY,
+    PROTOCOL_VERSION,
+    BenchTickDecoder,
+)
 
 
 @dataclass
@@ -43,9 +48,17 @@ class HostStats:
 class NodeHost:
     """Runs a non-clock node (ecu, supervisor, injector) on a bus until the bench stops."""
 
-    def __init__(self, logic: NodeLogic, bus, *, realtime: bool, lockstep_timeout_s: float,
-                 stop_event: threading.Event | None = None, hello_name: str | None = None,
-                 poll_s: float = 0.01) -> None:
+    def __init__(
+        self,
+        logic: NodeLogic,
+        bus,
+        *,
+        realtime: bool,
+        lockstep_timeout_s: float,
+        stop_event: threading.Event | None = None,
+        hello_name: str | None = None,
+        poll_s: float = 0.01,
+    ) -> None:
         self.logic = logic
         self.bus = bus
         self.proto: Protocol = logic.proto
@@ -58,15 +71,20 @@ class NodeHost:
         self.bench_state = BENCH_WAITING
         self.frozen_until = 0.0
         self.killed = False
-        self._tick_id = self.proto.frame_id("PLANT_Tick")
+        self._tick_decoder = BenchTickDecoder(self.proto)
 
     # ------------------------------------------------------------------ sending
     def send(self, outgoing: list[Outgoing]) -> None:
         import can
 
         for out in outgoing:
-            msg = can.Message(arbitration_id=out.frame_id, data=out.data, is_extended_id=False,
-                              is_fd=out.is_fd, bitrate_switch=out.is_fd)
+            msg = can.Message(
+                arbitration_id=out.frame_id,
+                data=out.data,
+                is_extended_id=False,
+                is_fd=out.is_fd,
+                bitrate_switch=out.is_fd,
+            )
             try:
                 self.bus.send(msg)
                 self.stats.frames_sent += 1
@@ -83,17 +101,20 @@ class NodeHost:
             return None
 
     def _on_bench_tick(self, data: bytes) -> None:
-        signals = self.proto.codec("PLANT_Tick").decode(data)
-        state = int(signals["BenchState"])
+        bench_tick = self._tick_decoder.decode(data)
+        state = bench_tick.state
         if state == BENCH_WAITING and self.bench_state == BENCH_WAITING:
             outgoing = list(self._guard(self.logic.on_handshake) or [])
             if self.hello_name is not None:
-                outgoing.append(self.logic.encode(self.hello_name, {"NodeState": NODE_READY,
-                                                                    "ProtocolVersion": 1}))
+                outgoing.append(
+                    self.logic.encode(
+                        self.hello_name, {"NodeState": NODE_READY, "ProtocolVersion": PROTOCOL_VERSION}
+                    )
+                )
             self.send(outgoing)
         elif state == BENCH_RUNNING:
             self.bench_state = BENCH_RUNNING
-            self._guard(self.logic.on_bench_tick, int(signals["Tick"]))
+            self._guard(self.logic.on_bench_tick, bench_tick.tick)
         elif state == BENCH_STOPPING:
             self.bench_state = BENCH_STOPPING
 
@@ -115,7 +136,7 @@ class NodeHost:
                 self.frozen_until = 0.0
             msg = self.bus.recv(timeout=self.poll_s)
             if msg is not None and not msg.is_error_frame and not msg.is_remote_frame:
-                if msg.arbitration_id == self._tick_id and not msg.is_extended_id:
+                if self._tick_decoder.matches(msg.arbitration_id, msg.is_extended_id):
                     try:
                         self._on_bench_tick(bytes(msg.data))
                     except ProtocolError:

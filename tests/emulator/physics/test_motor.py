@@ -9,7 +9,7 @@ import pytest
 
 from emulator.physics.parameters import PlantParams, VehicleParams
 from emulator.physics.plant import Plant
-from physics_harness import SQRT3, constant_speed_params, feedforward_duties, run_open_loop
+from tests.emulator.physics.physics_harness import SQRT3, constant_speed_params
 
 
 def _duties_from_dq(params, theta_e, vd, vq):
@@ -66,8 +66,10 @@ def _energy_run(params, steps, dq_cmd, ext):
     damp = (mech.c_m1, mech.c_m2)
 
     def stored(tv):
-        mag = sum(0.75 * (mo.Ld * tv[f"m{i}_id"] ** 2 + mo.Lq * tv[f"m{i}_iq"] ** 2)
-                  for i, mo in zip((1, 2), motors))
+        mag = sum(
+            0.75 * (mo.Ld * tv[f"m{i}_id"] ** 2 + mo.Lq * tv[f"m{i}_iq"] ** 2)
+            for i, mo in zip((1, 2), motors)
+        )
         kin = sum(0.5 * mo.J * tv[f"m{i}_omega_m"] ** 2 for i, mo in zip((1, 2), motors))
         kin += 0.5 * m_eff * tv["rack_v"] ** 2
         pot = sum(0.5 * k * (tv[f"m{i}_theta_m"] - ratio * tv["rack_x"]) ** 2 for i, k in zip((1, 2), stiff))
@@ -94,8 +96,12 @@ def _energy_run(params, steps, dq_cmd, ext):
             pre = f"m{i}_"
             i_d = 0.5 * (before[pre + "id"] + after[pre + "id"])
             i_q = 0.5 * (before[pre + "iq"] + after[pre + "iq"])
-            sq = 0.5 * (before[pre + "id"] ** 2 + after[pre + "id"] ** 2 + before[pre + "iq"] ** 2
-                        + after[pre + "iq"] ** 2)
+            sq = 0.5 * (
+                before[pre + "id"] ** 2
+                + after[pre + "id"] ** 2
+                + before[pre + "iq"] ** 2
+                + after[pre + "iq"] ** 2
+            )
             e["input"] += 1.5 * (after[pre + "vd"] * i_d + after[pre + "vq"] * i_q) * h
             e["copper"] += 1.5 * mo.R * sq * h
             e["external"] += ext[i - 1] * 0.5 * (before[pre + "omega_m"] + after[pre + "omega_m"]) * h
@@ -143,7 +149,7 @@ def test_mismatch_keeps_tau_and_raises_dc_gain():
     duties = _duties_from_dq(params, 0.0, 10.0, 0.0)
     dt = 1e-5
     t, i1, i2 = [], [], []
-    for k in range(400):  # 4 ms = 10 tau
+    for _k in range(400):  # 4 ms = 10 tau
         plant.step(duties, True, duties, True, 0.0, 0.0, dt)
         t.append(plant.t_s)
         i1.append(plant.currents(1)[0])

@@ -14,8 +14,13 @@ import numpy as np
 import pytest
 
 from controllers.current_loops.plant_model import MotorNominal
-from controllers.diagnosis import (DetectorConfig, FaultCode, OpenSwitchDetector, code_of_open_switches,
-                                   switch_code)
+from controllers.diagnosis import (
+    DetectorConfig,
+    FaultCode,
+    OpenSwitchDetector,
+    code_of_open_switches,
+    switch_code,
+)
 from controllers.foc import FocConfig, FocCurrentControl
 
 NOMINAL = MotorNominal(r_ohm=0.958, ld_h=3.95e-4, lq_h=3.95e-4, psi_f_wb=0.125, pole_pairs=4)
@@ -24,8 +29,20 @@ SUBSTEP_S = 25e-6
 
 
 class Harness:
-    def __init__(self, ts_s, law="pi", r_scale=1.0, l_scale=1.0, psi_scale=1.0, noise_a=0.1, seed=0,
-                 theta0=0.3, omega_e=0.0, open_switches=(), fault_s=0.0):
+    def __init__(
+        self,
+        ts_s,
+        law="pi",
+        r_scale=1.0,
+        l_scale=1.0,
+        psi_scale=1.0,
+        noise_a=0.1,
+        seed=0,
+        theta0=0.3,
+        omega_e=0.0,
+        open_switches=(),
+        fault_s=0.0,
+    ):
         self.ts = ts_s
         self.r = NOMINAL.r_ohm * r_scale
         self.l = NOMINAL.ld_h * l_scale
@@ -37,8 +54,9 @@ class Harness:
         self.fault_s = fault_s
         self.rng = np.random.default_rng(seed)
         self.noise = noise_a
-        self.foc = FocCurrentControl(FocConfig(kind=law, motor=NOMINAL, ts_s=ts_s, vdc_v=VDC,
-                                               stsmc_discretisation="implicit"))
+        self.foc = FocCurrentControl(
+            FocConfig(kind=law, motor=NOMINAL, tick_s=ts_s, vdc_v=VDC, stsmc_discretisation="implicit")
+        )
         self.detector = OpenSwitchDetector(NOMINAL, ts_s)
         self.applied = (0.5, 0.5, 0.5)
         self.t = 0.0
@@ -63,7 +81,9 @@ class Harness:
                 self.i[x] += h * (legs[x] - mean - self.r * self.i[x] - emf) / self.l
             if faulty:
                 for x in range(3):
-                    blocked = (2 * x in self.open and self.i[x] > 0.0) or (2 * x + 1 in self.open and self.i[x] < 0.0)
+                    blocked = (2 * x in self.open and self.i[x] > 0.0) or (
+                        2 * x + 1 in self.open and self.i[x] < 0.0
+                    )
                     if blocked:  # the phase floats: its current stays at zero, the other two carry +-
                         shift = self.i[x] / 2.0
                         self.i[x] = 0.0
@@ -104,8 +124,16 @@ RATES = [1e-3, 5e-5]
 @pytest.mark.parametrize("switch", range(6), ids=[f"S{s + 1}" for s in range(6)])
 def test_each_switch_at_standstill_named_within_10_ms(ts_s, switch):
     phase, upper = switch // 2, switch % 2 == 0
-    h = Harness(ts_s, theta0=standstill_angle(phase, upper), open_switches=(switch,), fault_s=0.05,
-                r_scale=1.03, l_scale=0.97, psi_scale=1.02, seed=switch)
+    h = Harness(
+        ts_s,
+        theta0=standstill_angle(phase, upper),
+        open_switches=(switch,),
+        fault_s=0.05,
+        r_scale=1.03,
+        l_scale=0.97,
+        psi_scale=1.02,
+        seed=switch,
+    )
     assert h.run(0.1) == switch_code(phase, upper)
     assert 0.05 <= h.first_code_s <= 0.06, h.first_code_s
 
@@ -113,8 +141,16 @@ def test_each_switch_at_standstill_named_within_10_ms(ts_s, switch):
 @pytest.mark.parametrize("ts_s", RATES, ids=["1kHz", "20kHz"])
 @pytest.mark.parametrize("switch", range(6), ids=[f"S{s + 1}" for s in range(6)])
 def test_each_switch_while_turning_named_within_20_ms(ts_s, switch):
-    h = Harness(ts_s, omega_e=300.0, open_switches=(switch,), fault_s=0.05, r_scale=0.97, l_scale=1.03,
-                psi_scale=0.97, seed=10 + switch)
+    h = Harness(
+        ts_s,
+        omega_e=300.0,
+        open_switches=(switch,),
+        fault_s=0.05,
+        r_scale=0.97,
+        l_scale=1.03,
+        psi_scale=0.97,
+        seed=10 + switch,
+    )
     assert h.run(0.1) == switch_code(switch // 2, switch % 2 == 0)
     assert 0.05 <= h.first_code_s <= 0.07, h.first_code_s
 
@@ -138,8 +174,15 @@ def test_high_gain_law_does_not_hide_the_open_switch(law):
     # S3 open at standstill with phase b asked for 0.64 of the q current (theta_e = 340 deg): the law
     # pushes id to make what torque it can without phase b; its voltage command still asks for
     # positive phase-b current, which the model residual sees
-    h = Harness(1e-3, law=law, theta0=math.radians(340.0), open_switches=(2,), fault_s=0.05,
-                r_scale=1.03, psi_scale=0.97)
+    h = Harness(
+        1e-3,
+        law=law,
+        theta0=math.radians(340.0),
+        open_switches=(2,),
+        fault_s=0.05,
+        r_scale=1.03,
+        psi_scale=0.97,
+    )
     assert h.run(0.15) == FaultCode.OPEN_S3
     assert h.first_code_s <= 0.05 + 0.02
 
@@ -164,12 +207,23 @@ def _busy_reference(seed, duration_s):
 
 @pytest.mark.parametrize("law", ["pi", "sade-stsmc"])
 @pytest.mark.parametrize("omega_e", [0.0, 40.0, 300.0, -600.0])
-@pytest.mark.parametrize("scales", [(1.03, 0.97, 1.03), (0.97, 1.03, 0.97), (0.75, 0.75, 1.0)],
-                         ids=["spread+", "spread-", "mismatch0.75"])
+@pytest.mark.parametrize(
+    "scales",
+    [(1.03, 0.97, 1.03), (0.97, 1.03, 0.97), (0.75, 0.75, 1.0)],
+    ids=["spread+", "spread-", "mismatch0.75"],
+)
 def test_no_false_alarm_on_load_steps_spread_and_mismatch(law, omega_e, scales):
     r_scale, l_scale, psi_scale = scales
-    h = Harness(1e-3, law=law, omega_e=omega_e, r_scale=r_scale, l_scale=l_scale, psi_scale=psi_scale,
-                seed=int(abs(omega_e)) + 7, theta0=1.1)
+    h = Harness(
+        1e-3,
+        law=law,
+        omega_e=omega_e,
+        r_scale=r_scale,
+        l_scale=l_scale,
+        psi_scale=psi_scale,
+        seed=int(abs(omega_e)) + 7,
+        theta0=1.1,
+    )
     assert h.run(1.5, iq_ref_of=_busy_reference(int(abs(omega_e)), 1.5)) == FaultCode.NONE
 
 
