@@ -23,7 +23,9 @@ that is what this detector compares with the measurement.
      off_axis_fraction |r|``): one floating leg changes only its own leg voltage, so the current it
      takes away is along its own axis, and the other two phases carry what the model says;
    - the predicted phase current is a substantial part of the predicted vector:
-     ``|i_x,pred| >= max(min_current_a, predicted_fraction |i_pred|)``,
+     ``|i_x,pred| >= max(min_current_a + i_err, predicted_fraction |i_pred|)``, where ``i_err`` is
+     the current the inverter's unmodelled voltage error (``inverter_voltage_error_v``: dead time) can
+     make through the observer (below it a dead-time zone looks like a floating phase),
    - and the measured phase current stays near zero:
      ``|i_x,meas| <= zero_band_a + zero_fraction |i_meas|``.
    A healthy drive meets these together only with a model error of about half the current vector
@@ -39,7 +41,8 @@ that is what this detector compares with the measurement.
    and average out over a revolution; a missing half-wave does not. ``eps_x = sum(r_x |dtheta|) /
    sum(|i_pred| |dtheta|)``; the phase with the largest ``|eps|`` is the suspect if ``|eps| >=
    average_threshold`` (negative: upper switch) and the window's mean predicted current is at least
-   ``min_current_a``; the verdict must hold for ``average_confirm_s``.
+   ``average_min_current_a`` and the mean residual exceeds ``i_err``; the verdict must hold for
+   ``average_confirm_s``.
 
 Isolation: the first confirmed switch latches ``open_Sx`` (``latched_tick`` and ``latched_time_s``
 stay that first report). The detector keeps watching: both switches of one phase confirmed is
@@ -116,6 +119,9 @@ class DetectorConfig:
     average_min_current_a: float = 1.0  #: smallest mean predicted current of a window with a verdict, A
     average_confirm_s: float = 2e-3  #: time the same average verdict must hold, s
     average_max_window_s: float = 0.1  #: longest window (slower turning: no average verdict), s
+    #: largest phase-voltage error of the inverter that the model leaves out (dead time: 4/3 vdc t_dead
+    #: f_pwm), V; the current it can make is added to ``min_current_a`` (0 for an ideal inverter)
+    inverter_voltage_error_v: float = 0.0
 
     def __post_init__(self) -> None:
         if self.computation_delay_samples < 0:
@@ -136,8 +142,8 @@ class DetectorConfig:
         fractions = (self.zero_fraction, self.off_axis_fraction)
         if not 0.0 < self.predicted_fraction <= 1.0 or not all(0.0 <= f < 1.0 for f in fractions):
             raise ValueError("predicted_fraction in (0, 1], zero_fraction and off_axis_fraction in [0, 1)")
-        if not (self.zero_band_a >= 0.0 and self.decay_ratio >= 0.0):
-            raise ValueError("zero_band_a and decay_ratio must be >= 0")
+        if not (self.zero_band_a >= 0.0 and self.decay_ratio >= 0.0 and self.inverter_voltage_error_v >= 0.0):
+            raise ValueError("zero_band_a, decay_ratio and inverter_voltage_error_v must be >= 0")
 
 
 def _phases(x: complex) -> tuple[float, float, float]:
@@ -167,6 +173,10 @@ class OpenSwitchDetector:
         self._inv_tau = motor.r_ohm / l_h
         self._a = math.exp(-h * self._inv_tau)
         self._gain = 1.0 - math.exp(-h / self.config.observer_correction_s)
+        # steady prediction error per volt of unmodelled voltage: (1 - a) / (1 - a (1 - g)) / R
+        steady = (1.0 - self._a) / (1.0 - self._a * (1.0 - self._gain)) / self._r
+        self._inverter_error_a = steady * self.config.inverter_voltage_error_v
+        self._min_predicted_a = self.config.min_current_a + self._inverter_error_a
         self.reset()
 
     def reset(self) -> None:
@@ -250,7 +260,7 @@ class OpenSwitchDetector:
         h = self.sample_period_s
         evidence = self._evidence
         predicted = _phases(pred)
-        exp_limit = max(c.min_current_a, c.predicted_fraction * abs(pred))
+        exp_limit = max(self._min_predicted_a, c.predicted_fraction * abs(pred))
         zero_limit = c.zero_band_a + c.zero_fraction * mag_meas
         off_axis_limit = c.zero_band_a + c.off_axis_fraction * abs(residual)
         for phase in range(3):
@@ -298,7 +308,8 @@ class OpenSwitchDetector:
             return
         eps = [sums[1 + p] / sums[4] for p in range(3)]
         worst = max(range(3), key=lambda p: abs(eps[p]))
-        if abs(eps[worst]) < c.average_threshold:
+        # the mean residual must be a part of the current and more than the inverter's error can make
+        if abs(eps[worst]) < c.average_threshold or abs(sums[1 + worst]) < self._inverter_error_a * sums[0]:
             self._average_verdict(None)
             return
         self._average_verdict(2 * worst + (0 if eps[worst] < 0.0 else 1))

@@ -123,13 +123,15 @@ def fault_entries(target: str, t: float) -> str:
 
 
 def make_jobs(args) -> list[Job]:
-    common = ['isolation="detected"', "ecu.detector=true", f"tick_s={args.tick_s!r}"]
+    common = ['isolation="detected"', "ecu.detector=true", f"tick_s={args.tick_s!r}", *args.set]
     jobs: list[Job] = []
-    targets = list(SWITCHES) + ([f"leg_{p}" for p in LEGS] if args.legs else [])
+    targets = list(args.switches or SWITCHES) + ([f"leg_{p}" for p in LEGS] if args.legs else [])
     for law in LAWS:
         for cond, (path, t_fault, duration) in CONDITIONS.items():
             if args.conditions and cond not in args.conditions:
                 continue
+            if args.observe_s > 0:
+                duration = t_fault + args.observe_s
             for seed in range(1, args.seeds + 1):
                 over = common + [f'controller="{law}"', f"duration_s={duration!r}"]
                 jobs.append(
@@ -286,6 +288,37 @@ def summary(data: dict) -> str:
     return "\n".join(lines)
 
 
+def paper_tables(work: Path, n_seeds: int, jobs: int) -> str:
+    """Tables 4 and 5 (e3, e4) with isolation = detected beside the paper's oracle isolation, through the
+    paper pipeline's own runs and tables (offline bench, the same seeds), as markdown."""
+    from emulator.paper import report, tables
+    from emulator.paper.experiments import EXPERIMENTS, cases
+    from emulator.paper.runs import BenchChoice, RunSpec, run_all
+
+    chosen = [c for c in cases(("main", "detected")) if EXPERIMENTS[c.experiment].kind == "fault"]
+    specs = [
+        RunSpec(c, s, str(work / "runs" / c.case_id / f"seed{s}"))
+        for c in chosen
+        for s in range(1, n_seeds + 1)
+    ]
+    results = run_all(specs, BenchChoice(mode="offline"), jobs=jobs)
+    (work / "results.json").write_text(json.dumps({"results": results}, indent=1) + "\n", encoding="utf-8")
+    lines = []
+    for key in ("e3", "e4"):
+        exp = EXPERIMENTS[key]
+        oracle = tables.means(tables.fault_stats(results, key, "main"))
+        lines += [
+            f"#### Table {exp.table} ({key}) with isolation = detected (oracle means in parentheses)",
+            "",
+        ]
+        lines += tables.fault_table(results, key, "detected", reference=oracle) + [""]
+        lines += (
+            ["Detection (latency from the injected fault):", ""] + tables.detection_table(results, key) + [""]
+        )
+        lines += report._flattery_lines(results, key) + [""]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5, help="seeds 1..N of the faulty runs")
@@ -294,6 +327,14 @@ def main(argv: list[str] | None = None) -> int:
         "--tick-s", type=float, default=1e-3, help="bench tick = current-loop sample period, s"
     )
     parser.add_argument("--no-legs", dest="legs", action="store_false", help="leave out the open legs")
+    parser.add_argument("--switches", nargs="*", choices=SWITCHES, help="only these switches")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help='scenario override for every run (e.g. plant.model="switching")',
+    )
     parser.add_argument("--conditions", nargs="*", choices=tuple(CONDITIONS), help="only these conditions")
     parser.add_argument(
         "--dead-time-s",
@@ -301,9 +342,26 @@ def main(argv: list[str] | None = None) -> int:
         default=0.0,
         help="also run e1 and e2 per law with the switch-level inverter and this dead time",
     )
+    parser.add_argument(
+        "--observe-s",
+        type=float,
+        default=0.0,
+        help="end each faulty run this long after its fault (default: the condition's full duration)",
+    )
     parser.add_argument("--jobs", type=int, default=2, help="worker processes")
     parser.add_argument("--json", type=Path, help="write every run's outcome here")
+    parser.add_argument(
+        "--paper-tables",
+        type=Path,
+        metavar="WORK",
+        help="instead: Tables 4 and 5 with isolation = detected vs oracle (paper runs into WORK), markdown",
+    )
     args = parser.parse_args(argv)
+    if args.paper_tables:
+        t0 = time.perf_counter()
+        text = paper_tables(args.paper_tables, args.seeds, args.jobs)
+        print(f"{text}\n({time.perf_counter() - t0:.0f} s wall, {args.jobs} processes)")
+        return 0
     jobs = make_jobs(args)
     t0 = time.perf_counter()
     results: list[Result] = []

@@ -26,7 +26,7 @@ def _nominal_motor():
 
 def build_ecu(index: int, scenario: Scenario, proto: Protocol):
     from controllers.coupling import CouplingConfig, MeanDeviationCoupling
-    from controllers.diagnosis import OpenSwitchDetector
+    from controllers.diagnosis import DetectorConfig, OpenSwitchDetector
     from controllers.foc import FocConfig, FocCurrentControl
     from emulator.nodes.ecu import EcuLogic
 
@@ -41,8 +41,12 @@ def build_ecu(index: int, scenario: Scenario, proto: Protocol):
         )
     )
     coupling = MeanDeviationCoupling(CouplingConfig(kind=scenario.coupling, tick_s=scenario.tick_s))
+    inverter = scenario.plant.inverter
+    # the ECU programs its inverter's dead time: the phase-voltage error it makes is known, not measured
+    dead_time_error_v = 4.0 / 3.0 * inverter.vdc * inverter.dead_time_s * inverter.pwm_hz
+    diagnosis = DetectorConfig(inverter_voltage_error_v=dead_time_error_v)
     # one current sample per tick on today's single-rate bench
-    detector = OpenSwitchDetector(nominal, scenario.tick_s) if scenario.ecu.detector else None
+    detector = OpenSwitchDetector(nominal, scenario.tick_s, diagnosis) if scenario.ecu.detector else None
     return EcuLogic(proto, scenario, index, foc, coupling, detector)
 
 

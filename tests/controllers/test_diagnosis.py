@@ -42,6 +42,8 @@ class Harness:
         omega_e=0.0,
         open_switches=(),
         fault_s=0.0,
+        dead_time_v=0.0,
+        config=None,
     ):
         self.ts = ts_s
         self.r = NOMINAL.r_ohm * r_scale
@@ -57,7 +59,8 @@ class Harness:
         self.foc = FocCurrentControl(
             FocConfig(kind=law, motor=NOMINAL, tick_s=ts_s, vdc_v=VDC, stsmc_discretisation="implicit")
         )
-        self.detector = OpenSwitchDetector(NOMINAL, ts_s)
+        self.dead_time_v = dead_time_v  # leg-voltage loss against the current's sign (dead time), V
+        self.detector = OpenSwitchDetector(NOMINAL, ts_s, config)
         self.applied = (0.5, 0.5, 0.5)
         self.t = 0.0
         self.first_code_s = None
@@ -69,7 +72,7 @@ class Harness:
         for _ in range(n):
             legs = []
             for x in range(3):
-                v = duties[x] * VDC
+                v = duties[x] * VDC - math.copysign(self.dead_time_v, self.i[x]) * (self.i[x] != 0.0)
                 if faulty and 2 * x in self.open and self.i[x] > 0.0:
                     v = 0.0
                 if faulty and 2 * x + 1 in self.open and self.i[x] < 0.0:
@@ -259,3 +262,38 @@ def test_thresholds_are_physical_and_validated():
         OpenSwitchDetector(NOMINAL, 0.0)
     with pytest.raises(ValueError):
         OpenSwitchDetector(NOMINAL, 1e-3).step(float("nan"), 0.0, 0.0, 0.0, 0.0, VDC, (0.5, 0.5, 0.5), True)
+
+
+def test_dead_time_zone_is_no_open_phase_when_the_ecu_states_its_dead_time():
+    # 1 us dead time at 20 kHz on 150 V: 3 V per leg against the current, 4 V phase error at most; at
+    # small currents the inverter cannot push current through it, which looks like floating phases
+    dead_v = VDC * 1e-6 * 20e3
+    ref = _busy_reference(11, 1.0)
+
+    def small(t):
+        return 0.15 * ref(t)  # +-4 A
+
+    blind = Harness(1e-3, omega_e=300.0, dead_time_v=dead_v, seed=4)
+    aware = Harness(
+        1e-3,
+        omega_e=300.0,
+        dead_time_v=dead_v,
+        seed=4,
+        config=DetectorConfig(inverter_voltage_error_v=4.0 / 3.0 * dead_v),
+    )
+    assert blind.run(1.0, iq_ref_of=small) != FaultCode.NONE  # the margin is needed ...
+    assert aware.run(1.0, iq_ref_of=small) == FaultCode.NONE  # ... and enough
+
+
+def test_dead_time_aware_detector_still_names_the_switch():
+    dead_v = VDC * 1e-6 * 20e3
+    h = Harness(
+        1e-3,
+        omega_e=300.0,
+        dead_time_v=dead_v,
+        open_switches=(3,),
+        fault_s=0.05,
+        config=DetectorConfig(inverter_voltage_error_v=4.0 / 3.0 * dead_v),
+    )
+    assert h.run(0.1) == FaultCode.OPEN_S4
+    assert h.first_code_s <= 0.07
