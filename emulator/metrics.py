@@ -10,7 +10,9 @@ Anyone can recompute these from the trace; the definitions here are the contract
   over the last 0.05 s before the next event's t0 or the run's end) and, for faults, per motor
   (`normal`, `faulty`) `peak_irms` (max irms from t0 on) and `settling_time` (from t0 until irms last
   enters and then stays in the band max(0.05 |F - irms(t0)|, 0.05 A) around F = mean irms over the last
-  10 % of the run; null if outside the band at the run's end).
+  10 % of the run; null if outside the band at the run's end), `surge_irms` = peak_irms - irms(t0), and
+  in `normal` `chatter_a` = RMS over the rows k with t_k >= duration_s - 0.5 s of iq(k) minus the mean of
+  iq over rows k-5..k+5 of the whole trace (fewer where the trace begins or ends).
 """
 
 from __future__ import annotations
@@ -121,6 +123,26 @@ def settling_time(t: np.ndarray, irms: np.ndarray, t0: float) -> float | None:
     return float(t[last_out + 1] - t0)
 
 
+CHATTER_TAIL_S = 0.5
+CHATTER_HALF_WIDTH_ROWS = 5
+
+
+def chatter_a(t: np.ndarray, iq: np.ndarray, duration_s: float) -> float | None:
+    """RMS over rows with t >= duration_s - 0.5 s of iq(k) minus the mean of iq over rows k-5..k+5
+    (clipped to the trace); None if no row is in that tail."""
+    n = len(iq)
+    h = CHATTER_HALF_WIDTH_ROWS
+    csum = np.concatenate(([0.0], np.cumsum(iq)))
+    k = np.arange(n)
+    lo = np.maximum(0, k - h)
+    hi = np.minimum(n, k + h + 1)
+    local_mean = (csum[hi] - csum[lo]) / (hi - lo)
+    tail = t >= duration_s - CHATTER_TAIL_S - _T_EPS
+    if not np.any(tail):
+        return None
+    return float(np.sqrt(np.mean((iq[tail] - local_mean[tail]) ** 2)))
+
+
 def compute(
     trace: dict[str, np.ndarray], scenario: dict[str, Any], rms_window_s: float = RMS_WINDOW_S
 ) -> dict[str, Any]:
@@ -152,11 +174,16 @@ def compute(
         if ev.kind == "fault" and ev.faulty_motor is not None:
             for role, motor in (("faulty", ev.faulty_motor), ("normal", other_motor(ev.faulty_motor))):
                 series = irms[motor]
+                peak_irms = float(np.max(series[i0:])) if i0 < len(series) else None
                 item[role] = {
                     "motor": motor,
-                    "peak_irms": float(np.max(series[i0:])) if i0 < len(series) else None,
+                    "peak_irms": peak_irms,
                     "settling_time": settling_time(t, series, ev.t0),
+                    "surge_irms": peak_irms - float(series[i0]) if peak_irms is not None else None,
                 }
+                if role == "normal":
+                    duration_s = float(scenario.get("duration_s", t_end))
+                    item[role]["chatter_a"] = chatter_a(t, trace[f"m{motor}_iq"], duration_s)
         out_events.append(item)
     return {"scenario": scenario["name"], "rms_window_s": rms_window_s, "events": out_events}
 

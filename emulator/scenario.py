@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -85,6 +85,9 @@ class EcuConfig:
     peer_timeout_ticks: int = 5  #: peer status timeout -> coupling off (hold before that), ticks
     detector: bool = True  #: run the open-switch detector on the sampled currents
     stsmc_discretisation: str = "explicit"  #: "explicit" (the paper's sat(s/phi) form) or "implicit"
+    #: rate of the plant I/O (sense in, duties out) and of the current law, Hz; a whole multiple of the CAN
+    #: rate 1/tick_s; 0 = the CAN rate (the single-rate bench), resolved to 1/tick_s when loaded
+    current_loop_hz: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -175,6 +178,16 @@ class Scenario:
     faults: tuple[FaultSpec, ...]
     data: dict[str, Any] = field(compare=False, repr=False)
     source: str = ""
+
+    @property
+    def io_per_tick(self) -> int:
+        """Io periods (current-loop samples) per CAN tick: current_loop_hz * tick_s (1 = single-rate)."""
+        return int(round(self.ecu.current_loop_hz * self.tick_s))
+
+    @property
+    def io_s(self) -> float:
+        """The io period (current-loop sample time), s."""
+        return self.tick_s / self.io_per_tick
 
     @property
     def n_ticks(self) -> int:
@@ -355,6 +368,26 @@ def _load_step(entry: dict[str, Any]) -> LoadStep:
     )
 
 
+#: most io periods per CAN tick (200 kHz at a 1 ms tick)
+MAX_IO_PER_TICK = 200
+
+
+def _resolve_current_loop(ecu: EcuConfig, tick_s: float) -> EcuConfig:
+    """`ecu.current_loop_hz` checked (a whole multiple of 1/tick_s, at most MAX_IO_PER_TICK of them) and
+    resolved (0 -> 1/tick_s)."""
+    hz = ecu.current_loop_hz
+    if hz == 0.0:
+        return replace(ecu, current_loop_hz=1.0 / tick_s)
+    per_tick = hz * tick_s
+    if hz < 0 or round(per_tick) < 1 or abs(per_tick - round(per_tick)) > 1e-6 * per_tick:
+        raise UsageError(
+            f"ecu.current_loop_hz = {hz:g} must be a whole multiple of the CAN rate 1/tick_s = {1 / tick_s:g} Hz"
+        )
+    if round(per_tick) > MAX_IO_PER_TICK:
+        raise UsageError(f"ecu.current_loop_hz = {hz:g}: at most {MAX_IO_PER_TICK} io periods per tick_s")
+    return replace(ecu, current_loop_hz=round(per_tick) / tick_s)
+
+
 def validate(raw: dict[str, Any], source: str = "") -> Scenario:
     """Check every key and value; fill in the defaults; return the resolved scenario."""
     known = set(TOP_DEFAULTS) | set(PHYSICS_TABLES) | set(BENCH_TABLES) | {"load", "faults"}
@@ -389,6 +422,7 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
     }
     _check_enum("steering.kind", tables["steering"].kind, STEERING_KINDS)
     _check_enum("ecu.stsmc_discretisation", tables["ecu"].stsmc_discretisation, STSMC_DISCRETISATIONS)
+    tables["ecu"] = _resolve_current_loop(tables["ecu"], data["tick_s"])
     data.update({name: asdict(table) for name, table in tables.items()})
     data["load"] = _validate_load(raw.get("load"))
     data["faults"] = _validate_faults(raw.get("faults"))

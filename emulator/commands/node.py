@@ -11,7 +11,7 @@ import threading
 import time
 from pathlib import Path
 
-from emulator.commands._common import load_scenario
+from emulator.commands._common import load_scenario, require_single_rate
 from emulator.errors import UsageError
 from emulator.protocol.bench import HELLO_OF, NODE_NAMES
 from emulator.scenario import Scenario
@@ -179,6 +179,7 @@ def run(args) -> int:
     from emulator.runner.records import host_stats, write_lateness
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
+    require_single_rate(scen, "node")
     spec = busspec.parse(args.bus)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import sys
 
-from emulator.commands._common import add_scenario_arguments, load_scenario, run_dir_for, write_nodes
+from emulator.commands._common import (
+    add_scenario_arguments,
+    load_scenario,
+    require_single_rate,
+    run_dir_for,
+    write_nodes,
+)
 
 
 def add_arguments(parser) -> None:
@@ -24,6 +30,7 @@ def run(args) -> int:
     from emulator.runner import busspec, processes, threads
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
+    require_single_rate(scen, "run")
     spec = busspec.parse(args.bus)
     out = run_dir_for(args, scen)
     realtime = scen.clock == "realtime"

@@ -66,16 +66,27 @@ class _RxLayout(NamedTuple):
     tick_mask: int
     #: width of the Tick signal; 0 when the message has none (the frame is then due at once)
     tick_bits: int
+    #: tags per CAN tick: 1 for CAN-cycle messages, io periods per tick for io messages (their tag is the
+    #: io period index, unwrapped against now_tick * tags_per_tick)
+    tags_per_tick: int
 
     @classmethod
-    def of(cls, proto: Protocol, name: str) -> _RxLayout:
+    def of(cls, proto: Protocol, name: str, tags_per_tick: int = 1) -> _RxLayout:
         spec = proto.spec(name)
         if spec.tick_signal is None:
-            return cls(name, spec.length, proto.data_id(name), 0, 0, 0)
+            return cls(name, spec.length, proto.data_id(name), 0, 0, 0, tags_per_tick)
         tick = proto.codec(name).layout(spec.tick_signal)
         if not tick.is_identity or tick.signed:
             raise ValueError(f"{name}: the Tick signal must be an unsigned integer with scale 1")
-        return cls(name, spec.length, proto.data_id(name), tick.start, (1 << tick.length) - 1, tick.length)
+        return cls(
+            name,
+            spec.length,
+            proto.data_id(name),
+            tick.start,
+            (1 << tick.length) - 1,
+            tick.length,
+            tags_per_tick,
+        )
 
 
 #: after this many consecutive timed-out waits an input is treated as absent (not waited for) until
@@ -97,6 +108,10 @@ class NodeLogic(ABC):
     tick_s: float = 1e-3
     inputs: dict[str, int | None] = {}
     trigger: str | None = None
+    #: inputs tagged with the io period index (two-rate bench) instead of the CAN tick
+    io_inputs: frozenset[str] = frozenset()
+    #: io periods per CAN tick (1: the single-rate bench)
+    io_per_tick: int = 1
 
     def __init__(self, proto: Protocol) -> None:
         self.proto = proto
@@ -104,7 +119,10 @@ class NodeLogic(ABC):
         self.input_state: dict[str, InputState] = {name: InputState() for name in self.inputs}
         self.rx = RxCounters()
         #: frame ID -> what `receive` needs to file a frame, looked up once here instead of per frame
-        self._rx_layout = {proto.frame_id(name): _RxLayout.of(proto, name) for name in self.inputs}
+        self._rx_layout = {
+            proto.frame_id(name): _RxLayout.of(proto, name, self.io_per_tick if name in self.io_inputs else 1)
+            for name in self.inputs
+        }
         self.last_tick_seen = -1
         self._senders: dict = {}
 
@@ -126,7 +144,7 @@ class NodeLogic(ABC):
             else:
                 self.rx.ignored += 1
             return
-        name, length, data_id, tick_start, tick_mask, tick_bits = layout
+        name, length, data_id, tick_start, tick_mask, tick_bits, tags_per_tick = layout
         if len(data) != length:
             self.rx.bad_length += 1
             return
@@ -134,7 +152,7 @@ class NodeLogic(ABC):
         tick = None
         if tick_bits and crc_ok:  # a frame whose CRC fails carries no trustworthy tick: deliver it at once
             raw = (int.from_bytes(data, "little") >> tick_start) & tick_mask
-            tick = raw if tick_bits >= 32 else unwrap_tick(raw, now_tick, tick_bits)
+            tick = raw if tick_bits >= 32 else unwrap_tick(raw, now_tick * tags_per_tick, tick_bits)
         if tick is not None and tick > self.last_tick_seen and name == self.trigger:
             self.last_tick_seen = tick
         self.pending[name].append(Pending(tick, data, crc_ok))
@@ -166,10 +184,13 @@ class NodeLogic(ABC):
             state.absent = False
         return out
 
-    def consume(self, name: str, receiver, k: int, realtime: bool) -> dict | None:
+    def consume(
+        self, name: str, receiver, k: int, realtime: bool, period_s: float | None = None
+    ) -> dict | None:
         """Run every frame of `name` due at tick k through its receiver (E2E check, state machine, counts),
-        close the receive cycle, and return the newest usable signals, or None."""
-        now_s = k * self.tick_s
+        close the receive cycle, and return the newest usable signals, or None. For an io input, k is the
+        io period index and `period_s` the io period."""
+        now_s = k * (self.tick_s if period_s is None else period_s)
         newest = None
         for _, data, crc_ok in self.take(name, k, realtime):
             try:
@@ -199,7 +220,7 @@ class NodeLogic(ABC):
         """Inputs tick k still waits for in lockstep (tagged inputs whose frame of the due tick is absent)."""
         missing = []
         for name, offset in self.inputs.items():
-            if offset is None or self.input_state[name].absent:
+            if offset is None or self.input_state[name].absent or name in self.io_inputs:
                 continue
             due = k + offset
             if due < 0:

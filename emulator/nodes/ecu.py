@@ -10,6 +10,12 @@ Behaviour on loss (stated once, here):
 - peer status: the last valid peer current is held for `peer_timeout_ticks`; after that the coupling is
   disabled (its output decays) and State says degraded;
 - sensor frame: the last sample is held (counted); the current loop runs on it.
+Two rates (docs/design.md): with `io_per_tick` N > 1 the host calls `io_step(j)` once per io period j
+instead of `step(k)`: the sense frame tagged j, FOC, the current law and the detector on every io sample,
+one duty frame tagged j; at the first io sample of tick k (j = k N) first the CAN-cycle part (command and
+peer status of tick k-1, mode logic, coupling, the status frame of tick k), whose current reference is
+held over the tick.
+
 Handover: in single-ECUx mode the other ECU follows its (decaying) demand and, once the load transfer
 has reached its last step with zero demand, switches its gates off. Safe stop: gates off.
 """
@@ -54,8 +60,13 @@ class EcuLogic(NodeLogic):
         self.peer_name = f"ECU{self.peer}_Status"
         self.inputs = {self.sense_name: 0, "SUP_MotorCmd": -1, self.peer_name: -1}
         self.trigger = self.sense_name
+        self.io_per_tick = scenario.io_per_tick
+        if self.io_per_tick > 1:
+            self.io_inputs = frozenset({self.sense_name})
+            self.trigger = None  # the host steps a two-rate ECU per io period, not on a CAN trigger
         super().__init__(proto)
         self.tick_s = scenario.tick_s
+        self.io_s = scenario.io_s
         self.command_timeout = scenario.ecu.command_timeout_ticks
         self.peer_timeout = scenario.ecu.peer_timeout_ticks
         self.transfer_steps = scenario.supervisor.transfer_steps
@@ -78,10 +89,12 @@ class EcuLogic(NodeLogic):
         self.fault_code = 0
         self.fault_tick: int | None = None
         self.sensor_holds = 0
+        #: two-rate bench: (gates on, q-current reference in A) decided on the CAN tick, held over it
+        self.held_reference = (False, 0.0)
 
     # ------------------------------------------------------------------ inputs
-    def _read_sensor(self, k: int, realtime: bool) -> None:
-        sample = self.consume(self.sense_name, self.sense_rx, k, realtime)
+    def _read_sensor(self, k: int, realtime: bool, period_s: float | None = None) -> None:
+        sample = self.consume(self.sense_name, self.sense_rx, k, realtime, period_s)
         self.sample_fresh = sample is not None
         if sample is not None:
             self.sample = sample
@@ -89,8 +102,8 @@ class EcuLogic(NodeLogic):
             self.sensor_holds += 1
 
     # ------------------------------------------------------------------ the tick
-    def step(self, k: int, realtime: bool = False) -> list[Outgoing]:
-        self._read_sensor(k, realtime)
+    def _read_network(self, k: int, realtime: bool) -> None:
+        """The CAN-cycle inputs of tick k: the supervisor command and the peer status of tick k-1."""
         cmd = self.consume("SUP_MotorCmd", self.cmd_rx, k, realtime)
         if cmd is not None:
             self.cmd, self.cmd_age = cmd, 0
@@ -101,6 +114,11 @@ class EcuLogic(NodeLogic):
             self.peer_iq, self.peer_age = float(peer["IqMeas"]), 0
         else:
             self.peer_age += 1
+
+    def step(self, k: int, realtime: bool = False) -> list[Outgoing]:
+        """Single-rate tick k: one current sample, one duty frame, one status frame."""
+        self._read_sensor(k, realtime)
+        self._read_network(k, realtime)
         if self.sample is None:  # nothing measured yet: stay off
             return self._outputs(k, (0.5, 0.5, 0.5), False, 0.0, 0.0, 0.0)
 
@@ -119,17 +137,55 @@ class EcuLogic(NodeLogic):
         else:
             self.foc.reset()
             duties = (0.5, 0.5, 0.5)
-        if self.detector is not None:  # every current sample: its own currents and its own voltage command
-            code = self.detector.step(
-                ia, ib, ic, theta_e, omega_e, float(s["Vdc"]), duties, gates_on, self.sample_fresh
-            )
-            if (
-                code and code != self.fault_code
-            ):  # first report latches the tick; a refinement updates the code
-                self.fault_code = int(code)
-                if self.fault_tick is None:
-                    self.fault_tick = k
+        self._diagnose(k, ia, ib, ic, theta_e, omega_e, float(s["Vdc"]), duties, gates_on)
         return self._outputs(k, duties, gates_on, iq_meas, id_meas, iq_ref)
+
+    def _diagnose(self, k: int, ia, ib, ic, theta_e, omega_e, vdc, duties, gates_on) -> None:
+        """The open-switch detector on this current sample (its own currents and voltage command)."""
+        if self.detector is None:
+            return
+        code = self.detector.step(ia, ib, ic, theta_e, omega_e, vdc, duties, gates_on, self.sample_fresh)
+        if code and code != self.fault_code:  # first report latches the tick; a refinement updates the code
+            self.fault_code = int(code)
+            if self.fault_tick is None:
+                self.fault_tick = k
+
+    def io_step(self, j: int, realtime: bool = False) -> list[Outgoing]:
+        """Two-rate io period j (tick k = j // N): the current loop on sample j; at j = k N first the
+        CAN-cycle part of tick k. Returns the duty frame of j (and, at j = k N, the status of tick k)."""
+        k, sub = divmod(j, self.io_per_tick)
+        self._read_sensor(j, realtime, self.io_s)
+        out: list[Outgoing] = []
+        s = self.sample
+        if s is not None:
+            ia, ib, ic = float(s["Ia"]), float(s["Ib"]), float(s["Ic"])
+            theta_e = float(s["ThetaE"])
+            omega_e = float(s["OmegaM"]) * self.pole_pairs
+        if sub == 0:
+            self._read_network(k, realtime)
+            iq_meas = id_meas = 0.0
+            if s is None:
+                self.held_reference = (False, 0.0)
+            else:
+                gates_on, iq_demand, coupling_on = self._decide()
+                id_meas, iq_meas = park(*clarke(ia, ib, ic), theta_e)
+                comp = self.coupling.step(iq_meas, self.peer_iq, coupling_on)
+                self.held_reference = (gates_on, iq_demand + comp if gates_on else 0.0)
+            out.append(self._status_frame(k, iq_meas, id_meas, self.held_reference[1]))
+        gates_on, iq_ref = self.held_reference
+        if s is None:
+            duties: tuple[float, float, float] = (0.5, 0.5, 0.5)
+            gates_on = False
+        elif gates_on:
+            foc = self.foc.step(ia, ib, ic, theta_e, omega_e, iq_ref, 0.0)
+            duties = (foc.duty_a, foc.duty_b, foc.duty_c)
+        else:
+            self.foc.reset()
+            duties = (0.5, 0.5, 0.5)
+        if s is not None:
+            self._diagnose(k, ia, ib, ic, theta_e, omega_e, float(s["Vdc"]), duties, gates_on)
+        out.insert(0, self._duty_frame(j, duties, gates_on))
+        return out
 
     def _decide(self) -> tuple[bool, float, bool]:
         """(gates on, own q-current demand in A, coupling enabled) from the command and the peer."""
@@ -161,11 +217,15 @@ class EcuLogic(NodeLogic):
     def _outputs(
         self, k: int, duties, gates_on: bool, iq: float, id_: float, iq_ref: float
     ) -> list[Outgoing]:
+        return [self._duty_frame(k, duties, gates_on), self._status_frame(k, iq, id_, iq_ref)]
+
+    def _duty_frame(self, tag: int, duties, gates_on: bool) -> Outgoing:
+        """ECUx_Duty tagged `tag` (the CAN tick on the single-rate bench, else the io period index)."""
         duty_name = f"ECU{self.index}_Duty"
-        duty = self.encode(
+        return self.encode(
             duty_name,
             {
-                "Tick": tick_field(self.proto, duty_name, k),
+                "Tick": tick_field(self.proto, duty_name, tag),
                 "DutyA": duties[0],
                 "DutyB": duties[1],
                 "DutyC": duties[2],
@@ -173,12 +233,14 @@ class EcuLogic(NodeLogic):
             },
             saturate=True,
         )
+
+    def _status_frame(self, k: int, iq: float, id_: float, iq_ref: float) -> Outgoing:
         status_name = f"ECU{self.index}_Status"
         sample = self.sample or {}
         reported = self.fault_code or (
             FAULT_SUPERVISOR_LOST if self.cmd is not None and self.cmd_age > self.command_timeout else 0
         )
-        status = self.encode(
+        return self.encode(
             status_name,
             {
                 "Tick": tick_field(self.proto, status_name, k),
@@ -194,7 +256,6 @@ class EcuLogic(NodeLogic):
             },
             saturate=True,
         )
-        return [duty, status]
 
     def stats(self) -> dict:
         out = super().stats()

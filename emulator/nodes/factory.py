@@ -35,7 +35,7 @@ def build_ecu(index: int, scenario: Scenario, proto: Protocol):
         FocConfig(
             kind=scenario.controller,
             motor=nominal,
-            tick_s=scenario.tick_s,
+            tick_s=scenario.io_s,  # the current law runs on every io sample
             vdc_v=scenario.plant.inverter.vdc,
             stsmc_discretisation=scenario.ecu.stsmc_discretisation,
         )
@@ -51,8 +51,8 @@ def build_ecu(index: int, scenario: Scenario, proto: Protocol):
     # the ECU programs its inverter's dead time: the phase-voltage error it makes is known, not measured
     dead_time_error_v = 4.0 / 3.0 * inverter.vdc * inverter.dead_time_s * inverter.pwm_hz
     diagnosis = DetectorConfig(inverter_voltage_error_v=dead_time_error_v)
-    # one current sample per tick on today's single-rate bench
-    detector = OpenSwitchDetector(nominal, scenario.tick_s, diagnosis) if scenario.ecu.detector else None
+    # one current sample per io period (per tick on the single-rate bench)
+    detector = OpenSwitchDetector(nominal, scenario.io_s, diagnosis) if scenario.ecu.detector else None
     return EcuLogic(proto, scenario, index, foc, coupling, detector)
 
 
@@ -82,7 +82,15 @@ def build_supervisor(scenario: Scenario, proto: Protocol):
         )
     )
     splitter = steering.DemandSplitter(transfer_s=cfg.transfer_duration_s, n_steps=cfg.transfer_steps)
-    return SupervisorLogic(proto, scenario, steering.AngleController(gains), shaper, splitter, rack_to_motor)
+    return SupervisorLogic(
+        proto,
+        scenario,
+        steering.AngleController(gains),
+        shaper,
+        splitter,
+        rack_to_motor,
+        angle_from_encoder=scenario.io_per_tick > 1,
+    )
 
 
 def _steering_input(scenario: Scenario):

@@ -9,6 +9,11 @@
      frame and the steering request, all sampled from the state at t_k.
 `advance(k)` integrates [t_k, t_k+1) with the duties of tick k-1 (one-sample computation delay).
 
+Two rates (docs/design.md): with `io_per_tick` N > 1 the duty frames are tagged with the io period index
+j = k N + s. `publish(k)` then takes the CAN-cycle inputs only and sends the sense frames of j = k N with
+the CAN frames; `io_sample(j)` (s >= 1) sends the sense frames of j, and `io_advance(j)` takes the duty
+frames of j-1 and integrates [t_j, t_j+1); trace row k averages over the N io periods of tick k.
+
 A gate-driver watchdog (like a real inverter's) switches an inverter's gates off when no fresh duty frame
 has arrived for `WATCHDOG_TICKS` ticks, so a dead ECU's motor becomes a diode rectifier instead of
 running on a stale duty forever.
@@ -50,7 +55,14 @@ class PlantLogic(NodeLogic):
         trace_path: str | Path | None,
         rms_window_ticks: int,
     ) -> None:
+        self.io_per_tick = scenario.io_per_tick
+        if self.io_per_tick > 1:
+            self.io_inputs = frozenset({"ECU1_Duty", "ECU2_Duty"})
         super().__init__(proto)
+        self.io_s = scenario.io_s
+        #: io periods without a fresh duty frame before the gate watchdog trips (WATCHDOG_TICKS CAN ticks)
+        self.watchdog_periods = WATCHDOG_TICKS * self.io_per_tick
+        self._row_sums: dict[str, float] = {}
         self.plant = plant
         self.steering = steering
         self.load = load
@@ -85,23 +97,29 @@ class PlantLogic(NodeLogic):
         self.trace = TraceWriter(trace_path, extra)
 
     # ------------------------------------------------------------------ inputs of tick k-1
+    def _consume_duty(self, m: int, tag: int, realtime: bool, period_s: float | None = None) -> None:
+        """The duty frame of motor m due at `tag` (a CAN tick, or an io period on the two-rate bench)."""
+        fresh = self.consume(f"ECU{m}_Duty", self.duty_rx[m], tag, realtime, period_s)
+        if fresh is not None:
+            self.duties[m] = (float(fresh["DutyA"]), float(fresh["DutyB"]), float(fresh["DutyC"]))
+            self.gate_enable[m] = bool(int(fresh["GateEnable"]))
+            self.duty_age[m] = 0
+            self.duty_tick[m] = unwrap_tick(int(fresh["Tick"]), tag, 16)
+        else:
+            self.duty_age[m] += 1
+            if self.duty_age[m] == self.watchdog_periods:
+                self.watchdog_trips[m] += 1
+
     def _consume(self, k: int, realtime: bool) -> None:
+        two_rate = self.io_per_tick > 1
         for m in (1, 2):
-            fresh = self.consume(f"ECU{m}_Duty", self.duty_rx[m], k, realtime)
-            if fresh is not None:
-                self.duties[m] = (float(fresh["DutyA"]), float(fresh["DutyB"]), float(fresh["DutyC"]))
-                self.gate_enable[m] = bool(int(fresh["GateEnable"]))
-                self.duty_age[m] = 0
-                self.duty_tick[m] = unwrap_tick(int(fresh["Tick"]), k, 16)
-            else:
-                self.duty_age[m] += 1
-                if self.duty_age[m] == WATCHDOG_TICKS:
-                    self.watchdog_trips[m] += 1
+            if not two_rate:
+                self._consume_duty(m, k, realtime)
             status = self.consume(f"ECU{m}_Status", self.status_rx[m], k, realtime)
             if status is not None:
                 self.iq_ref[m] = float(status["IqRef"])
                 self.ecu_fault[m] = int(int(status["FaultCode"]) != 0)
-        if None not in self.duty_tick.values() and k < self.n_ticks:
+        if not two_rate and None not in self.duty_tick.values() and k < self.n_ticks:
             self.command_age_ticks.append(k - min(self.duty_tick.values()))
         cmd = self.consume("SUP_MotorCmd", self.cmd_rx, k, realtime)
         if cmd is not None:
@@ -143,25 +161,7 @@ class PlantLogic(NodeLogic):
         for m in (1, 2):
             row[f"m{m}_irms"] = self.rms[m].update(row[f"m{m}_ia"], row[f"m{m}_ib"], row[f"m{m}_ic"])
         self.pending_row = row
-        out = []
-        for m, s in samples.items():
-            name = f"PLANT_M{m}_Sense"
-            out.append(
-                self.encode(
-                    name,
-                    {
-                        "Tick": tick_field(self.proto, name, k),
-                        "Ia": s.ia,
-                        "Ib": s.ib,
-                        "Ic": s.ic,
-                        "ThetaE": s.theta_e,
-                        "OmegaM": s.omega_m,
-                        "ThetaM": s.theta_m,
-                        "Vdc": self.vdc,
-                    },
-                    saturate=True,
-                )
-            )
+        out = self._sense_frames(samples, k * self.io_per_tick)
         out.append(
             self.encode(
                 "PLANT_Vehicle",
@@ -187,14 +187,84 @@ class PlantLogic(NodeLogic):
         )
         return out
 
-    def advance(self, k: int) -> None:
+    def _sense_frames(self, samples: dict, tag: int) -> list[Outgoing]:
+        out = []
+        for m, s in samples.items():
+            name = f"PLANT_M{m}_Sense"
+            out.append(
+                self.encode(
+                    name,
+                    {
+                        "Tick": tick_field(self.proto, name, tag),
+                        "Ia": s.ia,
+                        "Ib": s.ib,
+                        "Ic": s.ic,
+                        "ThetaE": s.theta_e,
+                        "OmegaM": s.omega_m,
+                        "ThetaM": s.theta_m,
+                        "Vdc": self.vdc,
+                    },
+                    saturate=True,
+                )
+            )
+        return out
+
+    def io_sample(self, j: int) -> list[Outgoing]:
+        """Two-rate bench, io period j = k N + s with s >= 1: both motors' sense frames sampled at t_j
+        (those of s = 0 go out with the CAN frames of `publish(k)`)."""
         p = self.plant
+        return self._sense_frames({m: p.sense(m) for m in (1, 2)}, j)
+
+    def io_advance(self, j: int, realtime: bool = False) -> None:
+        """Two-rate bench: take the duty frames of io period j-1, integrate [t_j, t_j+1); at the last io
+        period of tick k, complete the tick's averages in trace row k."""
+        k, sub = divmod(j, self.io_per_tick)
+        for m in (1, 2):
+            self._consume_duty(m, j, realtime, self.io_s)
+        p = self.plant
+        if sub == 0:
+            self._apply_gate_arms(k)
+        limit = self.watchdog_periods
+        t1, t2 = self.load(j * self.io_s)
+        p.step(
+            self.duties[1],
+            self.gate_enable[1] and self.duty_age[1] < limit,
+            self.duties[2],
+            self.gate_enable[2] and self.duty_age[2] < limit,
+            t1,
+            t2,
+            self.io_s,
+        )
+        sums = self._row_sums
+        if sub == 0:
+            sums.clear()
+        for m in (1, 2):
+            avg = p.last_step_averages(m)
+            pre = self._prefix[m]
+            for key in ("vd", "vq", "va", "vb", "vc", "torque", "gear_torque"):
+                sums[pre + key] = sums.get(pre + key, 0.0) + avg[key]
+        if sub == self.io_per_tick - 1:
+            row = self.pending_row
+            n = float(self.io_per_tick)
+            for m in (1, 2):
+                pre = self._prefix[m]
+                for key in ("vd", "vq", "va", "vb", "vc"):
+                    row[pre + key] = sums[pre + key] / n
+                row[pre + "torque_avg"] = sums[pre + "torque"] / n
+                row[pre + "gear_torque_avg"] = sums[pre + "gear_torque"] / n
+            self.ticks_done = k + 1
+
+    def _apply_gate_arms(self, k: int) -> None:
         for arm in list(self.gate_arms):
             tick, motor, mask = arm
             if tick <= k:
-                p.set_gate_open(motor, mask)
+                self.plant.set_gate_open(motor, mask)
                 self.gate_arms.remove(arm)
                 self.applied_gate_faults.append({"tick": k, "motor": motor, "open_mask": mask})
+
+    def advance(self, k: int) -> None:
+        p = self.plant
+        self._apply_gate_arms(k)
         enable = {m: self.gate_enable[m] and self.duty_age[m] < WATCHDOG_TICKS for m in (1, 2)}
         t1, t2 = self.load(k * self.tick_s)
         p.step(self.duties[1], enable[1], self.duties[2], enable[2], t1, t2, self.tick_s)

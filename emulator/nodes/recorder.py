@@ -14,7 +14,6 @@ from pathlib import Path
 from emulator.protocol import ProtocolError
 from emulator.protocol.candump import format_line
 
-
 #: the longest the recorder goes on logging after the end of the run (or stop()), s
 DRAIN_LIMIT_S = 2.0
 

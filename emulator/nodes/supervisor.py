@@ -12,7 +12,10 @@ Mode manager (stated once, here):
 - an ECU whose status is lost (no valid frame for `status_timeout_ticks`) has nothing left to hand over:
   single-(other) at once with the whole demand on the other motor;
 - both lost or both faulty: safe stop (3), zero demand.
-The motor angle is measured from the rack position, theta = G X_r / r_p (gear twist excluded).
+The motor angle: on the single-rate bench from the rack position, theta = G X_r / r_p (gear twist
+excluded), its speed by differentiation; on the two-rate bench (`angle_from_encoder`) from the motor
+encoders, ThetaM and OmegaM of the ECU statuses of tick k-1 (the mean of both in dual mode, the active
+motor's in single mode): the rack position's 5 um LSB is 0.011 rad at the motor, ThetaM's 1e-4 rad.
 """
 
 from __future__ import annotations
@@ -48,8 +51,11 @@ class SupervisorLogic(NodeLogic):
         shaper,
         splitter,
         rack_to_motor_rad_per_m: float,
+        angle_from_encoder: bool = False,
     ) -> None:
         super().__init__(proto)
+        self.angle_from_encoder = angle_from_encoder
+        self.encoder = {1: (0.0, 0.0), 2: (0.0, 0.0)}  #: motor -> (ThetaM rad, OmegaM rad/s) last reported
         self.tick_s = scenario.tick_s
         self.ratio = scenario.steering.ratio
         self.isolation = scenario.isolation
@@ -81,6 +87,7 @@ class SupervisorLogic(NodeLogic):
                 code = int(status["FaultCode"])
                 self.reported_fault[m] = code if MOTOR_FAULT_CODES[0] <= code <= MOTOR_FAULT_CODES[1] else 0
                 self.age[m], self.seen[m] = 0, True
+                self.encoder[m] = (float(status["ThetaM"]), float(status["OmegaM"]))
             else:
                 self.age[m] += 1
 
@@ -129,10 +136,10 @@ class SupervisorLogic(NodeLogic):
         self._read_statuses(k, realtime)
         self._update_mode(k)
         ref, ref_rate = self.shaper.step(self.ratio * self.steer)
-        measured = self.rack_to_motor * self.rack_x
         total = 0.0
         if self.mode != Mode.SAFE_STOP:
-            total = self.angle.step(ref, measured, None, ref_rate)
+            measured, speed = self._measured_angle()
+            total = self.angle.step(ref, measured, speed, ref_rate)
         iq1, iq2, step = self.splitter.split(total, k * self.tick_s)
         return [
             self.encode(
@@ -151,6 +158,17 @@ class SupervisorLogic(NodeLogic):
                 saturate=True,
             )
         ]
+
+    def _measured_angle(self) -> tuple[float, float | None]:
+        """(motor angle rad, motor speed rad/s or None = differentiate the angle)."""
+        if not self.angle_from_encoder:
+            return self.rack_to_motor * self.rack_x, None
+        if self.mode == Mode.SINGLE_ECU1:
+            return self.encoder[1]
+        if self.mode == Mode.SINGLE_ECU2:
+            return self.encoder[2]
+        (a1, w1), (a2, w2) = self.encoder[1], self.encoder[2]
+        return 0.5 * (a1 + a2), 0.5 * (w1 + w2)
 
     def stats(self) -> dict:
         out = super().stats()

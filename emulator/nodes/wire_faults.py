@@ -60,6 +60,8 @@ class WireFaults:
     rules: list[FrameRule]
     seed: int = 0
     counters: WireCounters = field(default_factory=WireCounters)
+    #: io periods per CAN tick: io-segment frames are tagged with the io period index (two-rate bench)
+    io_per_tick: int = 1
 
     def __post_init__(self) -> None:
         self._rng = np.random.default_rng(self.seed)
@@ -94,7 +96,13 @@ class WireFaults:
                     value=fault.value,
                 )
             )
-        return cls(proto=proto, tick_s=scenario.tick_s, rules=rules, seed=scenario.seed)
+        return cls(
+            proto=proto,
+            tick_s=scenario.tick_s,
+            rules=rules,
+            seed=scenario.seed,
+            io_per_tick=scenario.io_per_tick,
+        )
 
     def _active(self, rule: FrameRule, t: float) -> bool:
         if t < rule.t_start - 1e-12:
@@ -112,11 +120,13 @@ class WireFaults:
             self.counters.forwarded += 1
             return [(data, now_tick)]
         name = rules[0].message
+        # an io frame's tag counts io periods (docs/design.md, "Two rates"); a CAN frame's counts ticks
+        per_tick = self.io_per_tick if self.proto.segment(name) == "io" else 1
         try:
-            tick = self.proto.peek_tick(name, data, reference_tick=now_tick)
+            tick = self.proto.peek_tick(name, data, reference_tick=now_tick * per_tick)
         except ProtocolError:
             tick = None
-        t = (tick if tick is not None else now_tick) * self.tick_s
+        t = tick * self.tick_s / per_tick if tick is not None else now_tick * self.tick_s
         for rule in rules:
             if not self._active(rule, t):
                 continue

@@ -8,7 +8,16 @@ applies on a bus, and are written to `can.log` with the bench time as timestamp.
     ecu1.step(k), ecu2.step(k), supervisor.step(k) -> their frames          (every node receives them)
 
 which is exactly the order the tagged inputs of lockstep enforce on a bus, so the trace equals the
-lockstep trace.
+lockstep trace. On the two-rate bench (N = io periods per tick > 1, docs/design.md) each tick runs:
+
+    plant.publish(k) -> PLANT_Tick(k), the sense frames of io period kN, vehicle/steering frames
+    injector.on_bench_tick(k)
+    for j = kN .. kN+N-1:
+        plant.io_sample(j) (j > kN) -> sense frames of j; plant.io_advance(j)
+        ecu1.io_step(j), ecu2.io_step(j) -> duty frames of j (at j = kN also their status of tick k)
+        (at j = kN) supervisor.step(k)
+
+can.log stamps an io frame with t_j = j / current_loop_hz.
 """
 
 from __future__ import annotations
@@ -48,6 +57,7 @@ class OfflineBench:
         from emulator.protocol import Protocol
 
         self.scenario = scenario
+        self.io_per_tick = scenario.io_per_tick
         self.channel = channel
         self.control = OfflineNodeControl(scenario.tick_s)
         self.proto = Protocol.load()  # shared: immutable; E2E state lives in each node's senders/receivers
@@ -63,7 +73,7 @@ class OfflineBench:
         self.frames = 0
         self._victims = self._victim_ids()
         self._consumers: dict[int, list] = {}
-        self._log_tick = -1
+        self._log_stamp_s = -1.0
         self._log_prefix = ""
         self._log_heads: dict[tuple[int, bool], str] = {}
 
@@ -80,7 +90,7 @@ class OfflineBench:
             ]
         return consumers
 
-    def _deliver(self, frame_id: int, data: bytes, is_fd: bool, k: int) -> None:
+    def _deliver(self, frame_id: int, data: bytes, is_fd: bool, k: int, stamp_s: float | None = None) -> None:
         if frame_id in self._victims:
             results = self.wire.apply(frame_id, data, k)
         else:
@@ -89,24 +99,25 @@ class OfflineBench:
             if release > k:
                 self._held.hold(release, (frame_id, payload, is_fd))
             else:
-                self._put(frame_id, payload, is_fd, k)
+                self._put(frame_id, payload, is_fd, k, stamp_s)
 
-    def _put(self, frame_id: int, data: bytes, is_fd: bool, k: int) -> None:
+    def _put(self, frame_id: int, data: bytes, is_fd: bool, k: int, stamp_s: float | None = None) -> None:
         self.frames += 1
         if self._log is not None:
-            self._log.write(self._log_line(frame_id, data, is_fd, k))
+            stamp = k * self.scenario.tick_s if stamp_s is None else stamp_s
+            self._log.write(self._log_line(frame_id, data, is_fd, stamp))
         killed = self.control.killed
         for name, logic in self._consumers_of(frame_id):
             if name not in killed:
                 logic.receive(frame_id, data, k)
 
-    def _log_line(self, frame_id: int, data: bytes, is_fd: bool, k: int) -> str:
-        """`format_line(...) + "\\n"` for this run's frames (bench-time stamp, classical or FD with BRS), from
-        a per-tick prefix and a per-ID head instead of formatting both for every frame (a tenth of the
-        cost; the same text, tested)."""
-        if k != self._log_tick:
-            self._log_tick = k
-            self._log_prefix = f"({LOG_EPOCH_S + k * self.scenario.tick_s:.6f}) {self.channel} "
+    def _log_line(self, frame_id: int, data: bytes, is_fd: bool, stamp_s: float) -> str:
+        """`format_line(...) + "\\n"` for this run's frames (bench-time stamp `stamp_s`, classical or FD with
+        BRS), from a per-stamp prefix and a per-ID head instead of formatting both for every frame (a
+        tenth of the cost; the same text, tested)."""
+        if stamp_s != self._log_stamp_s:
+            self._log_stamp_s = stamp_s
+            self._log_prefix = f"({LOG_EPOCH_S + stamp_s:.6f}) {self.channel} "
         head = self._log_heads.get((frame_id, is_fd))
         if head is None or (not is_fd and len(data) > 8):
             line = format_line(0.0, "", frame_id, data, is_fd=is_fd, bitrate_switch=is_fd)  # checks too
@@ -115,13 +126,39 @@ class OfflineBench:
             )
         return f"{self._log_prefix}{head}{data.hex().upper()}\n"
 
-    def _send(self, frames: list[Outgoing], k: int) -> None:
+    def _send(self, frames: list[Outgoing], k: int, stamp_s: float | None = None) -> None:
         for out in frames:
-            self._deliver(out.frame_id, out.data, out.is_fd, k)
+            self._deliver(out.frame_id, out.data, out.is_fd, k, stamp_s)
 
     def _release_held(self, k: int) -> None:
         for frame_id, payload, is_fd in self._held.due(k):
             self._put(frame_id, payload, is_fd, k)
+
+    def _runs(self, name: str, logic, k: int) -> bool:
+        """Whether node `name` runs tick k (not killed, not frozen); a lockstep host's timed-out wait for
+        its missing inputs is noted first, as on a bus."""
+        if name in self.control.killed or self.control.frozen_until_tick.get(name, -1) > k:
+            return False
+        missing = logic.missing_inputs(k)
+        if missing:
+            logic.note_timeout(missing)
+        return True
+
+    def _run_io_periods(self, k: int) -> None:
+        """The N io periods of tick k on the two-rate bench (the order of the module docstring)."""
+        n_io = self.io_per_tick
+        io_s = self.scenario.io_s
+        ecus = [(name, self.nodes[name]) for name in ("ecu1", "ecu2")]
+        running = [(name, logic) for name, logic in ecus if self._runs(name, logic, k)]
+        for j in range(k * n_io, (k + 1) * n_io):
+            stamp_s = j * io_s
+            if j > k * n_io:
+                self._send(self.plant.io_sample(j), k, stamp_s)
+            self.plant.io_advance(j)
+            for _, logic in running:
+                self._send(logic.io_step(j), k, stamp_s)
+            if j == k * n_io and self._runs("supervisor", self.nodes["supervisor"], k):
+                self._send(self.nodes["supervisor"].step(k), k)
 
     def run(self, progress: bool = False) -> dict:
         n = self.scenario.n_ticks
@@ -140,16 +177,13 @@ class OfflineBench:
             if k >= n:
                 break
             self.injector.on_bench_tick(k)
-            self.plant.advance(k)
-            for name, logic in self.nodes.items():
-                if name in self.control.killed:
-                    continue
-                if self.control.frozen_until_tick.get(name, -1) > k:
-                    continue
-                missing = logic.missing_inputs(k)
-                if missing:
-                    logic.note_timeout(missing)
-                self._send(logic.step(k), k)
+            if self.io_per_tick > 1:
+                self._run_io_periods(k)
+            else:
+                self.plant.advance(k)
+                for name, logic in self.nodes.items():
+                    if self._runs(name, logic, k):
+                        self._send(logic.step(k), k)
             if bar is not None and k % 100 == 0:
                 bar.update(100)
         if bar is not None:

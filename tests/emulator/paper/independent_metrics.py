@@ -74,6 +74,25 @@ def recompute(cols, scenario: dict) -> list[dict]:
                     settle = None
                 else:
                     settle = t[outside[-1] + 1] - t0
-                item[role] = {"peak_irms": max(series[k] for k in idx), "settling_time": settle}
+                peak = max(series[k] for k in idx)
+                item[role] = {
+                    "peak_irms": peak,
+                    "settling_time": settle,
+                    "surge_irms": peak - series[idx[0]],
+                }
+                if role == "normal":
+                    item[role]["chatter_a"] = chatter(cols, m, scenario["duration_s"])
         out.append(item)
     return out
+
+
+def chatter(cols, motor: int, duration_s: float) -> float:
+    """RMS over rows with t >= duration_s - 0.5 s of iq(k) minus the mean of iq over rows k-5..k+5."""
+    iq = cols[f"m{motor}_iq"]
+    n = len(iq)
+    dev = []
+    for k, tt in enumerate(cols["t"]):
+        if tt >= duration_s - 0.5 - 1e-9:
+            part = iq[max(0, k - 5) : min(n, k + 6)]
+            dev.append(iq[k] - sum(part) / len(part))
+    return math.sqrt(sum(x * x for x in dev) / len(dev))

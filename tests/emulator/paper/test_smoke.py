@@ -116,6 +116,13 @@ def test_metrics_json_agrees_with_an_independent_recomputation(smoke):
                         assert ours[role]["settling_time"] == pytest.approx(
                             theirs[role]["settling_time"], abs=1e-9
                         )
+                    assert ours[role]["surge_irms"] == pytest.approx(
+                        theirs[role]["surge_irms"], abs=1e-9, rel=1e-9
+                    )
+                    if role == "normal":
+                        assert ours[role]["chatter_a"] == pytest.approx(
+                            theirs[role]["chatter_a"], abs=1e-9, rel=1e-9
+                        )
 
 
 def test_runs_went_through_the_bench_with_the_seed_noise(smoke):
