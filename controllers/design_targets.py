@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import math
 
-#: Sample times every law must support (s): 20 kHz down to 500 Hz.
-TS_MIN_S = 5e-5
+#: Sample times every law must support (s): 40 kHz (the convergence study above the 20 kHz PWM rate,
+#: double-update PWM) down to 500 Hz. The stored H-infinity and SADE designs start at 20 kHz; faster
+#: rates use the nearest (20 kHz) design, rediscretised.
+TS_MIN_S = 2.5e-5
 TS_MAX_S = 2e-3
 
 #: Sample rate over closed-loop bandwidth (both in Hz).
