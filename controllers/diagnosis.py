@@ -187,11 +187,14 @@ class OpenSwitchDetector:
         self.detected_by: str | None = None
         self._confirmed: set[int] = set()  # switch index 0..5 = S1..S6
         self._evidence = [0.0] * 6
-        self._commands: deque = deque(maxlen=self.config.computation_delay_samples + 1)
+        #: (duties, gates on, vdc) commanded at each of the last samples; None = gates off or a held sample
+        self._commands: deque[tuple[tuple[float, float, float], bool, float] | None] = deque(
+            maxlen=self.config.computation_delay_samples + 1
+        )
         self._estimate: complex | None = None  # corrected observer current at the previous sample
         self._theta_prev = 0.0
         self._omega_prev = 0.0
-        self._window: deque = deque()
+        self._window: deque[tuple[float, float, float, float, float]] = deque()
         self._window_sums = [0.0, 0.0, 0.0, 0.0, 0.0]  # angle, r_a, r_b, r_c, |i_pred| (all x |dtheta|)
         self._window_direction = 0.0
         self._average_suspect: int | None = None
@@ -224,8 +227,7 @@ class OpenSwitchDetector:
         self._commands.append((duties, gates_on, vdc_v) if (gates_on and fresh) else None)
         i_meas = complex((2.0 * ia_a - ib_a - ic_a) / 3.0, (ib_a - ic_a) * _INV_SQRT3)
         estimate = self._estimate
-        valid = fresh and gates_on and applied is not None and estimate is not None
-        if valid:
+        if fresh and gates_on and applied is not None and estimate is not None:
             omega = 0.5 * (self._omega_prev + omega_e_rad_s)
             (da, db, dc), _, vdc_applied = applied
             v = vdc_applied * complex((2.0 * da - db - dc) / 3.0, (db - dc) * _INV_SQRT3)
