@@ -236,9 +236,9 @@ def difference_loop_gain_margin(
     if config.kind == "none":
         return math.inf
     if config.kind == "pid":
-        corners = [tuple(config.pid_gains)]
+        corners: list[tuple[float, float, float]] = [config.pid_gains]
     else:
-        corners = list(itertools.product(*OUTPUT_RANGES))
+        corners = [(kp, ki, kd) for kp, ki, kd in itertools.product(*OUTPUT_RANGES)]
     worst = max_margin
     for gains in corners:
         if difference_loop_spectral_radius(config, gains, 1.0, r_ohm, lq_h) >= 1.0:
@@ -308,9 +308,10 @@ def gain_bounds(inference: FuzzyPidInference | None = None, points: int = 121) -
     h = axis[1] - axis[0]
     slope_e = np.abs(np.diff(values, axis=1)).max(axis=(1, 2)) / h
     slope_de = np.abs(np.diff(values, axis=2)).max(axis=(1, 2)) / h
+
+    def triple(v: np.ndarray) -> tuple[float, float, float]:
+        return float(v[0]), float(v[1]), float(v[2])
+
     return GainBounds(
-        tuple(float(v) for v in values.min(axis=(1, 2))),
-        tuple(float(v) for v in values.max(axis=(1, 2))),
-        tuple(float(v) for v in slope_e),
-        tuple(float(v) for v in slope_de),
+        triple(values.min(axis=(1, 2))), triple(values.max(axis=(1, 2))), triple(slope_e), triple(slope_de)
     )

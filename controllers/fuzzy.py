@@ -27,7 +27,7 @@ grid with bilinear interpolation in plain Python floats, for the per-tick path).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
@@ -66,7 +66,7 @@ def parse_rule_table(rows: dict[str, str]) -> tuple[tuple[tuple[int, int, int], 
             parts = cell.split("/")
             if len(parts) != 3:
                 raise ValueError(f"cell {cell!r} of row {e_name} is not Kp/Ki/Kd")
-            row.append(tuple(index[p] for p in parts))
+            row.append((index[parts[0]], index[parts[1]], index[parts[2]]))
         table.append(tuple(row))
     return tuple(table)
 
@@ -136,6 +136,10 @@ class FuzzyPidInference:
     """
 
     centroid_points: int = 1001
+    # built in __post_init__: per output, the centroid grid, its weights and the membership of each set
+    _grids: tuple[np.ndarray, ...] = field(init=False, repr=False, compare=False)
+    _weights: tuple[np.ndarray, ...] = field(init=False, repr=False, compare=False)
+    _sets: tuple[np.ndarray, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.centroid_points < 11:

@@ -33,7 +33,7 @@ def make_current_loop(
     if kind == "hinf":
         return HinfCurrentLoop.from_stored(plant, tick_s)
     if kind in ("stsmc", "sade-stsmc"):
-        overrides = dict(discretisation=stsmc_discretisation)
+        overrides: dict[str, float | str] = {"discretisation": stsmc_discretisation}
         if kind == "sade-stsmc":
             from controllers.current_loops.sade_gains import load_sade_gains
 

@@ -114,8 +114,10 @@ def discrete_margins(num_s, den_s, plant: AxisPlant, tick_s: float, n_points: in
     phase = np.unwrap(np.angle(lg))
     cross = np.flatnonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0))
     pm = float(180.0 + np.degrees(phase[cross[0]])) if cross.size else float("inf")
-    pc = np.flatnonzero(np.diff(np.sign(np.mod(phase + math.pi, 2 * math.pi) - math.pi)) != 0)
-    pc = [i for i in pc if abs(abs(np.mod(phase[i] + math.pi, 2 * math.pi) - math.pi) - math.pi) < 0.2]
+    sign_changes = np.flatnonzero(np.diff(np.sign(np.mod(phase + math.pi, 2 * math.pi) - math.pi)) != 0)
+    pc = [
+        i for i in sign_changes if abs(abs(np.mod(phase[i] + math.pi, 2 * math.pi) - math.pi) - math.pi) < 0.2
+    ]
     gm = float(-20.0 * np.log10(mag[pc[0]])) if pc else float("inf")
     # closed-loop stability from the characteristic polynomial den_K * z (z - a) + num_K * b
     disc = plant.discrete(tick_s)

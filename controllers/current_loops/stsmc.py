@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from controllers.current_loops.base import CurrentLoop
 from controllers.current_loops.plant_model import AxisPlant
@@ -112,7 +113,9 @@ class StsmcConfig:
     def default(cls, plant: AxisPlant, tick_s: float, **overrides) -> StsmcConfig:
         """alpha = bandwidth target; (gamma, beta) = the stability floor of :func:`st_gain_bounds`."""
         b = st_gain_bounds(plant.l_h)
-        kwargs = dict(alpha_per_s=current_loop_bandwidth_rad_s(tick_s), gamma=b.gamma_min, beta=b.beta_min)
+        kwargs: dict[str, Any] = dict(
+            alpha_per_s=current_loop_bandwidth_rad_s(tick_s), gamma=b.gamma_min, beta=b.beta_min
+        )
         kwargs.update(overrides)
         return cls(**kwargs)
 

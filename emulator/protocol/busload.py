@@ -73,7 +73,7 @@ class BusConfig:
 
     @property
     def label(self) -> str:
-        if self.is_fd:
+        if self.data_bitrate is not None:
             return f"CAN FD {_rate(self.nominal_bitrate)}/{_rate(self.data_bitrate)}"
         return f"CAN {_rate(self.nominal_bitrate)}"
 
@@ -90,7 +90,7 @@ def frame_time_s(n_bytes: int, is_fd: bool, bus: BusConfig, extended: bool = Fal
     """Worst-case time one frame occupies the bus, s. A CAN FD frame on a classical bus is a ValueError."""
     if not is_fd:
         return classical_frame_bits(n_bytes, extended) / bus.nominal_bitrate
-    if not bus.is_fd:
+    if bus.data_bitrate is None:
         raise ValueError("a CAN FD frame cannot be sent on a classical CAN bus")
     nominal, data = fd_frame_bits(n_bytes, extended)
     return nominal / bus.nominal_bitrate + data / bus.data_bitrate

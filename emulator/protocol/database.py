@@ -15,6 +15,7 @@ import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from emulator.protocol.busload import ScheduledMessage
 from emulator.protocol.codec import FastCodec, layout_from_cantools
@@ -130,7 +131,8 @@ def _spec(db, message, path: Path) -> MessageSpec:
 class Protocol:
     """Every message of `dbc/`, by name and by frame ID."""
 
-    def __init__(self, files: Mapping[Path, object]) -> None:
+    def __init__(self, files: Mapping[Path, Any]) -> None:
+        """`files`: each DBC file and its cantools database."""
         self._messages = {}
         self._specs: dict[str, MessageSpec] = {}
         self._by_id: dict[int, str] = {}
@@ -267,7 +269,7 @@ class Protocol:
                 raise FrameLengthError(f"{name}: {len(data)} bytes, the DBC says {spec.length}")
             return None
         raw = self._codecs[name].decode_signal(data, spec.tick_signal)
-        if spec.tick_bits >= 32:
+        if spec.tick_bits is not None and spec.tick_bits >= 32:
             return int(raw)
         return unwrap_tick(int(raw), reference_tick, spec.tick_bits or TICK_BITS)
 
@@ -275,7 +277,7 @@ class Protocol:
         """The frame with one signal replaced; a protected frame keeps its counter and gets a valid CRC
         (the injector's "valid CRC, wrong value" fault)."""
         codec = self.codec(name)
-        values = codec.decode(data)
+        values: dict[str, float | int | str] = dict(codec.decode(data))
         if signal not in values:
             raise UnknownMessageError(f"{name} has no signal {signal!r}")
         values[signal] = value

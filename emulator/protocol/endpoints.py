@@ -123,6 +123,7 @@ class Receiver:
     def receive(self, data: bytes | bytearray, now_s: float) -> RxResult:
         """Check and decode one frame (raises only `FrameLengthError` for a payload of the wrong length)."""
         self._touch(now_s)
+        values: dict | None
         values = self.codec.decode(data)  # FrameLengthError propagates: the frame is not this message
         self._frames_since_poll += 1
         status = self.checker.check(data) if self.checker else P01Status.OK

@@ -17,12 +17,16 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from emulator.errors import UsageError
 from emulator.protocol.bench import BENCH_RUNNING, BENCH_STOPPING, BENCH_WAITING, bench_tick_signals
 from emulator.runner.host import HostStats, NodeHost
+
+if TYPE_CHECKING:
+    from emulator.nodes.plant import PlantLogic
 
 HANDSHAKE_PERIOD_S = 0.05
 
@@ -58,9 +62,12 @@ class ClockStats(HostStats):
 class PlantHost(NodeHost):
     """Runs the plant logic as the bench clock."""
 
+    logic: PlantLogic
+    stats: ClockStats
+
     def __init__(
         self,
-        logic,
+        logic: PlantLogic,
         bus,
         *,
         realtime: bool,

@@ -168,9 +168,11 @@ def _await_ready(names: list[str], procs: dict[str, subprocess.Popen]) -> None:
     answers: dict[str, str] = {}
 
     def read(name: str) -> None:
-        answers[name] = procs[name].stdout.readline().strip()
+        stdout = procs[name].stdout
+        assert stdout is not None  # started with stdout=PIPE
+        answers[name] = stdout.readline().strip()
         if answers[name] == "ready":
-            procs[name].stdout.read()
+            stdout.read()
 
     readers = {name: threading.Thread(target=read, args=(name,), daemon=True) for name in names}
     for reader in readers.values():
