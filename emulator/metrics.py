@@ -1,4 +1,4 @@
-"""The firm metrics of CONTRACTS.md, computed from a run's `trace.csv` and its scenario.
+"""The metrics of docs/contracts.md, computed from a run's `trace.csv` and its scenario.
 
 Anyone can recompute these from the trace; the definitions here are the contract's, word for word:
 

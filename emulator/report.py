@@ -162,7 +162,7 @@ def write_report(run_dir: str | Path, figures: bool = True) -> dict[str, Any]:
         f"(reference {np.degrees(ref[-1]):.1f} deg, error {final_err:.2f} deg)",
         f"- final mode: {MODE_NAMES.get(int(trace['mode'][-1]), '?')}",
         "",
-        "## Events (CONTRACTS.md metric definitions)",
+        "## Events (metric definitions: docs/contracts.md)",
         "",
         "| event | t0 (s) | kind | peak mismatch (A) | steady mismatch (A) | normal peak irms (A) | normal settling (s) | faulty peak irms (A) | faulty settling (s) |",
         "|---|---|---|---|---|---|---|---|---|",

@@ -10,7 +10,7 @@ import math
 from collections import deque
 from pathlib import Path
 
-#: the contract's columns (CONTRACTS.md), in this order; the plant's extra columns follow
+#: the stable columns (docs/contracts.md), in this order; the plant's extra columns follow
 BASE_COLUMNS = ("t", "tick", "mode", "steer_ref", "motor_angle_ref", "rack_x", "delta_f")
 MOTOR_COLUMNS = (
     "ia",

@@ -96,7 +96,7 @@ def write(
         + (" (**smoke configuration: one seed, shortened durations; not a result**)" if smoke else ""),
         f"- seeds: {', '.join(map(str, seeds))}; per seed: {seeds_mod.describe()}",
         f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
-        "- metrics: CONTRACTS.md's firm definitions (`emulator/metrics.py`, from each run's trace.csv): irms over "
+        "- metrics: the definitions of docs/contracts.md (`emulator/metrics.py`, from each run's trace.csv): irms over "
         "0.02 s, peak mismatch within 0.2 s of the event, steady mismatch = RMS over the last 0.05 s before the "
         "next event (or the run's end), settling into a 5 % band (at least 0.05 A) around the mean of the last "
         "10 % of the run; 'not settled within the run' = outside that band at the end.",

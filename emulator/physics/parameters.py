@@ -6,7 +6,7 @@ of a scenario's TOML tables (``[motor1]``, ``[motor2]``, ``[inverter]``, ``[mech
 
 Sources
 -------
-* paper: the specification in ``shared/seed`` (R = 0.958 ohm, Lq = 3.95e-4 H, the 45 deg -> 720 deg angle
+* paper: Liu et al., Machines 2026, 14, 495 (docs/paper.md) (R = 0.958 ohm, Lq = 3.95e-4 H, the 45 deg -> 720 deg angle
   step, 10/20 Nm load steps at the motor, 25-40 A current peaks, 60 km/h).
 * chosen: a value the paper does not give, chosen so that the paper's operating points exist; the reason is
   on the field.

@@ -314,7 +314,7 @@ class Plant:
         )
 
     def trace_values(self) -> dict[str, float]:
-        """Trace columns the plant knows (CONTRACTS.md names plus extras); see the module docstring."""
+        """Trace columns the plant knows (the stable names of docs/contracts.md plus extras); see the module docstring."""
         rack_x, rack_v = self.rack()
         delta_f = rack_x / self.params.mechanics.r_L
         force, moment, alpha = self._k.front_tyre(delta_f, self._veh[0], self._veh[1], self._vehp)

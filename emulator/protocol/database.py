@@ -24,7 +24,7 @@ from emulator.protocol.endpoints import E2EFields, Receiver, Sender
 from emulator.protocol.errors import DbcError, FrameLengthError, UnknownMessageError
 from emulator.protocol.ticks import TICK_BITS, unwrap_tick
 
-#: nodes whose every message carries AUTOSAR E2E P01 (CONTRACTS.md)
+#: nodes whose every message carries AUTOSAR E2E P01 (docs/contracts.md)
 PROTECTED_SENDERS = frozenset({"ECU1", "ECU2", "SUP"})
 #: bus segments (message attribute SbwSegment)
 SEGMENTS = ("control", "io")

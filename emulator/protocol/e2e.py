@@ -1,6 +1,6 @@
 """AUTOSAR E2E Profile 1 (data ID mode BOTH): sender protection, receiver check and the E2E state machine.
 
-Layout (firm, CONTRACTS.md): CRC-8 SAE J1850 in byte 0, alive counter 0..14 in the low nibble of byte 1,
+Layout (stable, docs/contracts.md): CRC-8 SAE J1850 in byte 0, alive counter 0..14 in the low nibble of byte 1,
 the 16-bit data ID of the message (DBC attribute `E2EDataID`) in the CRC (low byte, then high byte),
 CRC over bytes 1..n-1. The CRC itself is computed by the `autosar-e2e` package (`e2e.p01`); counters,
 statuses and the state machine are ours, because the package only protects and checks the CRC.

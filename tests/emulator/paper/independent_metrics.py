@@ -1,4 +1,4 @@
-"""An independent reading of CONTRACTS.md's metric definitions (plain Python, no emulator.metrics):
+"""An independent reading of the metric definitions of docs/contracts.md (plain Python, no emulator.metrics):
 used by the tests to recompute metrics.json from trace.csv."""
 
 from __future__ import annotations
