@@ -9,6 +9,7 @@ Usage: .venv/bin/python scripts/bench_controllers.py [--ts 1e-3]
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import time
 
@@ -17,6 +18,13 @@ from controllers.foc import FocConfig, FocCurrentControl
 
 REPEATS = 5
 CALLS = 20000
+#: per-tick budgets (us per call) of the ECU's 1 ms tick, checked here rather than in the unit tests
+PER_TICK_BUDGET_US = 20.0
+FUZZY_LOOKUP_BUDGET_US = 10.0
+
+
+def _verdict(us: float, budget_us: float) -> str:
+    return f"within the {budget_us:g} us budget" if us <= budget_us else f"OVER the {budget_us:g} us budget"
 
 
 def per_call_us(fn, calls: int = CALLS) -> float:
@@ -55,15 +63,33 @@ def main(argv: list[str] | None = None) -> int:
         f"fuzzy_gains(e, de), exact Mamdani: {per_call_us(lambda k: fuzzy_gains((k % 61) / 10.0 - 3.0, 1.3)):6.2f} us/call"
     )
     table = default_gain_table()
+    us = per_call_us(lambda k: table.gains((k % 61) / 10.0 - 3.0 + 0.013, 1.3))
     print(
-        f"fuzzy gain lookup (61x61 table, bilinear, the per-tick path): "
-        f"{per_call_us(lambda k: table.gains((k % 61) / 10.0 - 3.0 + 0.013, 1.3)):6.2f} us/call"
+        f"fuzzy gain lookup (61x61 table, bilinear, the per-tick path): {us:6.2f} us/call "
+        f"({_verdict(us, FUZZY_LOOKUP_BUDGET_US)})"
     )
     from controllers.coupling import CouplingConfig, MeanDeviationCoupling
 
     coupling = MeanDeviationCoupling(CouplingConfig(kind="fuzzy-pid", tick_s=ts))
     us = per_call_us(lambda k: coupling.step(10.0, 9.5 + 0.01 * (k % 5), True))
-    print(f"MeanDeviationCoupling(fuzzy-pid).step: {us:6.2f} us/call")
+    print(f"MeanDeviationCoupling(fuzzy-pid).step: {us:6.2f} us/call ({_verdict(us, PER_TICK_BUDGET_US)})")
+    from controllers.diagnosis import OpenSwitchDetector
+
+    detector = OpenSwitchDetector()
+
+    def detect(k: int) -> None:
+        theta = (0.1 * k) % (2 * math.pi)
+        detector.step(
+            10 * math.cos(theta),
+            10 * math.cos(theta - 2.0944),
+            10 * math.cos(theta + 2.0944),
+            theta,
+            0.0,
+            10.0,
+        )
+
+    us = per_call_us(detect)
+    print(f"OpenSwitchDetector.step: {us:6.2f} us/call ({_verdict(us, PER_TICK_BUDGET_US)})")
     from controllers.tuning import tune
 
     walls = []

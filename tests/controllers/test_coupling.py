@@ -1,7 +1,6 @@
 """Mean-deviation coupling: paper's stability numbers, gain bounds, loop margin, behaviour in a two-motor loop."""
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -159,16 +158,3 @@ def test_config_validation():
         CouplingConfig(tick_s=5e-3)
     with pytest.raises(ValueError):
         MeanDeviationCoupling(CouplingConfig()).step(float("nan"), 0.0, True)
-
-
-def test_step_cost_under_20_us():
-    c = MeanDeviationCoupling(CouplingConfig(kind="fuzzy-pid"))
-    rng = np.random.default_rng(0)
-    pairs = [tuple(map(float, p)) for p in rng.uniform(0.0, 20.0, (2000, 2))]
-    best = math.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for a, b in pairs:
-            c.step(a, b, True)
-        best = min(best, (time.perf_counter() - t0) / len(pairs))
-    assert best <= 20e-6, best

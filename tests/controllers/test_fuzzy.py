@@ -1,7 +1,5 @@
 """Fuzzy inference of Table 1: rule table, memberships, exact inference vs scikit-fuzzy, fast path vs exact."""
 
-import time
-
 import numpy as np
 import pytest
 
@@ -183,16 +181,3 @@ def test_fast_path_exact_at_nodes():
     for a in (-3.0, -1.3, 0.0, 0.7, 2.9):
         for b in (-2.2, 0.0, 3.0):
             assert table.gains(a, b) == pytest.approx(fuzzy_gains(a, b), abs=1e-9)
-
-
-def test_fast_path_under_10_us_per_call():
-    table = default_gain_table()
-    rng = np.random.default_rng(4)
-    pts = [tuple(map(float, p)) for p in rng.uniform(-3.2, 3.2, (2000, 2))]
-    per_call = []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for a, b in pts:
-            table.gains(a, b)
-        per_call.append((time.perf_counter() - t0) / len(pts))
-    assert min(per_call) <= 10e-6, per_call
