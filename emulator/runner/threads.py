@@ -48,126 +48,165 @@ def run_threads(
     """Every node a thread of this process. `logic_factories` (node name -> callable(scenario, proto,
     control) -> NodeLogic) replaces a node's logic with the user's own; `external` nodes are not started
     here (the user runs them on the same bus and they answer the plant's handshake themselves)."""
-    from emulator.nodes.factory import build_logic
-    from emulator.nodes.gateway import Gateway
-    from emulator.nodes.recorder import Recorder
-    from emulator.protocol import Protocol
-    from emulator.runner.clock import PlantHost
-    from emulator.runner.host import NodeHost
+    bench = _ThreadBench(scenario, bus, realtime, out_dir, logic_factories or {}, external)
+    try:
+        bench.run(progress)
+    finally:
+        bench.close()
+    return bench.records()
 
-    shared = Protocol.load()  # immutable lookups and codecs; E2E state lives in per-node senders/receivers
-    segments = segment_nodes(scenario)
-    timeout = scenario.bench.lockstep_timeout_s
-    control = ThreadNodeControl()
-    stop = threading.Event()
-    records: dict[str, NodeRecord] = {}
-    buses = []
 
-    def open_bus(spec: BusSpec):
-        b = spec.open()
-        buses.append(b)
-        return b
+class _ThreadBench:
+    """The threads of one run: the recorder, the gateway (frame faults), the node hosts, the plant."""
 
-    recorder = Recorder(open_bus(bus), out_dir / "can.log", channel_name=bus.channel)
-    gateway = None
-    if segments:
-        main_bus = open_bus(bus)
-        segment_buses = {node: open_bus(segment_channel(bus, node)) for node in segments}
-        gateway = Gateway(shared, scenario, main_bus, segment_buses, stop_event=stop)
-    hosts = {}
-    factories = logic_factories or {}
-    for name in ("injector", "ecu1", "ecu2", "supervisor"):
-        if name in external:
-            continue
-        spec = segment_channel(bus, name) if name in segments else bus
-        if name in factories:
-            logic = factories[name](scenario, shared, control)
-        else:
-            logic = build_logic(name, scenario, shared, control=control)
-        hosts[name] = NodeHost(
-            logic,
-            open_bus(spec),
+    def __init__(
+        self,
+        scenario: Scenario,
+        bus: BusSpec,
+        realtime: bool,
+        out_dir: Path,
+        factories: dict,
+        external: tuple[str, ...],
+    ) -> None:
+        from emulator.nodes.factory import build_logic
+        from emulator.nodes.gateway import Gateway
+        from emulator.nodes.recorder import Recorder
+        from emulator.protocol import Protocol
+        from emulator.runner.clock import PlantHost
+
+        self.scenario = scenario
+        self.bus = bus
+        self.proto = Protocol.load()  # immutable lookups and codecs; E2E state lives in senders/receivers
+        self.segments = segment_nodes(scenario)
+        self.control = ThreadNodeControl()
+        self.stop = threading.Event()
+        self._records: dict[str, NodeRecord] = {}
+        self._buses: list = []
+        self.errors: dict[str, BaseException] = {}
+        self.recorder = Recorder(self._open(bus), out_dir / "can.log", channel_name=bus.channel)
+        self._records["recorder"] = NodeRecord("recorder", os.getpid(), str(bus))
+        self.gateway = None
+        if self.segments:
+            main_bus = self._open(bus)
+            segment_buses = {node: self._open(segment_channel(bus, node)) for node in self.segments}
+            self.gateway = Gateway(self.proto, scenario, main_bus, segment_buses, stop_event=self.stop)
+            self._records["gateway"] = NodeRecord("gateway", os.getpid(), str(bus))
+        self.hosts = self._node_hosts(realtime, factories, external)
+        self.control.hosts = self.hosts
+        plant_spec = self._spec_of("plant")
+        self.plant_logic = build_logic("plant", scenario, self.proto, out_dir=out_dir)
+        self.plant = PlantHost(
+            self.plant_logic,
+            self._open(plant_spec),
             realtime=realtime,
-            lockstep_timeout_s=timeout,
-            stop_event=stop,
-            hello_name=HELLO_OF[name],
+            lockstep_timeout_s=2 * scenario.bench.lockstep_timeout_s,
+            n_ticks=scenario.n_ticks,
+            tick_s=scenario.tick_s,
+            expected_hellos=[HELLO_OF[n] for n in (*self.hosts, *external)],
+            stop_event=self.stop,
         )
-        records[name] = NodeRecord(name, os.getpid(), str(spec))
-    control.hosts = hosts
-    plant_spec = segment_channel(bus, "plant") if "plant" in segments else bus
-    plant_logic = build_logic("plant", scenario, shared, out_dir=out_dir)
-    plant = PlantHost(
-        plant_logic,
-        open_bus(plant_spec),
-        realtime=realtime,
-        lockstep_timeout_s=2 * timeout,
-        n_ticks=scenario.n_ticks,
-        tick_s=scenario.tick_s,
-        expected_hellos=[HELLO_OF[n] for n in (*hosts, *external)],
-        stop_event=stop,
-    )
-    records["plant"] = NodeRecord("plant", os.getpid(), str(plant_spec))
-    records["recorder"] = NodeRecord("recorder", os.getpid(), str(bus))
+        self._records["plant"] = NodeRecord("plant", os.getpid(), str(plant_spec))
 
-    errors: dict[str, BaseException] = {}
+    def _open(self, spec: BusSpec):
+        opened = spec.open()
+        self._buses.append(opened)
+        return opened
 
-    def target(name, fn):
+    def _spec_of(self, name: str) -> BusSpec:
+        return segment_channel(self.bus, name) if name in self.segments else self.bus
+
+    def _node_hosts(self, realtime: bool, factories: dict, external: tuple[str, ...]) -> dict:
+        from emulator.nodes.factory import build_logic
+        from emulator.runner.host import NodeHost
+
+        hosts = {}
+        for name in ("injector", "ecu1", "ecu2", "supervisor"):
+            if name in external:
+                continue
+            spec = self._spec_of(name)
+            if name in factories:
+                logic = factories[name](self.scenario, self.proto, self.control)
+            else:
+                logic = build_logic(name, self.scenario, self.proto, control=self.control)
+            hosts[name] = NodeHost(
+                logic,
+                self._open(spec),
+                realtime=realtime,
+                lockstep_timeout_s=self.scenario.bench.lockstep_timeout_s,
+                stop_event=self.stop,
+                hello_name=HELLO_OF[name],
+            )
+            self._records[name] = NodeRecord(name, os.getpid(), str(spec))
+        return hosts
+
+    def _thread(self, name: str, fn) -> threading.Thread:
         def body():
-            records[name].start_time = time.time()
+            self._records[name].start_time = time.time()
             try:
                 fn()
             except BaseException as exc:  # reported in nodes.json and the exit status
-                errors[name] = exc
-                stop.set()
-            records[name].end_time = time.time()
+                self.errors[name] = exc
+                self.stop.set()
+            self._records[name].end_time = time.time()
 
-        return body
+        return threading.Thread(target=body, name=name, daemon=True)
 
-    threads = [threading.Thread(target=target("recorder", recorder.run), name="recorder", daemon=True)]
-    if gateway is not None:
-        threads.append(threading.Thread(target=target("gateway", gateway.run), name="gateway", daemon=True))
-        records["gateway"] = NodeRecord("gateway", os.getpid(), str(bus))
-    for name, host in hosts.items():
-        threads.append(threading.Thread(target=target(name, host.run), name=name, daemon=True))
-    plant_thread = threading.Thread(target=target("plant", plant.run), name="plant", daemon=True)
-    for th in threads:
-        th.start()
-    plant_thread.start()
-    try:
-        _wait_with_progress(plant_thread, plant_logic, scenario.n_ticks, progress)
-    except KeyboardInterrupt:
-        stop.set()
-        plant_thread.join()
-        raise
-    finally:
-        stop.set()
-        for th in threads[1:]:
-            th.join(timeout=10)
-        recorder.stop()
-        threads[0].join(timeout=10)
-        for b in buses:
-            b.shutdown()
-    for name, exc in errors.items():
-        if not isinstance(exc, UsageError) or name == "plant":
-            records.setdefault(name, NodeRecord(name, os.getpid(), str(bus))).stats["error"] = repr(exc)
-    first = next((e for n, e in errors.items() if n != "plant"), errors.get("plant"))
-    if isinstance(first, UsageError):
-        raise first
-    if first is not None and "plant" in errors:
-        raise RuntimeError(f"a bench thread failed: {first!r}") from first
-    for name, host in list(hosts.items()) + [("plant", plant)]:
-        rec = records[name]
-        rec.stats = host_stats(host)
-        rec.killed_on_purpose = name in control.killed
-        rec.exit_status = 1 if name in errors or host.stats.handler_errors else 0
-        if name in errors:
-            rec.stats["error"] = repr(errors[name])
-    records["recorder"].stats = recorder.stats()
-    records["recorder"].exit_status = 1 if "recorder" in errors else 0
-    if gateway is not None:
-        records["gateway"].stats = gateway.stats()
-        records["gateway"].exit_status = 1 if "gateway" in errors else 0
-    return [records[n] for n in records]
+    def run(self, progress: bool) -> None:
+        recorder_thread = self._thread("recorder", self.recorder.run)
+        others = [self._thread(name, host.run) for name, host in self.hosts.items()]
+        if self.gateway is not None:
+            others.append(self._thread("gateway", self.gateway.run))
+        plant_thread = self._thread("plant", self.plant.run)
+        for th in (recorder_thread, *others):
+            th.start()
+        plant_thread.start()
+        try:
+            _wait_with_progress(plant_thread, self.plant_logic, self.scenario.n_ticks, progress)
+        except KeyboardInterrupt:
+            self.stop.set()
+            plant_thread.join()
+            raise
+        finally:
+            self.stop.set()
+            for th in others:
+                th.join(timeout=10)
+            self.recorder.stop()
+            recorder_thread.join(timeout=10)
+        self._raise_first_error()
+
+    def close(self) -> None:
+        for opened in self._buses:
+            opened.shutdown()
+
+    def _raise_first_error(self) -> None:
+        for name, exc in self.errors.items():
+            if not isinstance(exc, UsageError) or name == "plant":
+                self._records.setdefault(name, NodeRecord(name, os.getpid(), str(self.bus))).stats[
+                    "error"
+                ] = repr(exc)
+        first = next((e for n, e in self.errors.items() if n != "plant"), self.errors.get("plant"))
+        if isinstance(first, UsageError):
+            raise first
+        if first is not None and "plant" in self.errors:
+            raise RuntimeError(f"a bench thread failed: {first!r}") from first
+
+    def records(self) -> list[NodeRecord]:
+        for name, host in [*self.hosts.items(), ("plant", self.plant)]:
+            rec = self._records[name]
+            rec.stats = host_stats(host)
+            rec.killed_on_purpose = name in self.control.killed
+            rec.exit_status = 1 if name in self.errors or host.stats.handler_errors else 0
+            if name in self.errors:
+                rec.stats["error"] = repr(self.errors[name])
+        self._records["recorder"].stats = self.recorder.stats()
+        self._records["recorder"].exit_status = 1 if "recorder" in self.errors else 0
+        if self.gateway is not None:
+            self._records["gateway"].stats = self.gateway.stats()
+            self._records["gateway"].exit_status = 1 if "gateway" in self.errors else 0
+        order = [*self.hosts, "plant", "recorder", "gateway"]
+        return sorted(
+            self._records.values(), key=lambda r: order.index(r.name) if r.name in order else len(order)
+        )
 
 
 def _wait_with_progress(thread: threading.Thread, plant_logic, n_ticks: int, progress: bool) -> None:
