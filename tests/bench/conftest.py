@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,10 +30,11 @@ class Run:
         return json.loads((self.dir / "metrics.json").read_text())
 
 
-def sbw(*args: str, cwd: Path = REPO, timeout: float = 600) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "emulator", *args], cwd=cwd, capture_output=True, text=True, timeout=timeout
-    )
+def sbw(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:
+    """`sbw-hil ARGS` in this process (the nodes of a `virtual` run are threads anyway)."""
+    from tests.cli import sbw as sbw_in_process
+
+    return sbw_in_process(*args, cwd=cwd)
 
 
 def run_cli(out: Path, command: str, scenario: str, *extra: str) -> Run:

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -14,6 +12,7 @@ from emulator.paper.experiments import EXPERIMENTS, PAPER_SYNC, Case, cases
 from emulator.paper.runs import build_scenario
 from emulator.paper.seeds import SPREAD
 from emulator.paper.tables import Stat, cell
+from tests.cli import sbw
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -70,12 +69,6 @@ def test_every_table_variant_is_a_case():
 
 @pytest.mark.parametrize("argv", [["--seeds", "0"], ["--bus", "nosuchbus:x"], ["--jobs", "0"]])
 def test_bad_arguments_exit_2_with_one_line(argv, tmp_path):
-    proc = subprocess.run(
-        [sys.executable, "-m", "emulator", "paper", "--out", str(tmp_path), *argv],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    proc = sbw("paper", "--out", str(tmp_path), *argv)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 from controllers.current_loops.sade_gains import GAINS_FILE, load_sade_gains
+from tests.cli import sbw
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -17,27 +16,18 @@ def test_tune_writes_gains_the_loop_reads(tmp_path):
     gains.write_text(GAINS_FILE.read_text())  # start from the shipped file: other entries must survive
     before = json.loads(gains.read_text())["gains"]
     report = tmp_path / "tune"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "emulator",
-            "tune",
-            "scenarios/paper/e3_fault_early.toml",
-            "--out",
-            str(gains),
-            "--report-dir",
-            str(report),
-            "--pop",
-            "10",
-            "--generations",
-            "8",
-            "--quiet",
-        ],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=300,
+    proc = sbw(
+        "tune",
+        "scenarios/paper/e3_fault_early.toml",
+        "--out",
+        str(gains),
+        "--report-dir",
+        str(report),
+        "--pop",
+        "10",
+        "--generations",
+        "8",
+        "--quiet",
     )
     assert proc.returncode == 0, proc.stderr
     record = json.loads((report / "tune.json").read_text())
@@ -59,11 +49,5 @@ def test_tune_writes_gains_the_loop_reads(tmp_path):
 
 
 def test_tune_bad_scenario_exits_2(tmp_path):
-    proc = subprocess.run(
-        [sys.executable, "-m", "emulator", "tune", str(tmp_path / "missing.toml")],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    proc = sbw("tune", str(tmp_path / "missing.toml"))
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1

@@ -1,0 +1,30 @@
+"""Run `sbw-hil` in this process (`emulator.cli.main` with stdout and stderr captured), as a test
+would a subprocess: returncode, stdout, stderr. Where the point is a separate process (the console
+script itself, node processes, signals), tests spawn one instead."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import subprocess
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def sbw(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:
+    from emulator.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    previous = os.getcwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                returncode = main(list(args))
+            except SystemExit as exc:  # argparse: --help, usage errors
+                returncode = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+    finally:
+        os.chdir(previous)
+    return subprocess.CompletedProcess(list(args), returncode, out.getvalue(), err.getvalue())
