@@ -162,11 +162,7 @@ def _process_usage() -> dict:
 
 
 def run(args) -> int:
-    from emulator.nodes.factory import build_logic
-    from emulator.protocol import Protocol
     from emulator.runner import busspec
-    from emulator.runner.processes import ProcessNodeControl
-    from emulator.runner.records import host_stats, write_lateness
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec = busspec.parse(args.bus)
@@ -181,78 +177,15 @@ def run(args) -> int:
 
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, on_signal)
-    realtime = scen.clock == "realtime"
-    timeout = scen.bench.lockstep_timeout_s
-    start = time.time()
     bus = spec.open()
-    stats: dict = {"start_time": start}
+    stats: dict = {"start_time": time.time()}
     try:
         if args.name == "recorder":
-            from emulator.nodes.recorder import Recorder, bench_end_detector
-
-            proto = Protocol.load()
-            recorder = Recorder(
-                bus,
-                out / "can.log",
-                channel_name=spec.channel,
-                stop_event=stop,
-                end_of_run=bench_end_detector(proto),
-            )
-            _announce(args)
-            recorder.run()
-            stats.update(recorder.stats())
+            stats.update(_run_recorder(args, spec, bus, out, stop))
         elif args.name == "plant":
-            from emulator.runner.clock import PlantHost
-
-            expected = [n.strip() for n in args.expect.split(",") if n.strip()]
-            for n in expected:
-                if n not in HELLO_OF:
-                    raise UsageError(f"--expect: unknown node {n!r}; allowed: {', '.join(HELLO_OF)}")
-            logic = build_logic("plant", scen, Protocol.load(), out_dir=out)
-            host = PlantHost(
-                logic,
-                bus,
-                realtime=realtime,
-                lockstep_timeout_s=2 * timeout,
-                n_ticks=scen.n_ticks,
-                tick_s=scen.tick_s,
-                expected_hellos=[HELLO_OF[n] for n in expected],
-                stop_event=stop,
-            )
-            _announce(args)
-            host.run()
-            stats.update(host_stats(host))
-            if host.stats.lateness_us:
-                write_lateness(out, host.stats.lateness_us, logic.command_age_ticks)
+            stats.update(_run_plant(args, scen, bus, out, stop))
         else:
-            from emulator.runner.host import NodeHost
-
-            control = ProcessNodeControl(_parse_pids(args.pid)) if args.name == "injector" else None
-            if args.gateway and args.name != "injector":
-                raise UsageError("--gateway is for the injector only")
-            gateway = (
-                _SegmentGateway(Protocol.load(), scen, spec, _parse_gateways(args.gateway), scen.n_ticks)
-                if args.gateway
-                else None
-            )
-            logic = build_logic(args.name, scen, Protocol.load(), control=control)
-            host = NodeHost(
-                logic,
-                bus,
-                realtime=realtime,
-                lockstep_timeout_s=timeout,
-                stop_event=stop,
-                hello_name=HELLO_OF[args.name],
-            )
-            if gateway is not None:
-                gateway.start()
-            _announce(args)
-            try:
-                host.run()
-            finally:
-                if gateway is not None:
-                    stats["gateway"] = gateway.stop()
-            stats.update(host_stats(host))
+            stats.update(_run_node(args, scen, spec, bus, stop))
     finally:
         bus.shutdown()
         stats["end_time"] = time.time()
@@ -262,6 +195,88 @@ def run(args) -> int:
             Path(args.stats).parent.mkdir(parents=True, exist_ok=True)
             Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n", encoding="utf-8")
     return 1 if stats.get("handler_errors") else 0
+
+
+def _run_recorder(args, spec, bus, out: Path, stop: threading.Event) -> dict:
+    from emulator.nodes.recorder import Recorder, bench_end_detector
+    from emulator.protocol import Protocol
+
+    recorder = Recorder(
+        bus,
+        out / "can.log",
+        channel_name=spec.channel,
+        stop_event=stop,
+        end_of_run=bench_end_detector(Protocol.load()),
+    )
+    _announce(args)
+    recorder.run()
+    return recorder.stats()
+
+
+def _run_plant(args, scen: Scenario, bus, out: Path, stop: threading.Event) -> dict:
+    from emulator.nodes.factory import build_logic
+    from emulator.protocol import Protocol
+    from emulator.runner.clock import PlantHost
+    from emulator.runner.records import host_stats, write_lateness
+
+    expected = [n.strip() for n in args.expect.split(",") if n.strip()]
+    for n in expected:
+        if n not in HELLO_OF:
+            raise UsageError(f"--expect: unknown node {n!r}; allowed: {', '.join(HELLO_OF)}")
+    logic = build_logic("plant", scen, Protocol.load(), out_dir=out)
+    host = PlantHost(
+        logic,
+        bus,
+        realtime=scen.clock == "realtime",
+        lockstep_timeout_s=2 * scen.bench.lockstep_timeout_s,
+        n_ticks=scen.n_ticks,
+        tick_s=scen.tick_s,
+        expected_hellos=[HELLO_OF[n] for n in expected],
+        stop_event=stop,
+    )
+    _announce(args)
+    host.run()
+    if host.stats.lateness_us:
+        write_lateness(out, host.stats.lateness_us, logic.command_age_ticks)
+    return host_stats(host)
+
+
+def _run_node(args, scen: Scenario, spec, bus, stop: threading.Event) -> dict:
+    """An ECU, the supervisor or the injector (with its segment gateway for frame faults)."""
+    from emulator.nodes.factory import build_logic
+    from emulator.protocol import Protocol
+    from emulator.runner.host import NodeHost
+    from emulator.runner.processes import ProcessNodeControl
+    from emulator.runner.records import host_stats
+
+    control = ProcessNodeControl(_parse_pids(args.pid)) if args.name == "injector" else None
+    if args.gateway and args.name != "injector":
+        raise UsageError("--gateway is for the injector only")
+    gateway = (
+        _SegmentGateway(Protocol.load(), scen, spec, _parse_gateways(args.gateway), scen.n_ticks)
+        if args.gateway
+        else None
+    )
+    logic = build_logic(args.name, scen, Protocol.load(), control=control)
+    host = NodeHost(
+        logic,
+        bus,
+        realtime=scen.clock == "realtime",
+        lockstep_timeout_s=scen.bench.lockstep_timeout_s,
+        stop_event=stop,
+        hello_name=HELLO_OF[args.name],
+    )
+    stats: dict = {}
+    if gateway is not None:
+        gateway.start()
+    _announce(args)
+    try:
+        host.run()
+    finally:
+        if gateway is not None:
+            stats["gateway"] = gateway.stop()
+    stats.update(host_stats(host))
+    return stats
 
 
 def _announce(args) -> None:

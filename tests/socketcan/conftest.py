@@ -124,11 +124,15 @@ def pytest_collection_modifyitems(session, config, items) -> None:
             for item in in_vm_items
         }
         items[:] = [twins.get(id(item), item) for item in items]
+        if not config.option.collectonly:
+            state.vm_group.start()
 
 
 def pytest_unconfigure(config) -> None:
     state = config.stash.get(_STATE_KEY, None)
     if state is not None:
+        if state.vm_group is not None:
+            state.vm_group.stop()
         for dev in state.created:
             delete_vcan(dev)
 

@@ -17,6 +17,7 @@ import os
 import re
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +27,7 @@ import pytest
 INNER_ENV = "SBW_HIL_SOCKETCAN_INNER"  # "1" in the inner run: never start another VM
 REPORT_ENV = "SBW_HIL_SOCKETCAN_REPORT"  # path of the inner run's JSON report
 VM_TIMEOUT_ENV = "SBW_HIL_SOCKETCAN_VM_TIMEOUT"
-DEFAULT_VM_TIMEOUT_S = 900.0
+DEFAULT_VM_TIMEOUT_S = 1800.0  # the group took > 900 s under a loaded 2-core host (measured Dec 2026)
 
 
 class VmTwinFailure(Exception):
@@ -35,7 +36,9 @@ class VmTwinFailure(Exception):
 
 @dataclass
 class VmGroupRun:
-    """One VM run of the selected socketcan node ids (started lazily by the first twin)."""
+    """One VM run of the selected socketcan node ids. `start()` (right after collection) boots it in a
+    background thread, so the VM's slow start-up over 9p overlaps the host tests that run before the
+    group; the first twin waits for it (or runs it, if it was never started)."""
 
     rootdir: Path
     nodeids: list[str] = field(default_factory=list)
@@ -45,6 +48,28 @@ class VmGroupRun:
     timing: str = ""
     wall_s: float = 0.0
     log_path: Path | None = None
+    _thread: threading.Thread | None = field(default=None, repr=False)
+    _proc: subprocess.Popen | None = field(default=None, repr=False)
+
+    def stop(self) -> None:
+        """End a run still going when the session ends early (vcan-vm stops qemu on SIGTERM)."""
+        if self._proc is not None and self._proc.poll() is None:
+            self._proc.terminate()
+        if self._thread is not None:
+            self._thread.join(timeout=60)
+
+    def start(self) -> None:
+        """Boot the VM and run the group in the background (at most once)."""
+        if self._thread is None and self.results is None:
+            self._thread = threading.Thread(target=self._run_guarded, name="socketcan-vm", daemon=True)
+            self._thread.start()
+
+    def _run_guarded(self) -> None:
+        try:
+            self.run()
+        except Exception as exc:  # reported by every twin instead of a silent thread death
+            self.results = self.results or {}
+            self.error = self.error or f"the VM run failed on the host: {exc!r}"
 
     def command(self, report_path: Path) -> list[str]:
         timeout = os.environ.get(VM_TIMEOUT_ENV, str(DEFAULT_VM_TIMEOUT_S))
@@ -79,13 +104,16 @@ class VmGroupRun:
         self.log_path = work / "socketcan-inner.log"
         report_path.unlink(missing_ok=True)
         t0 = time.monotonic()
-        done = subprocess.run(
+        self._proc = subprocess.Popen(
             self.command(report_path),
             cwd=self.rootdir,
             stdin=subprocess.DEVNULL,
-            capture_output=True,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
             text=True,
         )
+        stdout, stderr = self._proc.communicate()
+        done = subprocess.CompletedProcess(self._proc.args, self._proc.returncode, stdout, stderr)
         self.wall_s = time.monotonic() - t0
         self.log_path.write_text(done.stdout + "\n--- stderr ---\n" + done.stderr)
         tail = [line for line in done.stdout.splitlines() if line.strip()]
@@ -107,6 +135,8 @@ class VmGroupRun:
                 )
 
     def result_for(self, nodeid: str) -> dict:
+        if self._thread is not None:
+            self._thread.join()
         if self.results is None:
             self.run()
         if nodeid in self.results:
