@@ -14,6 +14,12 @@ from emulator.errors import UsageError
 def add_scenario_arguments(parser: argparse.ArgumentParser, positional: bool = True) -> None:
     if positional:
         parser.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
+    add_overrides_argument(parser)
+    parser.add_argument("--out", metavar="DIR", help="run directory (default runs/<name>-<time>)")
+
+
+def add_overrides_argument(parser: argparse.ArgumentParser) -> None:
+    """`--set KEY=VALUE` (repeatable) into `args.overrides`."""
     parser.add_argument(
         "--set",
         dest="overrides",
@@ -22,7 +28,6 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, positional: bool = T
         metavar="KEY=VALUE",
         help="override a scenario key, dotted for tables (--set motor1.R=0.7185)",
     )
-    parser.add_argument("--out", metavar="DIR", help="run directory (default runs/<name>-<time>)")
 
 
 def load_scenario(path: str, overrides: list[str], clock: str | None = None) -> scenario_mod.Scenario:

@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-from emulator.commands._common import load_scenario
+from emulator.commands._common import add_overrides_argument, load_scenario
 from emulator.errors import UsageError
 
 
@@ -20,14 +20,7 @@ def add_arguments(parser) -> None:
         metavar="SCENARIO.toml",
         help="scenario file (tick_s, [ecu] stsmc_discretisation, [inverter] vdc)",
     )
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario key",
-    )
+    add_overrides_argument(parser)
     parser.add_argument(
         "--out", metavar="FILE", help="gains file to update (default: the one sade-stsmc reads)"
     )
