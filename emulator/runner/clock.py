@@ -17,12 +17,16 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from emulator.errors import UsageError
 from emulator.protocol.bench import BENCH_RUNNING, BENCH_STOPPING, BENCH_WAITING, bench_tick_signals
 from emulator.runner.host import HostStats, NodeHost
+
+if TYPE_CHECKING:
+    from emulator.nodes.plant import PlantLogic
 
 HANDSHAKE_PERIOD_S = 0.05
 
@@ -33,6 +37,16 @@ class ClockStats(HostStats):
     loop_wall_s: float = 0.0  # wall time from tick 0 to the last tick (handshake excluded), s
     deadline_misses: int | None = None
     lateness_us: list[float] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        out = super().as_dict()
+        out.update(
+            ticks=self.ticks,
+            loop_wall_s=self.loop_wall_s,
+            deadline_misses=self.deadline_misses,
+            tick_lateness_us=self.lateness_summary(),
+        )
+        return out
 
     def lateness_summary(self) -> dict | None:
         if not self.lateness_us:
@@ -48,9 +62,12 @@ class ClockStats(HostStats):
 class PlantHost(NodeHost):
     """Runs the plant logic as the bench clock."""
 
+    logic: PlantLogic
+    stats: ClockStats
+
     def __init__(
         self,
-        logic,
+        logic: PlantLogic,
         bus,
         *,
         realtime: bool,
