@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import signal
-import sys
 import threading
 import time
 from pathlib import Path
@@ -37,11 +36,6 @@ def add_arguments(parser) -> None:
     )
     parser.add_argument("--stats", metavar="FILE", help="write this node's counters as JSON at exit")
     parser.add_argument("--announce-ready", action="store_true", help="print 'ready' once the bus is open")
-    parser.add_argument(
-        "--cpus",
-        metavar="LIST",
-        help="realtime only: pin this node to these CPUs (comma-separated; default: not pinned)",
-    )
     parser.add_argument(
         "--pid",
         action="append",
@@ -123,16 +117,14 @@ class _SegmentGateway:
 
     FORWARD_END_TIMEOUT_S = 5.0
 
-    def __init__(self, proto, scenario: Scenario, main_spec, segments: dict, n_ticks: int, bench_ids) -> None:
+    def __init__(self, proto, scenario: Scenario, main_spec, segments: dict, n_ticks: int) -> None:
         from emulator.nodes.gateway import Gateway
 
         self.n_ticks = n_ticks
         specs = [main_spec, *segments.values()]
-        # unfiltered: a gateway forwards every frame between a segment and the bus
-        opened = [spec.open(bench_ids=bench_ids) for spec in specs]
         self.buses = [
-            bus if spec.interface != "udp_multicast" else _OwnEchoFilter(bus)
-            for spec, bus in zip(specs, opened)
+            spec.open() if spec.interface != "udp_multicast" else _OwnEchoFilter(spec.open())
+            for spec in specs
         ]
         self.gateway = Gateway(proto, scenario, self.buses[0], dict(zip(segments, self.buses[1:])))
         self.thread = threading.Thread(target=self.gateway.run, name="gateway", daemon=True)
@@ -170,13 +162,7 @@ def _process_usage() -> dict:
 
 
 def run(args) -> int:
-    from emulator.nodes.factory import build_logic
-    from emulator.protocol import Protocol
     from emulator.runner import busspec
-    from emulator.runner.host import node_receive_ids, plant_receive_ids
-    from emulator.runner.processes import ProcessNodeControl
-    from emulator.runner.realtime import paused_gc
-    from emulator.runner.records import host_stats, write_lateness
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     require_single_rate(scen, "node")
@@ -192,91 +178,17 @@ def run(args) -> int:
 
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, on_signal)
-    realtime = scen.clock == "realtime"
-    timeout = scen.bench.lockstep_timeout_s
-    start = time.time()
-    proto = Protocol.load()
-    bench_ids = [m.frame_id for m in proto.specs()]
-    bus = None
-    stats: dict = {"start_time": start}
+    bus = spec.open()
+    stats: dict = {"start_time": time.time()}
     try:
         if args.name == "recorder":
-            from emulator.nodes.recorder import Recorder, bench_end_detector
-
-            bus = spec.open(bench_ids=bench_ids)  # no filter: the recorder logs every frame, foreign ones too
-            recorder = Recorder(
-                bus,
-                out / "can.log",
-                channel_name=spec.channel,
-                stop_event=stop,
-                end_of_run=bench_end_detector(proto),
-                known_ids=frozenset(bench_ids),
-            )
-            _announce(args)
-            recorder.run()
-            stats.update(recorder.stats())
+            stats.update(_run_recorder(args, spec, bus, out, stop))
         elif args.name == "plant":
-            from emulator.runner.clock import PlantHost
-
-            expected = [n.strip() for n in args.expect.split(",") if n.strip()]
-            for n in expected:
-                if n not in HELLO_OF:
-                    raise UsageError(f"--expect: unknown node {n!r}; allowed: {', '.join(HELLO_OF)}")
-            hellos = [HELLO_OF[n] for n in expected]
-            logic = build_logic("plant", scen, proto, out_dir=out)
-            bus = spec.open(receive_ids=plant_receive_ids(logic, hellos), bench_ids=bench_ids)
-            host = PlantHost(
-                logic,
-                bus,
-                realtime=realtime,
-                lockstep_timeout_s=2 * timeout,
-                n_ticks=scen.n_ticks,
-                tick_s=scen.tick_s,
-                expected_hellos=hellos,
-                stop_event=stop,
-                progress_out=sys.stdout if args.announce_ready else None,
-            )
-            stats.update(_realtime_hygiene(args, realtime, REALTIME_PRIORITY_PLANT))
-            _announce(args)
-            host.run()
-            stats.update(host_stats(host))
-            if host.stats.lateness_us:
-                write_lateness(out, host.stats.lateness_us, logic.command_age_ticks)
+            stats.update(_run_plant(args, scen, bus, out, stop))
         else:
-            from emulator.runner.host import NodeHost
-
-            control = ProcessNodeControl(_parse_pids(args.pid)) if args.name == "injector" else None
-            if args.gateway and args.name != "injector":
-                raise UsageError("--gateway is for the injector only")
-            gateway = (
-                _SegmentGateway(proto, scen, spec, _parse_gateways(args.gateway), scen.n_ticks, bench_ids)
-                if args.gateway
-                else None
-            )
-            logic = build_logic(args.name, scen, proto, control=control)
-            bus = spec.open(receive_ids=node_receive_ids(logic), bench_ids=bench_ids)
-            host = NodeHost(
-                logic,
-                bus,
-                realtime=realtime,
-                lockstep_timeout_s=timeout,
-                stop_event=stop,
-                hello_name=HELLO_OF[args.name],
-            )
-            if gateway is not None:
-                gateway.start()
-            stats.update(_realtime_hygiene(args, realtime, REALTIME_PRIORITY_NODE))
-            _announce(args)
-            try:
-                with paused_gc():
-                    host.run()
-            finally:
-                if gateway is not None:
-                    stats["gateway"] = gateway.stop()
-            stats.update(host_stats(host))
+            stats.update(_run_node(args, scen, spec, bus, stop))
     finally:
-        if bus is not None:
-            bus.shutdown()
+        bus.shutdown()
         stats["end_time"] = time.time()
         stats.update(_process_usage())
         stats["stopped_by_signal"] = bool(signalled)
@@ -286,24 +198,86 @@ def run(args) -> int:
     return 1 if stats.get("handler_errors") else 0
 
 
-#: SCHED_FIFO priorities in realtime mode: the clock above the nodes that answer it (the recorder, a logger,
-#: stays an ordinary process)
-REALTIME_PRIORITY_PLANT = 50
-REALTIME_PRIORITY_NODE = 40
+def _run_recorder(args, spec, bus, out: Path, stop: threading.Event) -> dict:
+    from emulator.nodes.recorder import Recorder, bench_end_detector
+    from emulator.protocol import Protocol
+
+    recorder = Recorder(
+        bus,
+        out / "can.log",
+        channel_name=spec.channel,
+        stop_event=stop,
+        end_of_run=bench_end_detector(Protocol.load()),
+    )
+    _announce(args)
+    recorder.run()
+    return recorder.stats()
 
 
-def _realtime_hygiene(args, realtime: bool, priority: int) -> dict:
-    """In realtime mode: SCHED_FIFO, mlockall, timer slack, CPU affinity (`--cpus`), each where permitted;
-    what was applied goes into nodes.json (`realtime`)."""
-    if not realtime:
-        return {}
-    from emulator.runner.realtime import apply_realtime_hygiene
+def _run_plant(args, scen: Scenario, bus, out: Path, stop: threading.Event) -> dict:
+    from emulator.nodes.factory import build_logic
+    from emulator.protocol import Protocol
+    from emulator.runner.clock import PlantHost
+    from emulator.runner.records import host_stats, write_lateness
 
+    expected = [n.strip() for n in args.expect.split(",") if n.strip()]
+    for n in expected:
+        if n not in HELLO_OF:
+            raise UsageError(f"--expect: unknown node {n!r}; allowed: {', '.join(HELLO_OF)}")
+    logic = build_logic("plant", scen, Protocol.load(), out_dir=out)
+    host = PlantHost(
+        logic,
+        bus,
+        realtime=scen.clock == "realtime",
+        lockstep_timeout_s=2 * scen.bench.lockstep_timeout_s,
+        n_ticks=scen.n_ticks,
+        tick_s=scen.tick_s,
+        expected_hellos=[HELLO_OF[n] for n in expected],
+        stop_event=stop,
+    )
+    _announce(args)
+    host.run()
+    if host.stats.lateness_us:
+        write_lateness(out, host.stats.lateness_us, logic.command_age_ticks)
+    return host_stats(host)
+
+
+def _run_node(args, scen: Scenario, spec, bus, stop: threading.Event) -> dict:
+    """An ECU, the supervisor or the injector (with its segment gateway for frame faults)."""
+    from emulator.nodes.factory import build_logic
+    from emulator.protocol import Protocol
+    from emulator.runner.host import NodeHost
+    from emulator.runner.processes import ProcessNodeControl
+    from emulator.runner.records import host_stats
+
+    control = ProcessNodeControl(_parse_pids(args.pid)) if args.name == "injector" else None
+    if args.gateway and args.name != "injector":
+        raise UsageError("--gateway is for the injector only")
+    gateway = (
+        _SegmentGateway(Protocol.load(), scen, spec, _parse_gateways(args.gateway), scen.n_ticks)
+        if args.gateway
+        else None
+    )
+    logic = build_logic(args.name, scen, Protocol.load(), control=control)
+    host = NodeHost(
+        logic,
+        bus,
+        realtime=scen.clock == "realtime",
+        lockstep_timeout_s=scen.bench.lockstep_timeout_s,
+        stop_event=stop,
+        hello_name=HELLO_OF[args.name],
+    )
+    stats: dict = {}
+    if gateway is not None:
+        gateway.start()
+    _announce(args)
     try:
-        cpus = [int(c) for c in args.cpus.split(",")] if args.cpus else None
-    except ValueError:
-        raise UsageError(f"--cpus expects CPU numbers separated by commas, got {args.cpus!r}") from None
-    return {"realtime": apply_realtime_hygiene(priority, cpus)}
+        host.run()
+    finally:
+        if gateway is not None:
+            stats["gateway"] = gateway.stop()
+    stats.update(host_stats(host))
+    return stats
 
 
 def _announce(args) -> None:

@@ -145,7 +145,8 @@ class EcuLogic(NodeLogic):
         if self.detector is None:
             return
         code = self.detector.step(ia, ib, ic, theta_e, omega_e, vdc, duties, gates_on, self.sample_fresh)
-        if code and code != self.fault_code:  # first report latches the tick; a refinement updates the code
+        # the first report latches the tick; a refinement (switch -> phase or several) updates the code
+        if code and code != self.fault_code:
             self.fault_code = int(code)
             if self.fault_tick is None:
                 self.fault_tick = k

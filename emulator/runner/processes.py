@@ -172,9 +172,11 @@ def _await_ready(
     answers: dict[str, str] = {}
 
     def read(name: str) -> None:
-        answers[name] = procs[name].stdout.readline().strip()
+        stdout = procs[name].stdout
+        assert stdout is not None  # started with stdout=PIPE
+        answers[name] = stdout.readline().strip()
         if answers[name] == "ready":
-            for line in procs[name].stdout:
+            for line in stdout:
                 if ticks_done is not None and line.startswith("tick "):
                     ticks_done[name] = int(line[5:])
 
