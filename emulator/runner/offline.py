@@ -126,6 +126,12 @@ class OfflineBench:
             self._put(frame_id, payload, is_fd, k)
 
     def run(self, progress: bool = False) -> dict:
+        from emulator.runner.realtime import paused_gc
+
+        with paused_gc():
+            return self._run(progress)
+
+    def _run(self, progress: bool) -> dict:
         n = self.scenario.n_ticks
         self._send(self.injector.on_handshake(), 0)
         bar = None
