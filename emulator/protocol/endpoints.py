@@ -131,6 +131,7 @@ class Receiver:
         """Check and decode one frame (raises only `FrameLengthError` for a payload of the wrong length).
         `crc_ok`: the P01 CRC result if the caller checked it already (`NodeLogic.receive` does, once)."""
         self._touch(now_s)
+        values: dict | None
         values = self.codec.decode(data)  # FrameLengthError propagates: the frame is not this message
         self._frames_since_poll += 1
         status = self.checker.check(data, crc_ok) if self.checker else P01Status.OK
