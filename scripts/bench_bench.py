@@ -1,12 +1,17 @@
 #!/usr/bin/env python3
-"""Benchmark of the whole bench (issue 5): offline speed, lockstep ticks per wall second, CPU per node.
+"""Benchmark of the whole bench: offline speed, node start-up, lockstep ticks per wall second, CPU per node.
 
     .venv/bin/python scripts/bench_bench.py [--scenario scenarios/demo.toml] [--repeats 3] [--profile]
 
-1. offline: simulated seconds per wall second of `sbw-hil offline` as a whole process (start-up included);
+1. offline: simulated seconds per wall second of `sbw-hil offline` as a whole process (start-up included),
+   and in steady state: (10 s - 0.01 s) of simulated time over (wall of the 10 s run - wall of the 0.01 s
+   run), with the wall of the 0.01 s run (the start-up); targets >= 20x and <= 0.8 s;
+   then the start-up of each node process (`sbw-hil node NAME --announce-ready`: process start to
+   `ready`, imports, DBC, logic and the open bus included; target <= 0.8 s);
 2. lockstep on python-can's virtual bus (every node a thread of one process): ticks per wall second of
    the plant's tick loop (handshake excluded) and of the whole run;
-3. CPU per tick of every node thread (time.thread_time), and frames x receivers per tick;
+3. CPU per tick of every node thread (time.thread_time), and the frames each node's bus delivered per tick
+   (every node takes only what it consumes: receive filters before the copy);
 4. --profile: cProfile of one lockstep run, the 25 most expensive functions by own time.
 Medians of `--repeats` runs.
 """
@@ -23,6 +28,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+LOCKSTEP_TARGETS = {"virtual": 1000, "local": 5000}  # ticks per wall s in the tick loop
 sys.path.insert(0, str(REPO))
 
 
@@ -54,6 +60,63 @@ def offline_speed(scenario: Path, repeats: int) -> tuple[float, float]:
     return duration / wall, wall
 
 
+def offline_wall(scenario: Path, duration_s: float, repeats: int) -> float:
+    """Median wall time of `sbw-hil offline SCENARIO --set duration_s=D` as a whole process."""
+    walls = []
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as out:
+            t0 = time.perf_counter()
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "emulator",
+                    "offline",
+                    str(scenario),
+                    "--out",
+                    out,
+                    "--quiet",
+                    "--no-figures",
+                    "--set",
+                    f"duration_s={duration_s}",
+                ],
+                check=True,
+                cwd=REPO,
+            )
+            walls.append(time.perf_counter() - t0)
+    return statistics.median(walls)
+
+
+def node_startup(scenario: Path, name: str, repeats: int) -> float:
+    """Median wall time from starting `sbw-hil node NAME` to its `ready` line (its bus is open)."""
+    walls = []
+    for i in range(repeats):
+        with tempfile.TemporaryDirectory() as out:
+            cmd = [
+                sys.executable,
+                "-m",
+                "emulator",
+                "node",
+                name,
+                "--scenario",
+                str(scenario),
+                "--bus",
+                f"virtual:startup-{name}-{i}",
+                "--out",
+                out,
+                "--announce-ready",
+            ]
+            t0 = time.perf_counter()
+            proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, text=True)
+            line = proc.stdout.readline().strip()
+            walls.append(time.perf_counter() - t0)
+            proc.kill()
+            proc.wait()
+            if line != "ready":
+                raise SystemExit(f"bench_bench: node {name} did not start (said {line!r})")
+    return statistics.median(walls)
+
+
 def lockstep_run(scenario: Path, channel: str, interface: str = "virtual"):
     from emulator import scenario as scenario_mod
     from emulator.runner.busspec import BusSpec
@@ -78,6 +141,23 @@ def main() -> int:
     print(
         f"offline (whole process): {speed:.2f} simulated s per wall s ({wall:.2f} s wall, median of {args.repeats})"
     )
+    short, long = (
+        offline_wall(args.scenario, 0.01, args.repeats),
+        offline_wall(args.scenario, 10.0, args.repeats),
+    )
+    steady = (10.0 - 0.01) / (long - short)
+    print(
+        f"offline steady state: {steady:.2f} simulated s per wall s ((10 - 0.01) s / ({long:.2f} - {short:.2f}) s "
+        f"wall; target >= 20); 0.01 s scenario {short:.2f} s wall (target <= 0.8 s); medians of {args.repeats}"
+    )
+    startup = {
+        name: node_startup(args.scenario, name, args.repeats)
+        for name in ("recorder", "ecu1", "supervisor", "injector", "plant")
+    }
+    print(
+        "node process start-up to ready (target <= 0.8 s): "
+        + ", ".join(f"{name} {t:.2f} s" for name, t in startup.items())
+    )
 
     results = {}
     for interface in ("virtual", "local"):
@@ -87,8 +167,9 @@ def main() -> int:
         loop = statistics.median(r[1]["plant"]["loop_wall_s"] for r in runs)
         whole = statistics.median(r[2] for r in runs)
         results[interface] = (n / loop, n / whole)
+        target = LOCKSTEP_TARGETS[interface]
         print(
-            f"lockstep, {interface} bus: {n / loop:.0f} ticks per wall s in the tick loop, "
+            f"lockstep, {interface} bus: {n / loop:.0f} ticks per wall s in the tick loop (target >= {target}), "
             f"{n / whole:.0f} including start-up ({whole:.2f} s wall, median of {args.repeats})"
         )
         nodes = runs[len(runs) // 2][1]
@@ -106,6 +187,9 @@ def main() -> int:
         json.dumps(
             {
                 "offline_sim_s_per_wall_s": speed,
+                "offline_steady_sim_s_per_wall_s": steady,
+                "offline_0.01s_wall_s": short,
+                "node_startup_s": startup,
                 **{f"lockstep_{i}_ticks_per_s": r[0] for i, r in results.items()},
                 **{f"lockstep_{i}_ticks_per_s_whole": r[1] for i, r in results.items()},
             }
@@ -116,18 +200,16 @@ def main() -> int:
 
 def print_cpu(nodes: dict, n: int, interface: str) -> None:
     print(f"  CPU per tick of each node thread ({interface}, median run):")
-    frames_per_tick = 0.0
+    total = 0.0
     for name in ("plant", "ecu1", "ecu2", "supervisor", "injector"):
         rec = nodes[name]
-        frames_per_tick += rec.get("frames_sent", 0) / n
+        total += rec.get("cpu_s", 0.0)
         print(
-            f"    {name:10s} {1e6 * rec.get('cpu_s', 0.0) / n:7.1f} us/tick, {rec.get('frames_sent', 0) / n:.2f} frames/tick sent"
+            f"    {name:10s} {1e6 * rec.get('cpu_s', 0.0) / n:7.1f} us/tick, "
+            f"{rec.get('frames_sent', 0) / n:.2f} frames/tick sent, "
+            f"{rec.get('frames_received', 0) / n:.2f} frames/tick received"
         )
-    receivers = 5  # every frame goes into the queue of each of the other 5 buses (recorder included)
-    print(
-        f"  frames x receivers per tick: {frames_per_tick:.1f} x {receivers} = {frames_per_tick * receivers:.0f} "
-        + ("deep copies" if interface == "virtual" else "queue puts of one shared frame")
-    )
+    print(f"    all nodes  {1e6 * total / n:7.1f} us/tick (the recorder not included: it takes every frame)")
 
 
 if __name__ == "__main__":

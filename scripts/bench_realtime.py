@@ -2,17 +2,21 @@
 """Realtime across processes: all six nodes as OS processes on udp_multicast, `--clock realtime` at 1 kHz.
 
     scripts/bench_realtime.py [--scenario scenarios/realtime_60s.toml] [--duration S] [--out runs/realtime]
+                              [--repeats 3]
 
 Runs, inside a private network namespace (scripts/netns-run: multicast never leaves the machine),
 
-    sbw-hil run SCENARIO --bus udp_multicast:239.74.163.2 --clock realtime --out OUT/realtime
+    sbw-hil run SCENARIO --bus udp_multicast:239.74.163.2 --clock realtime --out OUT/realtime-I
 
-then `sbw-hil offline` of the same scenario (its trace equals the lockstep trace, tests/bench) and
-reports: the plant's tick lateness p50/p99/max (publish time - absolute deadline), deadline misses
+`--repeats` times (I = 1, 2, ...), then `sbw-hil offline` of the same scenario (its trace equals the
+lockstep trace, tests/bench) and reports, per run and as medians over the runs: the plant's tick lateness p50/p99/max (publish time - absolute deadline), deadline misses
 (lateness >= one tick), command age (ticks between the duty frame the plant applied and the tick; 1 is
 the design's one-sample delay), CPU per node process (getrusage at exit, as a share of its wall time),
-the realtime-vs-lockstep trace difference, and a histogram PNG of the lateness. Target on this 2-core
-machine: p99 <= 200 us, misses <= 0.1 %. Writes OUT/realtime_report.md and OUT/realtime_report.json.
+the six processes' CPU per tick (whole processes, and their tick loops alone), what realtime hygiene
+each node got (SCHED_FIFO, mlockall, ...), the realtime-vs-lockstep trace difference against the
+tolerances stated in HOLD_RMS_TOLERANCE, and a histogram PNG of the lateness per run. Targets on this
+2-core machine: p99 <= 200 us, misses <= 0.1 %, CPU <= 1 ms per tick. Writes OUT/realtime_report.md and
+OUT/realtime_report.json.
 """
 
 from __future__ import annotations
@@ -30,10 +34,23 @@ REPO = Path(__file__).resolve().parents[1]
 GROUP = "239.74.163.2"
 TARGET_P99_US = 200.0
 TARGET_MISS_FRACTION = 1e-3
+TARGET_CPU_PER_TICK_US = 1000.0  # all six processes together, per 1 ms tick
 #: realtime vs lockstep trace: columns compared and the tolerance stated for each, as a fraction of the
 #: column's largest magnitude in the lockstep trace (see the report for what the measured values mean)
 COMPARED = ("m1_theta_m", "m2_theta_m", "rack_x", "m1_iq", "m2_iq", "m1_irms", "m2_irms")
 SETTLED_AFTER_S = 1.0  # the hold phase: compared from here on (the step transient is timing-sensitive)
+#: tolerance on the hold-phase RMS difference, as a fraction of the column's largest lockstep magnitude:
+#: realtime uses the newest frames, so a late frame shifts a command by a tick; the angles and the rack
+#: integrate that away (1 %), the currents carry it for a tick or two (5 %)
+HOLD_RMS_TOLERANCE = {
+    "m1_theta_m": 0.01,
+    "m2_theta_m": 0.01,
+    "rack_x": 0.01,
+    "m1_iq": 0.05,
+    "m2_iq": 0.05,
+    "m1_irms": 0.05,
+    "m2_irms": 0.05,
+}
 
 
 def sbw() -> list[str]:
@@ -143,29 +160,8 @@ def histogram(lateness_us: np.ndarray, path: Path, p99: float, rate: str) -> Non
     plt.close(fig)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--scenario", type=Path, default=REPO / "scenarios" / "realtime_60s.toml")
-    parser.add_argument("--duration", type=float, help="override duration_s (s)")
-    parser.add_argument("--out", type=Path, default=REPO / "runs" / "realtime")
-    parser.add_argument("--report-only", action="store_true", help="analyse the runs already in --out")
-    parser.add_argument(
-        "--set",
-        dest="sets",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="scenario override for both runs (e.g. tick_s=0.005)",
-    )
-    args = parser.parse_args(argv)
-    out = args.out.resolve()
-    rt_dir, off_dir = out / "realtime", out / "lockstep"
-    if not args.report_only:
-        run_realtime(args.scenario.resolve(), args.duration, rt_dir, args.sets)
-        run_offline(args.scenario.resolve(), args.duration, off_dir, args.sets)
-
+def analyse(rt_dir: Path, off_dir: Path, hist_path: Path) -> dict:
+    """The figures of one realtime run (and its trace against the lockstep/offline one)."""
     nodes = json.loads((rt_dir / "nodes.json").read_text())
     plant = next(n for n in nodes if n["name"] == "plant")
     per_tick = read_columns(rt_dir / "tick_lateness_us.csv")
@@ -183,12 +179,15 @@ def main(argv: list[str] | None = None) -> int:
 
     tick_s = float(tomllib.loads((rt_dir / "scenario.toml").read_text())["tick_s"])
     rate = f"{1e-3 / tick_s:g} kHz"
-    histogram(lateness, out / "tick_lateness_hist.png", p99, rate)
+    histogram(lateness, hist_path, p99, rate)
     trace = compare_traces(read_columns(rt_dir / "trace.csv"), read_columns(off_dir / "trace.csv"), tick_s)
-    result = {
-        "command": " ".join(["scripts/bench_realtime.py", *(argv if argv is not None else sys.argv[1:])]),
+    cpu = cpu_per_node(nodes)
+    process_cpu_s = sum(c["cpu_s"] for c in cpu.values())
+    loop_cpu_s = sum(c["loop_cpu_s"] or 0.0 for c in cpu.values())
+    return {
         "ticks": ticks,
         "tick_s": tick_s,
+        "rate": rate,
         "tick_lateness_us": {
             "p50": p50,
             "p99": p99,
@@ -197,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
         },
         "deadline_misses": misses,
         "miss_fraction": misses / ticks,
-        "target_met": p99 <= TARGET_P99_US and misses / ticks <= TARGET_MISS_FRACTION,
+        "lateness_target_met": p99 <= TARGET_P99_US and misses / ticks <= TARGET_MISS_FRACTION,
         "command_age_ticks": {
             "p50": float(np.percentile(ages, 50)),
             "p99": float(np.percentile(ages, 99)),
@@ -205,21 +204,31 @@ def main(argv: list[str] | None = None) -> int:
             "share_over_1": float(np.mean(ages > 1)),
             "histogram": {str(int(a)): int(c) for a, c in zip(*np.unique(ages, return_counts=True))},
         },
-        "cpu": cpu_per_node(nodes),
+        "cpu": cpu,
+        # the six processes' whole CPU (start-up included) and their tick loops' alone, per bench tick
+        "cpu_per_tick_us": {"processes": 1e6 * process_cpu_s / ticks, "tick_loops": 1e6 * loop_cpu_s / ticks},
+        "cpu_target_met": 1e6 * process_cpu_s / ticks <= TARGET_CPU_PER_TICK_US,
+        "realtime_applied": {n["name"]: n.get("realtime") for n in nodes if n.get("realtime")},
         "late_or_missing": {n["name"]: n.get("late_or_missing") for n in nodes if n.get("late_or_missing")},
         "trace_vs_lockstep": trace,
+        "trace_within_tolerance": all(v["hold_rms_rel"] <= HOLD_RMS_TOLERANCE[c] for c, v in trace.items()),
     }
-    (out / "realtime_report.json").write_text(json.dumps(result, indent=2) + "\n")
+
+
+def report_lines(result: dict, title: str) -> list[str]:
+    lat = result["tick_lateness_us"]
+    ticks, misses = result["ticks"], result["deadline_misses"]
     lines = [
-        f"# Realtime across processes ({ticks} ticks at {rate}, udp_multicast in a private netns)",
+        f"## {title} ({ticks} ticks at {result['rate']}, udp_multicast in a private netns)",
         "",
-        f"command: `{result['command']}`",
-        "",
-        f"- tick lateness: p50 {p50:.1f} us, p99 {p99:.1f} us, p99.9 {result['tick_lateness_us']['p99.9']:.1f} us, "
-        f"max {pmax:.1f} us (target p99 <= {TARGET_P99_US:g} us)",
+        f"- tick lateness: p50 {lat['p50']:.1f} us, p99 {lat['p99']:.1f} us, p99.9 {lat['p99.9']:.1f} us, "
+        f"max {lat['max']:.1f} us (target p99 <= {TARGET_P99_US:g} us)",
         f"- deadline misses: {misses} of {ticks} ({100 * misses / ticks:.3f} %, target <= 0.1 %)",
+        f"- CPU per tick, six processes: {result['cpu_per_tick_us']['processes']:.0f} us whole processes, "
+        f"{result['cpu_per_tick_us']['tick_loops']:.0f} us in their tick loops (target <= "
+        f"{TARGET_CPU_PER_TICK_US:g} us)",
         f"- command age (ticks): {result['command_age_ticks']['histogram']} (1 = the one-sample design delay)",
-        f"- target met: {result['target_met']}",
+        f"- realtime hygiene applied: {result['realtime_applied']}",
         "",
         "| node | CPU s | wall s | CPU share | involuntary switches |",
         "|---|---|---|---|---|",
@@ -231,15 +240,86 @@ def main(argv: list[str] | None = None) -> int:
     lines += [
         "",
         f"Realtime vs lockstep trace (fraction of the column's largest magnitude; hold = from "
-        f"{SETTLED_AFTER_S:g} s on):",
+        f"{SETTLED_AFTER_S:g} s on; tolerance on the hold RMS):",
         "",
-        "| column | whole run max | hold max | hold RMS |",
-        "|---|---|---|---|",
+        "| column | whole run max | hold max | hold RMS | tolerance |",
+        "|---|---|---|---|---|",
     ]
     lines += [
-        f"| {c} | {v['max_rel']:.2e} | {v['hold_max_rel']:.2e} | {v['hold_rms_rel']:.2e} |"
-        for c, v in trace.items()
+        f"| {c} | {v['max_rel']:.2e} | {v['hold_max_rel']:.2e} | {v['hold_rms_rel']:.2e} | "
+        f"{HOLD_RMS_TOLERANCE[c]:.0e} |"
+        for c, v in result["trace_vs_lockstep"].items()
     ]
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--scenario", type=Path, default=REPO / "scenarios" / "realtime_60s.toml")
+    parser.add_argument("--duration", type=float, help="override duration_s (s)")
+    parser.add_argument("--out", type=Path, default=REPO / "runs" / "realtime")
+    parser.add_argument("--repeats", type=int, default=3, help="realtime runs; the report gives medians")
+    parser.add_argument("--report-only", action="store_true", help="analyse the runs already in --out")
+    parser.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario override for both runs (e.g. tick_s=0.005)",
+    )
+    args = parser.parse_args(argv)
+    out = args.out.resolve()
+    off_dir = out / "lockstep"
+    rt_dirs = [out / f"realtime-{i + 1}" for i in range(args.repeats)]
+    if not args.report_only:
+        for rt_dir in rt_dirs:
+            run_realtime(args.scenario.resolve(), args.duration, rt_dir, args.sets)
+        run_offline(args.scenario.resolve(), args.duration, off_dir, args.sets)
+    runs = [analyse(d, off_dir, out / f"tick_lateness_hist-{i + 1}.png") for i, d in enumerate(rt_dirs)]
+
+    def median(path: tuple[str, ...]) -> float:
+        values = []
+        for run in runs:
+            value = run
+            for key in path:
+                value = value[key]
+            values.append(float(value))
+        return float(np.median(values))
+
+    summary = {
+        "tick_lateness_p99_us": median(("tick_lateness_us", "p99")),
+        "tick_lateness_p50_us": median(("tick_lateness_us", "p50")),
+        "miss_fraction": median(("miss_fraction",)),
+        "cpu_per_tick_us_processes": median(("cpu_per_tick_us", "processes")),
+        "cpu_per_tick_us_tick_loops": median(("cpu_per_tick_us", "tick_loops")),
+        "trace_within_tolerance_runs": sum(bool(r["trace_within_tolerance"]) for r in runs),
+    }
+    summary["targets_met"] = {
+        "lateness_p99": summary["tick_lateness_p99_us"] <= TARGET_P99_US,
+        "misses": summary["miss_fraction"] <= TARGET_MISS_FRACTION,
+        "cpu_per_tick": summary["cpu_per_tick_us_processes"] <= TARGET_CPU_PER_TICK_US,
+        "trace": summary["trace_within_tolerance_runs"] == len(runs),
+    }
+    command = " ".join(["scripts/bench_realtime.py", *(argv if argv is not None else sys.argv[1:])])
+    result = {"command": command, "repeats": len(runs), "median": summary, "runs": runs}
+    (out / "realtime_report.json").write_text(json.dumps(result, indent=2) + "\n")
+    lines = [
+        f"# Realtime across processes, {len(runs)} runs",
+        "",
+        f"command: `{command}`",
+        "",
+        f"Medians: tick lateness p50 {summary['tick_lateness_p50_us']:.1f} us, p99 "
+        f"{summary['tick_lateness_p99_us']:.1f} us; deadline misses {100 * summary['miss_fraction']:.3f} %; "
+        f"CPU per tick {summary['cpu_per_tick_us_processes']:.0f} us (six processes, whole), "
+        f"{summary['cpu_per_tick_us_tick_loops']:.0f} us (tick loops); trace within tolerance in "
+        f"{summary['trace_within_tolerance_runs']} of {len(runs)} runs. Targets met: {summary['targets_met']}",
+        "",
+    ]
+    for i, run in enumerate(runs):
+        lines += report_lines(run, f"Run {i + 1}") + [""]
     (out / "realtime_report.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0

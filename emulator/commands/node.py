@@ -5,6 +5,7 @@ terminals, or leave one node out and plug in their own (it must answer the plant
 from __future__ import annotations
 
 import json
+import os
 import signal
 import sys
 import threading
@@ -203,6 +204,7 @@ def run(args) -> int:
             from emulator.nodes.recorder import Recorder, bench_end_detector
 
             bus = spec.open(bench_ids=bench_ids)  # no filter: the recorder logs every frame, foreign ones too
+            stats["nice"] = _lower_priority(RECORDER_NICE)
             recorder = Recorder(
                 bus,
                 out / "can.log",
@@ -283,6 +285,18 @@ def run(args) -> int:
             Path(args.stats).parent.mkdir(parents=True, exist_ok=True)
             Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n", encoding="utf-8")
     return 1 if stats.get("handler_errors") else 0
+
+
+#: the recorder, a passive logger, runs at this niceness: when frames come faster than it can log them (a
+#: flood of foreign frames) it is the one that falls behind, not the nodes that run the bench
+RECORDER_NICE = 10
+
+
+def _lower_priority(increment: int) -> int | str:
+    try:
+        return os.nice(increment)
+    except OSError as exc:
+        return f"not changed: {exc}"
 
 
 #: SCHED_FIFO priorities in realtime mode: the clock above the nodes that answer it (the recorder, a logger,
