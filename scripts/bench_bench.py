@@ -36,27 +36,7 @@ def offline_speed(scenario: Path, repeats: int) -> tuple[float, float]:
     from emulator import scenario as scenario_mod
 
     duration = scenario_mod.load(scenario).duration_s
-    walls = []
-    for _ in range(repeats):
-        with tempfile.TemporaryDirectory() as out:
-            t0 = time.perf_counter()
-            subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "emulator",
-                    "offline",
-                    str(scenario),
-                    "--out",
-                    out,
-                    "--quiet",
-                    "--no-figures",
-                ],
-                check=True,
-                cwd=REPO,
-            )
-            walls.append(time.perf_counter() - t0)
-    wall = statistics.median(walls)
+    wall = offline_wall(scenario, duration, repeats)
     return duration / wall, wall
 
 
@@ -89,23 +69,13 @@ def offline_wall(scenario: Path, duration_s: float, repeats: int) -> float:
 
 def node_startup(scenario: Path, name: str, repeats: int) -> float:
     """Median wall time from starting `sbw-hil node NAME` to its `ready` line (its bus is open)."""
+    from emulator.runner.busspec import BusSpec
+    from emulator.runner.processes import node_command
+
     walls = []
     for i in range(repeats):
         with tempfile.TemporaryDirectory() as out:
-            cmd = [
-                sys.executable,
-                "-m",
-                "emulator",
-                "node",
-                name,
-                "--scenario",
-                str(scenario),
-                "--bus",
-                f"virtual:startup-{name}-{i}",
-                "--out",
-                out,
-                "--announce-ready",
-            ]
+            cmd = node_command(name, scenario, BusSpec("virtual", f"startup-{name}-{i}"), False, Path(out))
             t0 = time.perf_counter()
             proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, text=True)
             line = proc.stdout.readline().strip()
