@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from emulator.nodes.base import Outgoing
+from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.nodes.held_frames import HeldFrames
 from emulator.nodes.wire_faults import WireFaults
 from emulator.protocol.bench import BENCH_RUNNING, BENCH_STOPPING, bench_tick_signals
@@ -72,7 +72,7 @@ class OfflineBench:
         self._held: HeldFrames[tuple[int, bytes, bool]] = HeldFrames()
         self.frames = 0
         self._victims = self._victim_ids()
-        self._consumers: dict[int, list] = {}
+        self._consumers: dict[int, list[tuple[str, NodeLogic]]] = {}
         self._log_stamp_s = -1.0
         self._log_prefix = ""
         self._log_heads: dict[tuple[int, bool], str] = {}
@@ -80,7 +80,7 @@ class OfflineBench:
     def _victim_ids(self) -> set[int]:
         return {rule.frame_id for rule in self.wire.rules}
 
-    def _consumers_of(self, frame_id: int) -> list[tuple[str, object]]:
+    def _consumers_of(self, frame_id: int) -> list[tuple[str, NodeLogic]]:
         """The logics that consume a frame ID (a bus's receive filter does the same on a bus), cached."""
         consumers = self._consumers.get(frame_id)
         if consumers is None:
@@ -161,6 +161,12 @@ class OfflineBench:
                 self._send(self.nodes["supervisor"].step(k), k)
 
     def run(self, progress: bool = False) -> dict:
+        from emulator.runner.realtime import paused_gc
+
+        with paused_gc():
+            return self._run(progress)
+
+    def _run(self, progress: bool) -> dict:
         n = self.scenario.n_ticks
         self._send(self.injector.on_handshake(), 0)
         bar = None
