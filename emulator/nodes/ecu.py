@@ -131,6 +131,13 @@ class EcuLogic(NodeLogic):
         id_meas, iq_meas = park(*clarke(ia, ib, ic), theta_e)
         comp = self.coupling.step(iq_meas, self.peer_iq, coupling_on)
         iq_ref = iq_demand + comp if gates_on else 0.0
+        duties = self._current_loop(k, s, ia, ib, ic, theta_e, omega_e, iq_ref, gates_on)
+        return self._outputs(k, duties, gates_on, iq_meas, id_meas, iq_ref)
+
+    def _current_loop(
+        self, k: int, s: dict, ia, ib, ic, theta_e, omega_e, iq_ref: float, gates_on: bool
+    ) -> tuple[float, float, float]:
+        """FOC + the current law on one sample (gates off: reset, mid duties), then the detector on it."""
         if gates_on:
             out = self.foc.step(ia, ib, ic, theta_e, omega_e, iq_ref, 0.0)
             duties = (out.duty_a, out.duty_b, out.duty_c)
@@ -138,7 +145,7 @@ class EcuLogic(NodeLogic):
             self.foc.reset()
             duties = (0.5, 0.5, 0.5)
         self._diagnose(k, ia, ib, ic, theta_e, omega_e, float(s["Vdc"]), duties, gates_on)
-        return self._outputs(k, duties, gates_on, iq_meas, id_meas, iq_ref)
+        return duties
 
     def _diagnose(self, k: int, ia, ib, ic, theta_e, omega_e, vdc, duties, gates_on) -> None:
         """The open-switch detector on this current sample (its own currents and voltage command)."""
@@ -177,14 +184,8 @@ class EcuLogic(NodeLogic):
         if s is None:
             duties: tuple[float, float, float] = (0.5, 0.5, 0.5)
             gates_on = False
-        elif gates_on:
-            foc = self.foc.step(ia, ib, ic, theta_e, omega_e, iq_ref, 0.0)
-            duties = (foc.duty_a, foc.duty_b, foc.duty_c)
         else:
-            self.foc.reset()
-            duties = (0.5, 0.5, 0.5)
-        if s is not None:
-            self._diagnose(k, ia, ib, ic, theta_e, omega_e, float(s["Vdc"]), duties, gates_on)
+            duties = self._current_loop(k, s, ia, ib, ic, theta_e, omega_e, iq_ref, gates_on)
         out.insert(0, self._duty_frame(j, duties, gates_on))
         return out
 
