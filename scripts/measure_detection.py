@@ -16,8 +16,8 @@ Faulty runs: 4 laws x {S1..S6, and with ``--legs`` the open legs a, b, c (both s
   0.65 s while the motors turn.
 Each (law, condition, seed) also runs without the fault (the *twin*, a healthy run). The fault is *active*
 from the first tick at which the twin carries more than 1 A in the faulted phase with a sign the open
-switch blocks while the faulty run's true current there is clamped at zero (the open switch has taken
-current away); a fault that never becomes active within the run is *latent* (its
+switch blocks, and keeps carrying it for 3 ms, while the faulty run's true current there is clamped at
+zero (the open switch takes current away; a clip at the tail of a half-wave does not count); a fault that never becomes active within the run is *latent* (its
 switch never had to conduct: at a standstill only one switch per phase carries the current), and no
 detector can see it. Latency is given from the gate fault and from activity; the code must be the
 opened switch (``open_Sx``) or the opened leg (``open_phase_x``). The healthy ECU (ecu2) must stay
@@ -59,6 +59,7 @@ HEALTHY = {
 }
 ACTIVE_A = 1.0  #: the twin carries at least this in the faulted phase, with the blocked sign, A
 CLAMPED_A = 0.05  #: and the faulty run holds it within this of zero, A
+ACTIVE_FOR_S = 3e-3  #: and the twin keeps carrying it this long, s
 FAULT_CODES = {
     **{s: 1 + i for i, s in enumerate(SWITCHES)},
     **{f"leg_{p}": 7 + i for i, p in enumerate(LEGS)},
@@ -178,15 +179,23 @@ def make_jobs(args) -> list[Job]:
     return jobs
 
 
-def first_blocked_tick(faulty: list, twin: list, target: str, k_fault: int) -> int | None:
-    """First tick >= k_fault at which the healthy twin carries more than ACTIVE_A in the faulted phase with
-    a sign the open switch(es) block, while the faulty run's phase current is clamped at zero."""
+def first_blocked_tick(faulty: list, twin: list, target: str, k_fault: int, tick_s: float) -> int | None:
+    """First tick >= k_fault from which the healthy twin carries at least ACTIVE_A in the faulted phase with
+    a sign the open switch(es) block, and keeps carrying it for ACTIVE_FOR_S, while the faulty run's phase
+    current is clamped at zero (the clip at the tail of a half-wave does not count)."""
     switches = LEGS[target[-1]] if target.startswith("leg_") else (target,)
     phase = (int(switches[0][1]) - 1) // 2
     signs = [1.0 if int(s[1]) % 2 else -1.0 for s in switches]  # S1/S3/S5 block positive current
-    for k in range(k_fault, min(len(faulty), len(twin))):
-        healthy = twin[k][phase]
-        if abs(faulty[k][phase]) <= CLAMPED_A and any(sign * healthy >= ACTIVE_A for sign in signs):
+    n = min(len(faulty), len(twin))
+    span = max(1, int(round(ACTIVE_FOR_S / tick_s)))
+
+    def blocked(k: int, sign: float) -> bool:
+        return sign * twin[k][phase] >= ACTIVE_A
+
+    for k in range(k_fault, n - span):
+        if abs(faulty[k][phase]) > CLAMPED_A:
+            continue
+        if any(all(blocked(j, sign) for j in range(k, k + span)) for sign in signs):
             return k
     return None
 
@@ -209,7 +218,7 @@ def analyse(results: list[Result], tick_s: float) -> dict:
             continue
         twin = twins[(j.law, j.condition, j.seed)]
         k_fault = int(round(j.fault_t / tick_s))
-        active = first_blocked_tick(r.currents, twin.currents, j.target, k_fault)
+        active = first_blocked_tick(r.currents, twin.currents, j.target, k_fault, tick_s)
         expected = FAULT_CODES[j.target]
         entry = {
             "law": j.law,
