@@ -73,7 +73,13 @@ class VmGroupRun:
 
     def command(self, report_path: Path) -> list[str]:
         timeout = os.environ.get(VM_TIMEOUT_ENV, str(DEFAULT_VM_TIMEOUT_S))
+        # niced: the VM runs beside the host tests, whose lockstep runs must not starve (a node that gets
+        # no CPU for lockstep_timeout_s makes the plant hold its frames, and the trace is no longer the
+        # deterministic one); qemu takes the CPU the host tests leave
         return [
+            "nice",
+            "-n",
+            "19",
             str(self.rootdir / "scripts" / "vcan-vm"),
             "--timeout",
             timeout,
