@@ -31,14 +31,55 @@ STEADY_WINDOW_S = 0.05
 _T_EPS = 1e-9
 
 
-def read_trace(path: str | Path) -> dict[str, np.ndarray]:
-    """trace.csv -> column name -> float array."""
-    with open(path, newline="", encoding="utf-8") as fh:
-        reader = csv.reader(fh)
-        header = next(reader)
-        rows = [list(map(float, row)) for row in reader if row]
+class TraceError(ValueError):
+    """trace.csv cannot be read (one line saying where and why)."""
+
+
+def load_trace(path: str | Path) -> tuple[dict[str, np.ndarray], bool]:
+    """trace.csv -> (column name -> float array, whether the last row was cut and dropped).
+
+    A last row that is cut (a run killed while writing it: too few fields, a half number) is dropped and
+    reported; a bad row anywhere else, a missing header or a non-text file raises TraceError."""
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            lines = list(csv.reader(fh))
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise TraceError(f"{path}: not a CSV text file ({exc})") from None
+    if not lines or not lines[0]:
+        raise TraceError(f"{path}: no header line")
+    header = lines[0]
+    rows = []
+    cut = False
+    body = [(number, row) for number, row in enumerate(lines[1:], start=2) if row]
+    for index, (number, row) in enumerate(body):
+        try:
+            if len(row) != len(header):
+                raise ValueError(f"{len(row)} fields, the header has {len(header)}")
+            rows.append([float(v) for v in row])
+        except ValueError as exc:
+            if index == len(body) - 1:
+                cut = True
+                break
+            raise TraceError(f"{path}: line {number}: {exc}") from None
+    if not cut and body and not _ends_with_newline(path):
+        rows.pop()  # the last row's text may be a prefix of a longer number: do not trust it
+        cut = True
     table = np.array(rows, dtype=float).reshape(len(rows), len(header))
-    return {name: table[:, i] for i, name in enumerate(header)}
+    return {name: table[:, i] for i, name in enumerate(header)}, cut
+
+
+def _ends_with_newline(path: str | Path) -> bool:
+    with open(path, "rb") as fh:
+        fh.seek(0, 2)
+        if fh.tell() == 0:
+            return True
+        fh.seek(-1, 2)
+        return fh.read(1) == b"\n"
+
+
+def read_trace(path: str | Path) -> dict[str, np.ndarray]:
+    """trace.csv -> column name -> float array (a cut last row dropped)."""
+    return load_trace(path)[0]
 
 
 def moving_irms(ia: np.ndarray, ib: np.ndarray, ic: np.ndarray, n: int) -> np.ndarray:
@@ -126,9 +167,10 @@ def compute(trace: dict[str, np.ndarray], scenario: dict[str, Any],
     n_win = rms_window_ticks(rms_window_s, tick_s)
     irms = {m: moving_irms(trace[f"m{m}_ia"], trace[f"m{m}_ib"], trace[f"m{m}_ic"], n_win) for m in (1, 2)}
     d = irms[1] - irms[2]
-    events = events_of(scenario)
+    t_end = float(t[-1]) + tick_s if len(t) else 0.0
+    every = events_of(scenario)
+    events = [ev for ev in every if ev.t0 < t_end - _T_EPS]  # one after the trace's end gets no numbers
     out_events = []
-    t_end = float(t[-1]) + tick_s
     for i, ev in enumerate(events):
         i0 = _index_at(t, ev.t0)
         i1 = int(np.searchsorted(t, ev.t0 + PEAK_WINDOW_S + _T_EPS, side="right"))
@@ -150,7 +192,11 @@ def compute(trace: dict[str, np.ndarray], scenario: dict[str, Any],
                     "settling_time": settling_time(t, series, ev.t0),
                 }
         out_events.append(item)
-    return {"scenario": scenario["name"], "rms_window_s": rms_window_s, "events": out_events}
+    out = {"scenario": scenario["name"], "rms_window_s": rms_window_s, "events": out_events}
+    after = [f"{ev.name} at {ev.t0:g} s" for ev in every if ev not in events]
+    if after:
+        out["events_after_end"] = after
+    return out
 
 
 def write(run_dir: str | Path, scenario: dict[str, Any]) -> dict[str, Any]:

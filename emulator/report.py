@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from emulator import metrics
+from emulator.outcome import RunOutcome, file_problems
 
 try:  # Python >= 3.11
     import tomllib
@@ -20,6 +21,7 @@ except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib  # type: ignore[no-redef]
 
 MODE_NAMES = {0: "dual", 1: "single-ECU1", 2: "single-ECU2", 3: "safe stop"}
+
 
 
 def _event_lines(ax, scenario: dict[str, Any]) -> None:
@@ -102,41 +104,162 @@ def _node_lines(nodes: list[dict]) -> list[str]:
     lines = ["| node | pid | bus | exit | frames sent | frames received | late/missing | handler errors |",
              "|---|---|---|---|---|---|---|---|"]
     for n in nodes:
-        late = sum((n.get("late_or_missing") or {}).values())
-        lines.append(f"| {n['name']} | {n['pid']} | {n['bus']} | {n.get('exit_status')} | "
+        lom = n.get("late_or_missing")
+        late = sum(v for v in lom.values() if isinstance(v, (int, float))) if isinstance(lom, dict) else 0
+        lines.append(f"| {n['name']} | {n.get('pid')} | {n.get('bus')} | {n.get('exit_status')} | "
                      f"{n.get('frames_sent', '-')} | {n.get('frames_received', '-')} | {late} | "
                      f"{n.get('handler_errors', 0)} |")
     for n in nodes:
-        if n["name"] == "plant" and n.get("tick_lateness_us"):
+        if n["name"] == "plant" and isinstance(n.get("tick_lateness_us"), dict):
             lat = n["tick_lateness_us"]
             lines += ["", f"Realtime clock: {n.get('ticks')} ticks, {n.get('deadline_misses')} deadline misses, "
-                          f"tick lateness p50 {lat['p50']:.0f} us, p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us."]
+                          f"tick lateness p50 {_fmt(lat.get('p50'))} us, p99 {_fmt(lat.get('p99'))} us, max {_fmt(lat.get('max'))} us."]
     return lines
 
 
-def write_report(run_dir: str | Path, figures: bool = True) -> dict[str, Any]:
-    run_dir = Path(run_dir)
-    scenario = tomllib.loads((run_dir / "scenario.toml").read_text(encoding="utf-8"))
-    trace = metrics.read_trace(run_dir / "trace.csv")
-    result = metrics.compute(trace, scenario)
-    (run_dir / "metrics.json").write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
-    n_win = metrics.rms_window_ticks(metrics.RMS_WINDOW_S, float(scenario["tick_s"]))
-    irms = {m: metrics.moving_irms(trace[f"m{m}_ia"], trace[f"m{m}_ib"], trace[f"m{m}_ic"], n_win) for m in (1, 2)}
-    made = write_figures(run_dir, trace, scenario, irms) if figures else []
-    nodes = json.loads((run_dir / "nodes.json").read_text(encoding="utf-8")) if (run_dir / "nodes.json").exists() else []
+def _read_scenario(run_dir: Path) -> dict[str, Any]:
+    from emulator.errors import UsageError
 
+    path = run_dir / "scenario.toml"
+    try:
+        scenario = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UsageError(f"{run_dir} is not a run directory (no scenario.toml)") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise UsageError(f"{path}: cannot read it ({exc})") from None
+    for key, kind in (("name", str), ("duration_s", (int, float)), ("tick_s", (int, float))):
+        if not isinstance(scenario.get(key), kind) or isinstance(scenario.get(key), bool):
+            raise UsageError(f"{path}: '{key}' is missing or not a {getattr(kind, '__name__', 'number')}")
+    if not 0 < scenario["tick_s"] < math.inf or not 0 < scenario["duration_s"] < math.inf:
+        raise UsageError(f"{path}: duration_s and tick_s must be positive and finite")
+    return scenario
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+
+
+def _recorded_outcome(run_dir: Path) -> RunOutcome | None:
+    """The outcome the run itself wrote into metrics.json (kept when the report is recomputed)."""
+    data = _read_json(run_dir / "metrics.json")
+    if isinstance(data, dict) and data.get("complete") is False:
+        return RunOutcome.incomplete(str(data.get("reason") or "marked incomplete by the run"))
+    return None
+
+
+def _load_trace(run_dir: Path) -> tuple[dict[str, np.ndarray] | None, bool, str | None]:
+    """(trace or None, last row cut, why it could not be used)."""
+    path = run_dir / "trace.csv"
+    if not path.is_file():
+        return None, False, "trace.csv is missing"
+    try:
+        trace, cut = metrics.load_trace(path)
+    except (OSError, metrics.TraceError) as exc:
+        return None, False, f"trace.csv unreadable: {exc}"
+    missing = [c for c in REQUIRED_COLUMNS if c not in trace]
+    if missing:
+        return None, cut, f"trace.csv lacks the column {missing[0]}"
+    return trace, cut, None
+
+
+#: trace columns the report and the metrics read
+REQUIRED_COLUMNS = ("t", "mode", "motor_angle_ref", *(f"m{m}_{c}" for m in (1, 2) for c in
+                                                        ("ia", "ib", "ic", "iq", "iq_ref", "id", "theta_m",
+                                                         "fault", "ecu_fault")))
+
+
+def write_report(run_dir: str | Path, figures: bool = True, outcome: RunOutcome | None = None) -> dict[str, Any]:
+    """metrics.json, the figures and report.md of a run directory; returns metrics.json's content.
+
+    ``outcome`` is the run's own (from the command that ran it); without it, an incomplete outcome the run
+    recorded in metrics.json is kept. Either way the files are checked, and a missing or cut one makes the
+    run incomplete with the problem as its reason. Raises UsageError (one line) only when there is no
+    usable scenario.toml."""
+    run_dir = Path(run_dir)
+    scenario = _read_scenario(run_dir)
+    n_ticks = int(round(scenario["duration_s"] / scenario["tick_s"]))
+    trace, cut, trace_problem = _load_trace(run_dir)
+    rows = None if trace is None else len(trace["t"])
+    problems = file_problems(run_dir, n_ticks, rows, cut)
+    if trace_problem and trace_problem not in problems:
+        problems.insert(0, trace_problem)
+    outcome = outcome or _recorded_outcome(run_dir)
+    if outcome is None or outcome.complete:
+        outcome = RunOutcome.incomplete("; ".join(problems)) if problems else RunOutcome.done()
+    result: dict[str, Any] = {"scenario": scenario.get("name"), **outcome.as_json()}
+    if trace is not None and rows:
+        result.update(metrics.compute(trace, scenario))
+        result.update(outcome.as_json())
+    else:
+        result.update({"rms_window_s": metrics.RMS_WINDOW_S, "events": []})
+    (run_dir / "metrics.json").write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+    nodes = _read_json(run_dir / "nodes.json")
+    nodes = [n for n in nodes if isinstance(n, dict) and "name" in n] if isinstance(nodes, list) else []
+    lines = []
+    if not outcome.complete:
+        lines += [f"INCOMPLETE: {outcome.reason}", ""]
+    lines += [f"# Run report: {scenario['name']}", "", scenario.get("description", "") or "", "",
+              f"- duration {scenario['duration_s']} s (run: {_fmt_rows(rows, scenario['tick_s'])}), "
+              f"tick {scenario['tick_s'] * 1e3:g} ms, seed {scenario.get('seed')}",
+              f"- controller `{scenario.get('controller')}`, coupling `{scenario.get('coupling')}`, "
+              f"isolation `{scenario.get('isolation')}`, clock `{scenario.get('clock')}`"]
+    if problems:
+        lines += ["", "## Missing or partial files", ""] + [f"- {p}" for p in problems]
+    made: list[str] = []
+    if trace is not None and rows:
+        lines += _state_lines(trace, nodes)
+        lines += _event_table(result)
+        if figures:
+            n_win = metrics.rms_window_ticks(metrics.RMS_WINDOW_S, float(scenario["tick_s"]))
+            irms = {m: metrics.moving_irms(trace[f"m{m}_ia"], trace[f"m{m}_ib"], trace[f"m{m}_ic"], n_win)
+                    for m in (1, 2)}
+            made = write_figures(run_dir, trace, scenario, irms)
+    if result.get("events_after_end"):
+        lines += ["", "Events after the end of the run (no metrics): " + ", ".join(result["events_after_end"])]
+    lines += ["", "## Nodes", ""] + _node_lines(nodes) + ["", "## Figures", ""]
+    lines += [f"![{name}]({name})" for name in made]
+    (run_dir / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return result
+
+
+def _fault_name(code: int) -> str:
+    """The DBC's name of an ECUx_Status.FaultCode value."""
+    from emulator.protocol import Protocol
+
+    choices = Protocol.load().message("ECU1_Status").get_signal_by_name("FaultCode").choices or {}
+    return str(choices.get(code, "?"))
+
+
+def _fmt_rows(rows: int | None, tick_s: float) -> str:
+    if not rows:
+        return "no trace rows"
+    return f"{rows} ticks, {rows * tick_s:.3f} s of data"
+
+
+def _state_lines(trace: dict[str, np.ndarray], nodes: list[dict]) -> list[str]:
     ref = trace["motor_angle_ref"]
     err = np.degrees(np.abs(ref - 0.5 * (trace["m1_theta_m"] + trace["m2_theta_m"])))
-    final_err = float(err[-1]) if len(err) else math.nan
-    lines = [f"# Run report: {scenario['name']}", "",
-             scenario.get("description", "") or "", "",
-             f"- duration {scenario['duration_s']} s, tick {scenario['tick_s'] * 1e3:g} ms, seed {scenario['seed']}",
-             f"- controller `{scenario['controller']}`, coupling `{scenario['coupling']}`, isolation `{scenario['isolation']}`, "
-             f"clock `{scenario['clock']}`",
-             f"- final motor angle {np.degrees(trace['m1_theta_m'][-1]):.1f} deg / {np.degrees(trace['m2_theta_m'][-1]):.1f} deg "
-             f"(reference {np.degrees(ref[-1]):.1f} deg, error {final_err:.2f} deg)",
-             f"- final mode: {MODE_NAMES.get(int(trace['mode'][-1]), '?')}", "",
-             "## Events (CONTRACTS.md metric definitions)", "",
+    lines = [f"- final motor angle {np.degrees(trace['m1_theta_m'][-1]):.1f} deg / "
+             f"{np.degrees(trace['m2_theta_m'][-1]):.1f} deg (reference {np.degrees(ref[-1]):.1f} deg, "
+             f"error {float(err[-1]):.2f} deg)",
+             f"- final mode: {MODE_NAMES.get(int(trace['mode'][-1]), '?')}"]
+    plant = next((n for n in nodes if n.get("name") == "plant"), {})
+    for trip in plant.get("overcurrent_trips") or []:
+        lines.append(f"- protection: motor {trip.get('motor')}'s gate driver tripped on overcurrent at tick "
+                     f"{trip.get('tick')} (phase current {_fmt(trip.get('peak_phase_current_a'), ' A')}); "
+                     "all its gates off from then on")
+    for n in nodes:
+        if n.get("name") in ("ecu1", "ecu2") and n.get("fault_code"):
+            lines.append(f"- {n['name']} reported FaultCode {n['fault_code']} ({_fault_name(n['fault_code'])}) "
+                         f"at tick {n.get('fault_tick')}")
+    return lines
+
+
+def _event_table(result: dict[str, Any]) -> list[str]:
+    lines = ["", "## Events (metrics as emulator/metrics.py defines them)", "",
              "| event | t0 (s) | kind | peak mismatch (A) | steady mismatch (A) | normal peak irms (A) | normal settling (s) | faulty peak irms (A) | faulty settling (s) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for ev in result["events"]:
@@ -144,7 +267,4 @@ def write_report(run_dir: str | Path, figures: bool = True) -> dict[str, Any]:
         lines.append(f"| {ev['name']} | {ev['t0']:.3f} | {ev['kind']} | {_fmt(ev['peak_mismatch'])} | "
                      f"{_fmt(ev['steady_mismatch'])} | {_fmt(nm.get('peak_irms'))} | {_fmt(nm.get('settling_time'))} | "
                      f"{_fmt(fy.get('peak_irms'))} | {_fmt(fy.get('settling_time'))} |")
-    lines += ["", "## Nodes", ""] + _node_lines(nodes) + ["", "## Figures", ""]
-    lines += [f"![{name}]({name})" for name in made]
-    (run_dir / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return result
+    return lines

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
+import sys
 import time
 from pathlib import Path
 
 from emulator import scenario as scenario_mod
 from emulator.errors import UsageError
+from emulator.outcome import EXIT_INCOMPLETE, RunOutcome, from_nodes, interrupted
+from emulator.runner.interrupt import Interrupt
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser, positional: bool = True) -> None:
@@ -16,7 +20,10 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, positional: bool = T
         parser.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a scenario key, dotted for tables (--set motor1.R=0.7185)")
-    parser.add_argument("--out", metavar="DIR", help="run directory (default runs/<name>-<time>)")
+    parser.add_argument("--out", metavar="DIR", help="run directory (default runs/<name>-<time>); an existing "
+                        "non-empty one is refused unless --force")
+    parser.add_argument("--force", action="store_true",
+                        help="with --out: replace the run files of an existing run directory")
 
 
 def load_scenario(path: str, overrides: list[str], clock: str | None = None) -> scenario_mod.Scenario:
@@ -26,15 +33,79 @@ def load_scenario(path: str, overrides: list[str], clock: str | None = None) -> 
     return scenario_mod.load(path, overrides)
 
 
+#: what a run writes into its directory; --force removes these (and nothing else) before a new run
+RUN_FILES = ("scenario.toml", "trace.csv", "can.log", "metrics.json", "nodes.json", "report.md",
+             "tick_lateness_us.csv")
+RUN_PATTERNS = ("*.png", "nodes/*.json", "*.blf", "*.asc", "*.mf4", "*.trc", "*.csv.gz")
+
+
+def safe_name(name: str) -> str:
+    """A scenario name as one path component: letters, digits, '.', '_' and '-' only, never '..'."""
+    cleaned = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._-")
+    return cleaned[:80] or "run"
+
+
 def run_dir_for(args, scen: scenario_mod.Scenario) -> Path:
-    out = Path(args.out) if args.out else Path("runs") / f"{scen.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    """The run directory: --out (refused when it holds files, unless --force), or a new one under runs/."""
+    if args.out:
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise UsageError(f"--out {out}: exists and is not a directory")
+        if out.is_dir() and any(out.iterdir()):
+            if not getattr(args, "force", False):
+                raise UsageError(f"--out {out}: directory is not empty (a run is there?); "
+                                 "give --force to replace its run files")
+            _remove_run_files(out)
+    else:
+        stem = Path("runs") / f"{safe_name(scen.name)}-{time.strftime('%Y%m%d-%H%M%S')}"
+        out, n = stem, 1
+        while out.exists():
+            n += 1
+            out = stem.with_name(f"{stem.name}-{n}")
     try:
         out.mkdir(parents=True, exist_ok=True)
+        (out / "scenario.toml").write_text(scen.to_toml(), encoding="utf-8")
     except OSError as exc:
-        raise UsageError(f"cannot create run directory {out}: {exc.strerror}") from None
-    (out / "scenario.toml").write_text(scen.to_toml(), encoding="utf-8")
+        raise UsageError(f"cannot write the run directory {out}: {exc.strerror or exc}") from None
     return out
+
+
+def _remove_run_files(out: Path) -> None:
+    try:
+        for name in RUN_FILES:
+            (out / name).unlink(missing_ok=True)
+        for pattern in RUN_PATTERNS:
+            for path in out.glob(pattern):
+                if path.is_file():
+                    path.unlink()
+    except OSError as exc:
+        raise UsageError(f"--force: cannot remove the old run files in {out}: {exc.strerror or exc}") from None
 
 
 def write_nodes(out: Path, records: list[dict]) -> None:
     (out / "nodes.json").write_text(json.dumps(records, indent=2) + "\n", encoding="utf-8")
+
+
+def finish_run(out: Path, records: list[dict], outcome: RunOutcome, *, figures: bool, quiet: bool) -> int:
+    """nodes.json, metrics.json and the report of a run that ended (completely or not); the exit status.
+
+    An incomplete run says so in one line on stderr."""
+    from emulator.report import write_report
+
+    write_nodes(out, records)
+    result = write_report(out, figures=figures, outcome=outcome)
+    if not quiet:
+        print(f"run directory: {out}")
+    if not result.get("complete", False):
+        reason = result.get("reason") or outcome.reason
+        sys.stderr.write(f"sbw-hil: run incomplete: {reason} (run directory: {out})\n")
+        return outcome.exit_status if not outcome.complete else EXIT_INCOMPLETE
+    return 0
+
+
+def outcome_of(records: list[dict], scen: scenario_mod.Scenario, interrupt: Interrupt) -> RunOutcome:
+    """A signal first (130/143), else what the nodes tell (divergence, a node that died, a short run)."""
+    if interrupt.signum is not None:
+        plant = next((r for r in records if r.get("name") == "plant"), {})
+        return interrupted(interrupt.signum, plant.get("trace_rows"))
+    return from_nodes(records, scen.n_ticks)

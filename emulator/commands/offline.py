@@ -3,37 +3,34 @@
 from __future__ import annotations
 
 import os
-import sys
 import time
 
-from emulator.commands._common import add_scenario_arguments, load_scenario, run_dir_for, write_nodes
-
+from emulator.commands._common import add_scenario_arguments, finish_run, load_scenario, outcome_of, run_dir_for
 
 
 def add_arguments(parser) -> None:
     add_scenario_arguments(parser)
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    parser.add_argument("--quiet", action="store_true", help="no progress, no summary")
 
 
 def run(args) -> int:
-    from emulator.report import write_report
+    """Exit status as for `sbw-hil run`: 0 complete, 1 incomplete (divergence), 130/143 after a signal."""
+    from emulator.runner.interrupt import catch_signals
     from emulator.runner.offline import OfflineBench
 
     scen = load_scenario(args.scenario, args.overrides)
     out = run_dir_for(args, scen)
-    start = time.time()
-    bench = OfflineBench(scen, out)
-    bench.run(progress=not args.quiet and sys.stderr.isatty())
-    end = time.time()
-    records = []
-    for name, logic in [("plant", bench.plant), ("injector", bench.injector), *bench.nodes.items()]:
-        rec = {"name": name, "pid": os.getpid(), "bus": "offline", "start_time": start, "end_time": end,
-               "exit_status": 0, "killed_on_purpose": name in bench.control.killed}
-        rec.update(logic.stats())
-        records.append(rec)
-    write_nodes(out, records)
-    write_report(out, figures=not args.no_figures)
-    if not args.quiet:
-        print(f"run directory: {out}")
-    return 0
+    with catch_signals() as interrupt:
+        start = time.time()
+        bench = OfflineBench(scen, out)
+        bench.run(progress=not args.quiet, interrupt=interrupt)
+        end = time.time()
+        records = []
+        for name, logic in [("plant", bench.plant), ("injector", bench.injector), *bench.nodes.items()]:
+            rec = {"name": name, "pid": os.getpid(), "bus": "offline", "start_time": start, "end_time": end,
+                   "exit_status": 0, "killed_on_purpose": name in bench.control.killed}
+            rec.update(logic.stats())
+            records.append(rec)
+        return finish_run(out, records, outcome_of(records, scen, interrupt), figures=not args.no_figures,
+                          quiet=args.quiet)

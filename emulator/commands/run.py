@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import sys
-
-from emulator.commands._common import add_scenario_arguments, load_scenario, run_dir_for, write_nodes
-
+from emulator.commands._common import add_scenario_arguments, finish_run, load_scenario, outcome_of, run_dir_for
+from emulator.errors import UsageError
+from emulator.outcome import RunOutcome
 
 
 def add_arguments(parser) -> None:
@@ -14,25 +13,26 @@ def add_arguments(parser) -> None:
                         help="virtual[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or interface:channel")
     parser.add_argument("--clock", choices=("lockstep", "realtime"), help="override the scenario's clock")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    parser.add_argument("--quiet", action="store_true", help="no progress, no summary")
 
 
 def run(args) -> int:
-    from emulator.report import write_report
+    """Exit status 0 for a complete run; 1 for an incomplete one (divergence, a node that died), 130/143
+    after SIGINT/SIGTERM; the run directory is written in every case."""
     from emulator.runner import bench, busspec
+    from emulator.runner.interrupt import catch_signals
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec = busspec.parse(args.bus)
     out = run_dir_for(args, scen)
     realtime = scen.clock == "realtime"
-    progress = not args.quiet and sys.stderr.isatty()
     runner = bench.run_processes if spec.multiprocess else bench.run_threads
-    records = runner(scen, spec, realtime, out, progress=progress)
-    write_nodes(out, [r.as_json() for r in records])
-    write_report(out, figures=not args.no_figures)
-    bad = [r for r in records if r.exit_status not in (0, None) and not r.killed_on_purpose]
-    if not args.quiet:
-        print(f"run directory: {out}")
-        for r in bad:
-            print(f"node {r.name} ended with status {r.exit_status}", file=sys.stderr)
-    return 1 if bad else 0
+    with catch_signals() as interrupt:
+        try:
+            records = [r.as_json() for r in runner(scen, spec, realtime, out, progress=not args.quiet,
+                                                   interrupt=interrupt)]
+        except UsageError as exc:  # the bench could not start: the directory says so too
+            finish_run(out, [], RunOutcome.incomplete(str(exc), 2), figures=False, quiet=True)
+            raise
+        return finish_run(out, records, outcome_of(records, scen, interrupt), figures=not args.no_figures,
+                          quiet=args.quiet)

@@ -209,6 +209,9 @@ class NodeLogic(ABC):
     def on_bench_tick(self, k: int) -> None:
         """PLANT_Tick(k) was seen (the injector times node faults on it)."""
 
+    def close(self) -> None:
+        """The run is over (normally or not): close any file this node writes."""
+
     def stats(self) -> dict:
         """Counters for nodes.json."""
         return {

@@ -10,6 +10,9 @@ Behaviour on loss (stated once, here):
 - peer status: the last valid peer current is held for `peer_timeout_ticks`; after that the coupling is
   disabled (its output decays) and State says degraded;
 - sensor frame: the last sample is held (counted); the current loop runs on it.
+Overcurrent: the gate driver's fault line (`PLANT_Mx_Sense.DriverFault`, its hardware trip latched the
+gates off) makes the ECU report FaultCode `overcurrent` and keep its own gates off; the supervisor treats
+it as any motor fault (hands the load to the other motor, or safe stop when both are faulty).
 Handover: in single-ECUx mode the other ECU follows its (decaying) demand and, once the load transfer
 has reached its last step with zero demand, switches its gates off. Safe stop: gates off.
 """
@@ -26,6 +29,8 @@ CONTROLLER_CODES = {"pi": 0, "stsmc": 1, "hinf": 2, "sade-stsmc": 3}
 #: ECUx_Status.State (DBC value table)
 STATE_INIT, STATE_READY, STATE_RUN, STATE_DEGRADED, STATE_HANDOVER, STATE_GATES_OFF, STATE_FAULT = range(7)
 COUPLING_CODES = {"none": 0, "pid": 1, "fuzzy-pid": 2}
+#: ECUx_Status.FaultCode values this module sets itself (the DBC value table names them)
+FAULT_OVERCURRENT = 11
 FAULT_SUPERVISOR_LOST = 13
 
 
@@ -92,6 +97,8 @@ class EcuLogic(NodeLogic):
         theta_e = float(s["ThetaE"])
         omega_e = float(s["OmegaM"]) * self.pole_pairs
 
+        if int(s.get("DriverFault", 0)) and self.fault_code != FAULT_OVERCURRENT:
+            self.fault_code, self.fault_tick = FAULT_OVERCURRENT, k
         gates_on, iq_demand, coupling_on = self._decide()
         id_meas, iq_meas = park(*clarke(ia, ib, ic), theta_e)
         comp = self.coupling.step(iq_meas, self.peer_iq, coupling_on)
@@ -118,6 +125,9 @@ class EcuLogic(NodeLogic):
             return False, 0.0, False
         mode = int(self.cmd["Mode"])
         demand = float(self.cmd[f"IqDemand{self.index}"])
+        if self.fault_code == FAULT_OVERCURRENT:  # the driver has latched the gates off: so does the ECU
+            self.state = STATE_FAULT
+            return False, 0.0, False
         if mode == Mode.SAFE_STOP:
             self.state = STATE_GATES_OFF
             return False, 0.0, False

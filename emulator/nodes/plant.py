@@ -12,6 +12,14 @@
 A gate-driver watchdog (like a real inverter's) switches an inverter's gates off when no fresh duty frame
 has arrived for `WATCHDOG_TICKS` ticks, so a dead ECU's motor becomes a diode rectifier instead of
 running on a stale duty forever.
+
+Protection lives where it does in a real drive: each inverter's gate driver has a hardware overcurrent
+trip (`InverterParams.overcurrent_trip_a` for `overcurrent_trip_s`, checked inside the plant's
+integration), which latches all six gates off; the driver's fault line reaches the ECU as
+`PLANT_Mx_Sense.DriverFault` (emulated wiring), and the ECU reports `overcurrent` in its status.
+
+Divergence (a non-finite plant state, or one beyond `PlantParams.bounds`) ends the run: `end_reason`
+names the tick and the quantity, the trace ends at the last good row, and the hosts stop the bench.
 """
 
 from __future__ import annotations
@@ -22,6 +30,7 @@ from typing import Callable
 from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.nodes.signals import clip_all, tick_field
 from emulator.nodes.trace import MovingRms, TraceWriter
+from emulator.physics.plant import PlantDiverged
 from emulator.protocol import Protocol, unwrap_tick
 
 WATCHDOG_TICKS = 3
@@ -62,6 +71,9 @@ class PlantLogic(NodeLogic):
         self.pending_row: dict | None = None
         self.ticks_done = 0
         self.watchdog_trips = {1: 0, 2: 0}
+        self.overcurrent_trips: list[dict] = []
+        #: why the run ended before its last tick (one line: what, at which tick), or None
+        self.end_reason: str | None = None
         extra = [c for c in plant.trace_values() if not c.startswith(("m1_", "m2_"))] + \
                 [c for c in plant.trace_values() if c.startswith(("m1_", "m2_"))] + ["steer_rate"]
         self.trace = TraceWriter(trace_path, extra)
@@ -130,7 +142,8 @@ class PlantLogic(NodeLogic):
             name = f"PLANT_M{m}_Sense"
             out.append(self.encode(name, clip_all(self.proto, name, {
                 "Tick": tick_field(self.proto, name, k), "Ia": s.ia, "Ib": s.ib, "Ic": s.ic,
-                "ThetaE": s.theta_e, "OmegaM": s.omega_m, "ThetaM": s.theta_m, "Vdc": self.vdc})))
+                "ThetaE": s.theta_e, "OmegaM": s.omega_m, "ThetaM": s.theta_m, "Vdc": self.vdc,
+                "DriverFault": int(p.overcurrent_trip(m) is not None)})))
         out.append(self.encode("PLANT_Vehicle", clip_all(self.proto, "PLANT_Vehicle", {
             "Tick": tick_field(self.proto, "PLANT_Vehicle", k), "RackPos": vehicle.rack_x,
             "DeltaF": vehicle.delta_f, "VehicleSpeed": vehicle.speed_mps})))
@@ -149,7 +162,15 @@ class PlantLogic(NodeLogic):
                 self.applied_gate_faults.append({"tick": k, "motor": motor, "open_mask": mask})
         enable = {m: self.gate_enable[m] and self.duty_age[m] < WATCHDOG_TICKS for m in (1, 2)}
         t1, t2 = self.load(k * self.tick_s)
-        p.step(self.duties[1], enable[1], self.duties[2], enable[2], t1, t2, self.tick_s)
+        try:
+            p.step(self.duties[1], enable[1], self.duties[2], enable[2], t1, t2, self.tick_s)
+        except PlantDiverged as exc:
+            self._note_trips(k)  # a gate driver that tripped inside the diverging step did so before it
+            self.end_reason = f"plant diverged at tick {k}: {exc}"
+            self.pending_row = None  # row k would hold the averages of a step that never happened
+            self.trace.close()
+            return
+        self._note_trips(k)
         row = self.pending_row
         for m in (1, 2):  # the tick's averages: applied terminal voltages, torques
             avg = p.last_step_averages(m)
@@ -160,6 +181,14 @@ class PlantLogic(NodeLogic):
             row[pre + "gear_torque_avg"] = avg["gear_torque"]
         self.ticks_done = k + 1
 
+    def _note_trips(self, k: int) -> None:
+        for m in (1, 2):
+            tripped = self.plant.overcurrent_trip(m) is not None or self.plant.peak_phase_current(m) > \
+                self.plant.params.inverter.overcurrent_trip_a
+            if tripped and not any(t["motor"] == m for t in self.overcurrent_trips):
+                self.overcurrent_trips.append({"motor": m, "tick": k, "peak_phase_current_a":
+                                               self.plant.peak_phase_current(m)})
+
     def step(self, k: int, realtime: bool = False) -> list[Outgoing]:
         """A whole tick: publish(k), then advance(k) (the clock host interleaves sending between them)."""
         out = self.publish(k, realtime)
@@ -167,11 +196,17 @@ class PlantLogic(NodeLogic):
             self.advance(k)
         return out
 
+    def close(self) -> None:
+        self.trace.close()
+
     def stats(self) -> dict:
         out = super().stats()
         out["e2e"] = {f"ECU{m}_Duty": self.duty_rx[m].counts.as_dict() for m in (1, 2)}
         out["watchdog_trips"] = dict(self.watchdog_trips)
         out["gate_faults_applied"] = list(self.applied_gate_faults)
+        out["overcurrent_trips"] = list(self.overcurrent_trips)
+        out["peak_phase_current_a"] = {m: self.plant.peak_phase_current(m) for m in (1, 2)}
+        out["end_reason"] = self.end_reason
         out["trace_rows"] = self.trace.rows
         ages = self.command_age_ticks
         out["command_age_ticks"] = ({"min": min(ages), "mean": sum(ages) / len(ages), "max": max(ages),

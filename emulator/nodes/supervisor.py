@@ -54,6 +54,7 @@ class SupervisorLogic(NodeLogic):
         self.reported_fault = {1: 0, 2: 0}
         self.oracle_faults: list[tuple[int, int]] = []
         self.faulty: int | None = None
+        self.both_faulty = False  # the other motor reported a fault too: nothing left to steer with
         self.fault_tick: int | None = None
         self.lost = {1: False, 2: False}
         self.mode = int(Mode.DUAL)
@@ -87,15 +88,17 @@ class SupervisorLogic(NodeLogic):
                 self.lost[m] = True
             elif self.age[m] == 0:
                 self.lost[m] = False
-        if self.faulty is None:
-            if self.isolation == "oracle":
-                candidates = [m for tick, m in self.oracle_faults if tick <= k]
-            else:
-                candidates = [m for m in (1, 2) if self.reported_fault[m]]
-            if candidates:
-                self.faulty, self.fault_tick = candidates[0], k
+        if self.isolation == "oracle":
+            candidates = [m for tick, m in self.oracle_faults if tick <= k]
+        else:
+            candidates = [m for m in (1, 2) if self.reported_fault[m]]
+        if self.faulty is None and candidates:
+            self.faulty, self.fault_tick = candidates[0], k
+        if self.faulty is not None and any(m != self.faulty for m in candidates):
+            self.both_faulty = True
         before = self.mode
-        if (self.lost[1] and self.lost[2]) or (self.faulty and self.lost[3 - self.faulty]):
+        if ((self.lost[1] and self.lost[2]) or (self.faulty and self.lost[3 - self.faulty])
+                or self.both_faulty):
             self.mode = Mode.SAFE_STOP
         elif self.lost[1]:
             self.mode = Mode.SINGLE_ECU2

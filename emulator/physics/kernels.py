@@ -63,7 +63,12 @@ EBY = 0.5 * math.sqrt(3.0)
 # layout of the per-motor parameter rows (motor[m, :])
 M_R, M_LD, M_LQ, M_PSI, M_P, M_J, M_B = 0, 1, 2, 3, 4, 5, 6
 # layout of the inverter parameter vector
-I_VDC, I_PWM, I_DEAD, I_MAXSTEP, I_EDGESTEP = 0, 1, 2, 3, 4
+I_VDC, I_PWM, I_DEAD, I_MAXSTEP, I_EDGESTEP, I_TRIP_A, I_TRIP_S = 0, 1, 2, 3, 4, 5, 6
+# layout of the per-motor gate-driver overcurrent state rows (trip[m, :]): time above the threshold (s),
+# latched trip (0/1), the largest phase current the comparator saw (A)
+T_ABOVE, T_TRIPPED, T_PEAK = 0, 1, 2
+N_TRIP = 3
+ALL_GATES_MASK = 63
 # layout of the mechanics parameter vector
 P_G, P_RP, P_RL, P_FR, P_TFW, P_VS, P_K1, P_K2, P_C1, P_C2 = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
 # layout of the vehicle parameter vector
@@ -518,13 +523,46 @@ def vehicle_euler(veh, delta_f, h, vehp):
 
 
 @jit
+def max_phase_current(m, elec, mech, motor):
+    """The largest |phase current| of motor m at the present state (inverse Park), A."""
+    theta_e = motor[m, M_P] * mech[2 * m]
+    c = math.cos(theta_e)
+    s = math.sin(theta_e)
+    alpha = c * elec[m, 0] - s * elec[m, 1]
+    beta = s * elec[m, 0] + c * elec[m, 1]
+    ia = abs(alpha)
+    ib = abs(EBX * alpha + EBY * beta)
+    ic = abs(EBX * alpha - EBY * beta)
+    return max(ia, max(ib, ic))
+
+
+@jit
+def overcurrent_check(m, h, elec, mech, motor, inv, masks, trip):
+    """Motor m's gate driver at the end of a substep: a phase current above ``inv[I_TRIP_A]`` for
+    ``inv[I_TRIP_S]`` seconds (counted in substeps) latches the trip, which switches all six gates off
+    (``masks[m]``) until the end of the run, as the latched overcurrent shutdown of a gate-driver IC does."""
+    peak = max_phase_current(m, elec, mech, motor)
+    if peak > trip[m, T_PEAK]:
+        trip[m, T_PEAK] = peak
+    if peak > inv[I_TRIP_A]:
+        trip[m, T_ABOVE] += h
+        if trip[m, T_ABOVE] >= inv[I_TRIP_S] * (1.0 - 1e-9):
+            trip[m, T_TRIPPED] = 1.0
+    else:
+        trip[m, T_ABOVE] = 0.0
+    if trip[m, T_TRIPPED] != 0.0:
+        masks[m] = masks[m] | ALL_GATES_MASK
+
+
+@jit
 def advance(n_sub, h, switching, t0, elec, mech, veh, motor, inv, masks, duties, ext, Ad, Bd, mechp, vehp,
-            acc, edges, work):
+            acc, edges, work, trip):
     """Integrate the whole plant over ``n_sub`` substeps of ``h`` seconds from time ``t0``.
 
     Inputs held: ``duties`` (2, 3), effective open masks ``masks`` (2,), external load torques ``ext`` (2,)
     (N m, positive opposes positive rotation). ``acc`` (2, N_ACC) receives the averages over the call.
-    Returns True when every state is finite afterwards.
+    ``trip`` (2, N_TRIP) is the gate drivers' overcurrent state, checked after every substep
+    (:func:`overcurrent_check`). Returns True when every state is finite afterwards.
     """
     for m in range(2):
         for k in range(acc.shape[1]):
@@ -549,6 +587,8 @@ def advance(n_sub, h, switching, t0, elec, mech, veh, motor, inv, masks, duties,
         for i in range(N_MECH):
             mech[i] = work[i]
         vehicle_euler(veh, delta_f, h, vehp)
+        overcurrent_check(0, h, elec, mech, motor, inv, masks, trip)
+        overcurrent_check(1, h, elec, mech, motor, inv, masks, trip)
     ok = True
     for m in range(2):
         for k in range(2):

@@ -58,6 +58,7 @@ __all__ = [
     "VehicleParams",
     "SensorParams",
     "PlantParams",
+    "DivergenceBounds",
     "plant_params_from_tables",
     "STEERING_WHEEL_TO_MOTOR_RATIO",
 ]
@@ -105,9 +106,18 @@ class InverterParams:
     dead_time_s: float = 0.0  #: switch-level mode only: both gates low after each edge, s
     switching_max_step_s: float = 1.0e-6  #: switch-level mode: longest electrical step, s
     switching_edge_step_s: float = 2.0e-7  #: switch-level mode: first step after every gate edge, s
+    rated_current_a: float = 80.0  #: peak phase-current rating of the power stage, A (chosen: MOSFET B6
+    #: bridges for 30 N m / 40 A peak EPS motors are rated about 2x the motor's peak, e.g. 80-100 A parts)
+    overcurrent_trip_a: float = 80.0  #: gate driver's overcurrent comparator threshold on any phase shunt, A
+    #: (chosen: the power stage's rating; 2x the motor's 40 A peak, so the paper's 25-40 A peaks never trip,
+    #: below the 3-4x peak current at which a ferrite/NdFeB servo motor risks demagnetisation)
+    overcurrent_trip_s: float = 5.0e-6  #: deglitch time the current must stay above the threshold, s
+    #: (chosen: gate-driver ICs such as TI DRV8353 / Infineon 6EDL7141 offer 1-8 us; the plant checks at the
+    #: end of every substep, so the effective delay is one substep, 50 us at 20 kHz)
 
     def __post_init__(self) -> None:
-        for name in ("vdc", "pwm_hz", "switching_max_step_s", "switching_edge_step_s"):
+        for name in ("vdc", "pwm_hz", "switching_max_step_s", "switching_edge_step_s", "rated_current_a",
+                     "overcurrent_trip_a", "overcurrent_trip_s"):
             _require_positive(f"inverter.{name}", getattr(self, name))
         _require_finite_nonneg("inverter.dead_time_s", self.dead_time_s)
         if self.dead_time_s >= 0.25 / self.pwm_hz:
@@ -214,6 +224,25 @@ class SensorParams:
 
 
 @dataclass(frozen=True)
+class DivergenceBounds:
+    """Where the plant model stops describing a steering actuator: a state beyond any of these bounds (or a
+    non-finite one) ends a run as incomplete, naming the tick and the quantity. They are far outside every
+    operating point of the paper, so only a broken scenario (an absurd load, a diverging controller) gets
+    there; they are not protection (that is the gate driver's overcurrent trip, ``InverterParams``)."""
+
+    max_phase_current_a: float = 1000.0  #: |i_d, i_q| amplitude, A (chosen: 25x the motor's peak rating; far
+    #: above the +-327 A the sense frames can carry: no real power stage survives it)
+    max_motor_speed_rad_s: float = 1000.0  #: |omega_m|, rad/s (chosen: about 9,500 rpm, 5.8x the no-load speed
+    #: vdc / (sqrt(3) p psi_f) = 173 rad/s and beyond the +-655 rad/s of the sense frames)
+    max_rack_travel_m: float = 0.25  #: |X_r|, m (chosen: a passenger-car rack travels about +-0.08 m; the model
+    #: has no end stops, so past 0.25 m the rack has left any steering gear housing)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            _require_positive(f"bounds.{f.name}", getattr(self, f.name))
+
+
+@dataclass(frozen=True)
 class PlantParams:
     """Everything the plant needs. ``model`` is "averaged" (PWM-period averaged legs) or "switching"
     (carrier comparison, the reference)."""
@@ -226,6 +255,7 @@ class PlantParams:
     sensors: SensorParams = field(default_factory=SensorParams)
     substep_s: float = 50e-6  #: fixed integration substep, s (one PWM period at 20 kHz)
     model: str = "averaged"
+    bounds: DivergenceBounds = field(default_factory=DivergenceBounds)  #: where a run counts as diverged
 
     def __post_init__(self) -> None:
         _require_positive("plant.substep_s", self.substep_s)

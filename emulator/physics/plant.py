@@ -20,7 +20,7 @@ import numpy as np
 
 from emulator.physics import kernels as compiled_kernels
 from emulator.physics import mechanics
-from emulator.physics.parameters import MotorParams, PlantParams
+from emulator.physics.parameters import DivergenceBounds, MotorParams, PlantParams
 from emulator.physics.sensors import MotorSample, MotorSensors, VehicleSample, VehicleSensors
 
 ALL_GATES = 0x3F
@@ -33,6 +33,16 @@ def _check_number(name: str, value, what: str, positive: bool = False) -> None:
           and math.isfinite(value) and (value > 0 or not positive))
     if not ok:
         raise ValueError(f"{name} must be {what}, got {value!r}")
+
+
+class PlantDiverged(FloatingPointError):
+    """The plant state became non-finite or left :class:`DivergenceBounds`; ``quantity`` names the trace
+    column (``m1_iq``, ``rack_x``, ...) and ``value`` its value; the state is restored to before the step."""
+
+    def __init__(self, quantity: str, value: float, limit: float | None, t_s: float) -> None:
+        self.quantity, self.value, self.limit, self.t_s = quantity, value, limit, t_s
+        where = f"beyond +-{limit:g}" if limit is not None and math.isfinite(value) else "not finite"
+        super().__init__(f"{quantity} = {value:.6g} ({where}) in the step from t = {t_s:.6f} s")
 
 
 def _motor_row(motor: MotorParams) -> list[float]:
@@ -54,7 +64,10 @@ class Plant:
         mp, vp = params.mechanics, params.vehicle
         self._motor = np.array([_motor_row(params.motor1), _motor_row(params.motor2)], dtype=float)
         self._inv = np.array([inv.vdc, inv.pwm_hz, inv.dead_time_s, inv.switching_max_step_s,
-                              inv.switching_edge_step_s], dtype=float)
+                              inv.switching_edge_step_s, inv.overcurrent_trip_a, inv.overcurrent_trip_s],
+                             dtype=float)
+        self._trip = np.zeros((2, compiled_kernels.N_TRIP))
+        self._trip_time_s: list[float | None] = [None, None]
         self._mechp = np.array([mp.G, mp.r_p, mp.r_L, mp.F_r, mp.T_fw, mp.friction_speed_mps, mp.K_m1, mp.K_m2,
                                 mp.c_m1, mp.c_m2], dtype=float)
         self._vehp = np.array([vp.speed_mps, vp.mass_kg, vp.yaw_inertia_kgm2, vp.a_m, vp.b_m, vp.C_f, vp.C_r,
@@ -132,7 +145,8 @@ class Plant:
         gates of that inverter low for this step (diode rectifier); ``ext_torqueX_nm``: external load torque
         on motor X's shaft, N m, positive opposes positive rotation. The step is split into
         ``ceil(dt_s / substep_s)`` equal substeps. Bad inputs raise ValueError and integrate nothing; a
-        non-finite state (never expected) raises FloatingPointError and restores the state before the step.
+        non-finite state or one beyond ``params.bounds`` raises PlantDiverged (a FloatingPointError) and
+        restores the state before the step. A gate driver whose overcurrent trip latched keeps its gates off.
         """
         if not (type(dt_s) is float and 0.0 < dt_s < math.inf):
             _check_number("dt_s", dt_s, "a finite positive number of seconds", positive=True)
@@ -143,8 +157,8 @@ class Plant:
                 _check_number(name, value, "a finite number (N m)")
         self._ext[0] = ext_torque1_nm
         self._ext[1] = ext_torque2_nm
-        self._masks[0] = self._forced_open[0] | (0 if gate_enable1 else ALL_GATES)
-        self._masks[1] = self._forced_open[1] | (0 if gate_enable2 else ALL_GATES)
+        self._masks[0] = self._forced_open[0] | (0 if gate_enable1 and not self._trip[0, 1] else ALL_GATES)
+        self._masks[1] = self._forced_open[1] | (0 if gate_enable2 and not self._trip[1, 1] else ALL_GATES)
         if dt_s == self._last_dt:
             n_sub, h, (Ad, Bd) = self._last_split
         else:
@@ -158,14 +172,58 @@ class Plant:
         saved_veh[:] = self._veh
         ok = self._k.advance(n_sub, h, self._switching, self._t, self._elec, self._mech, self._veh, self._motor,
                              self._inv, self._masks, self._duties, self._ext, Ad, Bd, self._mechp, self._vehp,
-                             self._acc, self._edges, self._work)
-        if not ok:
+                             self._acc, self._edges, self._work, self._trip)
+        diverged = None if ok else self._non_finite()
+        if diverged is None:
+            diverged = self._beyond_bounds(self.params.bounds)
+        if diverged is not None:
             self._elec[:] = saved_elec
             self._mech[:] = saved_mech
             self._veh[:] = saved_veh
-            raise FloatingPointError(f"plant state became non-finite in the step from t = {self._t:.6f} s; "
-                                     "state restored")
+            raise PlantDiverged(*diverged, self._t)
+        for i in (0, 1):
+            if self._trip[i, 1] and self._trip_time_s[i] is None:
+                self._trip_time_s[i] = self._t + dt_s
         self._t += dt_s
+
+    def _state_quantities(self):
+        """(trace name, value) of every state the divergence check looks at."""
+        for i in (0, 1):
+            yield f"m{i + 1}_id", float(self._elec[i, 0])
+            yield f"m{i + 1}_iq", float(self._elec[i, 1])
+            yield f"m{i + 1}_theta_m", float(self._mech[2 * i])
+            yield f"m{i + 1}_omega_m", float(self._mech[2 * i + 1])
+        yield "rack_x", float(self._mech[4])
+        yield "rack_v", float(self._mech[5])
+        for name, value in zip(("vehicle_vy", "yaw_rate", "vehicle_psi", "vehicle_y", "vehicle_x"), self._veh):
+            yield name, float(value)
+
+    def _non_finite(self) -> tuple[str, float, None]:
+        for name, value in self._state_quantities():
+            if not math.isfinite(value):
+                return name, value, None
+        return "plant state", math.nan, None  # pragma: no cover - advance said non-finite
+
+    def _beyond_bounds(self, bounds: DivergenceBounds) -> tuple[str, float, float] | None:
+        for i in (0, 1):
+            amplitude = math.hypot(self._elec[i, 0], self._elec[i, 1])
+            if amplitude > bounds.max_phase_current_a:
+                return f"m{i + 1}_current_amplitude", amplitude, bounds.max_phase_current_a
+            speed = float(self._mech[2 * i + 1])
+            if abs(speed) > bounds.max_motor_speed_rad_s:
+                return f"m{i + 1}_omega_m", speed, bounds.max_motor_speed_rad_s
+        if abs(self._mech[4]) > bounds.max_rack_travel_m:
+            return "rack_x", float(self._mech[4]), bounds.max_rack_travel_m
+        return None
+
+    def overcurrent_trip(self, motor: int) -> float | None:
+        """Plant time (s) at the end of the step in which motor 1|2's gate driver latched its overcurrent
+        trip (all gates off from then on), or None."""
+        return self._trip_time_s[self._motor_index(motor)]
+
+    def peak_phase_current(self, motor: int) -> float:
+        """The largest |phase current| motor 1|2's overcurrent comparator has seen so far, A."""
+        return float(self._trip[self._motor_index(motor), 2])
 
     # ------------------------------------------------------------------ outputs
     def currents(self, motor: int) -> tuple[float, float]:
@@ -263,6 +321,7 @@ class Plant:
                 pre + "gear_torque_avg": avg["gear_torque"], pre + "ext_torque": float(self._ext[i]),
                 pre + "load_torque": gear + float(self._ext[i]),
                 pre + "fault": 1.0 if self._forced_open[i] else 0.0,
+                pre + "oc_trip": 1.0 if self._trip[i, 1] else 0.0,
             })
             sample = self._last_sample[i]
             for key in ("ia", "ib", "ic"):

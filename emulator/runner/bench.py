@@ -23,6 +23,8 @@ from pathlib import Path
 
 from emulator.errors import UsageError
 from emulator.runner.busspec import BusSpec
+from emulator.runner.interrupt import Interrupt, Interrupted
+from emulator.runner.progress import Progress
 from emulator.scenario import Scenario
 
 #: start order (the plant is the clock, so it starts last); the recorder is not a bus speaker
@@ -94,10 +96,11 @@ class _ThreadControl:
 
 def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
                 progress: bool = False, *, logic_factories: dict | None = None,
-                external: tuple[str, ...] = ()) -> list[NodeRecord]:
+                external: tuple[str, ...] = (), interrupt: Interrupt | None = None) -> list[NodeRecord]:
     """Every node a thread of this process. `logic_factories` (node name -> callable(scenario, proto,
     control) -> NodeLogic) replaces a node's logic with the user's own; `external` nodes are not started
-    here (the user runs them on the same bus and they answer the plant's handshake themselves)."""
+    here (the user runs them on the same bus and they answer the plant's handshake themselves).
+    `interrupt` (set by a signal) stops every node as at the end of a run: files closed, records returned."""
     from emulator.nodes.factory import build_logic
     from emulator.nodes.recorder import Recorder
     from emulator.nodes.gateway import Gateway
@@ -171,7 +174,7 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
         th.start()
     plant_thread.start()
     try:
-        _wait_with_progress(plant_thread, plant_logic, scenario.n_ticks, progress)
+        _wait_with_progress(plant_thread, plant_logic, scenario, progress, interrupt, stop)
     except KeyboardInterrupt:
         stop.set()
         plant_thread.join()
@@ -221,20 +224,16 @@ def host_stats(host) -> dict:
     return out
 
 
-def _wait_with_progress(thread: threading.Thread, plant_logic, n_ticks: int, progress: bool) -> None:
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=n_ticks, unit="tick", desc="bench", leave=False, file=sys.stderr)
-    done = 0
-    while thread.is_alive():
-        thread.join(timeout=0.2)
-        if bar is not None:
-            now = min(n_ticks, plant_logic.ticks_done)
-            bar.update(now - done)
-            done = now
-    if bar is not None:
+def _wait_with_progress(thread: threading.Thread, plant_logic, scenario: Scenario, progress: bool,
+                        interrupt: Interrupt | None, stop: threading.Event) -> None:
+    bar = Progress(scenario.n_ticks, scenario.tick_s, enabled=progress)
+    try:
+        while thread.is_alive():
+            thread.join(timeout=0.2)
+            if interrupt is not None and interrupt.is_set():
+                stop.set()  # the plant ends its loop and closes the trace; the others see the stop too
+            bar.update(plant_logic.ticks_done)
+    finally:
         bar.close()
 
 
@@ -300,7 +299,7 @@ def _extra_arguments(name: str, procs: dict, segments: dict[str, BusSpec]) -> li
 
 
 def run_processes(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
-                  progress: bool = False) -> list[NodeRecord]:
+                  progress: bool = False, *, interrupt: Interrupt | None = None) -> list[NodeRecord]:
     """Every node its own OS process (`sbw-hil node NAME`); nodes.json from each node's own stats file.
 
     Start order: the recorder (ready = its socket is bound, so it logs from the first frame), then the
@@ -324,16 +323,18 @@ def run_processes(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Pat
 
     try:
         start("recorder")
-        _await_ready(["recorder"], procs)
+        _await_ready(["recorder"], procs, interrupt)
         for name in PARALLEL_NODES:
             start(name)
-        _await_ready(list(PARALLEL_NODES), procs)
+        _await_ready(list(PARALLEL_NODES), procs, interrupt)
         start("plant")
-        _await_ready(["plant"], procs)
-        _wait_plant(procs["plant"], out_dir / "trace.csv", scenario.n_ticks, progress)
+        _await_ready(["plant"], procs, interrupt)
+        _wait_plant(procs["plant"], out_dir / "trace.csv", scenario, progress, interrupt)
         for name in PARALLEL_NODES:
             _stop_after_the_plant(procs[name])
         _stop_after_the_plant(procs["recorder"])
+    except Interrupted:
+        _terminate_all(procs)
     finally:
         for proc in procs.values():
             if proc.poll() is None:
@@ -355,7 +356,26 @@ def run_processes(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Pat
     return [records[n] for n in NODE_ORDER]
 
 
-def _await_ready(names: list[str], procs: dict[str, subprocess.Popen]) -> None:
+def _terminate_all(procs: dict[str, subprocess.Popen]) -> None:
+    """An interrupted run: SIGTERM to every node's process group (each closes its files and writes its
+    counters), the plant first so the others see its stopping tick; SIGKILL for one that does not end."""
+    order = sorted(procs, key=lambda n: n != "plant")
+    for name in order:
+        if procs[name].poll() is None:
+            try:
+                os.killpg(procs[name].pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+    for name in order:
+        _wait_or_kill(procs[name], NON_CLOCK_WAIT_S)
+
+
+def _check_interrupt(interrupt: Interrupt | None) -> None:
+    if interrupt is not None and interrupt.is_set():
+        raise Interrupted()
+
+
+def _await_ready(names: list[str], procs: dict[str, subprocess.Popen], interrupt: Interrupt | None = None) -> None:
     """Wait until every named child printed `ready` (its bus is open), all at once; then drain each
     child's stdout for good so it never blocks on a full pipe."""
     answers: dict[str, str] = {}
@@ -372,24 +392,27 @@ def _await_ready(names: list[str], procs: dict[str, subprocess.Popen]) -> None:
     for name, reader in readers.items():
         while reader.is_alive() and name not in answers and time.monotonic() < deadline:
             reader.join(0.05)
+            _check_interrupt(interrupt)
         if answers.get(name) != "ready":
             raise UsageError(f"node {name} did not start (exit status {procs[name].poll()}, "
                              f"said {answers.get(name, '')!r})")
 
 
-def _wait_plant(proc: subprocess.Popen, trace_path: Path, n_ticks: int, progress: bool) -> None:
-    """Wait for the plant process; with `progress`, a bar from the trace rows it has written."""
-    if not progress:
-        proc.wait()
-        return
-    from tqdm import tqdm
-
-    with tqdm(total=n_ticks, unit="tick", desc="bench", leave=False, file=sys.stderr) as bar:
+def _wait_plant(proc: subprocess.Popen, trace_path: Path, scenario: Scenario, progress: bool,
+                interrupt: Interrupt | None) -> None:
+    """Wait for the plant process, showing progress from the trace rows it has written."""
+    bar = Progress(scenario.n_ticks, scenario.tick_s, enabled=progress)
+    try:
         while proc.poll() is None:
-            time.sleep(0.2)
-            rows = _count_lines(trace_path) - 1
-            if rows > bar.n:
-                bar.update(min(rows, n_ticks) - bar.n)
+            try:
+                proc.wait(timeout=0.2)
+            except subprocess.TimeoutExpired:
+                pass
+            _check_interrupt(interrupt)
+            if bar.due():
+                bar.update(_count_lines(trace_path) - 1)
+    finally:
+        bar.close()
 
 
 def _count_lines(path: Path) -> int:

@@ -89,22 +89,30 @@ class PlantHost(NodeHost):
             self._dispatch(self.bus.recv(timeout=0.01))
 
     def run(self) -> ClockStats:
+        """Handshake, the ticks, then the stopping tick; the run may end early (stop event: a signal or a
+        failed node; the plant logic's `end_reason`: divergence). The trace is closed in every case."""
         self._k = 0
         self.stats.start_wall = time.time()
-        self.handshake()
-        cpu0 = time.thread_time()
-        loop0 = time.perf_counter()
-        if self.realtime:
-            self._run_realtime()
-        else:
-            self._run_lockstep()
-        self.stats.loop_wall_s = time.perf_counter() - loop0
-        for _ in range(3):
-            self._bench_tick(BENCH_STOPPING, self.n_ticks)
-        self.stats.cpu_s = time.thread_time() - cpu0
-        self.stats.end_wall = time.time()
-        self.stats.ticks = self.n_ticks
+        try:
+            self.handshake()
+            cpu0 = time.thread_time()
+            loop0 = time.perf_counter()
+            if self.realtime:
+                self._run_realtime()
+            else:
+                self._run_lockstep()
+            self.stats.loop_wall_s = time.perf_counter() - loop0
+            for _ in range(3):
+                self._bench_tick(BENCH_STOPPING, self.n_ticks)
+            self.stats.cpu_s = time.thread_time() - cpu0
+        finally:
+            self.logic.close()
+            self.stats.end_wall = time.time()
+            self.stats.ticks = getattr(self.logic, "ticks_done", 0)
         return self.stats
+
+    def _ended(self) -> bool:
+        return self.stop_event.is_set() or getattr(self.logic, "end_reason", None) is not None
 
     def _tick(self, k: int) -> None:
         self._k = k
@@ -117,7 +125,7 @@ class PlantHost(NodeHost):
 
     def _run_lockstep(self) -> None:
         for k in range(self.n_ticks + 1):
-            if self.stop_event.is_set():
+            if self._ended():
                 break
             self._k = k
             wait_started = time.monotonic()
@@ -135,7 +143,7 @@ class PlantHost(NodeHost):
         self.stats.deadline_misses = 0
         t0 = time.perf_counter() + 0.01
         for k in range(self.n_ticks + 1):
-            if self.stop_event.is_set():
+            if self._ended():
                 break
             deadline = t0 + k * self.tick_s
             while True:  # take what has arrived; wait for more only while the deadline is ahead

@@ -20,6 +20,8 @@ from emulator.nodes.base import Outgoing
 from emulator.nodes.wire_faults import WireFaults
 from emulator.protocol.candump import format_line
 from emulator.runner.host import BENCH_RUNNING, BENCH_STOPPING
+from emulator.runner.interrupt import Interrupt
+from emulator.runner.progress import Progress
 from emulator.scenario import Scenario
 
 LOG_EPOCH_S = 1.7e9  # can.log timestamps of an offline run: this epoch + bench time
@@ -99,15 +101,23 @@ class OfflineBench:
             _, _, frame_id, payload, is_fd = heapq.heappop(self._held)
             self._put(frame_id, payload, is_fd, k)
 
-    def run(self, progress: bool = False) -> dict:
+    def run(self, progress: bool = False, interrupt: Interrupt | None = None) -> dict:
+        """Every tick, or until `interrupt` is set or the plant ends the run (`plant.end_reason`); the
+        trace and can.log are closed in every case."""
+        try:
+            return self._run(progress, interrupt)
+        finally:
+            self.plant.close()
+            if self._log is not None:
+                self._log.close()
+
+    def _run(self, progress: bool, interrupt: Interrupt | None) -> dict:
         n = self.scenario.n_ticks
         self._send(self.injector.on_handshake(), 0)
-        bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=n, unit="tick", desc="offline", leave=False)
+        bar = Progress(n, self.scenario.tick_s, enabled=progress, label="offline")
         for k in range(n + 1):
+            if (interrupt is not None and interrupt.is_set()) or self.plant.end_reason is not None:
+                break
             self.control.tick = k
             self._release_held(k)
             frames = self.plant.publish(k)
@@ -117,6 +127,8 @@ class OfflineBench:
                 break
             self.injector.on_bench_tick(k)
             self.plant.advance(k)
+            if self.plant.end_reason is not None:
+                break
             for name, logic in self.nodes.items():
                 if name in self.control.killed:
                     continue
@@ -126,10 +138,7 @@ class OfflineBench:
                 if missing:
                     logic.note_timeout(missing)
                 self._send(logic.step(k), k)
-            if bar is not None and k % 100 == 0:
-                bar.update(100)
-        if bar is not None:
-            bar.close()
-        if self._log is not None:
-            self._log.close()
+            if k % 100 == 0:
+                bar.update(k)
+        bar.close()
         return {"frames": self.frames}

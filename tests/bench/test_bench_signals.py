@@ -13,7 +13,7 @@ def test_clip_all_saturates_python_and_numpy_floats_and_replaces_non_finite():
     lo, hi = proto.codec("PLANT_M1_Sense").bounds["ThetaE"]
     values = clip_all(proto, "PLANT_M1_Sense", {
         "Tick": 3, "Ia": 1e6, "Ib": np.float64(-1e6), "Ic": math.nan, "ThetaE": np.float64(2 * math.pi - 1e-12),
-        "OmegaM": math.inf, "ThetaM": 1.0, "Vdc": 150.0})
+        "OmegaM": math.inf, "ThetaM": 1.0, "Vdc": 150.0, "DriverFault": 0})
     assert values["Ia"] == 327.67 and values["Ib"] == -327.68 and values["Ic"] == 0.0
     assert values["ThetaE"] == hi and type(values["ThetaE"]) is float
     assert values["OmegaM"] == 0.0 and values["Tick"] == 3

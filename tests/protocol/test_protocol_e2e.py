@@ -231,7 +231,8 @@ def test_never_heard_sender_stays_nodata_and_times_out(proto):
 
 def test_unprotected_receiver_has_the_same_state_machine(proto):
     tx, rx = proto.sender("PLANT_M1_Sense"), proto.receiver("PLANT_M1_Sense")
-    values = {"Tick": 1, "Ia": 1.0, "Ib": -0.5, "Ic": -0.5, "ThetaE": 1.0, "OmegaM": 3.0, "ThetaM": 12.0, "Vdc": 150}
+    values = {"Tick": 1, "Ia": 1.0, "Ib": -0.5, "Ic": -0.5, "ThetaE": 1.0, "OmegaM": 3.0, "ThetaM": 12.0, "Vdc": 150,
+              "DriverFault": 0}
     assert rx.receive(tx.encode(values), 0.0).status is P01Status.OK
     rx.poll(0.0)
     rx.receive(tx.encode(values), 0.001)

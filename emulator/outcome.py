@@ -1,0 +1,140 @@
+"""A run's outcome: complete, or incomplete with a one-line reason (what, at which tick).
+
+Every command that runs a scenario ends with a :class:`RunOutcome`; `metrics.json` carries its
+`complete` and `reason`, `report.md` starts with `INCOMPLETE` when it is not complete, and the command's
+exit status says the same (0 complete, 1 incomplete, 130 SIGINT, 143 SIGTERM).
+
+The run directory itself is checked too (:func:`file_problems`), so that `sbw-hil report` on a directory
+left by a killed run (no nodes.json, a trace cut mid-row, a can.log with garbage) says what is missing
+instead of presenting the cut data as a complete run.
+"""
+
+from __future__ import annotations
+
+import signal
+from dataclasses import dataclass
+from pathlib import Path
+
+#: exit status of a run stopped by a signal: 128 + the signal number, as a shell reports it
+SIGNAL_EXIT_STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}
+EXIT_INCOMPLETE = 1
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    complete: bool
+    reason: str | None = None
+    exit_status: int = 0
+
+    @classmethod
+    def done(cls) -> RunOutcome:
+        return cls(True, None, 0)
+
+    @classmethod
+    def incomplete(cls, reason: str, exit_status: int = EXIT_INCOMPLETE) -> RunOutcome:
+        return cls(False, " ".join(reason.split()), exit_status)
+
+    def as_json(self) -> dict:
+        out: dict = {"complete": self.complete}
+        if not self.complete:
+            out["reason"] = self.reason
+        return out
+
+
+def signal_name(signum: int) -> str:
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+def interrupted(signum: int, tick: int | None) -> RunOutcome:
+    at = f" at tick {tick}" if tick is not None else " before tick 0"
+    return RunOutcome.incomplete(f"interrupted by {signal_name(signum)}{at}",
+                                 SIGNAL_EXIT_STATUS.get(signum, 128 + int(signum)))
+
+
+def from_nodes(records: list[dict], n_ticks: int) -> RunOutcome:
+    """The outcome a finished bench run's nodes.json entries tell: the plant's end reason (divergence), a
+    node that died or failed (not one a node_kill fault killed on purpose), a node stopped by a signal, or
+    a plant that did not reach its last tick."""
+    by_name = {r.get("name"): r for r in records}
+    plant = by_name.get("plant", {})
+    if plant.get("end_reason"):
+        return RunOutcome.incomplete(plant["end_reason"])
+    ticks = plant.get("trace_rows")
+    for rec in records:
+        status = rec.get("exit_status")
+        if rec.get("killed_on_purpose"):
+            continue
+        if status not in (0, None):
+            what = f"killed by {signal_name(-status)}" if isinstance(status, int) and status < 0 \
+                else f"ended with status {status}"
+            return RunOutcome.incomplete(f"node {rec.get('name')} {what} (plant at tick {ticks})")
+        if rec.get("handler_errors"):
+            return RunOutcome.incomplete(f"node {rec.get('name')} had {rec['handler_errors']} handler errors "
+                                         f"(first: {_first_line(rec.get('first_error'))})")
+        if rec.get("error"):
+            return RunOutcome.incomplete(f"node {rec.get('name')} failed: {rec['error']}")
+    if ticks is not None and ticks < n_ticks:
+        return RunOutcome.incomplete(f"the plant stopped at tick {ticks} of {n_ticks}")
+    return RunOutcome.done()
+
+
+def _first_line(text: str | None) -> str:
+    lines = [ln.strip() for ln in (text or "").strip().splitlines() if ln.strip()]
+    return lines[-1] if lines else "?"
+
+
+def last_line_complete(path: Path) -> bool:
+    """True when the file is empty or ends with a newline (no row cut in the middle)."""
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, 2)
+            if fh.tell() == 0:
+                return True
+            fh.seek(-1, 2)
+            return fh.read(1) == b"\n"
+    except OSError:
+        return False
+
+
+def can_log_problems(path: Path, max_lines: int = 2_000_000) -> list[str]:
+    """What is wrong with a can.log: missing, a cut last line, lines that are no candump -L frame."""
+    from emulator.protocol.candump import CandumpFormatError, parse_line
+
+    if not path.is_file():
+        return ["can.log is missing"]
+    problems = []
+    if not last_line_complete(path):
+        problems.append("can.log's last line is cut (no newline)")
+    bad, first_bad, total = 0, None, 0
+    with open(path, "rb") as fh:
+        for number, raw in enumerate(fh, start=1):
+            if number > max_lines:
+                break
+            total += 1
+            try:
+                parse_line(raw.decode("ascii").strip())
+            except (UnicodeDecodeError, CandumpFormatError, ValueError):
+                bad += 1
+                first_bad = first_bad or number
+    if bad:
+        problems.append(f"can.log: {bad} of {total} lines are not candump -L frames (first: line {first_bad})")
+    return problems
+
+
+def file_problems(run_dir: Path, n_ticks: int, trace_rows: int | None, trace_cut: bool) -> list[str]:
+    """Every file of a run directory a complete run has, checked; one short phrase per problem."""
+    problems = []
+    if trace_rows is None:
+        problems.append("trace.csv is missing or unreadable")
+    else:
+        if trace_cut:
+            problems.append("trace.csv's last row is cut")
+        if trace_rows < n_ticks:
+            problems.append(f"trace.csv has {trace_rows} of {n_ticks} rows")
+    if not (run_dir / "nodes.json").is_file():
+        problems.append("nodes.json is missing")
+    problems += can_log_problems(run_dir / "can.log")
+    return problems
