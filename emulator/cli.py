@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from emulator import __version__
@@ -45,11 +46,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: exit status of a command that failed on a bug of ours (not the user's input): one line, no traceback
+EXIT_INTERNAL_ERROR = 70  # EX_SOFTWARE of sysexits.h
+DEBUG_ENV = "SBW_HIL_DEBUG"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
-        parser.print_help()
+        parser.print_usage(sys.stderr)
+        sys.stderr.write("sbw-hil: error: a command is required (sbw-hil -h lists them)\n")
         return 2
     if args._module is None:
         sys.stderr.write(f"sbw-hil: error: '{args._name}' is not built yet\n")
@@ -62,3 +69,24 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("sbw-hil: interrupted\n")
         return 130
+    except BrokenPipeError:  # the reader of our stdout went away (| head): nothing left to say
+        _silence_stdout()
+        return 0
+    except RecursionError:
+        sys.stderr.write("sbw-hil: error: input nested too deeply to process\n")
+        return 2
+    except Exception as exc:  # noqa: BLE001 - the last resort: one line, never a traceback
+        if os.environ.get(DEBUG_ENV):
+            raise
+        text = " ".join(str(exc).split()) or "no message"
+        sys.stderr.write(f"sbw-hil: internal error in '{args._name}': {type(exc).__name__}: {text} "
+                         f"(a bug: please report it; {DEBUG_ENV}=1 shows the traceback)\n")
+        return EXIT_INTERNAL_ERROR
+
+
+def _silence_stdout() -> None:
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass

@@ -18,13 +18,33 @@ from emulator.errors import UsageError
 REFERENCE_BUSES = ((500_000, None), (1_000_000, None), (500_000, 2_000_000), (1_000_000, 5_000_000))
 
 
+#: ISO 11898-1: the nominal (arbitration) bit rate of CAN and CAN FD is at most 1 Mbit/s; the slowest
+#: rate CAN controllers are specified for is 10 kbit/s
+NOMINAL_BITRATE_RANGE = (10_000, 1_000_000)
+#: CAN FD data phase: ISO 11898-2:2016 transceivers are specified up to 5 Mbit/s, CAN SIC ones to 8 Mbit/s
+MAX_FD_DATA_BITRATE = 8_000_000
+
+
 def _bitrate(text: str) -> int:
     try:
-        value = int(float(text.lower().replace("k", "e3").replace("m", "e6")))
-    except ValueError:
+        number = float(text.lower().replace("k", "e3").replace("m", "e6"))
+        value = int(number)
+    except (ValueError, OverflowError):
         raise argparse.ArgumentTypeError(f"not a bit rate: {text!r} (e.g. 500000, 500k, 1M)") from None
     if value < 0:
         raise argparse.ArgumentTypeError("a bit rate cannot be negative")
+    if value != number:
+        raise argparse.ArgumentTypeError(f"a bit rate is a whole number of bit/s, got {text!r}")
+    return value
+
+
+def _limit(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 < value <= 100.0:  # also refuses nan
+        raise argparse.ArgumentTypeError(f"the load limit is a percentage in (0, 100], got {text!r}")
     return value
 
 
@@ -41,15 +61,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="channel the io segment runs on when it is its own bus (default vcan1)")
     parser.add_argument("--single-bus", action="store_true",
                         help="evaluate control and io on one bus (what one vcan0 would be on real wires)")
-    parser.add_argument("--limit", type=float, default=50.0, help="load limit in %% (default 50)")
+    parser.add_argument("--limit", type=_limit, default=50.0, help="load limit in %% (default 50)")
     parser.add_argument("--dbc-dir", default=None, help="directory of the DBC files (default: the repo's dbc/)")
 
 
-def _bus(nominal: int, data: int | None):
+def _bus(nominal: int, data: int | None, option: str):
+    """A bus configuration; bit rates outside what CAN (FD) allows are refused, naming the option."""
     from emulator.protocol import BusConfig
 
-    if nominal <= 0:
-        raise UsageError("the nominal bit rate must be > 0")
+    lo, hi = NOMINAL_BITRATE_RANGE
+    if not lo <= nominal <= hi:
+        raise UsageError(f"--{option}bitrate {nominal}: the nominal bit rate of CAN and CAN FD is "
+                         f"{lo // 1000} kbit/s .. {hi // 1_000_000} Mbit/s")
+    if data and not nominal <= data <= MAX_FD_DATA_BITRATE:
+        raise UsageError(f"--{option}fd-data-bitrate {data}: a CAN FD data bit rate is between the nominal "
+                         f"one ({nominal}) and {MAX_FD_DATA_BITRATE // 1_000_000} Mbit/s (0 = classical CAN)")
     return BusConfig(nominal, data or None)
 
 
@@ -69,9 +95,9 @@ def run(args: argparse.Namespace) -> int:
         proto = Protocol.load(args.dbc_dir)
     except ProtocolError as exc:
         raise UsageError(str(exc)) from None
-    control_bus = _bus(args.bitrate, args.fd_data_bitrate)
+    control_bus = _bus(args.bitrate, args.fd_data_bitrate, "")
     io_bus = _bus(args.io_bitrate or args.bitrate,
-                  args.fd_data_bitrate if args.io_fd_data_bitrate is None else args.io_fd_data_bitrate)
+                  args.fd_data_bitrate if args.io_fd_data_bitrate is None else args.io_fd_data_bitrate, "io-")
     specs = proto.specs()
     schedule = [s.scheduled for s in specs]
     if args.single_bus:

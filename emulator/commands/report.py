@@ -1,11 +1,16 @@
-"""`sbw-hil report DIR`: recompute metrics.json, the figures and report.md of a run directory."""
+"""`sbw-hil report DIR`: recompute metrics.json, the figures and report.md of a run directory.
+
+A directory left by a run that did not complete (a signal, a killed process, a cut file) is reported as
+incomplete: report.md's first line says INCOMPLETE and what is missing, stderr says it in one line and the
+exit status is 1.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from emulator.errors import UsageError
-
+from emulator.outcome import EXIT_INCOMPLETE
 
 
 def add_arguments(parser) -> None:
@@ -14,12 +19,16 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    import sys
+
     from emulator.report import write_report
 
     run_dir = Path(args.run_dir)
-    for name in ("scenario.toml", "trace.csv"):
-        if not (run_dir / name).is_file():
-            raise UsageError(f"{run_dir} is not a run directory (no {name})")
-    write_report(run_dir, figures=not args.no_figures)
+    if not run_dir.is_dir():
+        raise UsageError(f"{run_dir} is not a directory")
+    result = write_report(run_dir, figures=not args.no_figures)
     print(f"report: {run_dir / 'report.md'}")
+    if not result.get("complete"):
+        sys.stderr.write(f"sbw-hil: incomplete run: {result.get('reason')}\n")
+        return EXIT_INCOMPLETE
     return 0
