@@ -79,8 +79,10 @@ def main(argv: list[str] | None = None) -> int:
         if os.environ.get(DEBUG_ENV):
             raise
         text = " ".join(str(exc).split()) or "no message"
-        sys.stderr.write(f"sbw-hil: internal error in '{args._name}': {type(exc).__name__}: {text} "
-                         f"(a bug: please report it; {DEBUG_ENV}=1 shows the traceback)\n")
+        sys.stderr.write(
+            f"sbw-hil: internal error in '{args._name}': {type(exc).__name__}: {text} "
+            f"(a bug: please report it; {DEBUG_ENV}=1 shows the traceback)\n"
+        )
         return EXIT_INTERNAL_ERROR
 
 

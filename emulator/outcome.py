@@ -50,8 +50,9 @@ def signal_name(signum: int) -> str:
 
 def interrupted(signum: int, tick: int | None) -> RunOutcome:
     at = f" at tick {tick}" if tick is not None else " before tick 0"
-    return RunOutcome.incomplete(f"interrupted by {signal_name(signum)}{at}",
-                                 SIGNAL_EXIT_STATUS.get(signum, 128 + int(signum)))
+    return RunOutcome.incomplete(
+        f"interrupted by {signal_name(signum)}{at}", SIGNAL_EXIT_STATUS.get(signum, 128 + int(signum))
+    )
 
 
 def from_nodes(records: list[dict], n_ticks: int) -> RunOutcome:
@@ -68,12 +69,17 @@ def from_nodes(records: list[dict], n_ticks: int) -> RunOutcome:
         if rec.get("killed_on_purpose"):
             continue
         if status not in (0, None):
-            what = f"killed by {signal_name(-status)}" if isinstance(status, int) and status < 0 \
+            what = (
+                f"killed by {signal_name(-status)}"
+                if isinstance(status, int) and status < 0
                 else f"ended with status {status}"
+            )
             return RunOutcome.incomplete(f"node {rec.get('name')} {what} (plant at tick {ticks})")
         if rec.get("handler_errors"):
-            return RunOutcome.incomplete(f"node {rec.get('name')} had {rec['handler_errors']} handler errors "
-                                         f"(first: {_first_line(rec.get('first_error'))})")
+            return RunOutcome.incomplete(
+                f"node {rec.get('name')} had {rec['handler_errors']} handler errors "
+                f"(first: {_first_line(rec.get('first_error'))})"
+            )
         if rec.get("error"):
             return RunOutcome.incomplete(f"node {rec.get('name')} failed: {rec['error']}")
     if ticks is not None and ticks < n_ticks:
@@ -120,7 +126,9 @@ def can_log_problems(path: Path, max_lines: int = 2_000_000) -> list[str]:
                 bad += 1
                 first_bad = first_bad or number
     if bad:
-        problems.append(f"can.log: {bad} of {total} lines are not candump -L frames (first: line {first_bad})")
+        problems.append(
+            f"can.log: {bad} of {total} lines are not candump -L frames (first: line {first_bad})"
+        )
     return problems
 
 

@@ -23,14 +23,14 @@ except ModuleNotFoundError:  # pragma: no cover
 MODE_NAMES = {0: "dual", 1: "single-ECU1", 2: "single-ECU2", 3: "safe stop"}
 
 
-
 def _event_lines(ax, scenario: dict[str, Any]) -> None:
     for ev in metrics.events_of(scenario):
         ax.axvline(ev.t0, color="tab:red" if ev.kind == "fault" else "0.6", lw=0.8, ls="--")
 
 
-def write_figures(run_dir: Path, trace: dict[str, np.ndarray], scenario: dict[str, Any],
-                  irms: dict[int, np.ndarray]) -> list[str]:
+def write_figures(
+    run_dir: Path, trace: dict[str, np.ndarray], scenario: dict[str, Any], irms: dict[int, np.ndarray]
+) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -49,7 +49,11 @@ def write_figures(run_dir: Path, trace: dict[str, np.ndarray], scenario: dict[st
     ax.plot(t, irms[1], label="motor 1")
     ax.plot(t, irms[2], label="motor 2")
     _event_lines(ax, scenario)
-    ax.set(xlabel="t (s)", ylabel="RMS current (A)", title="RMS phase currents (window %g s)" % metrics.RMS_WINDOW_S)
+    ax.set(
+        xlabel="t (s)",
+        ylabel="RMS current (A)",
+        title="RMS phase currents (window %g s)" % metrics.RMS_WINDOW_S,
+    )
     ax.legend()
     save(fig, "rms_currents.png")
 
@@ -85,8 +89,12 @@ def write_figures(run_dir: Path, trace: dict[str, np.ndarray], scenario: dict[st
     ax.step(t, trace["m2_fault"] * 0.8, where="post", label="m2 gate fault", lw=0.8)
     ax.step(t, trace["m1_ecu_fault"] * 0.7, where="post", label="ECU1 reports fault", lw=0.8, ls="--")
     ax.step(t, trace["m2_ecu_fault"] * 0.6, where="post", label="ECU2 reports fault", lw=0.8, ls="--")
-    ax.set(xlabel="t (s)", yticks=[0, 1, 2, 3], yticklabels=[MODE_NAMES[i] for i in range(4)],
-           title="Mode and faults")
+    ax.set(
+        xlabel="t (s)",
+        yticks=[0, 1, 2, 3],
+        yticklabels=[MODE_NAMES[i] for i in range(4)],
+        title="Mode and faults",
+    )
     ax.legend(fontsize=7, loc="center right")
     save(fig, "mode.png")
     return made
@@ -101,19 +109,26 @@ def _fmt(x: Any, unit: str = "") -> str:
 
 
 def _node_lines(nodes: list[dict]) -> list[str]:
-    lines = ["| node | pid | bus | exit | frames sent | frames received | late/missing | handler errors |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| node | pid | bus | exit | frames sent | frames received | late/missing | handler errors |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for n in nodes:
         lom = n.get("late_or_missing")
         late = sum(v for v in lom.values() if isinstance(v, (int, float))) if isinstance(lom, dict) else 0
-        lines.append(f"| {n['name']} | {n.get('pid')} | {n.get('bus')} | {n.get('exit_status')} | "
-                     f"{n.get('frames_sent', '-')} | {n.get('frames_received', '-')} | {late} | "
-                     f"{n.get('handler_errors', 0)} |")
+        lines.append(
+            f"| {n['name']} | {n.get('pid')} | {n.get('bus')} | {n.get('exit_status')} | "
+            f"{n.get('frames_sent', '-')} | {n.get('frames_received', '-')} | {late} | "
+            f"{n.get('handler_errors', 0)} |"
+        )
     for n in nodes:
         if n["name"] == "plant" and isinstance(n.get("tick_lateness_us"), dict):
             lat = n["tick_lateness_us"]
-            lines += ["", f"Realtime clock: {n.get('ticks')} ticks, {n.get('deadline_misses')} deadline misses, "
-                          f"tick lateness p50 {_fmt(lat.get('p50'))} us, p99 {_fmt(lat.get('p99'))} us, max {_fmt(lat.get('max'))} us."]
+            lines += [
+                "",
+                f"Realtime clock: {n.get('ticks')} ticks, {n.get('deadline_misses')} deadline misses, "
+                f"tick lateness p50 {_fmt(lat.get('p50'))} us, p99 {_fmt(lat.get('p99'))} us, max {_fmt(lat.get('max'))} us.",
+            ]
     return lines
 
 
@@ -166,12 +181,21 @@ def _load_trace(run_dir: Path) -> tuple[dict[str, np.ndarray] | None, bool, str 
 
 
 #: trace columns the report and the metrics read
-REQUIRED_COLUMNS = ("t", "mode", "motor_angle_ref", *(f"m{m}_{c}" for m in (1, 2) for c in
-                                                        ("ia", "ib", "ic", "iq", "iq_ref", "id", "theta_m",
-                                                         "fault", "ecu_fault")))
+REQUIRED_COLUMNS = (
+    "t",
+    "mode",
+    "motor_angle_ref",
+    *(
+        f"m{m}_{c}"
+        for m in (1, 2)
+        for c in ("ia", "ib", "ic", "iq", "iq_ref", "id", "theta_m", "fault", "ecu_fault")
+    ),
+)
 
 
-def write_report(run_dir: str | Path, figures: bool = True, outcome: RunOutcome | None = None) -> dict[str, Any]:
+def write_report(
+    run_dir: str | Path, figures: bool = True, outcome: RunOutcome | None = None
+) -> dict[str, Any]:
     """metrics.json, the figures and report.md of a run directory; returns metrics.json's content.
 
     ``outcome`` is the run's own (from the command that ran it); without it, an incomplete outcome the run
@@ -201,11 +225,16 @@ def write_report(run_dir: str | Path, figures: bool = True, outcome: RunOutcome 
     lines = []
     if not outcome.complete:
         lines += [f"INCOMPLETE: {outcome.reason}", ""]
-    lines += [f"# Run report: {scenario['name']}", "", scenario.get("description", "") or "", "",
-              f"- duration {scenario['duration_s']} s (run: {_fmt_rows(rows, scenario['tick_s'])}), "
-              f"tick {scenario['tick_s'] * 1e3:g} ms, seed {scenario.get('seed')}",
-              f"- controller `{scenario.get('controller')}`, coupling `{scenario.get('coupling')}`, "
-              f"isolation `{scenario.get('isolation')}`, clock `{scenario.get('clock')}`"]
+    lines += [
+        f"# Run report: {scenario['name']}",
+        "",
+        scenario.get("description", "") or "",
+        "",
+        f"- duration {scenario['duration_s']} s (run: {_fmt_rows(rows, scenario['tick_s'])}), "
+        f"tick {scenario['tick_s'] * 1e3:g} ms, seed {scenario.get('seed')}",
+        f"- controller `{scenario.get('controller')}`, coupling `{scenario.get('coupling')}`, "
+        f"isolation `{scenario.get('isolation')}`, clock `{scenario.get('clock')}`",
+    ]
     if problems:
         lines += ["", "## Missing or partial files", ""] + [f"- {p}" for p in problems]
     made: list[str] = []
@@ -214,11 +243,16 @@ def write_report(run_dir: str | Path, figures: bool = True, outcome: RunOutcome 
         lines += _event_table(result)
         if figures:
             n_win = metrics.rms_window_ticks(metrics.RMS_WINDOW_S, float(scenario["tick_s"]))
-            irms = {m: metrics.moving_irms(trace[f"m{m}_ia"], trace[f"m{m}_ib"], trace[f"m{m}_ic"], n_win)
-                    for m in (1, 2)}
+            irms = {
+                m: metrics.moving_irms(trace[f"m{m}_ia"], trace[f"m{m}_ib"], trace[f"m{m}_ic"], n_win)
+                for m in (1, 2)
+            }
             made = write_figures(run_dir, trace, scenario, irms)
     if result.get("events_after_end"):
-        lines += ["", "Events after the end of the run (no metrics): " + ", ".join(result["events_after_end"])]
+        lines += [
+            "",
+            "Events after the end of the run (no metrics): " + ", ".join(result["events_after_end"]),
+        ]
     lines += ["", "## Nodes", ""] + _node_lines(nodes) + ["", "## Figures", ""]
     lines += [f"![{name}]({name})" for name in made]
     (run_dir / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
@@ -242,29 +276,41 @@ def _fmt_rows(rows: int | None, tick_s: float) -> str:
 def _state_lines(trace: dict[str, np.ndarray], nodes: list[dict]) -> list[str]:
     ref = trace["motor_angle_ref"]
     err = np.degrees(np.abs(ref - 0.5 * (trace["m1_theta_m"] + trace["m2_theta_m"])))
-    lines = [f"- final motor angle {np.degrees(trace['m1_theta_m'][-1]):.1f} deg / "
-             f"{np.degrees(trace['m2_theta_m'][-1]):.1f} deg (reference {np.degrees(ref[-1]):.1f} deg, "
-             f"error {float(err[-1]):.2f} deg)",
-             f"- final mode: {MODE_NAMES.get(int(trace['mode'][-1]), '?')}"]
+    lines = [
+        f"- final motor angle {np.degrees(trace['m1_theta_m'][-1]):.1f} deg / "
+        f"{np.degrees(trace['m2_theta_m'][-1]):.1f} deg (reference {np.degrees(ref[-1]):.1f} deg, "
+        f"error {float(err[-1]):.2f} deg)",
+        f"- final mode: {MODE_NAMES.get(int(trace['mode'][-1]), '?')}",
+    ]
     plant = next((n for n in nodes if n.get("name") == "plant"), {})
     for trip in plant.get("overcurrent_trips") or []:
-        lines.append(f"- protection: motor {trip.get('motor')}'s gate driver tripped on overcurrent at tick "
-                     f"{trip.get('tick')} (phase current {_fmt(trip.get('peak_phase_current_a'), ' A')}); "
-                     "all its gates off from then on")
+        lines.append(
+            f"- protection: motor {trip.get('motor')}'s gate driver tripped on overcurrent at tick "
+            f"{trip.get('tick')} (phase current {_fmt(trip.get('peak_phase_current_a'), ' A')}); "
+            "all its gates off from then on"
+        )
     for n in nodes:
         if n.get("name") in ("ecu1", "ecu2") and n.get("fault_code"):
-            lines.append(f"- {n['name']} reported FaultCode {n['fault_code']} ({_fault_name(n['fault_code'])}) "
-                         f"at tick {n.get('fault_tick')}")
+            lines.append(
+                f"- {n['name']} reported FaultCode {n['fault_code']} ({_fault_name(n['fault_code'])}) "
+                f"at tick {n.get('fault_tick')}"
+            )
     return lines
 
 
 def _event_table(result: dict[str, Any]) -> list[str]:
-    lines = ["", "## Events (metrics as emulator/metrics.py defines them)", "",
-             "| event | t0 (s) | kind | peak mismatch (A) | steady mismatch (A) | normal peak irms (A) | normal settling (s) | faulty peak irms (A) | faulty settling (s) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "",
+        "## Events (metrics as emulator/metrics.py defines them)",
+        "",
+        "| event | t0 (s) | kind | peak mismatch (A) | steady mismatch (A) | normal peak irms (A) | normal settling (s) | faulty peak irms (A) | faulty settling (s) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for ev in result["events"]:
         nm, fy = ev.get("normal", {}), ev.get("faulty", {})
-        lines.append(f"| {ev['name']} | {ev['t0']:.3f} | {ev['kind']} | {_fmt(ev['peak_mismatch'])} | "
-                     f"{_fmt(ev['steady_mismatch'])} | {_fmt(nm.get('peak_irms'))} | {_fmt(nm.get('settling_time'))} | "
-                     f"{_fmt(fy.get('peak_irms'))} | {_fmt(fy.get('settling_time'))} |")
+        lines.append(
+            f"| {ev['name']} | {ev['t0']:.3f} | {ev['kind']} | {_fmt(ev['peak_mismatch'])} | "
+            f"{_fmt(ev['steady_mismatch'])} | {_fmt(nm.get('peak_irms'))} | {_fmt(nm.get('settling_time'))} | "
+            f"{_fmt(fy.get('peak_irms'))} | {_fmt(fy.get('settling_time'))} |"
+        )
     return lines

@@ -18,12 +18,23 @@ from emulator.runner.interrupt import Interrupt
 def add_scenario_arguments(parser: argparse.ArgumentParser, positional: bool = True) -> None:
     if positional:
         parser.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a scenario key, dotted for tables (--set motor1.R=0.7185)")
-    parser.add_argument("--out", metavar="DIR", help="run directory (default runs/<name>-<time>); an existing "
-                        "non-empty one is refused unless --force")
-    parser.add_argument("--force", action="store_true",
-                        help="with --out: replace the run files of an existing run directory")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, dotted for tables (--set motor1.R=0.7185)",
+    )
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        help="run directory (default runs/<name>-<time>); an existing "
+        "non-empty one is refused unless --force",
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="with --out: replace the run files of an existing run directory"
+    )
 
 
 def load_scenario(path: str, overrides: list[str], clock: str | None = None) -> scenario_mod.Scenario:
@@ -34,8 +45,15 @@ def load_scenario(path: str, overrides: list[str], clock: str | None = None) -> 
 
 
 #: what a run writes into its directory; --force removes these (and nothing else) before a new run
-RUN_FILES = ("scenario.toml", "trace.csv", "can.log", "metrics.json", "nodes.json", "report.md",
-             "tick_lateness_us.csv")
+RUN_FILES = (
+    "scenario.toml",
+    "trace.csv",
+    "can.log",
+    "metrics.json",
+    "nodes.json",
+    "report.md",
+    "tick_lateness_us.csv",
+)
 RUN_PATTERNS = ("*.png", "nodes/*.json", "*.blf", "*.asc", "*.mf4", "*.trc", "*.csv.gz")
 
 
@@ -53,8 +71,10 @@ def run_dir_for(args, scen: scenario_mod.Scenario) -> Path:
             raise UsageError(f"--out {out}: exists and is not a directory")
         if out.is_dir() and any(out.iterdir()):
             if not getattr(args, "force", False):
-                raise UsageError(f"--out {out}: directory is not empty (a run is there?); "
-                                 "give --force to replace its run files")
+                raise UsageError(
+                    f"--out {out}: directory is not empty (a run is there?); "
+                    "give --force to replace its run files"
+                )
             _remove_run_files(out)
     else:
         stem = Path("runs") / f"{safe_name(scen.name)}-{time.strftime('%Y%m%d-%H%M%S')}"
@@ -79,7 +99,9 @@ def _remove_run_files(out: Path) -> None:
                 if path.is_file():
                     path.unlink()
     except OSError as exc:
-        raise UsageError(f"--force: cannot remove the old run files in {out}: {exc.strerror or exc}") from None
+        raise UsageError(
+            f"--force: cannot remove the old run files in {out}: {exc.strerror or exc}"
+        ) from None
 
 
 def write_nodes(out: Path, records: list[dict]) -> None:

@@ -5,7 +5,13 @@ from __future__ import annotations
 import os
 import time
 
-from emulator.commands._common import add_scenario_arguments, finish_run, load_scenario, outcome_of, run_dir_for
+from emulator.commands._common import (
+    add_scenario_arguments,
+    finish_run,
+    load_scenario,
+    outcome_of,
+    run_dir_for,
+)
 
 
 def add_arguments(parser) -> None:
@@ -28,9 +34,17 @@ def run(args) -> int:
         end = time.time()
         records = []
         for name, logic in [("plant", bench.plant), ("injector", bench.injector), *bench.nodes.items()]:
-            rec = {"name": name, "pid": os.getpid(), "bus": "offline", "start_time": start, "end_time": end,
-                   "exit_status": 0, "killed_on_purpose": name in bench.control.killed}
+            rec = {
+                "name": name,
+                "pid": os.getpid(),
+                "bus": "offline",
+                "start_time": start,
+                "end_time": end,
+                "exit_status": 0,
+                "killed_on_purpose": name in bench.control.killed,
+            }
             rec.update(logic.stats())
             records.append(rec)
-        return finish_run(out, records, outcome_of(records, scen, interrupt), figures=not args.no_figures,
-                          quiet=args.quiet)
+        return finish_run(
+            out, records, outcome_of(records, scen, interrupt), figures=not args.no_figures, quiet=args.quiet
+        )

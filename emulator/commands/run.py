@@ -2,15 +2,24 @@
 
 from __future__ import annotations
 
-from emulator.commands._common import add_scenario_arguments, finish_run, load_scenario, outcome_of, run_dir_for
+from emulator.commands._common import (
+    add_scenario_arguments,
+    finish_run,
+    load_scenario,
+    outcome_of,
+    run_dir_for,
+)
 from emulator.errors import UsageError
 from emulator.outcome import RunOutcome
 
 
 def add_arguments(parser) -> None:
     add_scenario_arguments(parser)
-    parser.add_argument("--bus", metavar="SPEC",
-                        help="virtual[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or interface:channel")
+    parser.add_argument(
+        "--bus",
+        metavar="SPEC",
+        help="virtual[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or interface:channel",
+    )
     parser.add_argument("--clock", choices=("lockstep", "realtime"), help="override the scenario's clock")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--quiet", action="store_true", help="no progress, no summary")
@@ -29,10 +38,13 @@ def run(args) -> int:
     runner = bench.run_processes if spec.multiprocess else bench.run_threads
     with catch_signals() as interrupt:
         try:
-            records = [r.as_json() for r in runner(scen, spec, realtime, out, progress=not args.quiet,
-                                                   interrupt=interrupt)]
+            records = [
+                r.as_json()
+                for r in runner(scen, spec, realtime, out, progress=not args.quiet, interrupt=interrupt)
+            ]
         except UsageError as exc:  # the bench could not start: the directory says so too
             finish_run(out, [], RunOutcome.incomplete(str(exc), 2), figures=False, quiet=True)
             raise
-        return finish_run(out, records, outcome_of(records, scen, interrupt), figures=not args.no_figures,
-                          quiet=args.quiet)
+        return finish_run(
+            out, records, outcome_of(records, scen, interrupt), figures=not args.no_figures, quiet=args.quiet
+        )

@@ -116,8 +116,15 @@ class InverterParams:
     #: end of every substep, so the effective delay is one substep, 50 us at 20 kHz)
 
     def __post_init__(self) -> None:
-        for name in ("vdc", "pwm_hz", "switching_max_step_s", "switching_edge_step_s", "rated_current_a",
-                     "overcurrent_trip_a", "overcurrent_trip_s"):
+        for name in (
+            "vdc",
+            "pwm_hz",
+            "switching_max_step_s",
+            "switching_edge_step_s",
+            "rated_current_a",
+            "overcurrent_trip_a",
+            "overcurrent_trip_s",
+        ):
             _require_positive(f"inverter.{name}", getattr(self, name))
         _require_finite_nonneg("inverter.dead_time_s", self.dead_time_s)
         if self.dead_time_s >= 0.25 / self.pwm_hz:
@@ -142,7 +149,9 @@ class MechanicsParams:
     B_fw: float = 5.0  #: kingpin viscous damping per wheel, N m s/rad (chosen)
     T_fw: float = 5.0  #: kingpin Coulomb friction torque per wheel, N m (chosen)
     r_L: float = 0.12  #: steering-arm length (kingpin offset of the tie rod), m (chosen: 0.1-0.15 m)
-    friction_speed_mps: float = 0.002  #: rack speed scale of the smooth friction F tanh(v / v_s), m/s (chosen:
+    friction_speed_mps: float = (
+        0.002  #: rack speed scale of the smooth friction F tanh(v / v_s), m/s (chosen:
+    )
     #: 5 % of the rack speed at 84 rad/s motor speed; keeps the friction slope stiff but integrable)
 
     def __post_init__(self) -> None:
@@ -216,8 +225,13 @@ class SensorParams:
             if len(value) != 3 or not all(math.isfinite(v) for v in value):
                 raise ValueError(f"sensors.{name} must be three finite numbers, got {getattr(self, name)!r}")
             object.__setattr__(self, name, value)
-        for name in ("current_noise_a", "current_lsb_a", "speed_noise_rad_s", "rack_noise_m",
-                     "delta_f_noise_rad"):
+        for name in (
+            "current_noise_a",
+            "current_lsb_a",
+            "speed_noise_rad_s",
+            "rack_noise_m",
+            "delta_f_noise_rad",
+        ):
             _require_finite_nonneg(f"sensors.{name}", getattr(self, name))
         if int(self.encoder_counts_per_rev) != self.encoder_counts_per_rev or self.encoder_counts_per_rev < 0:
             raise ValueError("sensors.encoder_counts_per_rev must be a non-negative integer")
@@ -232,9 +246,13 @@ class DivergenceBounds:
 
     max_phase_current_a: float = 1000.0  #: |i_d, i_q| amplitude, A (chosen: 25x the motor's peak rating; far
     #: above the +-327 A the sense frames can carry: no real power stage survives it)
-    max_motor_speed_rad_s: float = 1000.0  #: |omega_m|, rad/s (chosen: about 9,500 rpm, 5.8x the no-load speed
+    max_motor_speed_rad_s: float = (
+        1000.0  #: |omega_m|, rad/s (chosen: about 9,500 rpm, 5.8x the no-load speed
+    )
     #: vdc / (sqrt(3) p psi_f) = 173 rad/s and beyond the +-655 rad/s of the sense frames)
-    max_rack_travel_m: float = 0.25  #: |X_r|, m (chosen: a passenger-car rack travels about +-0.08 m; the model
+    max_rack_travel_m: float = (
+        0.25  #: |X_r|, m (chosen: a passenger-car rack travels about +-0.08 m; the model
+    )
     #: has no end stops, so past 0.25 m the rack has left any steering gear housing)
 
     def __post_init__(self) -> None:

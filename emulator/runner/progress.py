@@ -16,8 +16,16 @@ EVERY_S = 5.0
 
 
 class Progress:
-    def __init__(self, total_ticks: int, tick_s: float, *, enabled: bool = True, label: str = "bench",
-                 stream: TextIO | None = None, clock=time.monotonic) -> None:
+    def __init__(
+        self,
+        total_ticks: int,
+        tick_s: float,
+        *,
+        enabled: bool = True,
+        label: str = "bench",
+        stream: TextIO | None = None,
+        clock=time.monotonic,
+    ) -> None:
         self.total = total_ticks
         self.tick_s = tick_s
         self.stream = stream if stream is not None else sys.stderr
@@ -52,8 +60,10 @@ class Progress:
             return
         elapsed = now - self.started
         share = 100.0 * done / self.total if self.total else 100.0
-        self.stream.write(f"sbw-hil: {self.label}: tick {done} of {self.total} ({share:.0f} %, "
-                          f"{done * self.tick_s:.3f} s simulated) after {elapsed:.0f} s\n")
+        self.stream.write(
+            f"sbw-hil: {self.label}: tick {done} of {self.total} ({share:.0f} %, "
+            f"{done * self.tick_s:.3f} s simulated) after {elapsed:.0f} s\n"
+        )
         self.stream.flush()
         self.lines += 1
         self.next_line = now + EVERY_S
