@@ -24,8 +24,8 @@ names the tick and the quantity, the trace ends at the last good row, and the ho
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.nodes.signals import clip_all, tick_field

@@ -21,6 +21,7 @@ from controllers.steering import Mode
 from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.nodes.signals import clip_all, tick_field
 from emulator.protocol import Protocol
+from emulator.protocol.bench import other_motor
 
 #: ECUx_Status.FaultCode values that mean "this motor's drive is faulty" (open switches/phases, overcurrent);
 #: 12..15 (input lost, supervisor lost, peer lost, internal) are communication states, not motor faults
@@ -111,7 +112,7 @@ class SupervisorLogic(NodeLogic):
         before = self.mode
         if (
             (self.lost[1] and self.lost[2])
-            or (self.faulty and self.lost[3 - self.faulty])
+            or (self.faulty and self.lost[other_motor(self.faulty)])
             or self.both_faulty
         ):
             self.mode = Mode.SAFE_STOP

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from emulator.errors import UsageError
+from emulator.protocol.bench import HELLO_OF
 from emulator.runner.busspec import BusSpec
 from emulator.runner.interrupt import Interrupt, Interrupted
 from emulator.runner.progress import Progress
@@ -29,7 +30,6 @@ from emulator.scenario import Scenario
 
 #: start order (the plant is the clock, so it starts last); the recorder is not a bus speaker
 NODE_ORDER = ("recorder", "ecu1", "ecu2", "supervisor", "injector", "plant")
-HELLO_OF = {"ecu1": "ECU1_Hello", "ecu2": "ECU2_Hello", "supervisor": "SUP_Hello", "injector": "FI_Hello"}
 DBC_NODE_OF = {"plant": "PLANT", "ecu1": "ECU1", "ecu2": "ECU2", "supervisor": "SUP", "injector": "FI"}
 READY_TIMEOUT_S = 180.0  # a node process in the test VM imports numpy and cantools over 9p: slow
 
@@ -116,8 +116,8 @@ def run_threads(
     here (the user runs them on the same bus and they answer the plant's handshake themselves).
     `interrupt` (set by a signal) stops every node as at the end of a run: files closed, records returned."""
     from emulator.nodes.factory import build_logic
-    from emulator.nodes.recorder import Recorder
     from emulator.nodes.gateway import Gateway
+    from emulator.nodes.recorder import Recorder
     from emulator.protocol import Protocol
     from emulator.runner.clock import PlantHost
     from emulator.runner.host import NodeHost

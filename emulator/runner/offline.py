@@ -18,8 +18,8 @@ from pathlib import Path
 
 from emulator.nodes.base import Outgoing
 from emulator.nodes.wire_faults import WireFaults
+from emulator.protocol.bench import BENCH_RUNNING, BENCH_STOPPING, bench_tick_signals
 from emulator.protocol.candump import format_line
-from emulator.runner.host import BENCH_RUNNING, BENCH_STOPPING
 from emulator.runner.interrupt import Interrupt
 from emulator.runner.progress import Progress
 from emulator.scenario import Scenario
@@ -133,7 +133,7 @@ class OfflineBench:
             self._release_held(k)
             frames = self.plant.publish(k)
             state = BENCH_RUNNING if k < n else BENCH_STOPPING
-            self._send([self.plant.encode("PLANT_Tick", {"Tick": k, "BenchState": state})] + frames, k)
+            self._send([self.plant.encode("PLANT_Tick", bench_tick_signals(k, state))] + frames, k)
             if k >= n:
                 break
             self.injector.on_bench_tick(k)
