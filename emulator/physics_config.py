@@ -16,8 +16,8 @@ def plant_params(data: dict[str, Any]) -> PlantParams:
     tables = {name: dict(data[name]) for name in (*_TABLES, "plant") if data.get(name)}
     try:
         return plant_params_from_tables(tables)
-    except (ValueError, TypeError) as exc:
-        raise UsageError(str(exc)) from None
+    except (ValueError, TypeError, OverflowError) as exc:
+        raise UsageError(" ".join(str(exc).split())) from None
 
 
 def resolve_physics_tables(raw: dict[str, Any]) -> tuple[PlantParams, dict[str, Any]]:

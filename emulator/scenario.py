@@ -92,6 +92,7 @@ class BenchConfig:
     """`[bench]`: how the bench runs the nodes."""
 
     lockstep_timeout_s: float = 0.5  #: wall time a lockstep node waits for a frame before holding it
+    max_duration_s: float = 3600.0  #: the longest duration_s accepted, s (a typo such as 1e9 is refused)
 
 
 @dataclass(frozen=True)
@@ -388,6 +389,14 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
         for name, cls in BENCH_TABLES.items()
     }
     _check_enum("steering.kind", tables["steering"].kind, STEERING_KINDS)
+    limit = tables["bench"].max_duration_s
+    if not limit > 0:
+        raise UsageError(f"bench.max_duration_s must be > 0, got {limit!r}")
+    if data["duration_s"] > limit:
+        raise UsageError(
+            f"duration_s = {data['duration_s']:g} s is above bench.max_duration_s = {limit:g} s "
+            "(set bench.max_duration_s to allow a longer run)"
+        )
     _check_enum("ecu.stsmc_discretisation", tables["ecu"].stsmc_discretisation, STSMC_DISCRETISATIONS)
     data.update({name: asdict(table) for name, table in tables.items()})
     data["load"] = _validate_load(raw.get("load"))
@@ -414,21 +423,59 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
     )
 
 
+def events_after_end(scenario: Scenario) -> list[str]:
+    """Load steps and faults at or after the end of the run: they never happen and get no metrics; one
+    phrase each, for the warning the commands print."""
+    end = scenario.duration_s - 1e-12
+    out = [f"load[{i}] at t = {e.t_s:g} s" for i, e in enumerate(scenario.load) if e.t_s >= end] + [
+        f"faults[{i}] ({f.kind}) at t = {f.t_s:g} s" for i, f in enumerate(scenario.faults) if f.t_s >= end
+    ]
+    return out
+
+
+def _parse(text: str, where: str) -> dict[str, Any]:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise UsageError(f"{where}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise UsageError(f"{where}: nested too deeply") from None
+
+
 def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
-    """Read, override and validate a scenario file. Raises UsageError with one clear line."""
+    """Read, override and validate a scenario file. Raises UsageError with one clear line, which blames
+    `--set` when an override (not the file) holds the bad key or value."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise UsageError(f"scenario file not found: {path}") from None
+    except UnicodeDecodeError:
+        raise UsageError(f"{path}: not a UTF-8 text file") from None
     except OSError as exc:
         raise UsageError(f"cannot read scenario {path}: {exc.strerror}") from None
+    raw = _parse(text, str(path))
+    overrides = overrides or []
     try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise UsageError(f"{path}: not valid TOML: {exc}") from None
-    raw = apply_overrides(raw, overrides or [])
+        merged = apply_overrides(raw, overrides)
+    except RecursionError:
+        raise UsageError("--set: value nested too deeply") from None
     try:
-        return validate(raw, source=str(path))
+        return validate(merged, source=str(path))
+    except RecursionError:
+        raise UsageError(f"{path}: nested too deeply") from None
     except UsageError as exc:
+        if overrides and _blame_overrides(raw, str(exc)):
+            raise UsageError(f"--set: {exc}") from None
         raise UsageError(f"{path}: {exc}") from None
+
+
+def _blame_overrides(raw: dict[str, Any], message: str) -> bool:
+    """True when the file alone does not give this error (so an override does)."""
+    try:
+        validate(raw)
+    except UsageError as exc:
+        return str(exc) != message
+    except RecursionError:
+        return False
+    return True

@@ -37,6 +37,16 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, positional: bool = T
     )
 
 
+def warn_events_after_end(scen: scenario_mod.Scenario) -> None:
+    """One warning line when load steps or faults lie at or after the run's end (never given metrics)."""
+    late = scenario_mod.events_after_end(scen)
+    if late:
+        sys.stderr.write(
+            f"sbw-hil: warning: {', '.join(late)}: at or after the run's end (duration_s = "
+            f"{scen.duration_s:g} s): they never happen and get no metrics\n"
+        )
+
+
 def load_scenario(path: str, overrides: list[str], clock: str | None = None) -> scenario_mod.Scenario:
     overrides = list(overrides)
     if clock is not None:

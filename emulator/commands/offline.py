@@ -11,6 +11,7 @@ from emulator.commands._common import (
     load_scenario,
     outcome_of,
     run_dir_for,
+    warn_events_after_end,
 )
 
 
@@ -26,6 +27,7 @@ def run(args) -> int:
     from emulator.runner.offline import OfflineBench
 
     scen = load_scenario(args.scenario, args.overrides)
+    warn_events_after_end(scen)
     out = run_dir_for(args, scen)
     with catch_signals() as interrupt:
         start = time.time()

@@ -8,6 +8,7 @@ from emulator.commands._common import (
     load_scenario,
     outcome_of,
     run_dir_for,
+    warn_events_after_end,
 )
 from emulator.errors import UsageError
 from emulator.outcome import RunOutcome
@@ -33,6 +34,7 @@ def run(args) -> int:
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec = busspec.parse(args.bus)
+    warn_events_after_end(scen)
     out = run_dir_for(args, scen)
     realtime = scen.clock == "realtime"
     runner = bench.run_processes if spec.multiprocess else bench.run_threads

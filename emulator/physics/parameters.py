@@ -85,8 +85,10 @@ class MotorParams:
         for name in ("R", "Ld", "Lq", "psi_f", "J", "rated_current_a"):
             _require_positive(f"motor.{name}", getattr(self, name))
         _require_finite_nonneg("motor.B", self.B)
-        if int(self.pole_pairs) != self.pole_pairs or self.pole_pairs < 1:
-            raise ValueError(f"motor.pole_pairs must be a positive integer, got {self.pole_pairs!r}")
+        pole_pairs = self.pole_pairs
+        if isinstance(pole_pairs, bool) or not isinstance(pole_pairs, int) or pole_pairs < 1:
+            if not (isinstance(pole_pairs, float) and pole_pairs.is_integer() and pole_pairs >= 1):
+                raise ValueError(f"motor.pole_pairs must be a positive integer, got {pole_pairs!r}")
 
     @property
     def torque_constant_nm_per_a(self) -> float:
@@ -335,7 +337,12 @@ def _build(cls: type, table: str, values: Mapping[str, Any]):
     for f in fields(cls):
         if f.name in kwargs and f.type in ("float", float):
             kwargs[f.name] = _number(f"{table}.{f.name}", kwargs[f.name])
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:  # the dataclass names its keys "motor.R": say which motor
+        prefix = "motor." if cls is MotorParams else f"{table}."
+        text = str(exc)
+        raise ValueError(f"{table}.{text[len(prefix) :]}" if text.startswith(prefix) else text) from None
 
 
 def _number(name: str, value: Any) -> float:
