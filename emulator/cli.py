@@ -53,7 +53,10 @@ DEBUG_ENV = "SBW_HIL_DEBUG"
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a usage error (2), or --help / --version (0): a status, not an exit
+        return exc.code if isinstance(exc.code, int) else 2
     if args.command is None:
         parser.print_usage(sys.stderr)
         sys.stderr.write("sbw-hil: error: a command is required (sbw-hil -h lists them)\n")

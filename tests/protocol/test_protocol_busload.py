@@ -66,9 +66,7 @@ def test_dbc_command_default_fits_and_single_bus_does_not(capsys):
 
 
 def test_dbc_command_bad_input_exits_2(capsys):
-    with pytest.raises(SystemExit) as info:
-        main(["dbc", "--bitrate", "fast"])
-    assert info.value.code == 2
+    assert main(["dbc", "--bitrate", "fast"]) == 2
     assert main(["dbc", "--bitrate", "0"]) == 2
     assert main(["dbc", "--dbc-dir", "/nonexistent"]) == 2
     assert "error" in capsys.readouterr().err
