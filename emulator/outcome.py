@@ -132,6 +132,23 @@ def can_log_problems(path: Path, max_lines: int = 2_000_000) -> list[str]:
     return problems
 
 
+def nodes_json_problems(path: Path) -> list[str]:
+    """nodes.json must be a JSON list of node objects, the plant's among them."""
+    import json
+
+    if not path.is_file():
+        return ["nodes.json is missing"]
+    try:
+        nodes = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return ["nodes.json is not valid JSON"]
+    if not isinstance(nodes, list) or not all(isinstance(n, dict) and "name" in n for n in nodes):
+        return ["nodes.json is not a list of node entries"]
+    if not any(n["name"] == "plant" for n in nodes):
+        return ["nodes.json has no entry for the plant"]
+    return []
+
+
 def file_problems(run_dir: Path, n_ticks: int, trace_rows: int | None, trace_cut: bool) -> list[str]:
     """Every file of a run directory a complete run has, checked; one short phrase per problem."""
     problems = []
@@ -142,7 +159,6 @@ def file_problems(run_dir: Path, n_ticks: int, trace_rows: int | None, trace_cut
             problems.append("trace.csv's last row is cut")
         if trace_rows < n_ticks:
             problems.append(f"trace.csv has {trace_rows} of {n_ticks} rows")
-    if not (run_dir / "nodes.json").is_file():
-        problems.append("nodes.json is missing")
+    problems += nodes_json_problems(run_dir / "nodes.json")
     problems += can_log_problems(run_dir / "can.log")
     return problems
