@@ -9,14 +9,14 @@ import sys
 
 from emulator import __version__
 from emulator.commands import COMMANDS
-from emulator.errors import UsageError
+from emulator.errors import UsageError, one_line
 
 
 class _Parser(argparse.ArgumentParser):
     """argparse, but a usage error is one line on stderr and exit status 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        sys.stderr.write(f"{self.prog}: error: {one_line(message)}\n")
         raise SystemExit(2)
 
 
@@ -58,8 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # a usage error (2), or --help / --version (0): a status, not an exit
         return exc.code if isinstance(exc.code, int) else 2
     if args.command is None:
-        parser.print_usage(sys.stderr)
-        sys.stderr.write("sbw-hil: error: a command is required (sbw-hil -h lists them)\n")
+        sys.stderr.write(f"sbw-hil: error: a command is required: {', '.join(COMMANDS)} (sbw-hil -h for help)\n")
         return 2
     if args._module is None:
         sys.stderr.write(f"sbw-hil: error: '{args._name}' is not built yet\n")
@@ -67,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args._module.run(args) or 0)
     except UsageError as exc:
-        sys.stderr.write(f"sbw-hil: error: {exc}\n")
+        sys.stderr.write(f"sbw-hil: error: {one_line(str(exc))}\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write("sbw-hil: interrupted\n")
@@ -81,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - the last resort: one line, never a traceback
         if os.environ.get(DEBUG_ENV):
             raise
-        text = " ".join(str(exc).split()) or "no message"
+        text = one_line(str(exc)) or "no message"
         sys.stderr.write(
             f"sbw-hil: internal error in '{args._name}': {type(exc).__name__}: {text} "
             f"(a bug: please report it; {DEBUG_ENV}=1 shows the traceback)\n"

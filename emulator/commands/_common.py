@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from emulator import scenario as scenario_mod
-from emulator.errors import UsageError
+from emulator.errors import UsageError, one_line
 from emulator.outcome import EXIT_INCOMPLETE, RunOutcome, from_nodes, interrupted
 from emulator.runner.interrupt import Interrupt
 
@@ -130,7 +130,7 @@ def finish_run(out: Path, records: list[dict], outcome: RunOutcome, *, figures: 
         print(f"run directory: {out}")
     if not result.get("complete", False):
         reason = result.get("reason") or outcome.reason
-        sys.stderr.write(f"sbw-hil: run incomplete: {reason} (run directory: {out})\n")
+        sys.stderr.write(f"sbw-hil: run incomplete: {one_line(str(reason))} (run directory: {out})\n")
         return outcome.exit_status if not outcome.complete else EXIT_INCOMPLETE
     return 0
 

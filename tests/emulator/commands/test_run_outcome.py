@@ -163,10 +163,17 @@ def test_a_bad_file_is_blamed_on_the_file(tmp_path, capsys):
     assert "nested too deeply" in _one_line(capsys.readouterr().err)
 
 
-def test_no_command_prints_usage_on_stderr(capsys):
+def test_no_command_is_one_line_on_stderr(capsys):
     assert cli.main([]) == 2
     captured = capsys.readouterr()
-    assert captured.out == "" and "usage: sbw-hil" in captured.err and "a command is required" in captured.err
+    assert captured.out == "" and "a command is required: run, node, offline" in _one_line(captured.err)
+
+
+def test_control_characters_in_an_error_stay_on_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(r'"a\u001eb\u2028c" = 1' + "\n")  # TOML escapes: the key holds the characters
+    assert cli.main(["offline", str(bad)]) == 2
+    assert "unknown key 'a\\x1eb\\u2028c'" in _one_line(capsys.readouterr().err)
 
 
 @pytest.mark.parametrize(
