@@ -58,7 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # a usage error (2), or --help / --version (0): a status, not an exit
         return exc.code if isinstance(exc.code, int) else 2
     if args.command is None:
-        sys.stderr.write(f"sbw-hil: error: a command is required: {', '.join(COMMANDS)} (sbw-hil -h for help)\n")
+        sys.stderr.write(
+            f"sbw-hil: error: a command is required: {', '.join(COMMANDS)} (sbw-hil -h for help)\n"
+        )
         return 2
     if args._module is None:
         sys.stderr.write(f"sbw-hil: error: '{args._name}' is not built yet\n")

@@ -118,19 +118,22 @@ def write_nodes(out: Path, records: list[dict]) -> None:
     (out / "nodes.json").write_text(json.dumps(records, indent=2) + "\n", encoding="utf-8")
 
 
-def finish_run(out: Path, records: list[dict], outcome: RunOutcome, *, figures: bool, quiet: bool) -> int:
+def finish_run(
+    out: Path, records: list[dict], outcome: RunOutcome, *, figures: bool, quiet: bool, announce: bool = True
+) -> int:
     """nodes.json, metrics.json and the report of a run that ended (completely or not); the exit status.
 
-    An incomplete run says so in one line on stderr."""
+    An incomplete run says so in one line on stderr (unless `announce` is False: the caller says it)."""
     from emulator.report import write_report
 
     write_nodes(out, records)
     result = write_report(out, figures=figures, outcome=outcome)
     if not quiet:
         print(f"run directory: {out}")
-    if not result.get("complete", False):
+    if not result.get("complete", False) and announce:
         reason = result.get("reason") or outcome.reason
         sys.stderr.write(f"sbw-hil: run incomplete: {one_line(str(reason))} (run directory: {out})\n")
+    if not result.get("complete", False):
         return outcome.exit_status if not outcome.complete else EXIT_INCOMPLETE
     return 0
 

@@ -45,7 +45,8 @@ def run(args) -> int:
                 for r in runner(scen, spec, realtime, out, progress=not args.quiet, interrupt=interrupt)
             ]
         except UsageError as exc:  # the bench could not start: the directory says so too
-            finish_run(out, [], RunOutcome.incomplete(str(exc), 2), figures=False, quiet=True)
+            failed = RunOutcome.incomplete(str(exc), 2)
+            finish_run(out, [], failed, figures=False, quiet=True, announce=False)
             raise
         return finish_run(
             out, records, outcome_of(records, scen, interrupt), figures=not args.no_figures, quiet=args.quiet

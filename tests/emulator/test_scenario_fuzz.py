@@ -25,18 +25,45 @@ TABLE_KEYS = {
     "ecu": ["command_timeout_ticks", "detector", "stsmc_discretisation"],
     "bench": ["lockstep_timeout_s", "max_duration_s"],
 }
-ARRAY_KEYS = {"load": ["t", "motor", "torque_nm", "ramp_s"],
-              "faults": ["t", "kind", "motor", "switch", "message", "node", "duration_s", "delay_ticks"]}
-WORDS = ["pi", "hinf", "both", "gate_open", "frame_drop", "node_kill", "S1", "S7", "ecu1", "SUP_MotorCmd",
-         "step", "dlc", "switching", "", "x" * 300, "../../x", "\u00e9\u4e2d"]
+ARRAY_KEYS = {
+    "load": ["t", "motor", "torque_nm", "ramp_s"],
+    "faults": ["t", "kind", "motor", "switch", "message", "node", "duration_s", "delay_ticks"],
+}
+WORDS = [
+    "pi",
+    "hinf",
+    "both",
+    "gate_open",
+    "frame_drop",
+    "node_kill",
+    "S1",
+    "S7",
+    "ecu1",
+    "SUP_MotorCmd",
+    "step",
+    "dlc",
+    "switching",
+    "",
+    "x" * 300,
+    "../../x",
+    "\u00e9\u4e2d",
+]
 
 scalars = st.one_of(
-    st.integers(-(2**70), 2**70), st.floats(allow_nan=True, allow_infinity=True), st.booleans(),
-    st.sampled_from(WORDS), st.text(max_size=8), st.sampled_from([0, 1, 2, 3, -1, 0.0, 1e-3, 1e9, 5e-5]),
+    st.integers(-(2**70), 2**70),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.booleans(),
+    st.sampled_from(WORDS),
+    st.text(max_size=8),
+    st.sampled_from([0, 1, 2, 3, -1, 0.0, 1e-3, 1e9, 5e-5]),
 )
-values = st.recursive(scalars, lambda inner: st.one_of(st.lists(inner, max_size=4),
-                                                       st.dictionaries(st.text(max_size=5), inner, max_size=3)),
-                      max_leaves=8)
+values = st.recursive(
+    scalars,
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=4), st.dictionaries(st.text(max_size=5), inner, max_size=3)
+    ),
+    max_leaves=8,
+)
 any_key = st.one_of(st.sampled_from(sorted(TOP_DEFAULTS)), st.text(min_size=1, max_size=6))
 
 
@@ -48,7 +75,9 @@ def scenario_trees(draw) -> dict:
         tree[table] = draw(st.dictionaries(st.sampled_from(keys), values, max_size=4))
     for array, keys in ARRAY_KEYS.items():
         if draw(st.booleans()):
-            tree[array] = draw(st.lists(st.dictionaries(st.sampled_from(keys), values, max_size=5), max_size=3))
+            tree[array] = draw(
+                st.lists(st.dictionaries(st.sampled_from(keys), values, max_size=5), max_size=3)
+            )
     return tree
 
 
@@ -68,8 +97,11 @@ def _check(argv: list[str], capsys) -> None:
         assert len(lines) <= 2
 
 
-@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                   HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=120,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 @given(tree=scenario_trees())
 def test_random_scenario_files(tree, tmp_path, capsys):
     path = tmp_path / f"s{next(_counter)}.toml"
@@ -78,23 +110,46 @@ def test_random_scenario_files(tree, tmp_path, capsys):
     except (TypeError, ValueError, UnicodeEncodeError):  # not representable in TOML: nothing to test
         return
     out = tmp_path / f"run{next(_counter)}"
-    _check(["offline", str(path), "--out", str(out), "--quiet", "--no-figures", "--set", "duration_s=0.003"],
-           capsys)
+    _check(
+        ["offline", str(path), "--out", str(out), "--quiet", "--no-figures", "--set", "duration_s=0.003"],
+        capsys,
+    )
 
 
 set_keys = st.one_of(
-    st.sampled_from([f"{t}.{k}" for t, keys in TABLE_KEYS.items() for k in keys]
-                    + sorted(TOP_DEFAULTS) + ["load", "faults", "motor1", "a.b.c", ".", "x."]),
+    st.sampled_from(
+        [f"{t}.{k}" for t, keys in TABLE_KEYS.items() for k in keys]
+        + sorted(TOP_DEFAULTS)
+        + ["load", "faults", "motor1", "a.b.c", ".", "x."]
+    ),
     st.text(max_size=10),
 )
-set_values = st.one_of(st.text(max_size=20), st.sampled_from(["1e999", "nan", "-inf", "[1,", "{a=1}", "[[]]",
-                                                              "'str'", "true", "0x10", "1_000", "[]"]))
+set_values = st.one_of(
+    st.text(max_size=20),
+    st.sampled_from(["1e999", "nan", "-inf", "[1,", "{a=1}", "[[]]", "'str'", "true", "0x10", "1_000", "[]"]),
+)
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                   HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=150,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 @given(key=set_keys, value=set_values)
 def test_random_set_values(key, value, tmp_path, capsys):
     out = tmp_path / f"run{next(_counter)}"
-    _check(["offline", DEMO, "--out", str(out), "--quiet", "--no-figures", "--set", f"{key}={value}",
-            "--set", "duration_s=0.003"], capsys)
+    _check(
+        [
+            "offline",
+            DEMO,
+            "--out",
+            str(out),
+            "--quiet",
+            "--no-figures",
+            "--set",
+            f"{key}={value}",
+            "--set",
+            "duration_s=0.003",
+        ],
+        capsys,
+    )

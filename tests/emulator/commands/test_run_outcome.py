@@ -77,7 +77,9 @@ def test_an_overload_trips_the_gate_drivers_and_the_supervisor_stops_safely(tmp_
     for ecu in ("ecu1", "ecu2"):
         assert by[ecu]["fault_code"] == 11 and by[ecu]["fault_tick"] > trips[0]["tick"]
     assert by["supervisor"]["mode_changes"][-1]["mode"] == 3
-    assert "tripped on overcurrent" in report and "(overcurrent)" in report and "final mode: safe stop" in report
+    assert (
+        "tripped on overcurrent" in report and "(overcurrent)" in report and "final mode: safe stop" in report
+    )
     trace = read_trace(out / "trace.csv")
     assert trace["m1_oc_trip"][-1] == 1.0 and trace["mode"][-1] == 3
 
@@ -208,3 +210,21 @@ def test_the_last_resort_handler_prints_one_line(monkeypatch, capsys):
     line = _one_line(capsys.readouterr().err)
     assert "internal error in 'dbc': ZeroDivisionError: a bug over two lines" in line
     assert math.isfinite(cli.EXIT_INTERNAL_ERROR)
+
+
+def test_a_bench_that_cannot_start_still_marks_its_directory(tmp_path, monkeypatch, capsys):
+    """A handshake timeout or a node that does not start: exit 2 with one line, and the directory says
+    INCOMPLETE with that reason (not a bare scenario.toml)."""
+    from emulator.errors import UsageError
+    from emulator.runner import bench
+
+    def no_answer(*args, **kwargs):
+        raise UsageError("no answer from ECU1_Hello within 120 s (is every node started on the same bus?)")
+
+    monkeypatch.setattr(bench, "run_threads", no_answer)
+    out = tmp_path / "r"
+    assert cli.main(["run", DEMO, "--bus", "virtual", "--out", str(out), *SHORT]) == 2
+    assert "no answer from ECU1_Hello" in _one_line(capsys.readouterr().err)
+    metrics, report, nodes = _outcome(out)
+    assert metrics["complete"] is False and "no answer from ECU1_Hello" in metrics["reason"]
+    assert report.startswith("INCOMPLETE: no answer") and nodes == []

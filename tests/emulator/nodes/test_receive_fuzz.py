@@ -26,7 +26,13 @@ frames = st.lists(st.tuples(frame_ids, payloads, st.integers(-5, 70_000)), min_s
 
 def _outcome_counts(logic) -> int:
     rx = logic.rx
-    return rx.unknown_id + rx.ignored + rx.bad_length + rx.bad_payload + sum(len(q) for q in logic.pending.values())
+    return (
+        rx.unknown_id
+        + rx.ignored
+        + rx.bad_length
+        + rx.bad_payload
+        + sum(len(q) for q in logic.pending.values())
+    )
 
 
 def _valid_frames(k: int) -> list[tuple[int, bytes]]:
