@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from emulator.outcome import last_line_complete
 from emulator.protocol.bench import other_motor
 
 RMS_WINDOW_S = 0.02
@@ -63,20 +64,11 @@ def load_trace(path: str | Path) -> tuple[dict[str, np.ndarray], bool]:
                 cut = True
                 break
             raise TraceError(f"{path}: line {number}: {exc}") from None
-    if not cut and body and not _ends_with_newline(path):
+    if not cut and body and not last_line_complete(Path(path)):
         rows.pop()  # the last row's text may be a prefix of a longer number: do not trust it
         cut = True
     table = np.array(rows, dtype=float).reshape(len(rows), len(header))
     return {name: table[:, i] for i, name in enumerate(header)}, cut
-
-
-def _ends_with_newline(path: str | Path) -> bool:
-    with open(path, "rb") as fh:
-        fh.seek(0, 2)
-        if fh.tell() == 0:
-            return True
-        fh.seek(-1, 2)
-        return fh.read(1) == b"\n"
 
 
 def read_trace(path: str | Path) -> dict[str, np.ndarray]:

@@ -25,7 +25,7 @@ def run(args) -> int:
 
     run_dir = Path(args.run_dir)
     if not run_dir.is_dir():
-        raise UsageError(f"{run_dir} is not a directory")
+        raise UsageError(f"{run_dir} is not a run directory (no such directory)")
     result = write_report(run_dir, figures=not args.no_figures)
     print(f"report: {run_dir / 'report.md'}")
     if not result.get("complete"):

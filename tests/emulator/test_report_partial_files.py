@@ -107,4 +107,4 @@ def test_an_unusable_scenario_toml_is_one_error_line(run_copy, capsys, text):
 
 def test_not_a_directory(tmp_path, capsys):
     assert cli.main(["report", str(tmp_path / "nothing")]) == 2
-    assert "is not a directory" in capsys.readouterr().err
+    assert "is not a run directory" in capsys.readouterr().err

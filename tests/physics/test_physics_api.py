@@ -92,7 +92,7 @@ def test_parameter_tables():
         plant_params_from_tables({"inverter": {"vdc": "150"}})
     with pytest.raises(ValueError, match="model"):
         plant_params_from_tables({"plant": {"model": "exact"}})
-    with pytest.raises(ValueError, match="motor.R must be a finite positive"):
+    with pytest.raises(ValueError, match=r"motor1\.R must be a finite positive"):  # names the motor
         plant_params_from_tables({"motor1": {"R": -1.0}})
 
 
