@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import time
 
 from emulator.commands._common import (
@@ -25,6 +24,7 @@ def run(args) -> int:
     """Exit status as for `sbw-hil run`: 0 complete, 1 incomplete (divergence), 130/143 after a signal."""
     from emulator.runner.interrupt import catch_signals
     from emulator.runner.offline import OfflineBench
+    from emulator.runner.records import offline_records
 
     scen = load_scenario(args.scenario, args.overrides)
     warn_events_after_end(scen)
@@ -33,20 +33,7 @@ def run(args) -> int:
         start = time.time()
         bench = OfflineBench(scen, out)
         bench.run(progress=not args.quiet, interrupt=interrupt)
-        end = time.time()
-        records = []
-        for name, logic in [("plant", bench.plant), ("injector", bench.injector), *bench.nodes.items()]:
-            rec = {
-                "name": name,
-                "pid": os.getpid(),
-                "bus": "offline",
-                "start_time": start,
-                "end_time": end,
-                "exit_status": 0,
-                "killed_on_purpose": name in bench.control.killed,
-            }
-            rec.update(logic.stats())
-            records.append(rec)
+        records = [record.as_json() for record in offline_records(bench, start, time.time())]
         return finish_run(
             out, records, outcome_of(records, scen, interrupt), figures=not args.no_figures, quiet=args.quiet
         )

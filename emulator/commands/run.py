@@ -29,7 +29,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     """Exit status 0 for a complete run; 1 for an incomplete one (divergence, a node that died), 130/143
     after SIGINT/SIGTERM; the run directory is written in every case."""
-    from emulator.runner import bench, busspec
+    from emulator.runner import busspec, processes, threads
     from emulator.runner.interrupt import catch_signals
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
@@ -37,7 +37,7 @@ def run(args) -> int:
     warn_events_after_end(scen)
     out = run_dir_for(args, scen)
     realtime = scen.clock == "realtime"
-    runner = bench.run_processes if spec.multiprocess else bench.run_threads
+    runner = processes.run_processes if spec.multiprocess else threads.run_threads
     with catch_signals() as interrupt:
         try:
             records = [
