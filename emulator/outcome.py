@@ -65,23 +65,24 @@ def from_nodes(records: list[dict], n_ticks: int) -> RunOutcome:
         return RunOutcome.incomplete(plant["end_reason"])
     ticks = plant.get("trace_rows")
     for rec in records:
-        status = rec.get("exit_status")
         if rec.get("killed_on_purpose"):
             continue
+        name, status = rec.get("name"), rec.get("exit_status")
+        if rec.get("handler_errors"):
+            count = rec["handler_errors"]
+            return RunOutcome.incomplete(
+                f"node {name} had {count} handler error{'s' if count != 1 else ''} "
+                f"(first: {_first_line(rec.get('first_error'))})"
+            )
+        if rec.get("error"):
+            return RunOutcome.incomplete(f"node {name} failed: {rec['error']}")
         if status not in (0, None):
             what = (
                 f"killed by {signal_name(-status)}"
                 if isinstance(status, int) and status < 0
                 else f"ended with status {status}"
             )
-            return RunOutcome.incomplete(f"node {rec.get('name')} {what} (plant at tick {ticks})")
-        if rec.get("handler_errors"):
-            return RunOutcome.incomplete(
-                f"node {rec.get('name')} had {rec['handler_errors']} handler errors "
-                f"(first: {_first_line(rec.get('first_error'))})"
-            )
-        if rec.get("error"):
-            return RunOutcome.incomplete(f"node {rec.get('name')} failed: {rec['error']}")
+            return RunOutcome.incomplete(f"node {name} {what} (the plant at tick {ticks})")
     if ticks is not None and ticks < n_ticks:
         return RunOutcome.incomplete(f"the plant stopped at tick {ticks} of {n_ticks}")
     return RunOutcome.done()

@@ -95,6 +95,7 @@ class Bench:
     def wait(self, timeout_s: float = 300.0) -> RunResult:
         from emulator.commands._common import write_nodes
         from emulator.metrics import read_trace
+        from emulator.outcome import from_nodes
         from emulator.protocol import ProtocolError, parse_line
         from emulator.report import write_report
 
@@ -104,8 +105,11 @@ class Bench:
             raise TimeoutError(f"the bench did not finish within {timeout_s} s")
         if self._error is not None:
             raise self._error
-        write_nodes(self.run_dir, [r.as_json() for r in self._records])
-        metrics = write_report(self.run_dir, figures=False)
+        records = [r.as_json() for r in self._records]
+        write_nodes(self.run_dir, records)
+        metrics = write_report(
+            self.run_dir, figures=False, outcome=from_nodes(records, self.scenario.n_ticks)
+        )
         frames = []
         with open(self.run_dir / "can.log", encoding="ascii") as fh:
             for line in fh:

@@ -85,6 +85,7 @@ def _free_channel(spec: RunSpec) -> str:
 
 def run_one(spec: RunSpec, choice: BenchChoice) -> dict[str, Any]:
     """Run one (case, seed); returns its summary (also written as summary.json in the run directory)."""
+    from emulator.outcome import from_nodes
     from emulator.report import write_report
     from emulator.runner import busspec
     from emulator.runner.processes import run_processes
@@ -116,7 +117,7 @@ def run_one(spec: RunSpec, choice: BenchChoice) -> dict[str, Any]:
         bus_text = str(bus)
     wall_s = time.time() - start
     (out / "nodes.json").write_text(json.dumps(nodes, indent=2) + "\n", encoding="utf-8")
-    metrics = write_report(out, figures=False)
+    metrics = write_report(out, figures=False, outcome=from_nodes(nodes, scen.n_ticks))
     summary = {
         "run_id": spec.run_id,
         "case": asdict(spec.case),

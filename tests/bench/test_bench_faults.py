@@ -146,6 +146,10 @@ def test_a_handler_exception_is_reported_not_silent(sbw_bench):
     assert "ZeroDivisionError" in ecu2["first_error"]
     assert ecu2["exit_status"] == 1
     assert result.node("plant")["trace_rows"] == 200  # the bench went on
+    assert result.metrics["complete"] is False  # but the run is not one to trust: its outcome says why
+    assert result.metrics["reason"] == (
+        "node ecu2 had 1 handler error (first: ZeroDivisionError: bug in the user's control law)"
+    )
 
 
 @pytest.mark.parametrize(
