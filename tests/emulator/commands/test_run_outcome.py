@@ -216,12 +216,12 @@ def test_a_bench_that_cannot_start_still_marks_its_directory(tmp_path, monkeypat
     """A handshake timeout or a node that does not start: exit 2 with one line, and the directory says
     INCOMPLETE with that reason (not a bare scenario.toml)."""
     from emulator.errors import UsageError
-    from emulator.runner import bench
+    from emulator.runner import threads
 
     def no_answer(*args, **kwargs):
         raise UsageError("no answer from ECU1_Hello within 120 s (is every node started on the same bus?)")
 
-    monkeypatch.setattr(bench, "run_threads", no_answer)
+    monkeypatch.setattr(threads, "run_threads", no_answer)
     out = tmp_path / "r"
     assert cli.main(["run", DEMO, "--bus", "virtual", "--out", str(out), *SHORT]) == 2
     assert "no answer from ECU1_Hello" in _one_line(capsys.readouterr().err)
