@@ -7,7 +7,7 @@ import itertools
 from pathlib import Path
 
 import tomli_w
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from emulator import cli
@@ -86,6 +86,7 @@ _counter = itertools.count()
 
 def _check(argv: list[str], capsys) -> None:
     status = cli.main(argv)
+    event(f"exit status {status}")
     err = capsys.readouterr().err
     assert "Traceback" not in err
     lines = [ln for ln in err.splitlines() if ln.strip()]
@@ -127,6 +128,9 @@ set_keys = st.one_of(
 set_values = st.one_of(
     st.text(max_size=20),
     st.sampled_from(["1e999", "nan", "-inf", "[1,", "{a=1}", "[[]]", "'str'", "true", "0x10", "1_000", "[]"]),
+    st.floats(-1e3, 1e3).map(repr),  # plausible numbers: many of these runs are valid
+    st.integers(-5, 100).map(str),
+    st.sampled_from([f'"{w}"' for w in WORDS]),
 )
 
 
