@@ -301,7 +301,7 @@ def _state_lines(trace: dict[str, np.ndarray], nodes: list[dict]) -> list[str]:
 def _event_table(result: dict[str, Any]) -> list[str]:
     lines = [
         "",
-        "## Events (metrics as emulator/metrics.py defines them)",
+        "## Events (metric definitions: docs/contracts.md)",
         "",
         "| event | t0 (s) | kind | peak mismatch (A) | steady mismatch (A) | normal peak irms (A) | normal settling (s) | faulty peak irms (A) | faulty settling (s) |",
         "|---|---|---|---|---|---|---|---|---|",
