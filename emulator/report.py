@@ -6,7 +6,6 @@ matplotlib is imported here only (lazily), never by a node.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -14,11 +13,7 @@ import numpy as np
 
 from emulator import metrics
 from emulator.outcome import RunOutcome, file_problems
-
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover
-    import tomli as tomllib  # type: ignore[no-redef]
+from emulator.run_dir import load_trace, read_json, read_scenario, recorded_outcome
 
 MODE_NAMES = {0: "dual", 1: "single-ECU1", 2: "single-ECU2", 3: "safe stop"}
 
@@ -132,67 +127,6 @@ def _node_lines(nodes: list[dict]) -> list[str]:
     return lines
 
 
-def _read_scenario(run_dir: Path) -> dict[str, Any]:
-    from emulator.errors import UsageError
-
-    path = run_dir / "scenario.toml"
-    try:
-        scenario = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UsageError(f"{run_dir} is not a run directory (no scenario.toml)") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise UsageError(f"{path}: cannot read it ({exc})") from None
-    for key, kind in (("name", str), ("duration_s", (int, float)), ("tick_s", (int, float))):
-        if not isinstance(scenario.get(key), kind) or isinstance(scenario.get(key), bool):
-            raise UsageError(f"{path}: '{key}' is missing or not a {getattr(kind, '__name__', 'number')}")
-    if not 0 < scenario["tick_s"] < math.inf or not 0 < scenario["duration_s"] < math.inf:
-        raise UsageError(f"{path}: duration_s and tick_s must be positive and finite")
-    return scenario
-
-
-def _read_json(path: Path) -> Any:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError):
-        return None
-
-
-def _recorded_outcome(run_dir: Path) -> RunOutcome | None:
-    """The outcome the run itself wrote into metrics.json (kept when the report is recomputed)."""
-    data = _read_json(run_dir / "metrics.json")
-    if isinstance(data, dict) and data.get("complete") is False:
-        return RunOutcome.incomplete(str(data.get("reason") or "marked incomplete by the run"))
-    return None
-
-
-def _load_trace(run_dir: Path) -> tuple[dict[str, np.ndarray] | None, bool, str | None]:
-    """(trace or None, last row cut, why it could not be used)."""
-    path = run_dir / "trace.csv"
-    if not path.is_file():
-        return None, False, "trace.csv is missing"
-    try:
-        trace, cut = metrics.load_trace(path)
-    except (OSError, metrics.TraceError) as exc:
-        return None, False, f"trace.csv unreadable: {exc}"
-    missing = [c for c in REQUIRED_COLUMNS if c not in trace]
-    if missing:
-        return None, cut, f"trace.csv lacks the column {missing[0]}"
-    return trace, cut, None
-
-
-#: trace columns the report and the metrics read
-REQUIRED_COLUMNS = (
-    "t",
-    "mode",
-    "motor_angle_ref",
-    *(
-        f"m{m}_{c}"
-        for m in (1, 2)
-        for c in ("ia", "ib", "ic", "iq", "iq_ref", "id", "theta_m", "fault", "ecu_fault")
-    ),
-)
-
-
 def write_report(
     run_dir: str | Path, figures: bool = True, outcome: RunOutcome | None = None
 ) -> dict[str, Any]:
@@ -203,14 +137,14 @@ def write_report(
     run incomplete with the problem as its reason. Raises UsageError (one line) only when there is no
     usable scenario.toml."""
     run_dir = Path(run_dir)
-    scenario = _read_scenario(run_dir)
+    scenario = read_scenario(run_dir)
     n_ticks = int(round(scenario["duration_s"] / scenario["tick_s"]))
-    trace, cut, trace_problem = _load_trace(run_dir)
+    trace, cut, trace_problem = load_trace(run_dir)
     rows = None if trace is None else len(trace["t"])
     problems = file_problems(run_dir, n_ticks, rows, cut)
     if trace_problem and trace_problem not in problems:
         problems.insert(0, trace_problem)
-    outcome = outcome or _recorded_outcome(run_dir)
+    outcome = outcome or recorded_outcome(run_dir)
     if outcome is None or outcome.complete:
         outcome = RunOutcome.incomplete("; ".join(problems)) if problems else RunOutcome.done()
     result: dict[str, Any] = {"scenario": scenario.get("name"), **outcome.as_json()}
@@ -220,21 +154,9 @@ def write_report(
     else:
         result.update({"rms_window_s": metrics.RMS_WINDOW_S, "events": []})
     (run_dir / "metrics.json").write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
-    nodes = _read_json(run_dir / "nodes.json")
+    nodes = read_json(run_dir / "nodes.json")
     nodes = [n for n in nodes if isinstance(n, dict) and "name" in n] if isinstance(nodes, list) else []
-    lines = []
-    if not outcome.complete:
-        lines += [f"INCOMPLETE: {outcome.reason}", ""]
-    lines += [
-        f"# Run report: {scenario['name']}",
-        "",
-        scenario.get("description", "") or "",
-        "",
-        f"- duration {scenario['duration_s']} s (run: {_fmt_rows(rows, scenario['tick_s'])}), "
-        f"tick {scenario['tick_s'] * 1e3:g} ms, seed {scenario.get('seed')}",
-        f"- controller `{scenario.get('controller')}`, coupling `{scenario.get('coupling')}`, "
-        f"isolation `{scenario.get('isolation')}`, clock `{scenario.get('clock')}`",
-    ]
+    lines = _header_lines(scenario, rows, outcome)
     if problems:
         lines += ["", "## Missing or partial files", ""] + [f"- {p}" for p in problems]
     made: list[str] = []
@@ -257,6 +179,21 @@ def write_report(
     lines += [f"![{name}]({name})" for name in made]
     (run_dir / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     return result
+
+
+def _header_lines(scenario: dict[str, Any], rows: int | None, outcome: RunOutcome) -> list[str]:
+    """The first lines: INCOMPLETE and why (when it is), the title, what was run and how much of it."""
+    lines = [f"INCOMPLETE: {outcome.reason}", ""] if not outcome.complete else []
+    return lines + [
+        f"# Run report: {scenario['name']}",
+        "",
+        scenario.get("description", "") or "",
+        "",
+        f"- duration {scenario['duration_s']} s (run: {_fmt_rows(rows, scenario['tick_s'])}), "
+        f"tick {scenario['tick_s'] * 1e3:g} ms, seed {scenario.get('seed')}",
+        f"- controller `{scenario.get('controller')}`, coupling `{scenario.get('coupling')}`, "
+        f"isolation `{scenario.get('isolation')}`, clock `{scenario.get('clock')}`",
+    ]
 
 
 def _fault_name(code: int) -> str:
