@@ -458,8 +458,10 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     overrides = overrides or []
     try:
         merged = apply_overrides(raw, overrides)
-    except RecursionError:
-        raise UsageError("--set: value nested too deeply") from None
+    except RecursionError:  # the file's tables (copied first) or an override's value
+        raise UsageError(
+            f"{path}: nested too deeply" if _too_deep(raw) else "--set: value nested too deeply"
+        ) from None
     try:
         return validate(merged, source=str(path))
     except RecursionError:
@@ -468,6 +470,14 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
         if overrides and _blame_overrides(raw, str(exc)):
             raise UsageError(f"--set: {exc}") from None
         raise UsageError(f"{path}: {exc}") from None
+
+
+def _too_deep(raw: dict[str, Any]) -> bool:
+    try:
+        copy.deepcopy(raw)
+    except RecursionError:
+        return True
+    return False
 
 
 def _blame_overrides(raw: dict[str, Any], message: str) -> bool:

@@ -159,10 +159,13 @@ def test_a_bad_file_is_blamed_on_the_file(tmp_path, capsys):
     bad.write_text("[motor1]\nR = -1\n")
     assert cli.main(["offline", str(bad), "--set", "duration_s=0.01"]) == 2
     assert _one_line(capsys.readouterr().err).startswith(f"sbw-hil: error: {bad}: motor1.R must be")
-    deep = tmp_path / "deep.toml"
-    deep.write_text("x = " + "[" * 600 + "]" * 600 + "\n")
-    assert cli.main(["offline", str(deep)]) == 2
-    assert "nested too deeply" in _one_line(capsys.readouterr().err)
+    for i, text in enumerate(["x = " + "[" * 600 + "]" * 600, "[" + ".".join(["a"] * 500) + "]\nx = 1"]):
+        deep = tmp_path / f"deep{i}.toml"
+        deep.write_text(text + "\n")
+        assert cli.main(["offline", str(deep)]) == 2
+        assert _one_line(capsys.readouterr().err) == f"sbw-hil: error: {deep}: nested too deeply"
+    assert cli.main(["offline", DEMO, "--set", "x=" + "[" * 600 + "]" * 600]) == 2
+    assert _one_line(capsys.readouterr().err) == "sbw-hil: error: --set: value nested too deeply"
 
 
 def test_no_command_is_one_line_on_stderr(capsys):
