@@ -18,6 +18,19 @@ from emulator.runner.interrupt import Interrupt
 def add_scenario_arguments(parser: argparse.ArgumentParser, positional: bool = True) -> None:
     if positional:
         parser.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
+    add_overrides_argument(parser)
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        help="run directory (default runs/<name>-<time>); an existing non-empty one is refused unless --force",
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="with --out: replace the run files of an existing run directory"
+    )
+
+
+def add_overrides_argument(parser: argparse.ArgumentParser) -> None:
+    """`--set KEY=VALUE` (repeatable) into `args.overrides`."""
     parser.add_argument(
         "--set",
         dest="overrides",
@@ -25,15 +38,6 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, positional: bool = T
         default=[],
         metavar="KEY=VALUE",
         help="override a scenario key, dotted for tables (--set motor1.R=0.7185)",
-    )
-    parser.add_argument(
-        "--out",
-        metavar="DIR",
-        help="run directory (default runs/<name>-<time>); an existing "
-        "non-empty one is refused unless --force",
-    )
-    parser.add_argument(
-        "--force", action="store_true", help="with --out: replace the run files of an existing run directory"
     )
 
 
