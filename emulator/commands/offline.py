@@ -2,31 +2,38 @@
 
 from __future__ import annotations
 
-import sys
 import time
 
-from emulator.commands._common import add_scenario_arguments, load_scenario, run_dir_for, write_nodes
+from emulator.commands._common import (
+    add_scenario_arguments,
+    finish_run,
+    load_scenario,
+    outcome_of,
+    run_dir_for,
+    warn_events_after_end,
+)
 
 
 def add_arguments(parser) -> None:
     add_scenario_arguments(parser)
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    parser.add_argument("--quiet", action="store_true", help="no progress, no summary")
 
 
 def run(args) -> int:
-    from emulator.report import write_report
+    """Exit status as for `sbw-hil run`: 0 complete, 1 incomplete (divergence), 130/143 after a signal."""
+    from emulator.runner.interrupt import catch_signals
     from emulator.runner.offline import OfflineBench
     from emulator.runner.records import offline_records
 
     scen = load_scenario(args.scenario, args.overrides)
+    warn_events_after_end(scen)
     out = run_dir_for(args, scen)
-    start = time.time()
-    bench = OfflineBench(scen, out)
-    bench.run(progress=not args.quiet and sys.stderr.isatty())
-    end = time.time()
-    write_nodes(out, [record.as_json() for record in offline_records(bench, start, end)])
-    write_report(out, figures=not args.no_figures)
-    if not args.quiet:
-        print(f"run directory: {out}")
-    return 0
+    with catch_signals() as interrupt:
+        start = time.time()
+        bench = OfflineBench(scen, out)
+        bench.run(progress=not args.quiet, interrupt=interrupt)
+        records = [record.as_json() for record in offline_records(bench, start, time.time())]
+        return finish_run(
+            out, records, outcome_of(records, scen, interrupt), figures=not args.no_figures, quiet=args.quiet
+        )
