@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import itertools
+import re
 from pathlib import Path
 
 import tomli_w
@@ -91,7 +92,8 @@ def _check(argv: list[str], capsys) -> None:
     assert "Traceback" not in err
     lines = [ln for ln in err.splitlines() if ln.strip()]
     if status == 2:
-        assert len(lines) == 1 and lines[0].startswith("sbw-hil: error: "), err
+        # argparse names the subcommand ("sbw-hil offline: error: ..."), our own errors do not
+        assert len(lines) == 1 and re.match(r"sbw-hil( [a-z]+)?: error: ", lines[0]), err
     else:  # a run: complete, or incomplete with one line; at most one warning line before it
         assert status in (0, 1), err
         assert all(ln.startswith(("sbw-hil: warning: ", "sbw-hil: run incomplete: ")) for ln in lines), err
