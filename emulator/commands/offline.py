@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 
@@ -26,13 +25,7 @@ def run(args) -> int:
     bench = OfflineBench(scen, out)
     bench.run(progress=not args.quiet and sys.stderr.isatty())
     end = time.time()
-    records = []
-    for name, logic in [("plant", bench.plant), ("injector", bench.injector), *bench.nodes.items()]:
-        rec = {"name": name, "pid": os.getpid(), "bus": "offline", "start_time": start, "end_time": end,
-               "exit_status": 0, "killed_on_purpose": name in bench.control.killed}
-        rec.update(logic.stats())
-        records.append(rec)
-    write_nodes(out, records)
+    write_nodes(out, bench.node_records(start, end))
     write_report(out, figures=not args.no_figures)
     if not args.quiet:
         print(f"run directory: {out}")

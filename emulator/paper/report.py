@@ -7,7 +7,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from emulator.paper import seeds as seeds_mod
+from emulator.campaign import seeding as seeds_mod
 from emulator.paper.claims import build_claims, claim_lines
 from emulator.paper.experiments import CONTROLLER_LABELS, CONTROLLERS, EXPERIMENTS
 from emulator.paper.reasons import REASONS

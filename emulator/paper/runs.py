@@ -27,7 +27,7 @@ except ModuleNotFoundError:  # pragma: no cover
 
 from emulator import scenario as scenario_mod
 from emulator.paper.experiments import EXPERIMENTS, Case
-from emulator.paper.seeds import seed_overrides
+from emulator.campaign.seeding import seed_overrides
 
 
 @dataclass(frozen=True)

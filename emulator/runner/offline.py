@@ -99,6 +99,18 @@ class OfflineBench:
             _, _, frame_id, payload, is_fd = heapq.heappop(self._held)
             self._put(frame_id, payload, is_fd, k)
 
+    def node_records(self, start_time: float, end_time: float) -> list[dict]:
+        """nodes.json of this run: one record per node logic (all in this process, bus "offline")."""
+        import os
+
+        records = []
+        for name, logic in [("plant", self.plant), ("injector", self.injector), *self.nodes.items()]:
+            rec = {"name": name, "pid": os.getpid(), "bus": "offline", "start_time": start_time,
+                   "end_time": end_time, "exit_status": 0, "killed_on_purpose": name in self.control.killed}
+            rec.update(logic.stats())
+            records.append(rec)
+        return records
+
     def run(self, progress: bool = False) -> dict:
         n = self.scenario.n_ticks
         self._send(self.injector.on_handshake(), 0)

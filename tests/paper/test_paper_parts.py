@@ -12,7 +12,7 @@ import pytest
 from emulator.paper.claims import Comparison
 from emulator.paper.experiments import EXPERIMENTS, PAPER_SYNC, Case, cases
 from emulator.paper.runs import build_scenario
-from emulator.paper.seeds import SPREAD
+from emulator.campaign.seeding import SPREAD
 from emulator.paper.tables import Stat, cell
 
 REPO = Path(__file__).resolve().parents[2]

@@ -1,0 +1,47 @@
+"""The Dask client a campaign submits to: a LocalCluster of worker processes on 127.0.0.1, or an
+existing scheduler (``tcp://HOST:PORT``) with workers on any machine that has sbw-hil installed."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from collections.abc import Iterator
+
+from emulator.errors import UsageError
+
+#: how long to wait for an existing scheduler to answer, s
+CONNECT_TIMEOUT_S = 20
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None, workers: int) -> Iterator:
+    """``distributed.Client`` for the campaign; the local cluster (when one is made) is closed on exit.
+
+    Local workers: ``workers`` processes of one thread each (a run is single-threaded numerics, and the
+    GIL would serialise threads), bound to 127.0.0.1, no dashboard."""
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise UsageError(f"cannot reach the Dask scheduler at {scheduler}: {' '.join(str(exc).split())}") from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    try:
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        cluster.close()
+
+
+def worker_count(client) -> int:
+    return len(client.scheduler_info().get("workers", {}))
