@@ -21,7 +21,7 @@ def detection_of(nodes: list[dict], data: dict[str, Any]) -> dict[str, Any]:
     def latency(tick: int | None) -> float | None:
         return None if tick is None else tick * tick_s - fault["t"]
 
-    return {"fault_t": fault["t"], "motor": int(fault["motor"]), "switches": "+".join(fault["switches"]),
+    return {"fault_t": fault["t"], "motor": int(fault["motor"]), "switches": fault["switches"],
             "ecu_fault_code": ecu.get("fault_code"),
             "ecu_fault_tick": ecu.get("fault_tick"), "supervisor_fault_tick": sup.get("fault_tick"),
             "ecu_latency_s": latency(ecu.get("fault_tick")), "supervisor_latency_s": latency(sup.get("fault_tick")),

@@ -68,6 +68,13 @@ def columns_of(rows: list[dict[str, Any]], grid_keys: list[str]) -> list[str]:
     return fixed + middle + last
 
 
+def listed(value: list | dict) -> str:
+    """A list of strings as ``a+b`` (switches), anything else nested as JSON."""
+    if isinstance(value, list) and all(isinstance(v, str) for v in value):
+        return "+".join(value)
+    return json.dumps(value)
+
+
 def cell(value: Any) -> str:
     if value is None:
         return ""
@@ -76,7 +83,7 @@ def cell(value: Any) -> str:
     if isinstance(value, float):
         return repr(value) if math.isfinite(value) else str(value)
     if isinstance(value, (list, dict)):
-        return json.dumps(value)
+        return listed(value)
     return str(value)
 
 
@@ -111,7 +118,7 @@ def write_parquet(path: Path, rows: list[dict[str, Any]], grid_keys: list[str]) 
     arrays = {}
     for c in columns:
         values = [row.get(c) for row in rows]
-        values = [json.dumps(v) if isinstance(v, (list, dict)) else v for v in values]
+        values = [listed(v) if isinstance(v, (list, dict)) else v for v in values]
         try:
             arrays[c] = pa.array(values)
         except (pa.ArrowInvalid, pa.ArrowTypeError):

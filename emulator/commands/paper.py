@@ -18,7 +18,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seeds", type=int, default=5, metavar="N", help="seeds 1..N (default 5; >= 5 for results)")
     parser.add_argument("--offline", action="store_true", help="run offline (no bus); the report says so")
     parser.add_argument("--smoke", action="store_true", help="one seed, shortened durations (a check, not a result)")
-    parser.add_argument("--jobs", type=int, default=2, metavar="N", help="runs in parallel processes (default 2)")
+    parser.add_argument("--jobs", type=int, default=2, metavar="N",
+                        help="worker processes of the local Dask cluster the runs go to (default 2)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="run on an existing Dask scheduler (tcp://HOST:PORT) instead of a local cluster")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -38,7 +41,7 @@ def run(args) -> int:
         choice = BenchChoice(mode="bus", bus=args.bus, clock=args.clock)
     out = Path(args.out) if args.out else Path("runs") / f"paper-{time.strftime('%Y%m%d-%H%M%S')}"
     path = run_paper(out, choice, n_seeds=args.seeds, smoke=args.smoke, jobs=args.jobs,
-                     progress=not args.quiet and sys.stderr.isatty())
+                     progress=not args.quiet and sys.stderr.isatty(), scheduler=args.scheduler)
     if not args.quiet:
         print(f"report: {path}")
     return 0

@@ -9,35 +9,20 @@ import time
 from pathlib import Path
 
 from emulator.paper.experiments import EXPERIMENTS, cases
-from emulator.paper.runs import BenchChoice, RunSpec, run_all
-
-
-def plan(out_dir: Path, n_seeds: int, smoke: bool) -> list[RunSpec]:
-    seeds = [1] if smoke else list(range(1, n_seeds + 1))
-    specs = []
-    for case in cases():
-        duration = EXPERIMENTS[case.experiment].smoke_duration_s if smoke else None
-        for seed in seeds:
-            specs.append(RunSpec(case, seed, str(out_dir / "runs" / case.case_id / f"seed{seed}"), duration))
-    return specs
+from emulator.paper.runs import BenchChoice, run_all
 
 
 def run_paper(out_dir: Path, choice: BenchChoice, n_seeds: int = 5, smoke: bool = False, jobs: int = 2,
               progress: bool = False, report_dir: Path | None = None, figure_prefix: str = "",
-              command: str | None = None) -> Path:
-    """Run everything into ``out_dir``; write report.md (and its figures) into ``report_dir`` (default
-    ``out_dir``), figures referenced as ``figure_prefix + name``. Returns the report path."""
+              command: str | None = None, scheduler: str | None = None) -> Path:
+    """Run everything into ``out_dir`` on the campaign runner (``jobs`` local Dask workers, or the workers
+    of ``scheduler``); write report.md (and its figures) into ``report_dir`` (default ``out_dir``),
+    figures referenced as ``figure_prefix + name``. Returns the report path."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    specs = plan(out_dir, n_seeds, smoke)
+    seeds = [1] if smoke else list(range(1, n_seeds + 1))
     start = time.time()
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(specs), unit="run", desc="paper")
-    results = run_all(specs, choice, jobs=jobs, on_done=(lambda r: bar.update(1)) if bar else None)
-    if bar is not None:
-        bar.close()
+    results = run_all(out_dir, cases(), seeds, choice, workers=jobs, scheduler=scheduler, smoke=smoke,
+                      progress=progress)
     wall = time.time() - start
     (out_dir / "results.json").write_text(json.dumps({"wall_s": wall, "smoke": smoke, "choice": choice.describe(),
                                                       "results": results}, indent=1) + "\n", encoding="utf-8")

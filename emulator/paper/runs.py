@@ -1,24 +1,23 @@
-"""One bench run per (case, seed) and its metrics; the whole set in at most ``jobs`` processes.
+"""The paper's runs as a campaign: one part per (experiment, group, variant) case, every seed, on the
+campaign runner (Dask: a local cluster of worker processes, or an existing scheduler).
 
-Each run builds its scenario from the case's file (+ overrides, + the seed's noise and spread, + the smoke
-duration), then runs it
-- ``lockstep`` / ``realtime`` on a bus: :func:`emulator.runner.bench.run_threads` on a virtual bus with a
-  channel of its own (``virtual``), or :func:`emulator.runner.bench.run_processes` (every node its own OS
-  process: socketcan, udp_multicast; one run at a time, the bus is shared);
-- ``offline`` (only on request): :class:`emulator.runner.offline.OfflineBench`, same trace, no bus.
-The run directory is a normal one (trace.csv, can.log, metrics.json, nodes.json, scenario.toml,
-report.md without figures); the summary this module returns is read back from those files.
+Each run's scenario is the case's file + its overrides (+ the faulted switch, + the smoke duration), then
+the seed's sensor noise and motor parameter spread (:mod:`emulator.campaign.seeding`); it runs
+- ``lockstep`` / ``realtime`` on a bus: every node a thread on a virtual bus with a channel of its own
+  (``virtual``), or every node its own OS process (socketcan, udp_multicast: one run at a time, the bus
+  is shared);
+- ``offline`` (only on request): ``sbw-hil offline``, same trace, no bus.
+The run directories are the campaign's, ``DIR/runs/<run_id>/`` (trace.csv, can.log, metrics.json,
+nodes.json, scenario.toml, report.md without figures), beside ``DIR/results.csv``; the summary this
+module returns per run is read back from those files.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 try:  # Python >= 3.11
     import tomllib
@@ -26,8 +25,10 @@ except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib  # type: ignore[no-redef]
 
 from emulator import scenario as scenario_mod
+from emulator.campaign import spec as campaign_spec
+from emulator.campaign.measures import detection_of
+from emulator.errors import UsageError
 from emulator.paper.experiments import EXPERIMENTS, Case
-from emulator.campaign.seeding import seed_overrides
 
 
 @dataclass(frozen=True)
@@ -44,100 +45,45 @@ class BenchChoice:
             return "offline (`sbw-hil offline`: the same nodes and tick order, no bus)"
         return f"bench on bus `{self.bus}`, clock `{self.clock}`"
 
-
-@dataclass(frozen=True)
-class RunSpec:
-    case: Case
-    seed: int
-    out_dir: str
-    duration_s: float | None = None  # None = the scenario's
-
     @property
-    def run_id(self) -> str:
-        return f"{self.case.case_id}-s{self.seed}"
+    def one_at_a_time(self) -> bool:
+        """A shared bus (socketcan, udp_multicast) or the realtime clock: one run at a time."""
+        from emulator.runner import busspec
+
+        return self.mode != "offline" and (busspec.parse(self.bus).multiprocess or self.clock == "realtime")
+
+
+def case_settings(case: Case, duration_s: float | None = None) -> list[tuple[str, Any]]:
+    """The case as dotted campaign settings: its overrides, its faulted switch, the smoke duration."""
+    settings = []
+    for item in case.overrides:
+        key, value = item.split("=", 1)
+        settings.append((key.strip(), scenario_mod.parse_value(value.strip())))
+    if case.switch is not None:
+        settings.append(("faults.0.switch", case.switch))  # e3/e4 have one fault: the gate fault
+    if duration_s is not None:
+        settings.append(("duration_s", float(duration_s)))
+    return settings
 
 
 def build_scenario(case: Case, seed: int, duration_s: float | None = None,
                    clock: str = "lockstep") -> scenario_mod.Scenario:
-    """The case's scenario for ``seed``: file, case overrides, switch, duration, then noise and spread."""
+    """The case's scenario for ``seed`` (what the campaign runs for it)."""
     path = EXPERIMENTS[case.experiment].scenario
     raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    extra = list(case.overrides) + [f'clock="{clock}"']
-    if duration_s is not None:
-        extra.append(f"duration_s={float(duration_s)!r}")
-    raw = scenario_mod.apply_overrides(raw, extra)
-    if case.switch is not None:
-        for fault in raw.get("faults", []):
-            if fault.get("kind") == "gate_open":
-                fault.pop("switches", None)
-                fault["switch"] = case.switch
-    base = scenario_mod.validate(raw, source=str(path))
-    raw = scenario_mod.apply_overrides(raw, seed_overrides(seed, base.data))
-    return scenario_mod.validate(raw, source=str(path))
+    return campaign_spec.resolve(raw, case_settings(case, duration_s), seed, True, clock, str(path))
 
 
-def _free_channel(spec: RunSpec) -> str:
-    return f"paper-{spec.run_id}-{os.getpid()}"
-
-
-def run_one(spec: RunSpec, choice: BenchChoice) -> dict[str, Any]:
-    """Run one (case, seed); returns its summary (also written as summary.json in the run directory)."""
-    from emulator.report import write_report
-    from emulator.runner import busspec
-    from emulator.runner.bench import run_processes, run_threads
-
-    scen = build_scenario(spec.case, spec.seed, spec.duration_s, choice.clock)
-    out = Path(spec.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "scenario.toml").write_text(scen.to_toml(), encoding="utf-8")
-    start = time.time()
-    if choice.mode == "offline":
-        from emulator.runner.offline import OfflineBench
-
-        bench = OfflineBench(scen, out)
-        bench.run()
-        nodes = []
-        for name, logic in [("plant", bench.plant), ("injector", bench.injector), *bench.nodes.items()]:
-            rec = {"name": name, "pid": os.getpid(), "bus": "offline", "exit_status": 0}
-            rec.update(logic.stats())
-            nodes.append(rec)
-        bus_text = "offline"
-    else:
-        bus = busspec.parse(choice.bus)
-        if bus.interface == "virtual":
-            bus = bus.with_channel(_free_channel(spec))
-        runner = run_processes if bus.multiprocess else run_threads
-        records = runner(scen, bus, choice.clock == "realtime", out)
-        nodes = [r.as_json() for r in records]
-        bus_text = str(bus)
-    wall_s = time.time() - start
-    (out / "nodes.json").write_text(json.dumps(nodes, indent=2) + "\n", encoding="utf-8")
-    metrics = write_report(out, figures=False)
-    summary = {"run_id": spec.run_id, "case": asdict(spec.case), "seed": spec.seed, "out_dir": str(out),
-               "bus": bus_text, "wall_s": wall_s, "metrics": metrics,
-               "detection": detection_of(nodes, scen.data), "extras": extras_of(out / "trace.csv", scen.data)}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    return summary
-
-
-def detection_of(nodes: list[dict], data: dict[str, Any]) -> dict[str, Any]:
-    """Fault tick injected vs reported by the ECU and acted on by the supervisor (nodes.json), in s."""
-    gate = [f for f in data["faults"] if f["kind"] == "gate_open"]
-    if not gate:
-        return {}
-    fault = gate[0]
-    tick_s = float(data["tick_s"])
-    by_name = {n["name"]: n for n in nodes}
-    ecu = by_name.get(f"ecu{int(fault['motor'])}", {})
-    sup = by_name.get("supervisor", {})
-
-    def latency(tick):
-        return None if tick is None else tick * tick_s - fault["t"]
-
-    return {"fault_t": fault["t"], "motor": int(fault["motor"]), "switches": fault["switches"],
-            "ecu_fault_tick": ecu.get("fault_tick"), "supervisor_fault_tick": sup.get("fault_tick"),
-            "ecu_latency_s": latency(ecu.get("fault_tick")), "supervisor_latency_s": latency(sup.get("fault_tick")),
-            "other_ecu_fault_tick": by_name.get(f"ecu{3 - int(fault['motor'])}", {}).get("fault_tick")}
+def paper_campaign(cases: list[Case], seeds: list[int], choice: BenchChoice, smoke: bool) -> campaign_spec.Campaign:
+    """The paper's set as a campaign (``campaigns/paper.toml`` is the same set as a file)."""
+    parts = []
+    for case in cases:
+        duration = EXPERIMENTS[case.experiment].smoke_duration_s if smoke else None
+        parts.append(campaign_spec.Part(name=case.case_id, base=EXPERIMENTS[case.experiment].scenario,
+                                        fixed=tuple(case_settings(case, duration))))
+    return campaign_spec.Campaign(name="paper", parts=tuple(parts), seeds=tuple(seeds),
+                                  mode="offline" if choice.mode == "offline" else "lockstep",
+                                  bus=choice.bus or "virtual", clock=choice.clock, seed_spread=True)
 
 
 #: window at the end of a run over which the chattering measure is taken, s
@@ -165,35 +111,36 @@ def extras_of(trace_path: Path, data: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _worker(args):
-    spec, choice = args
-    try:
-        return run_one(spec, choice)
-    except EOFError:  # numba's on-disk cache read while another process rewrites it: once more
-        return run_one(spec, choice)
+def summary_of(case: Case, seed: int, record: dict[str, Any], run_dir: Path) -> dict[str, Any]:
+    """One run's summary for the paper's tables, from its campaign record and run directory."""
+    data = tomllib.loads((run_dir / "scenario.toml").read_text(encoding="utf-8"))
+    nodes = json.loads((run_dir / "nodes.json").read_text(encoding="utf-8"))
+    bus = next((n["bus"] for n in nodes if n["name"] == "plant"), "?")
+    return {"run_id": f"{case.case_id}-s{seed}", "campaign_run_id": record["run_id"], "case": asdict(case),
+            "seed": seed, "out_dir": str(run_dir), "bus": bus, "worker": record.get("worker"),
+            "wall_s": record.get("wall_s", 0.0), "metrics": record["metrics"],
+            "detection": detection_of(nodes, data), "extras": extras_of(run_dir / "trace.csv", data)}
 
 
-def run_all(specs: list[RunSpec], choice: BenchChoice, jobs: int = 2,
-            on_done: Callable[[dict], None] | None = None) -> list[dict]:
-    """Every spec, at most ``jobs`` at a time (separate processes); results in the order of ``specs``.
+def run_all(out_dir: Path, cases: list[Case], seeds: list[int], choice: BenchChoice, *, workers: int = 2,
+            scheduler: str | None = None, smoke: bool = False, progress: bool = False) -> list[dict]:
+    """Every case x seed through the campaign runner into ``out_dir`` (resumed when it holds some);
+    summaries in case / seed order. A failed run ends the paper with one line naming it."""
+    from emulator.campaign.driver import run_campaign
+    from emulator.campaign.store import RunStore
 
-    On a shared bus (socketcan, udp_multicast) or with the realtime clock the runs go one at a time."""
-    from emulator.runner import busspec
-
-    if choice.mode != "offline" and (busspec.parse(choice.bus).multiprocess or choice.clock == "realtime"):
-        jobs = 1
-    results: dict[str, dict] = {}
-    if jobs <= 1:
-        for spec in specs:
-            results[spec.run_id] = run_one(spec, choice)
-            if on_done:
-                on_done(results[spec.run_id])
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(_worker, (spec, choice)) for spec in specs]
-            for fut in as_completed(futures):
-                res = fut.result()
-                results[res["run_id"]] = res
-                if on_done:
-                    on_done(res)
-    return [results[s.run_id] for s in specs]
+    campaign = paper_campaign(cases, seeds, choice, smoke)
+    if choice.one_at_a_time:
+        workers, scheduler = 1, None
+    run_campaign(campaign, out_dir, scheduler=scheduler, workers=workers, progress=progress)
+    store = RunStore(out_dir / "runs")
+    plan = campaign_spec.expand(campaign)
+    by_part = {case.case_id: case for case in cases}
+    failed = [(run, store.record(run.run_id)) for run in plan if store.done(run.run_id) is None]
+    if failed:
+        run, rec = failed[0]
+        reason = (rec or {}).get("reason", "no result")
+        raise UsageError(f"{len(failed)} of {len(plan)} paper runs failed, first {run.part} seed {run.seed}: "
+                         f"{reason} (see {out_dir / 'results.csv'})")
+    return [summary_of(by_part[run.part], run.seed, store.done(run.run_id) or {}, store.path(run.run_id))
+            for run in plan]
