@@ -34,6 +34,7 @@ class CampaignSummary:
     wall_s: float
     workers: list[str]
     interrupted: bool = False
+    failed_total: int = 0  # failed rows in the table (this time's and earlier ones not run again)
 
     def line(self) -> str:
         return (f"{self.planned} runs: {self.skipped} already done, {self.executed} executed "
@@ -142,6 +143,7 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, scheduler: str | None = N
             bar.close()
         table.write(parquet=True)
         summary.wall_s = time.time() - start
+        summary.failed_total = sum(r["status"] != "done" for r in table.records.values())
     return summary
 
 

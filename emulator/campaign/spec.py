@@ -212,6 +212,13 @@ def expand(campaign: Campaign) -> list[PlannedRun]:
 
     A grid point that gives an invalid scenario is a UsageError naming it (nothing has run yet); two
     points that give the same scenario are one too (they would be one run id)."""
+    try:
+        return _expand(campaign)
+    except UsageError as exc:
+        raise UsageError(f"{campaign.source}: {exc}" if campaign.source else str(exc)) from None
+
+
+def _expand(campaign: Campaign) -> list[PlannedRun]:
     runs: list[PlannedRun] = []
     seen: dict[str, str] = {}
     for part in campaign.parts:

@@ -70,4 +70,7 @@ def run(args) -> int:
         return exc.exit_status
     if not args.quiet:
         print(summary.line())
-    return 0
+    failed = summary.failed_total
+    if failed:
+        sys.stderr.write(f"sbw-hil: {failed} of {summary.planned} runs failed; their reasons are in {out}/results.csv\n")
+    return 1 if failed else 0

@@ -1,0 +1,27 @@
+"""Small campaign files for the campaign tests (short runs of the paper's early-fault scenario)."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def write_campaign(path: Path, grid: str, *, duration_s: float = 0.3, seeds: str = "[1]", extra: str = "") -> Path:
+    path.write_text(f'base = "scenarios/paper/e3_fault_early.toml"\nseeds = {seeds}\n{extra}\n'
+                    f"[set]\nduration_s = {duration_s}\n\n[grid]\n{grid}\n", encoding="utf-8")
+    return path
+
+
+def read_rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture
+def small_campaign(tmp_path) -> Path:
+    """4 runs: two current loops x two faulted switches, one seed."""
+    return write_campaign(tmp_path / "small.toml", 'controller = ["pi", "sade-stsmc"]\n"faults.0.switch" = ["S1", "S3"]')
