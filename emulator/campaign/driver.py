@@ -37,9 +37,11 @@ class CampaignSummary:
     failed_total: int = 0  # failed rows in the table (this time's and earlier ones not run again)
 
     def line(self) -> str:
-        return (f"{self.planned} runs: {self.skipped} already done, {self.executed} executed "
-                f"({self.failed} failed) on {len(set(self.workers))} worker(s) in {self.wall_s:.1f} s; "
-                f"results: {self.out_dir / 'results.csv'}")
+        return (
+            f"{self.planned} runs: {self.skipped} already done, {self.executed} executed "
+            f"({self.failed} failed) on {len(set(self.workers))} worker(s) in {self.wall_s:.1f} s; "
+            f"results: {self.out_dir / 'results.csv'}"
+        )
 
 
 class Interrupted(Exception):
@@ -63,7 +65,9 @@ def prepare_out_dir(out_dir: Path, force: bool) -> None:
             elif path.exists():
                 path.unlink()
     elif out_dir.is_dir() and any(out_dir.iterdir()) and not (out_dir / CAMPAIGN_COPY).exists():
-        raise UsageError(f"--out {out_dir} is not empty and holds no campaign; use --force to run into it anyway")
+        raise UsageError(
+            f"--out {out_dir} is not empty and holds no campaign; use --force to run into it anyway"
+        )
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -100,9 +104,17 @@ class _Table:
             write_parquet(self.out_dir / "results.parquet", rows, self.grid_keys)
 
 
-def run_campaign(campaign: Campaign, out_dir: Path, *, scheduler: str | None = None, workers: int = 2,
-                 force: bool = False, progress: bool = False, keep_on_worker: str | None = None,
-                 on_record: Callable[[dict[str, Any]], None] | None = None) -> CampaignSummary:
+def run_campaign(
+    campaign: Campaign,
+    out_dir: Path,
+    *,
+    scheduler: str | None = None,
+    workers: int = 2,
+    force: bool = False,
+    progress: bool = False,
+    keep_on_worker: str | None = None,
+    on_record: Callable[[dict[str, Any]], None] | None = None,
+) -> CampaignSummary:
     """Run every planned run of ``campaign`` that ``out_dir`` does not hold finished; returns the counts."""
     from emulator.campaign.cluster import dask_client
 
@@ -112,8 +124,9 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, scheduler: str | None = N
     if campaign.source and Path(campaign.source).is_file():
         shutil.copyfile(campaign.source, out_dir / CAMPAIGN_COPY)
     else:
-        (out_dir / CAMPAIGN_COPY).write_text(f"# {campaign.name}: built in code\nname = {campaign.name!r}\n",
-                                             encoding="utf-8")
+        (out_dir / CAMPAIGN_COPY).write_text(
+            f"# {campaign.name}: built in code\nname = {campaign.name!r}\n", encoding="utf-8"
+        )
     store = RunStore(out_dir / "runs")
     store.clear_incoming()
     table = _Table(campaign, plan, out_dir)
@@ -147,8 +160,17 @@ def run_campaign(campaign: Campaign, out_dir: Path, *, scheduler: str | None = N
     return summary
 
 
-def _execute(client, campaign: Campaign, todo: list[PlannedRun], store: RunStore, table: _Table,
-             summary: CampaignSummary, keep_on_worker: str | None, bar, on_record) -> None:
+def _execute(
+    client,
+    campaign: Campaign,
+    todo: list[PlannedRun],
+    store: RunStore,
+    table: _Table,
+    summary: CampaignSummary,
+    keep_on_worker: str | None,
+    bar,
+    on_record,
+) -> None:
     from distributed import as_completed
 
     from emulator.campaign.task import execute
@@ -167,8 +189,16 @@ def _execute(client, campaign: Campaign, todo: list[PlannedRun], store: RunStore
             try:
                 outcome = fut.result()
             except Exception as exc:  # the worker died (KilledWorker) or the task could not be sent
-                outcome = {"run_id": run.run_id, "status": "failed", "reason": one_line(exc), "metrics": {},
-                           "measures": {}, "files": {}, "worker": None, "mode": campaign.mode}
+                outcome = {
+                    "run_id": run.run_id,
+                    "status": "failed",
+                    "reason": one_line(exc),
+                    "metrics": {},
+                    "measures": {},
+                    "files": {},
+                    "worker": None,
+                    "mode": campaign.mode,
+                }
             record = _record(run, outcome)
             store.write(record, outcome.get("files", {}))
             table.add(record)

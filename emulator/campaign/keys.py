@@ -25,8 +25,10 @@ def _index(key: str, part: str, array: list) -> int:
     try:
         i = int(part)
     except ValueError:
-        raise UsageError(f"grid key {key!r}: {part!r} must be an index into an array of {len(array)} "
-                         "entries (e.g. faults.0.t)") from None
+        raise UsageError(
+            f"grid key {key!r}: {part!r} must be an index into an array of {len(array)} "
+            "entries (e.g. faults.0.t)"
+        ) from None
     if not -len(array) <= i < len(array):
         raise UsageError(f"grid key {key!r}: index {i} is outside the base scenario's {len(array)} entries")
     return i

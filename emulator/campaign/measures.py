@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from emulator.protocol.bench import other_motor
+
 
 def detection_of(nodes: list[dict], data: dict[str, Any]) -> dict[str, Any]:
     """The first gate fault: its tick vs the tick the faulty motor's ECU reported it (``fault_tick``, with
@@ -21,8 +23,14 @@ def detection_of(nodes: list[dict], data: dict[str, Any]) -> dict[str, Any]:
     def latency(tick: int | None) -> float | None:
         return None if tick is None else tick * tick_s - fault["t"]
 
-    return {"fault_t": fault["t"], "motor": int(fault["motor"]), "switches": fault["switches"],
-            "ecu_fault_code": ecu.get("fault_code"),
-            "ecu_fault_tick": ecu.get("fault_tick"), "supervisor_fault_tick": sup.get("fault_tick"),
-            "ecu_latency_s": latency(ecu.get("fault_tick")), "supervisor_latency_s": latency(sup.get("fault_tick")),
-            "other_ecu_fault_tick": by_name.get(f"ecu{3 - int(fault['motor'])}", {}).get("fault_tick")}
+    return {
+        "fault_t": fault["t"],
+        "motor": int(fault["motor"]),
+        "switches": fault["switches"],
+        "ecu_fault_code": ecu.get("fault_code"),
+        "ecu_fault_tick": ecu.get("fault_tick"),
+        "supervisor_fault_tick": sup.get("fault_tick"),
+        "ecu_latency_s": latency(ecu.get("fault_tick")),
+        "supervisor_latency_s": latency(sup.get("fault_tick")),
+        "other_ecu_fault_tick": by_name.get(f"ecu{other_motor(int(fault['motor']))}", {}).get("fault_tick"),
+    }

@@ -35,15 +35,21 @@ def flatten(value: Any, prefix: str) -> dict[str, Any]:
 
 
 def flatten_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
-    out = {key: value for key, value in metrics.items() if key not in NOT_METRICS and not isinstance(value, dict)}
+    out = {
+        key: value for key, value in metrics.items() if key not in NOT_METRICS and not isinstance(value, dict)
+    }
     for i, event in enumerate(metrics.get("events", []), start=1):
         out.update(flatten(event, f"event{i}"))
     return out
 
 
 def row_of(record: dict[str, Any], grid_keys: list[str], with_part: bool) -> dict[str, Any]:
-    row: dict[str, Any] = {"run_id": record["run_id"], "status": record["status"], "reason": record.get("reason", ""),
-                           "seed": record.get("seed")}
+    row: dict[str, Any] = {
+        "run_id": record["run_id"],
+        "status": record["status"],
+        "reason": record.get("reason", ""),
+        "seed": record.get("seed"),
+    }
     point = record.get("point", {})
     row.update({key: point.get(key) for key in grid_keys})
     row.update(flatten_metrics(record.get("metrics", {})))

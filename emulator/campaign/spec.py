@@ -115,8 +115,11 @@ def _resolve_base(value: Any, campaign_dir: Path, where: str) -> Path:
 def _seeds(value: Any) -> tuple[int, ...] | None:
     if value is None:
         return None
-    if (not isinstance(value, list) or not value
-            or not all(isinstance(s, int) and not isinstance(s, bool) for s in value)):
+    if (
+        not isinstance(value, list)
+        or not value
+        or not all(isinstance(s, int) and not isinstance(s, bool) for s in value)
+    ):
         raise UsageError(f"seeds must be a non-empty list of integers, got {value!r}")
     if len(set(value)) != len(value):
         raise UsageError(f"seeds has a repeated value: {value!r}")
@@ -159,14 +162,28 @@ def parse(raw: dict[str, Any], source: Path) -> Campaign:
         name = entry.get("name", f"part{i + 1}" if "part" in raw else "")
         if not isinstance(name, str):
             raise UsageError(f"{where}.name must be a string")
-        parts.append(Part(name=name, base=base, fixed=fixed + tuple(_flatten(f"{where}.set", entry.get("set", {}))),
-                          grid=_grid(f"{where}.grid", entry.get("grid", {}))))
+        parts.append(
+            Part(
+                name=name,
+                base=base,
+                fixed=fixed + tuple(_flatten(f"{where}.set", entry.get("set", {}))),
+                grid=_grid(f"{where}.grid", entry.get("grid", {})),
+            )
+        )
     names = [p.name for p in parts]
     if len(set(names)) != len(names):
         raise UsageError(f"[[part]] names must differ: {names}")
     name = raw.get("name", source.stem)
-    return Campaign(name=str(name), parts=tuple(parts), seeds=_seeds(raw.get("seeds")), mode=mode, bus=bus,
-                    seed_spread=seed_spread, source=str(source), description=str(raw.get("description", "")))
+    return Campaign(
+        name=str(name),
+        parts=tuple(parts),
+        seeds=_seeds(raw.get("seeds")),
+        mode=mode,
+        bus=bus,
+        seed_spread=seed_spread,
+        source=str(source),
+        description=str(raw.get("description", "")),
+    )
 
 
 def load(path: str | Path) -> Campaign:
@@ -193,8 +210,14 @@ def _read_base(path: Path) -> dict[str, Any]:
         raise UsageError(f"base scenario {path}: {exc}") from None
 
 
-def resolve(raw: dict[str, Any], settings: list[tuple[str, Any]], seed: int, seed_spread: bool,
-            clock: str, source: str) -> scenario_mod.Scenario:
+def resolve(
+    raw: dict[str, Any],
+    settings: list[tuple[str, Any]],
+    seed: int,
+    seed_spread: bool,
+    clock: str,
+    source: str,
+) -> scenario_mod.Scenario:
     """The scenario of one run: base + dotted settings + clock, then the seed (and its spread)."""
     for key, value in settings:
         raw = set_key(raw, key, value)
@@ -204,7 +227,9 @@ def resolve(raw: dict[str, Any], settings: list[tuple[str, Any]], seed: int, see
     from emulator.campaign.seeding import seed_overrides
 
     base = scenario_mod.validate(raw, source=source)
-    return scenario_mod.validate(scenario_mod.apply_overrides(raw, seed_overrides(seed, base.data)), source=source)
+    return scenario_mod.validate(
+        scenario_mod.apply_overrides(raw, seed_overrides(seed, base.data)), source=source
+    )
 
 
 def expand(campaign: Campaign) -> list[PlannedRun]:
@@ -231,8 +256,14 @@ def _expand(campaign: Campaign) -> list[PlannedRun]:
                 label = ", ".join([f"{k}={v!r}" for k, v in point.items()] + [f"seed={seed}"])
                 where = f"{part.name + ': ' if part.name else ''}{label}"
                 try:
-                    scen = resolve(raw, [*part.fixed, *point.items()], seed, campaign.seed_spread,
-                                   campaign.clock, str(part.base))
+                    scen = resolve(
+                        raw,
+                        [*part.fixed, *point.items()],
+                        seed,
+                        campaign.seed_spread,
+                        campaign.clock,
+                        str(part.base),
+                    )
                 except UsageError as exc:
                     raise UsageError(f"run {where}: {exc}") from None
                 run_id = run_id_of(scen.data)

@@ -49,7 +49,9 @@ class RunStore:
                 raise ValueError(f"run {run_id}: file name {name!r} leaves the run directory")
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(data)
-        (incoming / RECORD_FILE).write_text(json.dumps(record, indent=1, allow_nan=True) + "\n", encoding="utf-8")
+        (incoming / RECORD_FILE).write_text(
+            json.dumps(record, indent=1, allow_nan=True) + "\n", encoding="utf-8"
+        )
         final = self.path(run_id)
         if final.exists():
             shutil.rmtree(final)

@@ -85,8 +85,7 @@ def _failure(nodes: list[dict], metrics: dict) -> str | None:
 
 def _read_files(run_dir: Path, names: tuple[str, ...] | None) -> dict[str, bytes]:
     paths = sorted(p for p in run_dir.rglob("*") if p.is_file())
-    return {str(p.relative_to(run_dir)): p.read_bytes() for p in paths
-            if names is None or p.name in names}
+    return {str(p.relative_to(run_dir)): p.read_bytes() for p in paths if names is None or p.name in names}
 
 
 def execute(task: RunTask) -> dict[str, Any]:
@@ -98,10 +97,20 @@ def execute(task: RunTask) -> dict[str, Any]:
     from emulator.report import write_report
 
     started = time.time()
-    outcome: dict[str, Any] = {"run_id": task.run_id, "status": "failed", "reason": "", "metrics": {},
-                               "measures": {}, "files": {}, "worker": worker_address(),
-                               "host": socket.gethostname(), "pid": os.getpid(), "started": started,
-                               "mode": task.mode, "files_on": "driver"}
+    outcome: dict[str, Any] = {
+        "run_id": task.run_id,
+        "status": "failed",
+        "reason": "",
+        "metrics": {},
+        "measures": {},
+        "files": {},
+        "worker": worker_address(),
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+        "started": started,
+        "mode": task.mode,
+        "files_on": "driver",
+    }
     if task.keep_dir:
         out = Path(task.keep_dir) / task.run_id
         shutil.rmtree(out, ignore_errors=True)
@@ -129,7 +138,9 @@ def execute(task: RunTask) -> dict[str, Any]:
         outcome["traceback"] = traceback.format_exc(limit=8)
     finally:
         try:
-            outcome["files"] = _read_files(out, SMALL_FILES if task.keep_dir else None) if out.exists() else {}
+            outcome["files"] = (
+                _read_files(out, SMALL_FILES if task.keep_dir else None) if out.exists() else {}
+            )
         finally:
             if scratch is not None:
                 scratch.cleanup()

@@ -11,16 +11,33 @@ from emulator.errors import UsageError
 
 def add_arguments(parser) -> None:
     parser.add_argument("campaign", metavar="CAMPAIGN.toml", help="campaign file (base, mode, seeds, [grid])")
-    parser.add_argument("--out", metavar="DIR", help="campaign directory (default runs/campaign-<name>); "
-                        "an existing one is resumed: only missing or failed runs execute")
-    parser.add_argument("--scheduler", metavar="ADDRESS",
-                        help="an existing Dask scheduler (tcp://HOST:PORT) instead of a local cluster")
-    parser.add_argument("--workers", type=int, default=2, metavar="N",
-                        help="worker processes of the local cluster (default 2; ignored with --scheduler)")
-    parser.add_argument("--force", action="store_true", help="run every run again (clears DIR's results and runs)")
-    parser.add_argument("--keep-on-worker", metavar="PATH",
-                        help="leave each run directory on its worker's machine under PATH/<run_id>/ and "
-                        "ship back only scenario.toml, metrics.json, nodes.json, report.md")
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        help="campaign directory (default runs/campaign-<name>); "
+        "an existing one is resumed: only missing or failed runs execute",
+    )
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="an existing Dask scheduler (tcp://HOST:PORT) instead of a local cluster",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        metavar="N",
+        help="worker processes of the local cluster (default 2; ignored with --scheduler)",
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="run every run again (clears DIR's results and runs)"
+    )
+    parser.add_argument(
+        "--keep-on-worker",
+        metavar="PATH",
+        help="leave each run directory on its worker's machine under PATH/<run_id>/ and "
+        "ship back only scenario.toml, metrics.json, nodes.json, report.md",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
 
 
@@ -61,16 +78,26 @@ def run(args) -> int:
     out = Path(args.out) if args.out else Path("runs") / f"campaign-{campaign.name}"
     try:
         with _SignalExit():
-            summary = run_campaign(campaign, out, scheduler=args.scheduler, workers=args.workers,
-                                   force=args.force, progress=not args.quiet and sys.stderr.isatty(),
-                                   keep_on_worker=args.keep_on_worker)
+            summary = run_campaign(
+                campaign,
+                out,
+                scheduler=args.scheduler,
+                workers=args.workers,
+                force=args.force,
+                progress=not args.quiet and sys.stderr.isatty(),
+                keep_on_worker=args.keep_on_worker,
+            )
     except Interrupted as exc:
-        sys.stderr.write(f"sbw-hil: campaign stopped by {exc.signal_name}; finished runs are in {out}/results.csv; "
-                         "the same command resumes it\n")
+        sys.stderr.write(
+            f"sbw-hil: campaign stopped by {exc.signal_name}; finished runs are in {out}/results.csv; "
+            "the same command resumes it\n"
+        )
         return exc.exit_status
     if not args.quiet:
         print(summary.line())
     failed = summary.failed_total
     if failed:
-        sys.stderr.write(f"sbw-hil: {failed} of {summary.planned} runs failed; their reasons are in {out}/results.csv\n")
+        sys.stderr.write(
+            f"sbw-hil: {failed} of {summary.planned} runs failed; their reasons are in {out}/results.csv\n"
+        )
     return 1 if failed else 0

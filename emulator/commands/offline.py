@@ -8,7 +8,6 @@ import time
 from emulator.commands._common import add_scenario_arguments, load_scenario, run_dir_for, write_nodes
 
 
-
 def add_arguments(parser) -> None:
     add_scenario_arguments(parser)
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")

@@ -66,24 +66,38 @@ def case_settings(case: Case, duration_s: float | None = None) -> list[tuple[str
     return settings
 
 
-def build_scenario(case: Case, seed: int, duration_s: float | None = None,
-                   clock: str = "lockstep") -> scenario_mod.Scenario:
+def build_scenario(
+    case: Case, seed: int, duration_s: float | None = None, clock: str = "lockstep"
+) -> scenario_mod.Scenario:
     """The case's scenario for ``seed`` (what the campaign runs for it)."""
     path = EXPERIMENTS[case.experiment].scenario
     raw = tomllib.loads(path.read_text(encoding="utf-8"))
     return campaign_spec.resolve(raw, case_settings(case, duration_s), seed, True, clock, str(path))
 
 
-def paper_campaign(cases: list[Case], seeds: list[int], choice: BenchChoice, smoke: bool) -> campaign_spec.Campaign:
+def paper_campaign(
+    cases: list[Case], seeds: list[int], choice: BenchChoice, smoke: bool
+) -> campaign_spec.Campaign:
     """The paper's set as a campaign (``campaigns/paper.toml`` is the same set as a file)."""
     parts = []
     for case in cases:
         duration = EXPERIMENTS[case.experiment].smoke_duration_s if smoke else None
-        parts.append(campaign_spec.Part(name=case.case_id, base=EXPERIMENTS[case.experiment].scenario,
-                                        fixed=tuple(case_settings(case, duration))))
-    return campaign_spec.Campaign(name="paper", parts=tuple(parts), seeds=tuple(seeds),
-                                  mode="offline" if choice.mode == "offline" else "lockstep",
-                                  bus=choice.bus or "virtual", clock=choice.clock, seed_spread=True)
+        parts.append(
+            campaign_spec.Part(
+                name=case.case_id,
+                base=EXPERIMENTS[case.experiment].scenario,
+                fixed=tuple(case_settings(case, duration)),
+            )
+        )
+    return campaign_spec.Campaign(
+        name="paper",
+        parts=tuple(parts),
+        seeds=tuple(seeds),
+        mode="offline" if choice.mode == "offline" else "lockstep",
+        bus=choice.bus or "virtual",
+        clock=choice.clock,
+        seed_spread=True,
+    )
 
 
 #: window at the end of a run over which the chattering measure is taken, s
@@ -116,14 +130,32 @@ def summary_of(case: Case, seed: int, record: dict[str, Any], run_dir: Path) -> 
     data = tomllib.loads((run_dir / "scenario.toml").read_text(encoding="utf-8"))
     nodes = json.loads((run_dir / "nodes.json").read_text(encoding="utf-8"))
     bus = next((n["bus"] for n in nodes if n["name"] == "plant"), "?")
-    return {"run_id": f"{case.case_id}-s{seed}", "campaign_run_id": record["run_id"], "case": asdict(case),
-            "seed": seed, "out_dir": str(run_dir), "bus": bus, "worker": record.get("worker"),
-            "wall_s": record.get("wall_s", 0.0), "metrics": record["metrics"],
-            "detection": detection_of(nodes, data), "extras": extras_of(run_dir / "trace.csv", data)}
+    return {
+        "run_id": f"{case.case_id}-s{seed}",
+        "campaign_run_id": record["run_id"],
+        "case": asdict(case),
+        "seed": seed,
+        "out_dir": str(run_dir),
+        "bus": bus,
+        "worker": record.get("worker"),
+        "wall_s": record.get("wall_s", 0.0),
+        "metrics": record["metrics"],
+        "detection": detection_of(nodes, data),
+        "extras": extras_of(run_dir / "trace.csv", data),
+    }
 
 
-def run_all(out_dir: Path, cases: list[Case], seeds: list[int], choice: BenchChoice, *, workers: int = 2,
-            scheduler: str | None = None, smoke: bool = False, progress: bool = False) -> list[dict]:
+def run_all(
+    out_dir: Path,
+    cases: list[Case],
+    seeds: list[int],
+    choice: BenchChoice,
+    *,
+    workers: int = 2,
+    scheduler: str | None = None,
+    smoke: bool = False,
+    progress: bool = False,
+) -> list[dict]:
     """Every case x seed through the campaign runner into ``out_dir`` (resumed when it holds some);
     summaries in case / seed order. A failed run ends the paper with one line naming it."""
     from emulator.campaign.driver import run_campaign
@@ -140,7 +172,11 @@ def run_all(out_dir: Path, cases: list[Case], seeds: list[int], choice: BenchCho
     if failed:
         run, rec = failed[0]
         reason = (rec or {}).get("reason", "no result")
-        raise UsageError(f"{len(failed)} of {len(plan)} paper runs failed, first {run.part} seed {run.seed}: "
-                         f"{reason} (see {out_dir / 'results.csv'})")
-    return [summary_of(by_part[run.part], run.seed, store.done(run.run_id) or {}, store.path(run.run_id))
-            for run in plan]
+        raise UsageError(
+            f"{len(failed)} of {len(plan)} paper runs failed, first {run.part} seed {run.seed}: "
+            f"{reason} (see {out_dir / 'results.csv'})"
+        )
+    return [
+        summary_of(by_part[run.part], run.seed, store.done(run.run_id) or {}, store.path(run.run_id))
+        for run in plan
+    ]

@@ -10,9 +10,14 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 
 
-def write_campaign(path: Path, grid: str, *, duration_s: float = 0.3, seeds: str = "[1]", extra: str = "") -> Path:
-    path.write_text(f'base = "scenarios/paper/e3_fault_early.toml"\nseeds = {seeds}\n{extra}\n'
-                    f"[set]\nduration_s = {duration_s}\n\n[grid]\n{grid}\n", encoding="utf-8")
+def write_campaign(
+    path: Path, grid: str, *, duration_s: float = 0.3, seeds: str = "[1]", extra: str = ""
+) -> Path:
+    path.write_text(
+        f'base = "scenarios/paper/e3_fault_early.toml"\nseeds = {seeds}\n{extra}\n'
+        f"[set]\nduration_s = {duration_s}\n\n[grid]\n{grid}\n",
+        encoding="utf-8",
+    )
     return path
 
 
@@ -24,4 +29,6 @@ def read_rows(path: Path) -> list[dict[str, str]]:
 @pytest.fixture
 def small_campaign(tmp_path) -> Path:
     """4 runs: two current loops x two faulted switches, one seed."""
-    return write_campaign(tmp_path / "small.toml", 'controller = ["pi", "sade-stsmc"]\n"faults.0.switch" = ["S1", "S3"]')
+    return write_campaign(
+        tmp_path / "small.toml", 'controller = ["pi", "sade-stsmc"]\n"faults.0.switch" = ["S1", "S3"]'
+    )

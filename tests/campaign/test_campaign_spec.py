@@ -13,39 +13,59 @@ from tests.campaign.conftest import REPO, write_campaign
 
 
 def test_expansion_is_the_product_with_seeds_and_reaches_into_faults(tmp_path):
-    path = write_campaign(tmp_path / "c.toml", 'controller = ["pi", "hinf"]\nfaults.0.switch = ["S1", "S2", "S6"]\n'
-                          "faults.0.t = [0.12, 0.2]", seeds="[1, 2]")
+    path = write_campaign(
+        tmp_path / "c.toml",
+        'controller = ["pi", "hinf"]\nfaults.0.switch = ["S1", "S2", "S6"]\nfaults.0.t = [0.12, 0.2]',
+        seeds="[1, 2]",
+    )
     camp = spec.load(path)
     assert camp.grid_keys == ["controller", "faults.0.switch", "faults.0.t"]  # unquoted TOML dotted keys too
     runs = spec.expand(camp)
     assert len(runs) == 2 * 3 * 2 * 2 and len({r.run_id for r in runs}) == len(runs)
     first = runs[0].scenario.data
-    assert first["controller"] == "pi" and first["faults"][0]["switches"] == ["S1"] and first["faults"][0]["t"] == 0.12
+    assert (
+        first["controller"] == "pi"
+        and first["faults"][0]["switches"] == ["S1"]
+        and first["faults"][0]["t"] == 0.12
+    )
     assert first["duration_s"] == 0.3 and first["seed"] == 1 and runs[1].seed == 2
     assert runs[0].point == {"controller": "pi", "faults.0.switch": "S1", "faults.0.t": 0.12}
 
 
 def test_run_id_is_a_hash_of_the_resolved_scenario(tmp_path):
     runs = spec.expand(spec.load(write_campaign(tmp_path / "c.toml", 'controller = ["pi"]')))
-    again = spec.expand(spec.load(write_campaign(tmp_path / "d.toml", 'controller = ["pi"]\ncoupling = ["fuzzy-pid"]')))
+    again = spec.expand(
+        spec.load(write_campaign(tmp_path / "d.toml", 'controller = ["pi"]\ncoupling = ["fuzzy-pid"]'))
+    )
     # the base scenario's coupling is fuzzy-pid: the same resolved scenario, the same id
     assert runs[0].run_id == again[0].run_id == run_id_of(runs[0].scenario.data)
-    other = spec.expand(spec.load(write_campaign(tmp_path / "e.toml", 'controller = ["pi"]', duration_s=0.31)))
+    other = spec.expand(
+        spec.load(write_campaign(tmp_path / "e.toml", 'controller = ["pi"]', duration_s=0.31))
+    )
     assert other[0].run_id != runs[0].run_id
 
 
-@pytest.mark.parametrize("text, message", [
-    ('base = "scenarios/paper/e3_fault_early.toml"\nmode = "fast"', "mode = 'fast' is not allowed"),
-    ('base = "nosuch.toml"', "base scenario 'nosuch.toml' not found"),
-    ('seeds = [1]', "needs 'base'"),
-    ('base = "scenarios/paper/e3_fault_early.toml"\ncolour = 1', "unknown key 'colour'"),
-    ('base = "scenarios/paper/e3_fault_early.toml"\nseeds = [1, 1]', "repeated"),
-    ('base = "scenarios/paper/e3_fault_early.toml"\n[grid]\ncontroller = "pi"', "non-empty list"),
-    ('base = "scenarios/paper/e3_fault_early.toml"\n[grid]\ncontroller = ["pi", "fuzzy"]', "controller = 'fuzzy'"),
-    ('base = "scenarios/paper/e3_fault_early.toml"\n[grid]\n"faults.3.t" = [0.1]', "index 3 is outside"),
-    ('base = "scenarios/paper/e3_fault_early.toml"\n[grid]\ncoupling = ["pid", "pid"]', "give the same scenario"),
-    ("base = [", "not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ('base = "scenarios/paper/e3_fault_early.toml"\nmode = "fast"', "mode = 'fast' is not allowed"),
+        ('base = "nosuch.toml"', "base scenario 'nosuch.toml' not found"),
+        ("seeds = [1]", "needs 'base'"),
+        ('base = "scenarios/paper/e3_fault_early.toml"\ncolour = 1', "unknown key 'colour'"),
+        ('base = "scenarios/paper/e3_fault_early.toml"\nseeds = [1, 1]', "repeated"),
+        ('base = "scenarios/paper/e3_fault_early.toml"\n[grid]\ncontroller = "pi"', "non-empty list"),
+        (
+            'base = "scenarios/paper/e3_fault_early.toml"\n[grid]\ncontroller = ["pi", "fuzzy"]',
+            "controller = 'fuzzy'",
+        ),
+        ('base = "scenarios/paper/e3_fault_early.toml"\n[grid]\n"faults.3.t" = [0.1]', "index 3 is outside"),
+        (
+            'base = "scenarios/paper/e3_fault_early.toml"\n[grid]\ncoupling = ["pid", "pid"]',
+            "give the same scenario",
+        ),
+        ("base = [", "not valid TOML"),
+    ],
+)
 def test_mistakes_are_one_clear_error(tmp_path, text, message):
     path = tmp_path / "bad.toml"
     path.write_text(text + "\n", encoding="utf-8")

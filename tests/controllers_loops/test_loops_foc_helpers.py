@@ -7,8 +7,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controllers.current_loops.plant_model import MotorNominal
-from controllers.foc import (FocConfig, FocCurrentControl, clarke, inverse_clarke, inverse_park,
-                             limit_dq_voltage, park)
+from controllers.foc import (
+    FocConfig,
+    FocCurrentControl,
+    clarke,
+    inverse_clarke,
+    inverse_park,
+    limit_dq_voltage,
+    park,
+)
 from controllers.svpwm import svpwm_duties
 
 finite = st.floats(-100.0, 100.0)
@@ -77,7 +84,7 @@ def test_foc_tracks_iq_on_a_spinning_dq_motor(kind):
     pending = (0.5, 0.5, 0.5)
     sub = 20
     h = ts / sub
-    for k in range(400):
+    for _k in range(400):
         ia, ib, ic = inverse_clarke(*inverse_park(i_d, i_q, theta))
         out = foc.step(ia, ib, ic, theta, we, 10.0)
         duties, pending = pending, (out.duty_a, out.duty_b, out.duty_c)
