@@ -14,7 +14,9 @@ CONNECT_TIMEOUT_S = 20
 
 
 @contextlib.contextmanager
-def dask_client(scheduler: str | None, workers: int) -> Iterator:
+def dask_client(
+    scheduler: str | None, workers: int, connect_timeout_s: float = CONNECT_TIMEOUT_S
+) -> Iterator:
     """``distributed.Client`` for the campaign; the local cluster (when one is made) is closed on exit.
 
     Local workers: ``workers`` processes of one thread each (a run is single-threaded numerics, and the
@@ -23,7 +25,7 @@ def dask_client(scheduler: str | None, workers: int) -> Iterator:
 
     if scheduler is not None:
         try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+            client = Client(scheduler, timeout=connect_timeout_s)
         except (OSError, TimeoutError, ValueError) as exc:
             raise UsageError(
                 f"cannot reach the Dask scheduler at {scheduler}: {' '.join(str(exc).split())}"

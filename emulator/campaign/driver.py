@@ -113,6 +113,7 @@ def run_campaign(
     force: bool = False,
     progress: bool = False,
     keep_on_worker: str | None = None,
+    connect_timeout_s: float = 20.0,
     on_record: Callable[[dict[str, Any]], None] | None = None,
 ) -> CampaignSummary:
     """Run every planned run of ``campaign`` that ``out_dir`` does not hold finished; returns the counts."""
@@ -146,7 +147,7 @@ def run_campaign(
         bar = tqdm(total=len(plan), initial=summary.skipped, unit="run", desc=campaign.name)
     try:
         if todo:
-            with dask_client(scheduler, workers) as client:
+            with dask_client(scheduler, workers, connect_timeout_s) as client:
                 _execute(client, campaign, todo, store, table, summary, keep_on_worker, bar, on_record)
     except (KeyboardInterrupt, Interrupted):
         summary.interrupted = True

@@ -30,6 +30,13 @@ def add_arguments(parser) -> None:
         help="worker processes of the local cluster (default 2; ignored with --scheduler)",
     )
     parser.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=20.0,
+        metavar="S",
+        help="how long to wait for the --scheduler to answer (default 20 s)",
+    )
+    parser.add_argument(
         "--force", action="store_true", help="run every run again (clears DIR's results and runs)"
     )
     parser.add_argument(
@@ -86,6 +93,7 @@ def run(args) -> int:
                 force=args.force,
                 progress=not args.quiet and sys.stderr.isatty(),
                 keep_on_worker=args.keep_on_worker,
+                connect_timeout_s=args.connect_timeout,
             )
     except Interrupted as exc:
         sys.stderr.write(
