@@ -20,7 +20,8 @@ def dask_client(
     """``distributed.Client`` for the campaign; the local cluster (when one is made) is closed on exit.
 
     Local workers: ``workers`` processes of one thread each (a run is single-threaded numerics, and the
-    GIL would serialise threads), bound to 127.0.0.1, no dashboard."""
+    GIL would serialise threads); the scheduler, the workers and their HTTP endpoints all listen on
+    free ports of 127.0.0.1 only."""
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -40,7 +41,8 @@ def dask_client(
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",
-        dashboard_address=None,
+        dashboard_address="127.0.0.1:0",
+        worker_dashboard_address="127.0.0.1:0",
         silence_logs=logging.ERROR,
     )
     try:

@@ -121,3 +121,18 @@ def test_a_foreign_non_empty_directory_is_refused_without_force(small_campaign, 
     assert main(["campaign", str(small_campaign), "--out", str(tmp_path / "o")]) == 2
     assert "use --force" in capsys.readouterr().err
     assert (tmp_path / "o" / "notes.txt").read_text() == "mine"
+
+
+@pytest.mark.slow
+def test_lockstep_mode_runs_the_bench_on_a_virtual_bus_with_the_offline_trace(tmp_path, capsys):
+    path = write_campaign(
+        tmp_path / "c.toml", 'controller = ["pi", "hinf"]', duration_s=0.3, extra='mode = "lockstep"'
+    )
+    out = tmp_path / "out"
+    assert main(["campaign", str(path), "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    for row in read_rows(out / "results.csv"):
+        run = out / "runs" / row["run_id"]
+        nodes = {n["name"]: n for n in json.loads((run / "nodes.json").read_text())}
+        assert nodes["plant"]["bus"].startswith(f"virtual:c-{row['run_id']}-") and row["mode"] == "lockstep"
+        local = _offline_trace(capsys, run, tmp_path)
+        assert (run / "trace.csv").read_bytes() == (local / "trace.csv").read_bytes()
