@@ -55,7 +55,8 @@ class MotorSensors:
 
     def sample(self, ia: float, ib: float, ic: float, theta_m: float, omega_m: float) -> MotorSample:
         p = self._p
-        noise = self._rng.standard_normal(4) if (p.current_noise_a or p.speed_noise_rad_s) else None
+        # .tolist(): Python floats, so that a noisy sample is a float in frames and the trace (not np.float64)
+        noise = self._rng.standard_normal(4).tolist() if (p.current_noise_a or p.speed_noise_rad_s) else None
         measured = []
         for k, true in enumerate((ia, ib, ic)):
             value = p.current_gain[k] * true + p.current_offset_a[k]
@@ -86,7 +87,7 @@ class VehicleSensors:
     ) -> VehicleSample:
         p = self._p
         if p.rack_noise_m or p.delta_f_noise_rad:
-            noise = self._rng.standard_normal(2)
+            noise = self._rng.standard_normal(2).tolist()
             rack_x += p.rack_noise_m * noise[0]
             delta_f += p.delta_f_noise_rad * noise[1]
         return VehicleSample(rack_x, delta_f, speed, yaw_rate, y, psi)
