@@ -9,7 +9,7 @@ import pytest
 
 from emulator.campaign.store import RECORD_FILE
 from emulator.cli import main
-from tests.campaign.conftest import read_rows, write_campaign
+from tests.emulator.campaign.conftest import read_rows, write_campaign
 
 
 def _offline_trace(capsys, run_dir, tmp_path):

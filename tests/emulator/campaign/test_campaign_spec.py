@@ -9,7 +9,7 @@ import pytest
 from emulator.campaign import spec
 from emulator.campaign.identity import run_id_of
 from emulator.errors import UsageError
-from tests.campaign.conftest import REPO, write_campaign
+from tests.emulator.campaign.conftest import REPO, write_campaign
 
 
 def test_expansion_is_the_product_with_seeds_and_reaches_into_faults(tmp_path):

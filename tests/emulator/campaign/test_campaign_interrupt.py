@@ -13,7 +13,7 @@ import pytest
 
 from emulator.campaign.store import RECORD_FILE
 from emulator.cli import main
-from tests.campaign.conftest import REPO, read_rows, write_campaign
+from tests.emulator.campaign.conftest import REPO, read_rows, write_campaign
 
 pytestmark = pytest.mark.slow
 N_RUNS = 12

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from emulator.cli import main
-from tests.campaign.conftest import REPO, read_rows, write_campaign
+from tests.emulator.campaign.conftest import REPO, read_rows, write_campaign
 
 pytestmark = pytest.mark.slow
 DASK = Path(sys.executable).with_name("dask")
