@@ -17,6 +17,20 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 
+#: docs/results/ figures that another script writes (scripts/make_sweep_results.py): kept
+KEEP_FIGURES = ("fault_time_sweep.png",)
+SWEEP_BEGIN, SWEEP_END = "<!-- fault-time-sweep:begin -->", "<!-- fault-time-sweep:end -->"
+
+
+def keep_sweep_section(path: Path, old_text: str) -> None:
+    """Append the fault-time sweep's section of the previous results.md (make_sweep_results.py's) again."""
+    if SWEEP_BEGIN in old_text and SWEEP_END in old_text:
+        section = old_text[old_text.index(SWEEP_BEGIN) : old_text.index(SWEEP_END) + len(SWEEP_END)]
+        path.write_text(
+            path.read_text(encoding="utf-8").rstrip("\n") + "\n\n" + section + "\n", encoding="utf-8"
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     from emulator.paper.pipeline import run_paper
     from emulator.paper.runs import BenchChoice
@@ -32,8 +46,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     docs = REPO / "docs"
+    saved_text = (docs / "results.md").read_text(encoding="utf-8") if (docs / "results.md").exists() else ""
     for old in (docs / "results").glob("*.png"):
-        old.unlink()
+        if old.name not in KEEP_FIGURES:
+            old.unlink()
     command = "python scripts/make_results.py " + " ".join(
         map(shlex.quote, argv if argv is not None else sys.argv[1:])
     )
@@ -46,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         path = write_outputs(Path(args.work), docs, "results/", command)
         (docs / "report.md").replace(docs / "results.md")
+        keep_sweep_section(docs / "results.md", saved_text)
         print(f"rewrote {docs / 'results.md'} from {args.work}/results.json")
         return 0
     path = run_paper(
@@ -59,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         command=command.strip(),
     )
     (docs / "report.md").replace(docs / "results.md")
+    keep_sweep_section(docs / "results.md", saved_text)
     print(f"wrote {docs / 'results.md'} and {docs / 'results'}/*.png (from {path.parent})")
     return 0
 
