@@ -120,14 +120,17 @@ def run_campaign(
     from emulator.campaign.cluster import dask_client
 
     start = time.time()
+    if campaign.one_at_a_time:
+        if scheduler is not None:
+            raise UsageError(f"{campaign.name}: runs on bus {campaign.bus} / clock {campaign.clock} go one at a "
+                             "time on this machine; --scheduler cannot be used")  # fmt: skip
+        workers = 1
     plan = expand(campaign)
     prepare_out_dir(out_dir, force)
     if campaign.source and Path(campaign.source).is_file():
         shutil.copyfile(campaign.source, out_dir / CAMPAIGN_COPY)
-    else:
-        (out_dir / CAMPAIGN_COPY).write_text(
-            f"# {campaign.name}: built in code\nname = {campaign.name!r}\n", encoding="utf-8"
-        )
+    else:  # built in code (sbw-hil paper): the same campaign as a file, rerunnable with sbw-hil campaign
+        (out_dir / CAMPAIGN_COPY).write_text(campaign.to_toml(), encoding="utf-8")
     store = RunStore(out_dir / "runs")
     store.clear_incoming()
     table = _Table(campaign, plan, out_dir)

@@ -5,7 +5,9 @@ A campaign file holds
 - ``base``: a scenario file, relative to the campaign file, else to the repository, else to the
   working directory;
 - ``mode``: ``"offline"`` (default; ``sbw-hil offline``: the same nodes and trace, no bus) or
-  ``"lockstep"`` (every node a thread on a python-can bus of its own, ``bus``, default ``"virtual"``);
+  ``"lockstep"`` (every node a thread on a python-can bus of its own, ``bus``, default ``"virtual"``; on
+  socketcan or udp_multicast every node its own process, one run at a time); ``clock = "realtime"``
+  (lockstep mode only) runs the bench on the realtime clock instead;
 - ``seeds``: a list of ints (default: the base scenario's seed); every grid point runs once per seed;
 - ``seed_spread`` (default false): when true a seed also draws the sensor noise and the motor parameter
   spread of :mod:`emulator.campaign.seeding` (what ``sbw-hil paper`` does), not only the noise sequence;
@@ -36,7 +38,20 @@ from emulator.errors import UsageError
 
 REPO = Path(__file__).resolve().parents[2]
 MODES = ("offline", "lockstep")
-TOP_KEYS = {"name", "description", "base", "mode", "seeds", "seed_spread", "bus", "set", "grid", "part"}
+TOP_KEYS = {
+    "name",
+    "description",
+    "base",
+    "mode",
+    "seeds",
+    "seed_spread",
+    "bus",
+    "clock",
+    "set",
+    "grid",
+    "part",
+}
+CLOCKS = ("lockstep", "realtime")
 PART_KEYS = {"name", "base", "set", "grid"}
 
 
@@ -61,6 +76,39 @@ class Campaign:
     seed_spread: bool = False
     source: str = ""
     description: str = ""
+
+    @property
+    def one_at_a_time(self) -> bool:
+        """A shared bus (socketcan, udp_multicast: every run would speak on the same interface) or the
+        realtime clock (runs would steal each other's deadlines): one run at a time."""
+        from emulator.runner import busspec
+
+        return self.mode == "lockstep" and (busspec.parse(self.bus).multiprocess or self.clock == "realtime")
+
+    def to_toml(self) -> str:
+        """This campaign as a CAMPAIGN.toml (absolute base paths): what ``DIR/campaign.toml`` holds."""
+        import tomli_w
+
+        doc: dict[str, Any] = {
+            "name": self.name,
+            "mode": self.mode,
+            "bus": self.bus,
+            "seed_spread": self.seed_spread,
+        }
+        if self.seeds is not None:
+            doc["seeds"] = list(self.seeds)
+        if self.clock != "lockstep":
+            doc["clock"] = self.clock
+        doc["part"] = [
+            {
+                "name": p.name,
+                "base": str(p.base),
+                "set": dict(p.fixed),
+                "grid": {k: list(v) for k, v in p.grid},
+            }
+            for p in self.parts
+        ]
+        return tomli_w.dumps(doc)
 
     @property
     def grid_keys(self) -> list[str]:
@@ -137,6 +185,11 @@ def parse(raw: dict[str, Any], source: Path) -> Campaign:
     seed_spread = raw.get("seed_spread", False)
     if not isinstance(seed_spread, bool):
         raise UsageError(f"seed_spread must be true or false, got {seed_spread!r}")
+    clock = raw.get("clock", "lockstep")
+    if clock not in CLOCKS or (clock == "realtime" and mode != "lockstep"):
+        raise UsageError(
+            f"clock = {clock!r} is not allowed; allowed: lockstep, or realtime with mode = 'lockstep'"
+        )
     bus = raw.get("bus", "virtual")
     if not isinstance(bus, str):
         raise UsageError(f"bus must be a bus SPEC string, got {bus!r}")
@@ -180,6 +233,7 @@ def parse(raw: dict[str, Any], source: Path) -> Campaign:
         seeds=_seeds(raw.get("seeds")),
         mode=mode,
         bus=bus,
+        clock=clock,
         seed_spread=seed_spread,
         source=str(source),
         description=str(raw.get("description", "")),

@@ -45,13 +45,6 @@ class BenchChoice:
             return "offline (`sbw-hil offline`: the same nodes and tick order, no bus)"
         return f"bench on bus `{self.bus}`, clock `{self.clock}`"
 
-    @property
-    def one_at_a_time(self) -> bool:
-        """A shared bus (socketcan, udp_multicast) or the realtime clock: one run at a time."""
-        from emulator.runner import busspec
-
-        return self.mode != "offline" and (busspec.parse(self.bus).multiprocess or self.clock == "realtime")
-
 
 def case_settings(case: Case, duration_s: float | None = None) -> list[tuple[str, Any]]:
     """The case as dotted campaign settings: its overrides, its faulted switch, the smoke duration."""
@@ -162,8 +155,8 @@ def run_all(
     from emulator.campaign.store import RunStore
 
     campaign = paper_campaign(cases, seeds, choice, smoke)
-    if choice.one_at_a_time:
-        workers, scheduler = 1, None
+    if campaign.one_at_a_time:
+        scheduler = None
     run_campaign(campaign, out_dir, scheduler=scheduler, workers=workers, progress=progress)
     store = RunStore(out_dir / "runs")
     plan = campaign_spec.expand(campaign)

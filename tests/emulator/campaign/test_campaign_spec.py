@@ -108,3 +108,16 @@ def test_every_campaign_in_the_folder_loads():
     assert {f.name for f in files} >= {"paper.toml", "detection.toml", "fault_time_sweep.toml"}
     for path in files:
         assert spec.expand(spec.load(Path(path)))
+
+
+def test_a_campaign_built_in_code_round_trips_through_its_toml(tmp_path):
+    from emulator.paper.experiments import cases
+    from emulator.paper.runs import BenchChoice, paper_campaign
+
+    for choice in (BenchChoice(), BenchChoice(clock="realtime"), BenchChoice(mode="offline", bus=None)):
+        camp = paper_campaign(cases()[:6], [1, 2], choice, smoke=True)
+        path = tmp_path / "c.toml"
+        path.write_text(camp.to_toml(), encoding="utf-8")
+        again = spec.load(path)
+        assert [r.run_id for r in spec.expand(again)] == [r.run_id for r in spec.expand(camp)]
+        assert again.one_at_a_time == camp.one_at_a_time == (choice.clock == "realtime")
