@@ -55,16 +55,18 @@ def one_line(exc: BaseException) -> str:
 
 def _run_offline(task: RunTask, out: Path) -> list[dict]:
     from emulator.runner.offline import OfflineBench
+    from emulator.runner.records import offline_records
 
     start = time.time()
     bench = OfflineBench(task.scenario, out)
     bench.run()
-    return bench.node_records(start, time.time())
+    return [record.as_json() for record in offline_records(bench, start, time.time())]
 
 
 def _run_lockstep(task: RunTask, out: Path) -> list[dict]:
     from emulator.runner import busspec
-    from emulator.runner.bench import run_processes, run_threads
+    from emulator.runner.processes import run_processes
+    from emulator.runner.threads import run_threads
 
     bus = busspec.parse(task.bus)
     if bus.interface == "virtual":

@@ -17,6 +17,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from emulator.report import write_report
     from emulator.runner.offline import OfflineBench
+    from emulator.runner.records import offline_records
 
     scen = load_scenario(args.scenario, args.overrides)
     out = run_dir_for(args, scen)
@@ -24,7 +25,7 @@ def run(args) -> int:
     bench = OfflineBench(scen, out)
     bench.run(progress=not args.quiet and sys.stderr.isatty())
     end = time.time()
-    write_nodes(out, bench.node_records(start, end))
+    write_nodes(out, [record.as_json() for record in offline_records(bench, start, end)])
     write_report(out, figures=not args.no_figures)
     if not args.quiet:
         print(f"run directory: {out}")
