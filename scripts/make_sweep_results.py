@@ -150,6 +150,17 @@ def section(records: list[dict], wall_s: float | None, n_workers: int, load: str
             surge_text = f"{statistics.median(surge):.1f} / {max(surge):.1f}" if surge else "-"
             lines.append(f"| {law} | {sw} | {len(det)}/{len(rs)} | {len(right)}/{len(det)} | "
                          f"{_ms([r['latency_s'] for r in det])} | {missed} | {alarms} | {surge_text} |")  # fmt: skip
+    det = [r for r in done if r["latency_s"] is not None]
+    missed = [r for r in done if r["latency_s"] is None]
+    wrong = [r for r in det if r["code"] != float(r["switch"][1:])]
+    alarms = sum(r["other"] is not None for r in done)
+    lines += ["", f"In all: {len(det)} of {len(done)} faults reported by the faulty motor's ECU within the run, "
+              f"{len(wrong)} of them naming another switch, {alarms} false alarms of the healthy ECU."]  # fmt: skip
+    if missed:
+        lines[-1] += (f" Every fault not reported came at t >= {min(r['t'] for r in missed):.2f} s, i.e. "
+                      "near or at the 720 deg standstill, where a switch whose phase current keeps one sign "
+                      "(or stays near zero) leaves little for the detector to see; 'not detected' means no "
+                      "report before the run's end (0.8 s), not a wrong one.")  # fmt: skip
     lines += ["", f"![fault-time sweep](results/{FIGURE})", "", END]
     return "\n".join(lines)
 

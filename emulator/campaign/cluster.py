@@ -43,7 +43,7 @@ def dask_client(
         host="127.0.0.1",
         dashboard_address="127.0.0.1:0",
         worker_dashboard_address="127.0.0.1:0",
-        silence_logs=logging.ERROR,
+        silence_logs=logging.CRITICAL,  # shutdown races (a heartbeat to a closed scheduler) are not the user's business
     )
     try:
         client = Client(cluster)
