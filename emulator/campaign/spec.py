@@ -26,15 +26,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
-
 from emulator import scenario as scenario_mod
 from emulator.campaign.identity import run_id_of
 from emulator.campaign.keys import set_key
 from emulator.errors import UsageError
+from emulator.scenario import tomllib  # tomllib, or tomli on Python 3.10
 
 REPO = Path(__file__).resolve().parents[2]
 MODES = ("offline", "lockstep")
