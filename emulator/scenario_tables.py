@@ -75,6 +75,7 @@ class BenchConfig:
     """`[bench]`: how the bench runs the nodes."""
 
     lockstep_timeout_s: float = 0.5  #: wall time a lockstep node waits for a frame before holding it
+    max_duration_s: float = 3600.0  #: the longest duration_s accepted, s (a typo such as 1e9 is refused)
 
 
 @dataclass(frozen=True)

@@ -116,7 +116,9 @@ def _ms(values: list[float]) -> str:
     return f"{statistics.median(values) * 1e3:.0f} / {max(values) * 1e3:.0f}" if values else "-"
 
 
-def section(records: list[dict], wall_s: float | None, n_workers: int, load: str | None) -> str:
+def section(
+    records: list[dict], wall_s: float | None, n_workers: int, load: str | None, note: str = ""
+) -> str:
     done = [r for r in records if r["status"] == "done"]
     failed = [r for r in records if r["status"] != "done"]
     lines = [BEGIN, "## Fault-time sweep", "",
@@ -130,6 +132,7 @@ def section(records: list[dict], wall_s: float | None, n_workers: int, load: str
              f"--workers {n_workers}`, then `python scripts/make_sweep_results.py`"
              + (f"; campaign wall time {wall_s:.0f} s on {n_workers} local workers" if wall_s else "")
              + (f" (1-min load average {load} from the other work on the machine)" if load else ""),
+             *([f"- {note}"] if note else []),
              f"- {len(done)} runs done, {len(failed)} failed"
              + (f" (first: {failed[0]['reason']})" if failed else ""),
              "- detected = the faulty motor's ECU reported a fault code; right = it named the opened switch; "
@@ -171,13 +174,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--wall-s", type=float, help="the campaign's wall time, for the text")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--load", help="the load average during the campaign, for the text")
+    parser.add_argument(
+        "--note", default="", help="one more line for the text (e.g. which code ran the runs)"
+    )
     args = parser.parse_args(argv)
     records = collect(Path(args.dir))
     docs = REPO / "docs"
     (docs / "results").mkdir(exist_ok=True)
     figure(records, docs / "results" / FIGURE)
     text = (docs / "results.md").read_text(encoding="utf-8") if (docs / "results.md").exists() else ""
-    new = section(records, args.wall_s, args.workers, args.load)
+    new = section(records, args.wall_s, args.workers, args.load, args.note)
     if BEGIN in text and END in text:
         text = text[: text.index(BEGIN)] + new + text[text.index(END) + len(END) :]
     else:

@@ -96,6 +96,7 @@ def execute(task: RunTask) -> dict[str, Any]:
     import json
 
     from emulator.campaign.measures import detection_of
+    from emulator.outcome import from_nodes
     from emulator.report import write_report
 
     started = time.time()
@@ -130,7 +131,7 @@ def execute(task: RunTask) -> dict[str, Any]:
         except EOFError:  # numba's on-disk cache read while another process rewrites it: once more
             nodes = run(task, out)
         (out / "nodes.json").write_text(json.dumps(nodes, indent=2) + "\n", encoding="utf-8")
-        metrics = write_report(out, figures=False)
+        metrics = write_report(out, figures=False, outcome=from_nodes(nodes, task.scenario.n_ticks))
         outcome["metrics"] = metrics
         outcome["measures"] = {"detection": detection_of(nodes, task.scenario.data)}
         reason = _failure(nodes, metrics)

@@ -20,6 +20,8 @@ from pathlib import Path
 from emulator.errors import UsageError
 from emulator.protocol.bench import FAULTABLE_NODES
 from emulator.runner.busspec import BusSpec
+from emulator.runner.interrupt import Interrupt, Interrupted
+from emulator.runner.progress import Progress
 from emulator.runner.records import NodeRecord
 from emulator.runner.segments import process_segments
 from emulator.scenario import Scenario
@@ -103,7 +105,13 @@ def _extra_arguments(name: str, procs: dict, segments: dict[str, BusSpec]) -> li
 
 
 def run_processes(
-    scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path, progress: bool = False
+    scenario: Scenario,
+    bus: BusSpec,
+    realtime: bool,
+    out_dir: Path,
+    progress: bool = False,
+    *,
+    interrupt: Interrupt | None = None,
 ) -> list[NodeRecord]:
     """Every node its own OS process (`sbw-hil node NAME`); nodes.json from each node's own stats file.
 
@@ -111,7 +119,8 @@ def run_processes(
     ECUs, the supervisor and the injector together (each imports numpy and cantools: in parallel that
     takes half the time on two cores), then the plant, whose handshake holds tick 0 until every node has
     answered on the bus. A victim of a frame-fault rule runs on its own segment (`process_segments`)
-    and the injector process gateways it to the bus."""
+    and the injector process gateways it to the bus. When `interrupt` is set (a signal), every node gets
+    SIGTERM (`_terminate_all`) and the records are collected as after a normal end."""
     (out_dir / "nodes").mkdir(parents=True, exist_ok=True)
     scenario_path = out_dir / "scenario.toml"
     segments = process_segments(scenario, bus)
@@ -131,16 +140,18 @@ def run_processes(
 
     try:
         start("recorder")
-        _await_ready(["recorder"], procs)
+        _await_ready(["recorder"], procs, interrupt)
         for name in PARALLEL_NODES:
             start(name)
-        _await_ready(list(PARALLEL_NODES), procs)
+        _await_ready(list(PARALLEL_NODES), procs, interrupt)
         start("plant")
-        _await_ready(["plant"], procs)
-        _wait_plant(procs["plant"], out_dir / "trace.csv", scenario.n_ticks, progress)
+        _await_ready(["plant"], procs, interrupt)
+        _wait_plant(procs["plant"], out_dir / "trace.csv", scenario, progress, interrupt)
         for name in PARALLEL_NODES:
             _stop_after_the_plant(procs[name])
         _stop_after_the_plant(procs["recorder"])
+    except Interrupted:
+        _terminate_all(procs)
     finally:
         for proc in procs.values():
             if proc.poll() is None:
@@ -162,7 +173,28 @@ def run_processes(
     return [records[n] for n in NODE_ORDER]
 
 
-def _await_ready(names: list[str], procs: dict[str, subprocess.Popen]) -> None:
+def _terminate_all(procs: dict[str, subprocess.Popen]) -> None:
+    """An interrupted run: SIGTERM to every node's process group (each closes its files and writes its
+    counters), the plant first so the others see its stopping tick; SIGKILL for one that does not end."""
+    order = sorted(procs, key=lambda n: n != "plant")
+    for name in order:
+        if procs[name].poll() is None:
+            try:
+                os.killpg(procs[name].pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+    for name in order:
+        _wait_or_kill(procs[name], NON_CLOCK_WAIT_S)
+
+
+def _check_interrupt(interrupt: Interrupt | None) -> None:
+    if interrupt is not None and interrupt.is_set():
+        raise Interrupted()
+
+
+def _await_ready(
+    names: list[str], procs: dict[str, subprocess.Popen], interrupt: Interrupt | None = None
+) -> None:
     """Wait until every named child printed `ready` (its bus is open), all at once; then drain each
     child's stdout for good so it never blocks on a full pipe."""
     answers: dict[str, str] = {}
@@ -181,6 +213,7 @@ def _await_ready(names: list[str], procs: dict[str, subprocess.Popen]) -> None:
     for name, reader in readers.items():
         while reader.is_alive() and name not in answers and time.monotonic() < deadline:
             reader.join(0.05)
+            _check_interrupt(interrupt)
         if answers.get(name) != "ready":
             raise UsageError(
                 f"node {name} did not start (exit status {procs[name].poll()}, "
@@ -188,19 +221,22 @@ def _await_ready(names: list[str], procs: dict[str, subprocess.Popen]) -> None:
             )
 
 
-def _wait_plant(proc: subprocess.Popen, trace_path: Path, n_ticks: int, progress: bool) -> None:
-    """Wait for the plant process; with `progress`, a bar from the trace rows it has written."""
-    if not progress:
-        proc.wait()
-        return
-    from tqdm import tqdm
-
-    with tqdm(total=n_ticks, unit="tick", desc="bench", leave=False, file=sys.stderr) as bar:
+def _wait_plant(
+    proc: subprocess.Popen, trace_path: Path, scenario: Scenario, progress: bool, interrupt: Interrupt | None
+) -> None:
+    """Wait for the plant process, showing progress from the trace rows it has written."""
+    bar = Progress(scenario.n_ticks, scenario.tick_s, enabled=progress)
+    try:
         while proc.poll() is None:
-            time.sleep(0.2)
-            rows = _count_lines(trace_path) - 1
-            if rows > bar.n:
-                bar.update(min(rows, n_ticks) - bar.n)
+            try:
+                proc.wait(timeout=0.2)
+            except subprocess.TimeoutExpired:
+                pass
+            _check_interrupt(interrupt)
+            if bar.due():
+                bar.update(_count_lines(trace_path) - 1)
+    finally:
+        bar.close()
 
 
 def _count_lines(path: Path) -> int:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import sys
 import threading
 import time
 from pathlib import Path
@@ -11,6 +10,8 @@ from pathlib import Path
 from emulator.errors import UsageError
 from emulator.protocol.bench import HELLO_OF
 from emulator.runner.busspec import BusSpec
+from emulator.runner.interrupt import Interrupt
+from emulator.runner.progress import Progress
 from emulator.runner.records import NodeRecord, host_stats
 from emulator.runner.segments import segment_channel, segment_nodes
 from emulator.scenario import Scenario
@@ -44,13 +45,15 @@ def run_threads(
     *,
     logic_factories: dict | None = None,
     external: tuple[str, ...] = (),
+    interrupt: Interrupt | None = None,
 ) -> list[NodeRecord]:
     """Every node a thread of this process. `logic_factories` (node name -> callable(scenario, proto,
     control) -> NodeLogic) replaces a node's logic with the user's own; `external` nodes are not started
-    here (the user runs them on the same bus and they answer the plant's handshake themselves)."""
+    here (the user runs them on the same bus and they answer the plant's handshake themselves).
+    `interrupt` (set by a signal) stops every node as at the end of a run: files closed, records returned."""
     bench = _ThreadBench(scenario, bus, realtime, out_dir, logic_factories or {}, external)
     try:
-        bench.run(progress)
+        bench.run(progress, interrupt)
     finally:
         bench.close()
     return bench.records()
@@ -151,7 +154,7 @@ class _ThreadBench:
 
         return threading.Thread(target=body, name=name, daemon=True)
 
-    def run(self, progress: bool) -> None:
+    def run(self, progress: bool, interrupt: Interrupt | None = None) -> None:
         recorder_thread = self._thread("recorder", self.recorder.run)
         others = [self._thread(name, host.run) for name, host in self.hosts.items()]
         if self.gateway is not None:
@@ -161,7 +164,7 @@ class _ThreadBench:
             th.start()
         plant_thread.start()
         try:
-            _wait_with_progress(plant_thread, self.plant_logic, self.scenario.n_ticks, progress)
+            _wait_with_progress(plant_thread, self.plant_logic, self.scenario, progress, interrupt, self.stop)
         except KeyboardInterrupt:
             self.stop.set()
             plant_thread.join()
@@ -209,18 +212,20 @@ class _ThreadBench:
         )
 
 
-def _wait_with_progress(thread: threading.Thread, plant_logic, n_ticks: int, progress: bool) -> None:
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=n_ticks, unit="tick", desc="bench", leave=False, file=sys.stderr)
-    done = 0
-    while thread.is_alive():
-        thread.join(timeout=0.2)
-        if bar is not None:
-            now = min(n_ticks, plant_logic.ticks_done)
-            bar.update(now - done)
-            done = now
-    if bar is not None:
+def _wait_with_progress(
+    thread: threading.Thread,
+    plant_logic,
+    scenario: Scenario,
+    progress: bool,
+    interrupt: Interrupt | None,
+    stop: threading.Event,
+) -> None:
+    bar = Progress(scenario.n_ticks, scenario.tick_s, enabled=progress)
+    try:
+        while thread.is_alive():
+            thread.join(timeout=0.2)
+            if interrupt is not None and interrupt.is_set():
+                stop.set()  # the plant ends its loop and closes the trace; the others see the stop too
+            bar.update(plant_logic.ticks_done)
+    finally:
         bar.close()

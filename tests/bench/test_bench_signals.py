@@ -23,6 +23,7 @@ def test_clip_all_saturates_python_and_numpy_floats_and_replaces_non_finite():
             "OmegaM": math.inf,
             "ThetaM": 1.0,
             "Vdc": 150.0,
+            "DriverFault": 0,
         },
     )
     assert values["Ia"] == 327.67 and values["Ib"] == -327.68 and values["Ic"] == 0.0
