@@ -26,7 +26,16 @@ def add_arguments(parser) -> None:
         "--smoke", action="store_true", help="one seed, shortened durations (a check, not a result)"
     )
     parser.add_argument(
-        "--jobs", type=int, default=2, metavar="N", help="runs in parallel processes (default 2)"
+        "--jobs",
+        type=int,
+        default=2,
+        metavar="N",
+        help="worker processes of the local Dask cluster the runs go to (default 2)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on an existing Dask scheduler (tcp://HOST:PORT) instead of a local cluster",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -53,6 +62,7 @@ def run(args) -> int:
         smoke=args.smoke,
         jobs=args.jobs,
         progress=not args.quiet and sys.stderr.isatty(),
+        scheduler=args.scheduler,
     )
     if not args.quiet:
         print(f"report: {path}")

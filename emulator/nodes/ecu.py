@@ -10,6 +10,9 @@ Behaviour on loss (stated once, here):
 - peer status: the last valid peer current is held for `peer_timeout_ticks`; after that the coupling is
   disabled (its output decays) and State says degraded;
 - sensor frame: the last sample is held (counted); the current loop runs on it.
+Overcurrent: the gate driver's fault line (`PLANT_Mx_Sense.DriverFault`, its hardware trip latched the
+gates off) makes the ECU report FaultCode `overcurrent` and keep its own gates off; the supervisor treats
+it as any motor fault (hands the load to the other motor, or safe stop when both are faulty).
 Two rates (docs/design.md): with `io_per_tick` N > 1 the host calls `io_step(j)` once per io period j
 instead of `step(k)`: the sense frame tagged j, FOC, the current law and the detector on every io sample,
 one duty frame tagged j; at the first io sample of tick k (j = k N) first the CAN-cycle part (command and
@@ -48,6 +51,8 @@ class EcuState(IntEnum):
 
 
 COUPLING_CODES = {"none": 0, "pid": 1, "fuzzy-pid": 2}
+#: ECUx_Status.FaultCode values this module sets itself (the DBC value table names them)
+FAULT_OVERCURRENT = 11
 FAULT_SUPERVISOR_LOST = 13
 
 
@@ -127,6 +132,8 @@ class EcuLogic(NodeLogic):
         theta_e = float(s["ThetaE"])
         omega_e = float(s["OmegaM"]) * self.pole_pairs
 
+        if int(s.get("DriverFault", 0)) and self.fault_code != FAULT_OVERCURRENT:
+            self.fault_code, self.fault_tick = FAULT_OVERCURRENT, k
         gates_on, iq_demand, coupling_on = self._decide()
         id_meas, iq_meas = park(*clarke(ia, ib, ic), theta_e)
         comp = self.coupling.step(iq_meas, self.peer_iq, coupling_on)
@@ -199,6 +206,9 @@ class EcuLogic(NodeLogic):
             return False, 0.0, False
         mode = int(self.cmd["Mode"])
         demand = float(self.cmd[f"IqDemand{self.index}"])
+        if self.fault_code == FAULT_OVERCURRENT:  # the driver has latched the gates off: so does the ECU
+            self.state = EcuState.FAULT
+            return False, 0.0, False
         if mode == Mode.SAFE_STOP:
             self.state = EcuState.GATES_OFF
             return False, 0.0, False

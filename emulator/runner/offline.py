@@ -29,6 +29,8 @@ from emulator.nodes.held_frames import HeldFrames
 from emulator.nodes.wire_faults import WireFaults
 from emulator.protocol.bench import BENCH_RUNNING, BENCH_STOPPING, bench_tick_signals
 from emulator.protocol.candump import format_line
+from emulator.runner.interrupt import Interrupt
+from emulator.runner.progress import Progress
 from emulator.scenario import Scenario
 
 LOG_EPOCH_S = 1.7e9  # can.log timestamps of an offline run: this epoch + bench time
@@ -155,26 +157,33 @@ class OfflineBench:
             if j > k * n_io:
                 self._send(self.plant.io_sample(j), k, stamp_s)
             self.plant.io_advance(j)
+            if self.plant.end_reason is not None:
+                return
             for _, logic in running:
                 self._send(logic.io_step(j), k, stamp_s)
             if j == k * n_io and self._runs("supervisor", self.nodes["supervisor"], k):
                 self._send(self.nodes["supervisor"].step(k), k)
 
-    def run(self, progress: bool = False) -> dict:
+    def run(self, progress: bool = False, interrupt: Interrupt | None = None) -> dict:
+        """Every tick, or until `interrupt` is set or the plant ends the run (`plant.end_reason`); the
+        trace and can.log are closed in every case."""
         from emulator.runner.realtime import paused_gc
 
-        with paused_gc():
-            return self._run(progress)
+        try:
+            with paused_gc():
+                return self._run(progress, interrupt)
+        finally:
+            self.plant.close()
+            if self._log is not None:
+                self._log.close()
 
-    def _run(self, progress: bool) -> dict:
+    def _run(self, progress: bool, interrupt: Interrupt | None) -> dict:
         n = self.scenario.n_ticks
         self._send(self.injector.on_handshake(), 0)
-        bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=n, unit="tick", desc="offline", leave=False)
+        bar = Progress(n, self.scenario.tick_s, enabled=progress, label="offline")
         for k in range(n + 1):
+            if (interrupt is not None and interrupt.is_set()) or self.plant.end_reason is not None:
+                break
             self.control.tick = k
             self._release_held(k)
             frames = self.plant.publish(k)
@@ -185,15 +194,16 @@ class OfflineBench:
             self.injector.on_bench_tick(k)
             if self.io_per_tick > 1:
                 self._run_io_periods(k)
+                if self.plant.end_reason is not None:
+                    break
             else:
                 self.plant.advance(k)
+                if self.plant.end_reason is not None:
+                    break
                 for name, logic in self.nodes.items():
                     if self._runs(name, logic, k):
                         self._send(logic.step(k), k)
-            if bar is not None and k % 100 == 0:
-                bar.update(100)
-        if bar is not None:
-            bar.close()
-        if self._log is not None:
-            self._log.close()
+            if k % 100 == 0:
+                bar.update(k)
+        bar.close()
         return {"frames": self.frames}

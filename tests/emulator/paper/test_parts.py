@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from emulator.campaign.seeding import SPREAD
 from emulator.paper.claims import Comparison
 from emulator.paper.experiments import EXPERIMENTS, PAPER_SYNC, Case, cases
 from emulator.paper.runs import build_scenario
-from emulator.paper.seeds import SPREAD
 from emulator.paper.tables import Stat, cell
 from tests.cli import sbw
 
