@@ -2,8 +2,8 @@
 `ecu.current_loop_hz` on the io segment.
 
 The golden hash below is the demo's trace.csv (0.45 s: load step, gate fault at 0.4 s and its detection)
-from the single-rate bench as it was before two rates existed (commit a8368d7: main with the fast frame path
-and the physical-time detector merged); regenerate it only on purpose (a change that is meant to move the
+from the single-rate bench as it was before two rates existed (main at aa4867a: the detector rework, the overcurrent
+trip and its oc_trip column merged; the fast frame path's branch gives the same bytes); regenerate it only on purpose (a change that is meant to move the
 single-rate results), with
     sbw-hil offline scenarios/demo.toml --set duration_s=0.45 --out DIR && sha256sum DIR/trace.csv
 """
@@ -22,7 +22,7 @@ from emulator.metrics import read_trace
 from emulator.protocol import Protocol, parse_line
 from tests.bench.conftest import REPO
 
-SINGLE_RATE_DEMO_0_45S_SHA256 = "35c4ad67c75df1ea59465fbdff48cffe46f39a66d45056f73d2d81a4d25dd37d"
+SINGLE_RATE_DEMO_0_45S_SHA256 = "cd27671c7259e525224f5069e0d49d0c34a3e3cf29989c46abcc16bfe5ba321f"
 DEMO = str(REPO / "scenarios" / "demo.toml")
 E3 = str(REPO / "scenarios" / "paper" / "e3_fault_early.toml")
 
