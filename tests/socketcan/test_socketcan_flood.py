@@ -14,7 +14,10 @@ import pytest
 from socketcan_bench_support import RunDir, sbw
 
 TICKS = 250
-OVERRIDES = ["--set", f"duration_s={TICKS / 1000}"]
+# the lockstep wait's wall-time safety timeout, for both runs: under TCG with the flood's sender and the
+# recorder busy, a node can be descheduled for longer than the default 0.5 s, and a timeout (a held frame)
+# is the one thing that may change a lockstep trace; it never fires in a healthy run
+OVERRIDES = ["--set", f"duration_s={TICKS / 1000}", "--set", "bench.lockstep_timeout_s=10"]
 FLOOD = ["cangen", "-e", "-g", "0.1", "-I", "r", "-L", "r", "-D", "r", "-i"]
 
 
@@ -62,7 +65,11 @@ def flooded_and_virtual(vcan_channel, tmp_path_factory):
 
 def test_the_flooded_run_finishes_with_the_unflooded_trace(flooded_and_virtual):
     flooded, virtual = flooded_and_virtual
-    assert flooded.nodes()["plant"]["trace_rows"] == TICKS
+    nodes = flooded.nodes()
+    assert nodes["plant"]["trace_rows"] == TICKS
+    assert {n: nodes[n]["late_or_missing"] for n in ("plant", "ecu1", "ecu2", "supervisor")} == dict.fromkeys(
+        ("plant", "ecu1", "ecu2", "supervisor"), {}
+    )
     assert (flooded.path / "trace.csv").read_bytes() == (virtual.path / "trace.csv").read_bytes()
 
 
@@ -73,5 +80,7 @@ def test_the_foreign_frames_are_in_can_log_and_never_reached_a_node(flooded_and_
     assert len(extended) > 10 * TICKS  # the flood ran while the bench did
     assert nodes["recorder"]["foreign_frames"] >= len(extended)
     for name in ("plant", "ecu1", "ecu2", "supervisor", "injector"):
-        assert nodes[name]["unknown_id"] == 0, name  # the kernel filters kept them out
+        # the kernel filters kept them out; python-can sets a socket's filters just after binding it, so a
+        # frame or two of the flood can get in before (counted and ignored, never used)
+        assert nodes[name]["unknown_id"] <= 3, name
         assert nodes[name]["handler_errors"] == 0, name
