@@ -124,11 +124,12 @@ class _SegmentGateway:
 
     FORWARD_END_TIMEOUT_S = 5.0
 
-    def __init__(self, proto, scenario: Scenario, main_spec, segments: dict, n_ticks: int, bench_ids) -> None:
+    def __init__(self, proto, scenario: Scenario, main_spec, segments: dict, n_ticks: int) -> None:
         from emulator.nodes.gateway import Gateway
 
         self.n_ticks = n_ticks
         specs = [main_spec, *segments.values()]
+        bench_ids = [m.frame_id for m in proto.specs()]
         # unfiltered: a gateway forwards every frame between a segment and the bus
         opened = [spec.open(bench_ids=bench_ids) for spec in specs]
         self.buses = [
@@ -171,13 +172,7 @@ def _process_usage() -> dict:
 
 
 def run(args) -> int:
-    from emulator.nodes.factory import build_logic
-    from emulator.protocol import Protocol
     from emulator.runner import busspec
-    from emulator.runner.host import node_receive_ids, plant_receive_ids
-    from emulator.runner.processes import ProcessNodeControl
-    from emulator.runner.realtime import paused_gc
-    from emulator.runner.records import host_stats, write_lateness
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec = busspec.parse(args.bus)
@@ -192,91 +187,28 @@ def run(args) -> int:
 
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, on_signal)
-    realtime = scen.clock == "realtime"
-    timeout = scen.bench.lockstep_timeout_s
-    start = time.time()
+    from emulator.protocol import Protocol
+
+    stats: dict = {"start_time": time.time()}
     proto = Protocol.load()
     bench_ids = [m.frame_id for m in proto.specs()]
-    bus = None
-    stats: dict = {"start_time": start}
+    opened: list = []
+
+    def open_bus(receive_ids=None):
+        """The node's bus; `receive_ids`: the frame IDs its logic consumes (None: every frame)."""
+        bus = spec.open(receive_ids=receive_ids, bench_ids=bench_ids)
+        opened.append(bus)
+        return bus
+
     try:
         if args.name == "recorder":
-            from emulator.nodes.recorder import Recorder, bench_end_detector
-
-            bus = spec.open(bench_ids=bench_ids)  # no filter: the recorder logs every frame, foreign ones too
-            stats["nice"] = _lower_priority(RECORDER_NICE)
-            recorder = Recorder(
-                bus,
-                out / "can.log",
-                channel_name=spec.channel,
-                stop_event=stop,
-                end_of_run=bench_end_detector(proto),
-                known_ids=frozenset(bench_ids),
-            )
-            _announce(args)
-            recorder.run()
-            stats.update(recorder.stats())
+            stats.update(_run_recorder(args, spec, proto, open_bus, out, stop))
         elif args.name == "plant":
-            from emulator.runner.clock import PlantHost
-
-            expected = [n.strip() for n in args.expect.split(",") if n.strip()]
-            for n in expected:
-                if n not in HELLO_OF:
-                    raise UsageError(f"--expect: unknown node {n!r}; allowed: {', '.join(HELLO_OF)}")
-            hellos = [HELLO_OF[n] for n in expected]
-            logic = build_logic("plant", scen, proto, out_dir=out)
-            bus = spec.open(receive_ids=plant_receive_ids(logic, hellos), bench_ids=bench_ids)
-            host = PlantHost(
-                logic,
-                bus,
-                realtime=realtime,
-                lockstep_timeout_s=2 * timeout,
-                n_ticks=scen.n_ticks,
-                tick_s=scen.tick_s,
-                expected_hellos=hellos,
-                stop_event=stop,
-                progress_out=sys.stdout if args.announce_ready else None,
-            )
-            stats.update(_realtime_hygiene(args, realtime, REALTIME_PRIORITY_PLANT))
-            _announce(args)
-            host.run()
-            stats.update(host_stats(host))
-            if host.stats.lateness_us:
-                write_lateness(out, host.stats.lateness_us, logic.command_age_ticks)
+            stats.update(_run_plant(args, scen, proto, open_bus, out, stop))
         else:
-            from emulator.runner.host import NodeHost
-
-            control = ProcessNodeControl(_parse_pids(args.pid)) if args.name == "injector" else None
-            if args.gateway and args.name != "injector":
-                raise UsageError("--gateway is for the injector only")
-            gateway = (
-                _SegmentGateway(proto, scen, spec, _parse_gateways(args.gateway), scen.n_ticks, bench_ids)
-                if args.gateway
-                else None
-            )
-            logic = build_logic(args.name, scen, proto, control=control)
-            bus = spec.open(receive_ids=node_receive_ids(logic), bench_ids=bench_ids)
-            host = NodeHost(
-                logic,
-                bus,
-                realtime=realtime,
-                lockstep_timeout_s=timeout,
-                stop_event=stop,
-                hello_name=HELLO_OF[args.name],
-            )
-            if gateway is not None:
-                gateway.start()
-            stats.update(_realtime_hygiene(args, realtime, REALTIME_PRIORITY_NODE))
-            _announce(args)
-            try:
-                with paused_gc():
-                    host.run()
-            finally:
-                if gateway is not None:
-                    stats["gateway"] = gateway.stop()
-            stats.update(host_stats(host))
+            stats.update(_run_node(args, scen, spec, proto, open_bus, stop))
     finally:
-        if bus is not None:
+        for bus in opened:
             bus.shutdown()
         stats["end_time"] = time.time()
         stats.update(_process_usage())
@@ -285,6 +217,93 @@ def run(args) -> int:
             Path(args.stats).parent.mkdir(parents=True, exist_ok=True)
             Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n", encoding="utf-8")
     return 1 if stats.get("handler_errors") else 0
+
+
+def _run_recorder(args, spec, proto, open_bus, out: Path, stop: threading.Event) -> dict:
+    from emulator.nodes.recorder import Recorder, bench_end_detector
+
+    recorder = Recorder(
+        open_bus(),  # no filter: the recorder logs every frame, foreign ones too
+        out / "can.log",
+        channel_name=spec.channel,
+        stop_event=stop,
+        end_of_run=bench_end_detector(proto),
+        known_ids=frozenset(m.frame_id for m in proto.specs()),
+    )
+    niceness = _lower_priority(RECORDER_NICE)
+    _announce(args)
+    recorder.run()
+    return {**recorder.stats(), "nice": niceness}
+
+
+def _run_plant(args, scen: Scenario, proto, open_bus, out: Path, stop: threading.Event) -> dict:
+    from emulator.nodes.factory import build_logic
+    from emulator.runner.clock import PlantHost
+    from emulator.runner.host import plant_receive_ids
+    from emulator.runner.records import host_stats, write_lateness
+
+    expected = [n.strip() for n in args.expect.split(",") if n.strip()]
+    for n in expected:
+        if n not in HELLO_OF:
+            raise UsageError(f"--expect: unknown node {n!r}; allowed: {', '.join(HELLO_OF)}")
+    hellos = [HELLO_OF[n] for n in expected]
+    logic = build_logic("plant", scen, proto, out_dir=out)
+    host = PlantHost(
+        logic,
+        open_bus(plant_receive_ids(logic, hellos)),
+        realtime=scen.clock == "realtime",
+        lockstep_timeout_s=2 * scen.bench.lockstep_timeout_s,
+        n_ticks=scen.n_ticks,
+        tick_s=scen.tick_s,
+        expected_hellos=hellos,
+        stop_event=stop,
+        progress_out=sys.stdout if args.announce_ready else None,
+    )
+    hygiene = _realtime_hygiene(args, scen.clock == "realtime", REALTIME_PRIORITY_PLANT)
+    _announce(args)
+    host.run()
+    if host.stats.lateness_us:
+        write_lateness(out, host.stats.lateness_us, logic.command_age_ticks)
+    return {**host_stats(host), **hygiene}
+
+
+def _run_node(args, scen: Scenario, spec, proto, open_bus, stop: threading.Event) -> dict:
+    """An ECU, the supervisor or the injector (with its segment gateway for frame faults)."""
+    from emulator.nodes.factory import build_logic
+    from emulator.runner.host import NodeHost, node_receive_ids
+    from emulator.runner.processes import ProcessNodeControl
+    from emulator.runner.realtime import paused_gc
+    from emulator.runner.records import host_stats
+
+    control = ProcessNodeControl(_parse_pids(args.pid)) if args.name == "injector" else None
+    if args.gateway and args.name != "injector":
+        raise UsageError("--gateway is for the injector only")
+    gateway = (
+        _SegmentGateway(proto, scen, spec, _parse_gateways(args.gateway), scen.n_ticks)
+        if args.gateway
+        else None
+    )
+    logic = build_logic(args.name, scen, proto, control=control)
+    host = NodeHost(
+        logic,
+        open_bus(node_receive_ids(logic)),
+        realtime=scen.clock == "realtime",
+        lockstep_timeout_s=scen.bench.lockstep_timeout_s,
+        stop_event=stop,
+        hello_name=HELLO_OF[args.name],
+    )
+    stats: dict = _realtime_hygiene(args, scen.clock == "realtime", REALTIME_PRIORITY_NODE)
+    if gateway is not None:
+        gateway.start()
+    _announce(args)
+    try:
+        with paused_gc():
+            host.run()
+    finally:
+        if gateway is not None:
+            stats["gateway"] = gateway.stop()
+    stats.update(host_stats(host))
+    return stats
 
 
 #: the recorder, a passive logger, runs at this niceness: when frames come faster than it can log them (a

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-#: the contract's columns (CONTRACTS.md), in this order; the plant's extra columns follow
+#: the stable columns (docs/contracts.md), in this order; the plant's extra columns follow
 BASE_COLUMNS = ("t", "tick", "mode", "steer_ref", "motor_angle_ref", "rack_x", "delta_f")
 MOTOR_COLUMNS = (
     "ia",
