@@ -27,6 +27,8 @@ from emulator.scenario import Scenario
 #: start order (the plant is the clock, so it starts last); the recorder is not a bus speaker
 NODE_ORDER = ("recorder", "ecu1", "ecu2", "supervisor", "injector", "plant")
 READY_TIMEOUT_S = 180.0  # a node process in the test VM imports numpy and cantools over 9p: slow
+#: environment variable that overrides READY_TIMEOUT_S (s), for machines slower still (TCG under a flood)
+READY_TIMEOUT_ENV = "SBW_HIL_READY_TIMEOUT_S"
 #: nodes started together once the recorder is listening (the plant, the clock, comes after them)
 PARALLEL_NODES = ("ecu1", "ecu2", "supervisor", "injector")
 NON_CLOCK_WAIT_S = 15.0  # after the plant ended: how long the other nodes may take to see BenchState stopping
@@ -183,7 +185,7 @@ def _await_ready(
     readers = {name: threading.Thread(target=read, args=(name,), daemon=True) for name in names}
     for reader in readers.values():
         reader.start()
-    deadline = time.monotonic() + READY_TIMEOUT_S
+    deadline = time.monotonic() + float(os.environ.get(READY_TIMEOUT_ENV, READY_TIMEOUT_S))
     for name, reader in readers.items():
         while reader.is_alive() and name not in answers and time.monotonic() < deadline:
             reader.join(0.05)

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import sys
 
 import pytest
-from socketcan_bench_support import RunDir, sbw
+from socketcan_bench_support import CHILD_ENV, REPO, RUN_TIMEOUT_S, RunDir, sbw
 
 TICKS = 250
 # the lockstep wait's wall-time safety timeout, for both runs: under TCG with the flood's sender and the
@@ -19,6 +20,20 @@ TICKS = 250
 # is the one thing that may change a lockstep trace; it never fires in a healthy run
 OVERRIDES = ["--set", f"duration_s={TICKS / 1000}", "--set", "bench.lockstep_timeout_s=10"]
 FLOOD = ["cangen", "-e", "-g", "0.1", "-I", "r", "-L", "r", "-D", "r", "-i"]
+# node start-up under the flood in the TCG VM (imports over 9p, two vCPUs shared with cangen and the
+# recorder) took longer than the runner's default 180 s on a loaded host
+FLOODED_ENV = dict(CHILD_ENV, SBW_HIL_READY_TIMEOUT_S="900")
+
+
+def _sbw_flooded(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "emulator", *args],
+        cwd=REPO,
+        env=FLOODED_ENV,
+        capture_output=True,
+        text=True,
+        timeout=2 * RUN_TIMEOUT_S,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +45,7 @@ def flooded_and_virtual(vcan_channel, tmp_path_factory):
         [*FLOOD[:1], vcan_channel, *FLOOD[1:]], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
     )
     try:
-        flooded = sbw(
+        flooded = _sbw_flooded(
             "run",
             "scenarios/demo.toml",
             "--bus",
