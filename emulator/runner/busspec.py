@@ -89,9 +89,22 @@ class BusSpec:
                     fd=self.fd,
                     receive_own_messages=receive_own_messages,
                 )
-            return can.Bus(**kwargs)
+            opened = can.Bus(**kwargs)
+            if ids is not None and self.interface == "socketcan":
+                _drop_frames_from_before_the_filter(opened)
+            return opened
         except (can.CanError, OSError, ValueError, ImportError) as exc:
             raise UsageError(f"cannot open bus {self}: {exc}") from None
+
+
+def _drop_frames_from_before_the_filter(bus) -> int:
+    """python-can binds a SocketCAN socket first and sets its acceptance filters after, so frames that came
+    in between (a flood of foreign frames in the VM test brought a dozen) wait in its queue: a node reads
+    nothing before it reports ready, so they are dropped here, once, and never reach its logic."""
+    dropped = 0
+    while bus.recv(timeout=0) is not None:
+        dropped += 1
+    return dropped
 
 
 def _warn_if_multicast_can_leave() -> None:

@@ -95,7 +95,6 @@ def test_the_foreign_frames_are_in_can_log_and_never_reached_a_node(flooded_and_
     assert len(extended) > 10 * TICKS  # the flood ran while the bench did
     assert nodes["recorder"]["foreign_frames"] >= len(extended)
     for name in ("plant", "ecu1", "ecu2", "supervisor", "injector"):
-        # the kernel filters kept them out; python-can sets a socket's filters just after binding it, so a
-        # frame or two of the flood can get in before (counted and ignored, never used)
-        assert nodes[name]["unknown_id"] <= 3, name
+        # the kernel filters kept them out (what came in before the filter was set is dropped at open)
+        assert nodes[name]["unknown_id"] == 0, name
         assert nodes[name]["handler_errors"] == 0, name
