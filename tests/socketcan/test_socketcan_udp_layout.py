@@ -72,5 +72,5 @@ def test_each_bus_gets_only_the_groups_it_joined_and_the_recorder_everything():
     assert recorded == sorted([(f, False) for f in ids] + [(0x12345, True), (0x123, False)])
     # a plain python-can bus keeps Linux's IP_MULTICAST_ALL: it gets every group joined on the host, so
     # python-can's own tools still see the whole bench (and its own frame, udp loops it back)
-    assert sorted(seen["plain"]) == recorded
+    assert sorted(tuple(frame) for frame in seen["plain"]) == recorded
     assert seen["sender"] == []  # a bus that joined nothing hears nothing, not even its own frames
