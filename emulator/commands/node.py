@@ -5,7 +5,9 @@ terminals, or leave one node out and plug in their own (it must answer the plant
 from __future__ import annotations
 
 import json
+import os
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -36,6 +38,11 @@ def add_arguments(parser) -> None:
     )
     parser.add_argument("--stats", metavar="FILE", help="write this node's counters as JSON at exit")
     parser.add_argument("--announce-ready", action="store_true", help="print 'ready' once the bus is open")
+    parser.add_argument(
+        "--cpus",
+        metavar="LIST",
+        help="realtime only: pin this node to these CPUs (comma-separated; default: not pinned)",
+    )
     parser.add_argument(
         "--pid",
         action="append",
@@ -122,9 +129,12 @@ class _SegmentGateway:
 
         self.n_ticks = n_ticks
         specs = [main_spec, *segments.values()]
+        bench_ids = [m.frame_id for m in proto.specs()]
+        # unfiltered: a gateway forwards every frame between a segment and the bus
+        opened = [spec.open(bench_ids=bench_ids) for spec in specs]
         self.buses = [
-            spec.open() if spec.interface != "udp_multicast" else _OwnEchoFilter(spec.open())
-            for spec in specs
+            bus if spec.interface != "udp_multicast" else _OwnEchoFilter(bus)
+            for spec, bus in zip(specs, opened)
         ]
         self.gateway = Gateway(proto, scenario, self.buses[0], dict(zip(segments, self.buses[1:])))
         self.thread = threading.Thread(target=self.gateway.run, name="gateway", daemon=True)
@@ -178,17 +188,29 @@ def run(args) -> int:
 
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, on_signal)
-    bus = spec.open()
+    from emulator.protocol import Protocol
+
     stats: dict = {"start_time": time.time()}
+    proto = Protocol.load()
+    bench_ids = [m.frame_id for m in proto.specs()]
+    opened: list = []
+
+    def open_bus(receive_ids=None):
+        """The node's bus; `receive_ids`: the frame IDs its logic consumes (None: every frame)."""
+        bus = spec.open(receive_ids=receive_ids, bench_ids=bench_ids)
+        opened.append(bus)
+        return bus
+
     try:
         if args.name == "recorder":
-            stats.update(_run_recorder(args, spec, bus, out, stop))
+            stats.update(_run_recorder(args, spec, proto, open_bus, out, stop))
         elif args.name == "plant":
-            stats.update(_run_plant(args, scen, bus, out, stop))
+            stats.update(_run_plant(args, scen, proto, open_bus, out, stop))
         else:
-            stats.update(_run_node(args, scen, spec, bus, stop))
+            stats.update(_run_node(args, scen, spec, proto, open_bus, stop))
     finally:
-        bus.shutdown()
+        for bus in opened:
+            bus.shutdown()
         stats["end_time"] = time.time()
         stats.update(_process_usage())
         stats["stopped_by_signal"] = bool(signalled)
@@ -198,86 +220,123 @@ def run(args) -> int:
     return 1 if stats.get("handler_errors") else 0
 
 
-def _run_recorder(args, spec, bus, out: Path, stop: threading.Event) -> dict:
+def _run_recorder(args, spec, proto, open_bus, out: Path, stop: threading.Event) -> dict:
     from emulator.nodes.recorder import Recorder, bench_end_detector
-    from emulator.protocol import Protocol
 
     recorder = Recorder(
-        bus,
+        open_bus(),  # no filter: the recorder logs every frame, foreign ones too
         out / "can.log",
         channel_name=spec.channel,
         stop_event=stop,
-        end_of_run=bench_end_detector(Protocol.load()),
+        end_of_run=bench_end_detector(proto),
+        known_ids=frozenset(m.frame_id for m in proto.specs()),
     )
+    niceness = _lower_priority(RECORDER_NICE)
     _announce(args)
     recorder.run()
-    return recorder.stats()
+    return {**recorder.stats(), "nice": niceness}
 
 
-def _run_plant(args, scen: Scenario, bus, out: Path, stop: threading.Event) -> dict:
+def _run_plant(args, scen: Scenario, proto, open_bus, out: Path, stop: threading.Event) -> dict:
     from emulator.nodes.factory import build_logic
-    from emulator.protocol import Protocol
     from emulator.runner.clock import PlantHost
+    from emulator.runner.host import plant_receive_ids
     from emulator.runner.records import host_stats, write_lateness
 
     expected = [n.strip() for n in args.expect.split(",") if n.strip()]
     for n in expected:
         if n not in HELLO_OF:
             raise UsageError(f"--expect: unknown node {n!r}; allowed: {', '.join(HELLO_OF)}")
-    logic = build_logic("plant", scen, Protocol.load(), out_dir=out)
+    hellos = [HELLO_OF[n] for n in expected]
+    logic = build_logic("plant", scen, proto, out_dir=out)
     host = PlantHost(
         logic,
-        bus,
+        open_bus(plant_receive_ids(logic, hellos)),
         realtime=scen.clock == "realtime",
         lockstep_timeout_s=2 * scen.bench.lockstep_timeout_s,
         n_ticks=scen.n_ticks,
         tick_s=scen.tick_s,
-        expected_hellos=[HELLO_OF[n] for n in expected],
+        expected_hellos=hellos,
         stop_event=stop,
+        progress_out=sys.stdout if args.announce_ready else None,
     )
+    hygiene = _realtime_hygiene(args, scen.clock == "realtime", REALTIME_PRIORITY_PLANT)
     _announce(args)
     host.run()
     if host.stats.lateness_us:
         write_lateness(out, host.stats.lateness_us, logic.command_age_ticks)
-    return host_stats(host)
+    return {**host_stats(host), **hygiene}
 
 
-def _run_node(args, scen: Scenario, spec, bus, stop: threading.Event) -> dict:
+def _run_node(args, scen: Scenario, spec, proto, open_bus, stop: threading.Event) -> dict:
     """An ECU, the supervisor or the injector (with its segment gateway for frame faults)."""
     from emulator.nodes.factory import build_logic
-    from emulator.protocol import Protocol
-    from emulator.runner.host import NodeHost
+    from emulator.runner.host import NodeHost, node_receive_ids
     from emulator.runner.processes import ProcessNodeControl
+    from emulator.runner.realtime import paused_gc
     from emulator.runner.records import host_stats
 
     control = ProcessNodeControl(_parse_pids(args.pid)) if args.name == "injector" else None
     if args.gateway and args.name != "injector":
         raise UsageError("--gateway is for the injector only")
     gateway = (
-        _SegmentGateway(Protocol.load(), scen, spec, _parse_gateways(args.gateway), scen.n_ticks)
+        _SegmentGateway(proto, scen, spec, _parse_gateways(args.gateway), scen.n_ticks)
         if args.gateway
         else None
     )
-    logic = build_logic(args.name, scen, Protocol.load(), control=control)
+    logic = build_logic(args.name, scen, proto, control=control)
     host = NodeHost(
         logic,
-        bus,
+        open_bus(node_receive_ids(logic)),
         realtime=scen.clock == "realtime",
         lockstep_timeout_s=scen.bench.lockstep_timeout_s,
         stop_event=stop,
         hello_name=HELLO_OF[args.name],
     )
-    stats: dict = {}
+    stats: dict = _realtime_hygiene(args, scen.clock == "realtime", REALTIME_PRIORITY_NODE)
     if gateway is not None:
         gateway.start()
     _announce(args)
     try:
-        host.run()
+        with paused_gc():
+            host.run()
     finally:
         if gateway is not None:
             stats["gateway"] = gateway.stop()
     stats.update(host_stats(host))
     return stats
+
+
+#: the recorder, a passive logger, runs at this niceness: when frames come faster than it can log them (a
+#: flood of foreign frames) it is the one that falls behind, not the nodes that run the bench
+RECORDER_NICE = 10
+
+
+def _lower_priority(increment: int) -> int | str:
+    try:
+        return os.nice(increment)
+    except OSError as exc:
+        return f"not changed: {exc}"
+
+
+#: SCHED_FIFO priorities in realtime mode: the clock above the nodes that answer it (the recorder, a logger,
+#: stays an ordinary process)
+REALTIME_PRIORITY_PLANT = 50
+REALTIME_PRIORITY_NODE = 40
+
+
+def _realtime_hygiene(args, realtime: bool, priority: int) -> dict:
+    """In realtime mode: SCHED_FIFO, mlockall, timer slack, CPU affinity (`--cpus`), each where permitted;
+    what was applied goes into nodes.json (`realtime`)."""
+    if not realtime:
+        return {}
+    from emulator.runner.realtime import apply_realtime_hygiene
+
+    try:
+        cpus = [int(c) for c in args.cpus.split(",")] if args.cpus else None
+    except ValueError:
+        raise UsageError(f"--cpus expects CPU numbers separated by commas, got {args.cpus!r}") from None
+    return {"realtime": apply_realtime_hygiene(priority, cpus)}
 
 
 def _announce(args) -> None:

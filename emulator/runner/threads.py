@@ -87,12 +87,12 @@ class _ThreadBench:
         self._records: dict[str, NodeRecord] = {}
         self._buses: list = []
         self.errors: dict[str, BaseException] = {}
-        self._bench_ids = [m.frame_id for m in self.proto.specs()]
+        self.bench_ids = [m.frame_id for m in self.proto.specs()]
         self.recorder = Recorder(
             self._open(bus),
             out_dir / "can.log",
             channel_name=bus.channel,
-            known_ids=frozenset(self._bench_ids),
+            known_ids=frozenset(self.bench_ids),
         )
         self._records["recorder"] = NodeRecord("recorder", os.getpid(), str(bus))
         self.gateway = None
@@ -119,8 +119,8 @@ class _ThreadBench:
         self._records["plant"] = NodeRecord("plant", os.getpid(), str(plant_spec))
 
     def _open(self, spec: BusSpec, receive_ids=None):
-        """Open a bus; `receive_ids`: the frame IDs its node consumes (filtered before the copy)."""
-        opened = spec.open(receive_ids=receive_ids, bench_ids=self._bench_ids)
+        """`receive_ids`: what the bus delivers (a node's inputs); None for the recorder and gateway."""
+        opened = spec.open(receive_ids=receive_ids, bench_ids=self.bench_ids)
         self._buses.append(opened)
         return opened
 

@@ -9,13 +9,31 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import sys
 
 import pytest
-from socketcan_bench_support import RunDir, sbw
+from socketcan_bench_support import CHILD_ENV, REPO, RUN_TIMEOUT_S, RunDir, sbw
 
 TICKS = 250
-OVERRIDES = ["--set", f"duration_s={TICKS / 1000}"]
+# the lockstep wait's wall-time safety timeout, for both runs: under TCG with the flood's sender and the
+# recorder busy, a node can be descheduled for longer than the default 0.5 s, and a timeout (a held frame)
+# is the one thing that may change a lockstep trace; it never fires in a healthy run
+OVERRIDES = ["--set", f"duration_s={TICKS / 1000}", "--set", "bench.lockstep_timeout_s=10"]
 FLOOD = ["cangen", "-e", "-g", "0.1", "-I", "r", "-L", "r", "-D", "r", "-i"]
+# node start-up under the flood in the TCG VM (imports over 9p, two vCPUs shared with cangen and the
+# recorder) took longer than the runner's default 180 s on a loaded host
+FLOODED_ENV = dict(CHILD_ENV, SBW_HIL_READY_TIMEOUT_S="900")
+
+
+def _sbw_flooded(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "emulator", *args],
+        cwd=REPO,
+        env=FLOODED_ENV,
+        capture_output=True,
+        text=True,
+        timeout=2 * RUN_TIMEOUT_S,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +45,7 @@ def flooded_and_virtual(vcan_channel, tmp_path_factory):
         [*FLOOD[:1], vcan_channel, *FLOOD[1:]], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
     )
     try:
-        flooded = sbw(
+        flooded = _sbw_flooded(
             "run",
             "scenarios/demo.toml",
             "--bus",
@@ -62,7 +80,11 @@ def flooded_and_virtual(vcan_channel, tmp_path_factory):
 
 def test_the_flooded_run_finishes_with_the_unflooded_trace(flooded_and_virtual):
     flooded, virtual = flooded_and_virtual
-    assert flooded.nodes()["plant"]["trace_rows"] == TICKS
+    nodes = flooded.nodes()
+    assert nodes["plant"]["trace_rows"] == TICKS
+    assert {n: nodes[n]["late_or_missing"] for n in ("plant", "ecu1", "ecu2", "supervisor")} == dict.fromkeys(
+        ("plant", "ecu1", "ecu2", "supervisor"), {}
+    )
     assert (flooded.path / "trace.csv").read_bytes() == (virtual.path / "trace.csv").read_bytes()
 
 
@@ -73,5 +95,6 @@ def test_the_foreign_frames_are_in_can_log_and_never_reached_a_node(flooded_and_
     assert len(extended) > 10 * TICKS  # the flood ran while the bench did
     assert nodes["recorder"]["foreign_frames"] >= len(extended)
     for name in ("plant", "ecu1", "ecu2", "supervisor", "injector"):
-        assert nodes[name]["unknown_id"] == 0, name  # the kernel filters kept them out
+        # the kernel filters kept them out (what came in before the filter was set is dropped at open)
+        assert nodes[name]["unknown_id"] == 0, name
         assert nodes[name]["handler_errors"] == 0, name
