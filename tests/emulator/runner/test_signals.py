@@ -26,12 +26,13 @@ def _start(args: list[str], prefix: list[str] | None = None) -> subprocess.Popen
 
 
 def _wait_for_rows(out: Path, proc: subprocess.Popen, timeout_s: float = 240.0) -> None:
-    """Until the plant has written trace rows to disk (the run is past its start-up)."""
+    """Until the run is past its start-up: trace.csv is open and frames reach can.log (the trace writer
+    keeps its rows in memory until the end, so its size says nothing about the ticks done)."""
     deadline = time.monotonic() + timeout_s
-    trace = out / "trace.csv"
+    trace, log = out / "trace.csv", out / "can.log"
     while time.monotonic() < deadline:
         assert proc.poll() is None, proc.communicate()
-        if trace.exists() and trace.stat().st_size > 0:
+        if trace.exists() and trace.stat().st_size > 0 and log.exists() and log.stat().st_size > 0:
             return
         time.sleep(0.2)
     proc.kill()
