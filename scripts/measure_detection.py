@@ -6,7 +6,7 @@
 
 Every run is the offline bench (the same nodes, frames and tick order as lockstep) with
 ``isolation = detected``, one seed = 0.1 A current noise, ADC and encoder quantisation and a +-3 %
-parameter spread on both motors (``emulator.paper.seeds``; the ECUs design from the nominal motor).
+parameter spread on both motors (``emulator.campaign.seeding``; the ECUs design from the nominal motor).
 
 Faulty runs: 4 laws x {S1..S6, and with ``--legs`` the open legs a, b, c (both switches)} of motor 1 x
 3 conditions x N seeds:
@@ -93,7 +93,7 @@ class Result:
 
 def run_job(job: Job) -> Result:
     from emulator import scenario
-    from emulator.paper.seeds import seed_overrides
+    from emulator.campaign.seeding import seed_overrides
     from emulator.runner.offline import OfflineBench
 
     base = scenario.load(REPO / job.scenario, job.overrides)

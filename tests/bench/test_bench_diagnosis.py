@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from emulator import scenario
-from emulator.paper.seeds import seed_overrides
+from emulator.campaign.seeding import seed_overrides
 from emulator.runner.offline import OfflineBench
 
 REPO = Path(__file__).resolve().parents[2]
