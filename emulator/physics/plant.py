@@ -20,7 +20,7 @@ import numpy as np
 
 from emulator.physics import kernels as compiled_kernels
 from emulator.physics import mechanics
-from emulator.physics.parameters import MotorParams, PlantParams
+from emulator.physics.parameters import DivergenceBounds, MotorParams, PlantParams
 from emulator.physics.sensors import MotorSample, MotorSensors, VehicleSample, VehicleSensors
 
 ALL_GATES = 0x3F
@@ -39,42 +39,18 @@ def _check_number(name: str, value, what: str, positive: bool = False) -> None:
         raise ValueError(f"{name} must be {what}, got {value!r}")
 
 
+class PlantDiverged(FloatingPointError):
+    """The plant state became non-finite or left :class:`DivergenceBounds`; ``quantity`` names the trace
+    column (``m1_iq``, ``rack_x``, ...) and ``value`` its value; the state is restored to before the step."""
+
+    def __init__(self, quantity: str, value: float, limit: float | None, t_s: float) -> None:
+        self.quantity, self.value, self.limit, self.t_s = quantity, value, limit, t_s
+        where = f"beyond +-{limit:g}" if limit is not None and math.isfinite(value) else "not finite"
+        super().__init__(f"{quantity} = {value:.6g} ({where}) in the step from t = {t_s:.6f} s")
+
+
 def _motor_row(motor: MotorParams) -> list[float]:
     return [motor.R, motor.Ld, motor.Lq, motor.psi_f, float(motor.pole_pairs), motor.J, motor.B]
-
-
-#: trace column names of motor 1 and 2, in the order `Plant.trace_values` fills them
-_TRACE_KEYS = tuple(
-    tuple(
-        f"m{motor}_{name}"
-        for name in (
-            "ia",
-            "ib",
-            "ic",
-            "id",
-            "iq",
-            "theta_m",
-            "vd",
-            "vq",
-            "va",
-            "vb",
-            "vc",
-            "theta_e",
-            "omega_m",
-            "torque",
-            "torque_avg",
-            "gear_torque",
-            "gear_torque_avg",
-            "ext_torque",
-            "load_torque",
-            "fault",
-            "ia_meas",
-            "ib_meas",
-            "ic_meas",
-        )
-    )
-    for motor in (1, 2)
-)
 
 
 class Plant:
@@ -92,9 +68,19 @@ class Plant:
         mp, vp = params.mechanics, params.vehicle
         self._motor = np.array([_motor_row(params.motor1), _motor_row(params.motor2)], dtype=float)
         self._inv = np.array(
-            [inv.vdc, inv.pwm_hz, inv.dead_time_s, inv.switching_max_step_s, inv.switching_edge_step_s],
+            [
+                inv.vdc,
+                inv.pwm_hz,
+                inv.dead_time_s,
+                inv.switching_max_step_s,
+                inv.switching_edge_step_s,
+                inv.overcurrent_trip_a,
+                inv.overcurrent_trip_s,
+            ],
             dtype=float,
         )
+        self._trip = np.zeros((2, compiled_kernels.N_TRIP))
+        self._trip_time_s: list[float | None] = [None, None]
         self._mechp = np.array(
             [
                 mp.G,
@@ -215,7 +201,8 @@ class Plant:
         gates of that inverter low for this step (diode rectifier); ``ext_torqueX_nm``: external load torque
         on motor X's shaft, N m, positive opposes positive rotation. The step is split into
         ``ceil(dt_s / substep_s)`` equal substeps. Bad inputs raise ValueError and integrate nothing; a
-        non-finite state (never expected) raises FloatingPointError and restores the state before the step.
+        non-finite state or one beyond ``params.bounds`` raises PlantDiverged (a FloatingPointError) and
+        restores the state before the step. A gate driver whose overcurrent trip latched keeps its gates off.
         """
         if not (type(dt_s) is float and 0.0 < dt_s < math.inf):
             _check_number("dt_s", dt_s, "a finite positive number of seconds", positive=True)
@@ -226,8 +213,8 @@ class Plant:
                 _check_number(name, value, "a finite number (N m)")
         self._ext[0] = ext_torque1_nm
         self._ext[1] = ext_torque2_nm
-        self._masks[0] = self._forced_open[0] | (0 if gate_enable1 else ALL_GATES)
-        self._masks[1] = self._forced_open[1] | (0 if gate_enable2 else ALL_GATES)
+        self._masks[0] = self._forced_open[0] | (0 if gate_enable1 and not self._trip[0, 1] else ALL_GATES)
+        self._masks[1] = self._forced_open[1] | (0 if gate_enable2 and not self._trip[1, 1] else ALL_GATES)
         if dt_s == self._last_dt:
             n_sub, h, (Ad, Bd) = self._last_split
         else:
@@ -259,15 +246,61 @@ class Plant:
             self._acc,
             self._edges,
             self._work,
+            self._trip,
         )
-        if not ok:
+        diverged = None if ok else self._non_finite()
+        if diverged is None:
+            diverged = self._beyond_bounds(self.params.bounds)
+        if diverged is not None:
             self._elec[:] = saved_elec
             self._mech[:] = saved_mech
             self._veh[:] = saved_veh
-            raise FloatingPointError(
-                f"plant state became non-finite in the step from t = {self._t:.6f} s; state restored"
-            )
+            raise PlantDiverged(*diverged, self._t)
+        for i in (0, 1):
+            if self._trip[i, 1] and self._trip_time_s[i] is None:
+                self._trip_time_s[i] = self._t + dt_s
         self._t += dt_s
+
+    def _state_quantities(self):
+        """(trace name, value) of every state the divergence check looks at."""
+        for i in (0, 1):
+            yield f"m{i + 1}_id", float(self._elec[i, 0])
+            yield f"m{i + 1}_iq", float(self._elec[i, 1])
+            yield f"m{i + 1}_theta_m", float(self._mech[2 * i])
+            yield f"m{i + 1}_omega_m", float(self._mech[2 * i + 1])
+        yield "rack_x", float(self._mech[4])
+        yield "rack_v", float(self._mech[5])
+        for name, value in zip(
+            ("vehicle_vy", "yaw_rate", "vehicle_psi", "vehicle_y", "vehicle_x"), self._veh
+        ):
+            yield name, float(value)
+
+    def _non_finite(self) -> tuple[str, float, None]:
+        for name, value in self._state_quantities():
+            if not math.isfinite(value):
+                return name, value, None
+        return "plant state", math.nan, None  # pragma: no cover - advance said non-finite
+
+    def _beyond_bounds(self, bounds: DivergenceBounds) -> tuple[str, float, float] | None:
+        for i in (0, 1):
+            amplitude = math.hypot(self._elec[i, 0], self._elec[i, 1])
+            if amplitude > bounds.max_phase_current_a:
+                return f"m{i + 1}_current_amplitude", amplitude, bounds.max_phase_current_a
+            speed = float(self._mech[2 * i + 1])
+            if abs(speed) > bounds.max_motor_speed_rad_s:
+                return f"m{i + 1}_omega_m", speed, bounds.max_motor_speed_rad_s
+        if abs(self._mech[4]) > bounds.max_rack_travel_m:
+            return "rack_x", float(self._mech[4]), bounds.max_rack_travel_m
+        return None
+
+    def overcurrent_trip(self, motor: int) -> float | None:
+        """Plant time (s) at the end of the step in which motor 1|2's gate driver latched its overcurrent
+        trip (all gates off from then on), or None."""
+        return self._trip_time_s[self._motor_index(motor)]
+
+    def peak_phase_current(self, motor: int) -> float:
+        """The largest |phase current| motor 1|2's overcurrent comparator has seen so far, A."""
+        return float(self._trip[self._motor_index(motor), 2])
 
     # ------------------------------------------------------------------ outputs
     def currents(self, motor: int) -> tuple[float, float]:
@@ -366,74 +399,43 @@ class Plant:
             "front_lateral_force": float(force),
             "aligning_moment": float(moment),
         }
-        k = self._k
-        mech = self._mech
-        two_pi = 2.0 * math.pi
-        root = 0.5 * math.sqrt(3.0)
-        for i, m in enumerate((self.params.motor1, self.params.motor2)):
-            # the same arithmetic as currents(), phase_currents(), last_step_averages(), gear_torque(),
-            # motor_angle(), motor_speed() and electromagnetic_torque(), without the per-call lookups
-            # (this runs once per tick; the trace bytes are unchanged, tests/bench)
-            (
-                ia_key,
-                ib_key,
-                ic_key,
-                id_key,
-                iq_key,
-                theta_m_key,
-                vd_key,
-                vq_key,
-                va_key,
-                vb_key,
-                vc_key,
-                theta_e_key,
-                omega_key,
-                torque_key,
-                torque_avg_key,
-                gear_key,
-                gear_avg_key,
-                ext_key,
-                load_key,
-                fault_key,
-                ia_meas_key,
-                ib_meas_key,
-                ic_meas_key,
-            ) = _TRACE_KEYS[i]
-            elec_d, elec_q = self._elec[i]
-            i_d, i_q = float(elec_d), float(elec_q)
-            theta_e = m.pole_pairs * mech[2 * i]
-            c, sn = math.cos(theta_e), math.sin(theta_e)
-            alpha_i = c * elec_d - sn * elec_q
-            beta_i = sn * elec_d + c * elec_q
-            half, rooted = 0.5 * alpha_i, root * beta_i
-            row = self._acc[i]
-            gear = float(k.gear_torque(i, mech, self._mechp))
-            theta_m = float(mech[2 * i])
-            ext = float(self._ext[i])
-            values[ia_key] = float(alpha_i)
-            values[ib_key] = float(-half + rooted)
-            values[ic_key] = float(-half - rooted)
-            values[id_key] = i_d
-            values[iq_key] = i_q
-            values[theta_m_key] = theta_m
-            values[vd_key] = float(row[k.A_VD])
-            values[vq_key] = float(row[k.A_VQ])
-            values[va_key] = float(row[k.A_VA])
-            values[vb_key] = float(row[k.A_VB])
-            values[vc_key] = float(row[k.A_VC])
-            values[theta_e_key] = (m.pole_pairs * theta_m) % two_pi
-            values[omega_key] = float(mech[2 * i + 1])
-            values[torque_key] = 1.5 * m.pole_pairs * (m.psi_f * i_q + (m.Ld - m.Lq) * i_d * i_q)
-            values[torque_avg_key] = float(row[k.A_TORQUE])
-            values[gear_key] = gear
-            values[gear_avg_key] = float(row[k.A_GEAR])
-            values[ext_key] = ext
-            values[load_key] = gear + ext
-            values[fault_key] = 1.0 if self._forced_open[i] else 0.0
+        for motor in (1, 2):
+            i = motor - 1
+            pre = f"m{motor}_"
+            m = self.params.motor(motor)
+            i_d, i_q = self.currents(motor)
+            ia, ib, ic = self.phase_currents(motor)
+            avg = self.last_step_averages(motor)
+            gear = self.gear_torque(motor)
+            theta_m = self.motor_angle(motor)
+            values.update(
+                {
+                    pre + "ia": ia,
+                    pre + "ib": ib,
+                    pre + "ic": ic,
+                    pre + "id": i_d,
+                    pre + "iq": i_q,
+                    pre + "theta_m": theta_m,
+                    pre + "vd": avg["vd"],
+                    pre + "vq": avg["vq"],
+                    pre + "va": avg["va"],
+                    pre + "vb": avg["vb"],
+                    pre + "vc": avg["vc"],
+                    pre + "theta_e": (m.pole_pairs * theta_m) % (2.0 * math.pi),
+                    pre + "omega_m": self.motor_speed(motor),
+                    pre + "torque": self.electromagnetic_torque(motor),
+                    pre + "torque_avg": avg["torque"],
+                    pre + "gear_torque": gear,
+                    pre + "gear_torque_avg": avg["gear_torque"],
+                    pre + "ext_torque": float(self._ext[i]),
+                    pre + "load_torque": gear + float(self._ext[i]),
+                    pre + "fault": 1.0 if self._forced_open[i] else 0.0,
+                    pre + "oc_trip": 1.0 if self._trip[i, 1] else 0.0,
+                }
+            )
             sample = self._last_sample[i]
-            values[ia_meas_key] = sample.ia if sample is not None else 0.0
-            values[ib_meas_key] = sample.ib if sample is not None else 0.0
-            values[ic_meas_key] = sample.ic if sample is not None else 0.0
+            for key in ("ia", "ib", "ic"):
+                values[pre + key + "_meas"] = getattr(sample, key) if sample is not None else 0.0
         return values
 
     # ------------------------------------------------------------------ helpers

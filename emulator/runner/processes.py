@@ -20,6 +20,8 @@ from pathlib import Path
 from emulator.errors import UsageError
 from emulator.protocol.bench import FAULTABLE_NODES
 from emulator.runner.busspec import BusSpec
+from emulator.runner.interrupt import Interrupt, Interrupted
+from emulator.runner.progress import Progress
 from emulator.runner.records import NodeRecord
 from emulator.runner.segments import process_segments
 from emulator.scenario import Scenario
@@ -105,7 +107,13 @@ def _extra_arguments(name: str, procs: dict, segments: dict[str, BusSpec]) -> li
 
 
 def run_processes(
-    scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path, progress: bool = False
+    scenario: Scenario,
+    bus: BusSpec,
+    realtime: bool,
+    out_dir: Path,
+    progress: bool = False,
+    *,
+    interrupt: Interrupt | None = None,
 ) -> list[NodeRecord]:
     """Every node its own OS process (`sbw-hil node NAME`); nodes.json from each node's own stats file.
 
@@ -113,7 +121,8 @@ def run_processes(
     ECUs, the supervisor and the injector together (each imports numpy and cantools: in parallel that
     takes half the time on two cores), then the plant, whose handshake holds tick 0 until every node has
     answered on the bus. A victim of a frame-fault rule runs on its own segment (`process_segments`)
-    and the injector process gateways it to the bus."""
+    and the injector process gateways it to the bus. When `interrupt` is set (a signal), every node gets
+    SIGTERM (`_terminate_all`) and the records are collected as after a normal end."""
     (out_dir / "nodes").mkdir(parents=True, exist_ok=True)
     scenario_path = out_dir / "scenario.toml"
     segments = process_segments(scenario, bus)
@@ -133,17 +142,19 @@ def run_processes(
 
     try:
         start("recorder")
-        _await_ready(["recorder"], procs)
+        _await_ready(["recorder"], procs, interrupt)
         for name in PARALLEL_NODES:
             start(name)
-        _await_ready(list(PARALLEL_NODES), procs)
+        _await_ready(list(PARALLEL_NODES), procs, interrupt)
         start("plant")
         ticks_done: dict[str, int] = {}
-        _await_ready(["plant"], procs, ticks_done)
-        _wait_plant(procs["plant"], ticks_done, scenario.n_ticks, progress)
+        _await_ready(["plant"], procs, interrupt, ticks_done)
+        _wait_plant(procs["plant"], ticks_done, scenario, progress, interrupt)
         for name in PARALLEL_NODES:
             _stop_after_the_plant(procs[name])
         _stop_after_the_plant(procs["recorder"])
+    except Interrupted:
+        _terminate_all(procs)
     finally:
         for proc in procs.values():
             if proc.poll() is None:
@@ -165,8 +176,30 @@ def run_processes(
     return [records[n] for n in NODE_ORDER]
 
 
+def _terminate_all(procs: dict[str, subprocess.Popen]) -> None:
+    """An interrupted run: SIGTERM to every node's process group (each closes its files and writes its
+    counters), the plant first so the others see its stopping tick; SIGKILL for one that does not end."""
+    order = sorted(procs, key=lambda n: n != "plant")
+    for name in order:
+        if procs[name].poll() is None:
+            try:
+                os.killpg(procs[name].pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+    for name in order:
+        _wait_or_kill(procs[name], NON_CLOCK_WAIT_S)
+
+
+def _check_interrupt(interrupt: Interrupt | None) -> None:
+    if interrupt is not None and interrupt.is_set():
+        raise Interrupted()
+
+
 def _await_ready(
-    names: list[str], procs: dict[str, subprocess.Popen], ticks_done: dict[str, int] | None = None
+    names: list[str],
+    procs: dict[str, subprocess.Popen],
+    interrupt: Interrupt | None = None,
+    ticks_done: dict[str, int] | None = None,
 ) -> None:
     """Wait until every named child printed `ready` (its bus is open), all at once; then drain each
     child's stdout for good so it never blocks on a full pipe. The plant's later lines `tick K` (its tick
@@ -189,6 +222,7 @@ def _await_ready(
     for name, reader in readers.items():
         while reader.is_alive() and name not in answers and time.monotonic() < deadline:
             reader.join(0.05)
+            _check_interrupt(interrupt)
         if answers.get(name) != "ready":
             raise UsageError(
                 f"node {name} did not start (exit status {procs[name].poll()}, "
@@ -196,19 +230,26 @@ def _await_ready(
             )
 
 
-def _wait_plant(proc: subprocess.Popen, ticks_done: dict[str, int], n_ticks: int, progress: bool) -> None:
-    """Wait for the plant process; with `progress`, a bar from the tick counter it reports on stdout."""
-    if not progress:
-        proc.wait()
-        return
-    from tqdm import tqdm
-
-    with tqdm(total=n_ticks, unit="tick", desc="bench", leave=False, file=sys.stderr) as bar:
+def _wait_plant(
+    proc: subprocess.Popen,
+    ticks_done: dict[str, int],
+    scenario: Scenario,
+    progress: bool,
+    interrupt: Interrupt | None,
+) -> None:
+    """Wait for the plant process, showing progress from the tick counter it reports on stdout."""
+    bar = Progress(scenario.n_ticks, scenario.tick_s, enabled=progress)
+    try:
         while proc.poll() is None:
-            time.sleep(0.2)
-            done = min(ticks_done.get("plant", 0), n_ticks)
-            if done > bar.n:
-                bar.update(done - bar.n)
+            try:
+                proc.wait(timeout=0.2)
+            except subprocess.TimeoutExpired:
+                pass
+            _check_interrupt(interrupt)
+            if bar.due():
+                bar.update(ticks_done.get("plant", 0))
+    finally:
+        bar.close()
 
 
 def _stop_after_the_plant(proc: subprocess.Popen) -> None:

@@ -255,6 +255,7 @@ def test_unprotected_receiver_has_the_same_state_machine(proto):
         "OmegaM": 3.0,
         "ThetaM": 12.0,
         "Vdc": 150,
+        "DriverFault": 0,
     }
     assert rx.receive(tx.encode(values), 0.0).status is P01Status.OK
     rx.poll(0.0)
