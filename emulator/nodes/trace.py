@@ -61,15 +61,15 @@ class TraceWriter:
     """trace.csv, with the formatting off the tick loop.
 
     `write(row)` only copies the row's values, in column order, into a preallocated float64 block
-    (`CHUNK_ROWS` rows); a full block goes to a binary spill file next to trace.csv, written by a
-    background thread (the write releases the GIL). `close()` turns the rows into CSV text, column by
-    column (`repr` of each value, ints as ints), so the file has exactly the bytes a per-row `repr` writer
-    gives, while a tick pays about 3 us instead of about 30 us (`scripts/bench_bench.py --profile`).
+    (`CHUNK_ROWS` rows); a full block is turned into CSV text, column by column (`repr` of each value,
+    ints as ints), and appended to trace.csv by a background thread; `close()` writes the last, partial
+    block. The file has exactly the bytes a per-row `repr` writer gives (tests/bench), while the tick loop
+    pays only for the copy.
     A column's kind (int or float) is taken from the first row; a later value of another type keeps
     its own `repr` (kept aside), so no value is ever written differently.
     """
 
-    CHUNK_ROWS = 4096
+    CHUNK_ROWS = 1024
 
     def __init__(self, path: str | Path | None, extra_columns: list[str]) -> None:
         base = contract_columns()
@@ -81,8 +81,6 @@ class TraceWriter:
         self._types: tuple | None = None
         self._other_kinds: list[int] = []
         self._odd: dict[tuple[int, int], str] = {}  # (row, column index) -> repr of a value of another type
-        self._spill = None
-        self._spill_path = None
         self._spiller: threading.Thread | None = None
         self._spill_queue: queue.Queue | None = None
         self._fh = None
@@ -90,7 +88,6 @@ class TraceWriter:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._fh = open(self.path, "w", encoding="ascii", newline="", buffering=1 << 16)
             self._fh.write(",".join(self.columns) + "\n")
-            self._fh.flush()
 
     def write(self, row: dict) -> None:
         """One row; a column the row lacks is written as nan. ints stay ints (tick, mode, flags)."""
@@ -118,43 +115,30 @@ class TraceWriter:
 
     def _spill_chunk(self) -> None:
         if self._spiller is None:
-            self._spill_path = self.path.with_name("." + self.path.name + ".rows")
-            self._spill = open(self._spill_path, "w+b")
             self._spill_queue = queue.Queue(maxsize=4)
-            self._spiller = threading.Thread(target=self._spill_loop, name="trace-spill", daemon=True)
+            self._spiller = threading.Thread(target=self._spill_loop, name="trace-writer", daemon=True)
             self._spiller.start()
-        self._spill_queue.put(self._chunk)
+        self._spill_queue.put((self._chunk, self.rows - self._in_chunk))
         self._chunk = np.empty_like(self._chunk)
         self._in_chunk = 0
 
     def _spill_loop(self) -> None:
         while True:
-            block = self._spill_queue.get()
-            if block is None:
+            item = self._spill_queue.get()
+            if item is None:
                 return
-            self._spill.write(memoryview(block).cast("B"))
+            block, first_row = item
+            self._write_block(block, first_row)
+            self._fh.flush()  # a reader (a progress bar, a user's tail -f) sees whole chunks as they come
 
     def close(self) -> None:
         """Write every row as CSV (idempotent)."""
         if self._fh is None:
             return
-        first_row = 0
         if self._spiller is not None:
             self._spill_queue.put(None)
             self._spiller.join()
-            self._spill.flush()
-            self._spill.seek(0)
-            row_bytes = 8 * len(self.columns)
-            while True:
-                data = self._spill.read(row_bytes * self.CHUNK_ROWS)
-                if not data:
-                    break
-                block = np.frombuffer(data, dtype=np.float64).reshape(-1, len(self.columns))
-                self._write_block(block, first_row)
-                first_row += len(block)
-            self._spill.close()
-            self._spill_path.unlink()
-        self._write_block(self._chunk[: self._in_chunk], first_row)
+        self._write_block(self._chunk[: self._in_chunk], self.rows - self._in_chunk)
         self._fh.close()
         self._fh = None
 
@@ -169,7 +153,7 @@ class TraceWriter:
             elif kind is bool:
                 column = column.astype(bool)
             texts.append(list(map(repr, column.tolist())))
-        for (row, j), text in self._odd.items():
+        for (row, j), text in tuple(self._odd.items()):  # one C call: safe while the tick loop adds
             if first_row <= row < first_row + len(block):
                 texts[j][row - first_row] = text
         self._fh.write("\n".join(map(",".join, zip(*texts))))

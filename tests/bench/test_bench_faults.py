@@ -71,7 +71,7 @@ def test_flood_of_bad_frames_changes_nothing(sbw_bench):
     the plant says it stops: lockstep completes, the recorder logs every flood frame."""
     import can
 
-    bench = sbw_bench(REPO / "scenarios/demo.toml", set=["duration_s=0.5"])
+    bench = sbw_bench(REPO / "scenarios/demo.toml", set=["duration_s=2.0"])
     flooder = bench.open_bus()
     tick_id = bench.protocol.frame_id("PLANT_Tick")
     tick_codec = bench.protocol.codec("PLANT_Tick")
@@ -121,7 +121,7 @@ def test_flood_of_bad_frames_changes_nothing(sbw_bench):
     th.join()
     assert sent[0] > 5000
     plant = result.node("plant")
-    assert plant["trace_rows"] == 500
+    assert plant["trace_rows"] == 2000
     total_bad = sum(
         result.node(n)["unknown_id"] + result.node(n)["bad_length"]
         for n in ("ecu1", "ecu2", "supervisor", "plant")
