@@ -24,7 +24,7 @@ from enum import IntEnum
 from controllers.foc import clarke, park
 from controllers.steering import Mode
 from emulator.nodes.base import NodeLogic, Outgoing
-from emulator.nodes.signals import clip_all, tick_field
+from emulator.nodes.signals import tick_field
 from emulator.protocol import Protocol
 from emulator.protocol.bench import other_motor
 from emulator.scenario import Scenario
@@ -173,17 +173,14 @@ class EcuLogic(NodeLogic):
         duty_name = f"ECU{self.index}_Duty"
         duty = self.encode(
             duty_name,
-            clip_all(
-                self.proto,
-                duty_name,
-                {
-                    "Tick": tick_field(self.proto, duty_name, k),
-                    "DutyA": duties[0],
-                    "DutyB": duties[1],
-                    "DutyC": duties[2],
-                    "GateEnable": int(gates_on),
-                },
-            ),
+            {
+                "Tick": tick_field(self.proto, duty_name, k),
+                "DutyA": duties[0],
+                "DutyB": duties[1],
+                "DutyC": duties[2],
+                "GateEnable": int(gates_on),
+            },
+            saturate=True,
         )
         status_name = f"ECU{self.index}_Status"
         sample = self.sample or {}
@@ -192,22 +189,19 @@ class EcuLogic(NodeLogic):
         )
         status = self.encode(
             status_name,
-            clip_all(
-                self.proto,
-                status_name,
-                {
-                    "Tick": tick_field(self.proto, status_name, k),
-                    "IqMeas": iq,
-                    "IdMeas": id_,
-                    "IqRef": iq_ref,
-                    "OmegaM": float(sample.get("OmegaM", 0.0)),
-                    "ThetaM": float(sample.get("ThetaM", 0.0)),
-                    "FaultCode": reported,
-                    "State": self.state,
-                    "Controller": self.controller_code,
-                    "Coupling": self.coupling_code,
-                },
-            ),
+            {
+                "Tick": tick_field(self.proto, status_name, k),
+                "IqMeas": iq,
+                "IdMeas": id_,
+                "IqRef": iq_ref,
+                "OmegaM": float(sample.get("OmegaM", 0.0)),
+                "ThetaM": float(sample.get("ThetaM", 0.0)),
+                "FaultCode": reported,
+                "State": self.state,
+                "Controller": self.controller_code,
+                "Coupling": self.coupling_code,
+            },
+            saturate=True,
         )
         return [duty, status]
 

@@ -28,7 +28,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from emulator.nodes.base import NodeLogic, Outgoing
-from emulator.nodes.signals import clip_all, tick_field
+from emulator.nodes.signals import tick_field
 from emulator.nodes.trace import MovingRms, TraceWriter
 from emulator.physics.plant import PlantDiverged
 from emulator.protocol import Protocol, unwrap_tick
@@ -161,50 +161,41 @@ class PlantLogic(NodeLogic):
             out.append(
                 self.encode(
                     name,
-                    clip_all(
-                        self.proto,
-                        name,
-                        {
-                            "Tick": tick_field(self.proto, name, k),
-                            "Ia": s.ia,
-                            "Ib": s.ib,
-                            "Ic": s.ic,
-                            "ThetaE": s.theta_e,
-                            "OmegaM": s.omega_m,
-                            "ThetaM": s.theta_m,
-                            "Vdc": self.vdc,
-                            "DriverFault": int(p.overcurrent_trip(m) is not None),
-                        },
-                    ),
+                    {
+                        "Tick": tick_field(self.proto, name, k),
+                        "Ia": s.ia,
+                        "Ib": s.ib,
+                        "Ic": s.ic,
+                        "ThetaE": s.theta_e,
+                        "OmegaM": s.omega_m,
+                        "ThetaM": s.theta_m,
+                        "Vdc": self.vdc,
+                        "DriverFault": int(p.overcurrent_trip(m) is not None),
+                    },
+                    saturate=True,
                 )
             )
         out.append(
             self.encode(
                 "PLANT_Vehicle",
-                clip_all(
-                    self.proto,
-                    "PLANT_Vehicle",
-                    {
-                        "Tick": tick_field(self.proto, "PLANT_Vehicle", k),
-                        "RackPos": vehicle.rack_x,
-                        "DeltaF": vehicle.delta_f,
-                        "VehicleSpeed": vehicle.speed_mps,
-                    },
-                ),
+                {
+                    "Tick": tick_field(self.proto, "PLANT_Vehicle", k),
+                    "RackPos": vehicle.rack_x,
+                    "DeltaF": vehicle.delta_f,
+                    "VehicleSpeed": vehicle.speed_mps,
+                },
+                saturate=True,
             )
         )
         out.append(
             self.encode(
                 "PLANT_SteerReq",
-                clip_all(
-                    self.proto,
-                    "PLANT_SteerReq",
-                    {
-                        "Tick": tick_field(self.proto, "PLANT_SteerReq", k),
-                        "SteerAngle": steer,
-                        "SteerRate": steer_rate,
-                    },
-                ),
+                {
+                    "Tick": tick_field(self.proto, "PLANT_SteerReq", k),
+                    "SteerAngle": steer,
+                    "SteerRate": steer_rate,
+                },
+                saturate=True,
             )
         )
         return out
@@ -257,6 +248,7 @@ class PlantLogic(NodeLogic):
         return out
 
     def close(self) -> None:
+        """Write the trace out (the host calls this at the end of the run, also an early end)."""
         self.trace.close()
 
     def stats(self) -> dict:

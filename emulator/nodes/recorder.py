@@ -14,6 +14,9 @@ from pathlib import Path
 from emulator.protocol import ProtocolError
 from emulator.protocol.candump import format_line
 
+#: the longest the recorder goes on logging after the end of the run (or stop()), s
+DRAIN_LIMIT_S = 2.0
+
 
 class Recorder:
     def __init__(
@@ -24,9 +27,14 @@ class Recorder:
         stop_event: threading.Event | None = None,
         poll_s: float = 0.05,
         end_of_run: Callable | None = None,
+        known_ids: frozenset[int] | None = None,
     ) -> None:
         """`end_of_run(msg) -> bool`: a frame that ends the run (the plant's stopping tick); the recorder then
-        drains what is still in flight (until the bus is quiet for 0.2 s) and stops by itself."""
+        drains what is still in flight (until the bus is quiet for 0.2 s) and stops by itself.
+        `known_ids`: the DBC's frame IDs; every other frame (and every extended one) is counted as
+        `foreign_frames` (the nodes' bus filters never let such frames reach them: this is where they show)."""
+        self.known_ids = known_ids
+        self.foreign_frames = 0
         self.end_of_run = end_of_run
         self.bus = bus
         self.path = Path(path)
@@ -49,6 +57,8 @@ class Recorder:
         if msg.is_fd:
             self.fd_frames += 1
         self.frames += 1
+        if self.known_ids is not None and (msg.is_extended_id or msg.arbitration_id not in self.known_ids):
+            self.foreign_frames += 1
         ts = msg.timestamp if msg.timestamp else time.time()
         try:
             line = format_line(
@@ -77,7 +87,10 @@ class Recorder:
                     self._write(fh, msg)
                     if self.end_of_run is not None and self.end_of_run(msg):
                         break
-            while True:  # drain what is already queued, then stop
+            # drain what is still in flight, then stop: until the bus is quiet, or DRAIN_LIMIT_S at most
+            # (a bus that never goes quiet, e.g. under a flood of foreign frames, must not keep it alive)
+            drain_end = time.monotonic() + DRAIN_LIMIT_S
+            while time.monotonic() < drain_end:
                 msg = self.bus.recv(timeout=0.2 if self.end_of_run is not None else 0.05)
                 if msg is None:
                     break
@@ -90,6 +103,7 @@ class Recorder:
             "fd_frames": self.fd_frames,
             "error_frames": self.error_frames,
             "unloggable": self.unloggable,
+            "foreign_frames": self.foreign_frames if self.known_ids is not None else None,
             "log": str(self.path),
         }
 

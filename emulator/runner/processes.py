@@ -29,6 +29,8 @@ from emulator.scenario import Scenario
 #: start order (the plant is the clock, so it starts last); the recorder is not a bus speaker
 NODE_ORDER = ("recorder", "ecu1", "ecu2", "supervisor", "injector", "plant")
 READY_TIMEOUT_S = 180.0  # a node process in the test VM imports numpy and cantools over 9p: slow
+#: environment variable that overrides READY_TIMEOUT_S (s), for machines slower still (TCG under a flood)
+READY_TIMEOUT_ENV = "SBW_HIL_READY_TIMEOUT_S"
 #: nodes started together once the recorder is listening (the plant, the clock, comes after them)
 PARALLEL_NODES = ("ecu1", "ecu2", "supervisor", "injector")
 NON_CLOCK_WAIT_S = 15.0  # after the plant ended: how long the other nodes may take to see BenchState stopping
@@ -145,8 +147,9 @@ def run_processes(
             start(name)
         _await_ready(list(PARALLEL_NODES), procs, interrupt)
         start("plant")
-        _await_ready(["plant"], procs, interrupt)
-        _wait_plant(procs["plant"], out_dir / "trace.csv", scenario, progress, interrupt)
+        ticks_done: dict[str, int] = {}
+        _await_ready(["plant"], procs, interrupt, ticks_done)
+        _wait_plant(procs["plant"], ticks_done, scenario, progress, interrupt)
         for name in PARALLEL_NODES:
             _stop_after_the_plant(procs[name])
         _stop_after_the_plant(procs["recorder"])
@@ -193,10 +196,14 @@ def _check_interrupt(interrupt: Interrupt | None) -> None:
 
 
 def _await_ready(
-    names: list[str], procs: dict[str, subprocess.Popen], interrupt: Interrupt | None = None
+    names: list[str],
+    procs: dict[str, subprocess.Popen],
+    interrupt: Interrupt | None = None,
+    ticks_done: dict[str, int] | None = None,
 ) -> None:
     """Wait until every named child printed `ready` (its bus is open), all at once; then drain each
-    child's stdout for good so it never blocks on a full pipe."""
+    child's stdout for good so it never blocks on a full pipe. The plant's later lines `tick K` (its tick
+    counter) go into `ticks_done[name]`."""
     answers: dict[str, str] = {}
 
     def read(name: str) -> None:
@@ -204,12 +211,14 @@ def _await_ready(
         assert stdout is not None  # started with stdout=PIPE
         answers[name] = stdout.readline().strip()
         if answers[name] == "ready":
-            stdout.read()
+            for line in stdout:
+                if ticks_done is not None and line.startswith("tick "):
+                    ticks_done[name] = int(line[5:])
 
     readers = {name: threading.Thread(target=read, args=(name,), daemon=True) for name in names}
     for reader in readers.values():
         reader.start()
-    deadline = time.monotonic() + READY_TIMEOUT_S
+    deadline = time.monotonic() + float(os.environ.get(READY_TIMEOUT_ENV, READY_TIMEOUT_S))
     for name, reader in readers.items():
         while reader.is_alive() and name not in answers and time.monotonic() < deadline:
             reader.join(0.05)
@@ -222,9 +231,13 @@ def _await_ready(
 
 
 def _wait_plant(
-    proc: subprocess.Popen, trace_path: Path, scenario: Scenario, progress: bool, interrupt: Interrupt | None
+    proc: subprocess.Popen,
+    ticks_done: dict[str, int],
+    scenario: Scenario,
+    progress: bool,
+    interrupt: Interrupt | None,
 ) -> None:
-    """Wait for the plant process, showing progress from the trace rows it has written."""
+    """Wait for the plant process, showing progress from the tick counter it reports on stdout."""
     bar = Progress(scenario.n_ticks, scenario.tick_s, enabled=progress)
     try:
         while proc.poll() is None:
@@ -234,17 +247,9 @@ def _wait_plant(
                 pass
             _check_interrupt(interrupt)
             if bar.due():
-                bar.update(_count_lines(trace_path) - 1)
+                bar.update(ticks_done.get("plant", 0))
     finally:
         bar.close()
-
-
-def _count_lines(path: Path) -> int:
-    try:
-        with open(path, "rb") as fh:
-            return sum(chunk.count(b"\n") for chunk in iter(lambda: fh.read(1 << 16), b""))
-    except OSError:
-        return 0
 
 
 def _stop_after_the_plant(proc: subprocess.Popen) -> None:

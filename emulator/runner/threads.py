@@ -76,6 +76,7 @@ class _ThreadBench:
         from emulator.nodes.recorder import Recorder
         from emulator.protocol import Protocol
         from emulator.runner.clock import PlantHost
+        from emulator.runner.host import plant_receive_ids
 
         self.scenario = scenario
         self.bus = bus
@@ -86,7 +87,13 @@ class _ThreadBench:
         self._records: dict[str, NodeRecord] = {}
         self._buses: list = []
         self.errors: dict[str, BaseException] = {}
-        self.recorder = Recorder(self._open(bus), out_dir / "can.log", channel_name=bus.channel)
+        self.bench_ids = [m.frame_id for m in self.proto.specs()]
+        self.recorder = Recorder(
+            self._open(bus),
+            out_dir / "can.log",
+            channel_name=bus.channel,
+            known_ids=frozenset(self.bench_ids),
+        )
         self._records["recorder"] = NodeRecord("recorder", os.getpid(), str(bus))
         self.gateway = None
         if self.segments:
@@ -98,20 +105,22 @@ class _ThreadBench:
         self.control.hosts = self.hosts
         plant_spec = self._spec_of("plant")
         self.plant_logic = build_logic("plant", scenario, self.proto, out_dir=out_dir)
+        hellos = [HELLO_OF[n] for n in (*self.hosts, *external)]
         self.plant = PlantHost(
             self.plant_logic,
-            self._open(plant_spec),
+            self._open(plant_spec, plant_receive_ids(self.plant_logic, hellos)),
             realtime=realtime,
             lockstep_timeout_s=2 * scenario.bench.lockstep_timeout_s,
             n_ticks=scenario.n_ticks,
             tick_s=scenario.tick_s,
-            expected_hellos=[HELLO_OF[n] for n in (*self.hosts, *external)],
+            expected_hellos=hellos,
             stop_event=self.stop,
         )
         self._records["plant"] = NodeRecord("plant", os.getpid(), str(plant_spec))
 
-    def _open(self, spec: BusSpec):
-        opened = spec.open()
+    def _open(self, spec: BusSpec, receive_ids=None):
+        """`receive_ids`: what the bus delivers (a node's inputs); None for the recorder and gateway."""
+        opened = spec.open(receive_ids=receive_ids, bench_ids=self.bench_ids)
         self._buses.append(opened)
         return opened
 
@@ -120,7 +129,7 @@ class _ThreadBench:
 
     def _node_hosts(self, realtime: bool, factories: dict, external: tuple[str, ...]) -> dict:
         from emulator.nodes.factory import build_logic
-        from emulator.runner.host import NodeHost
+        from emulator.runner.host import NodeHost, node_receive_ids
 
         hosts = {}
         for name in ("injector", "ecu1", "ecu2", "supervisor"):
@@ -133,7 +142,7 @@ class _ThreadBench:
                 logic = build_logic(name, self.scenario, self.proto, control=self.control)
             hosts[name] = NodeHost(
                 logic,
-                self._open(spec),
+                self._open(spec, node_receive_ids(logic)),
                 realtime=realtime,
                 lockstep_timeout_s=self.scenario.bench.lockstep_timeout_s,
                 stop_event=self.stop,

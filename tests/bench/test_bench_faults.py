@@ -67,12 +67,14 @@ def test_frame_loss_is_counted_held_then_degraded(frame_loss):
 
 
 def test_flood_of_bad_frames_changes_nothing(sbw_bench):
-    """10,000 frames/s of unknown IDs, wrong lengths and random payloads for 2 s: lockstep completes."""
+    """10,000 frames/s of unknown IDs, wrong lengths and random payloads from the plant's handshake until
+    the plant says it stops: lockstep completes, the recorder logs every flood frame."""
     import can
 
-    bench = sbw_bench(REPO / "scenarios/demo.toml", set=["duration_s=0.5"])
-    bench.start()
+    bench = sbw_bench(REPO / "scenarios/demo.toml", set=["duration_s=2.0"])
     flooder = bench.open_bus()
+    tick_id = bench.protocol.frame_id("PLANT_Tick")
+    tick_codec = bench.protocol.codec("PLANT_Tick")
     rng = np.random.default_rng(7)
     known = sorted(bench.protocol.spec(n).frame_id for n in bench.protocol.names)
     stop = threading.Event()
@@ -81,10 +83,22 @@ def test_flood_of_bad_frames_changes_nothing(sbw_bench):
     def flood():
         import time
 
-        t_end = time.monotonic() + 2.0
+        t_end = time.monotonic() + 300.0
+        first = flooder.recv(60)  # the plant's first PLANT_Tick: the recorder (opened first) listens by now
+        while first is not None and first.arbitration_id != tick_id:
+            first = flooder.recv(60)
         period = 1e-4
         next_t = time.monotonic()
         while time.monotonic() < t_end and not stop.is_set():
+            seen = flooder.recv(0)
+            while seen is not None:  # the plant's stopping tick ends the flood (the recorder still runs)
+                if (
+                    seen.arbitration_id == tick_id
+                    and len(seen.data) == tick_codec.length
+                    and tick_codec.decode(bytes(seen.data))["BenchState"] == 2
+                ):
+                    return
+                seen = flooder.recv(0)
             kind = sent[0] % 3
             if kind == 0:
                 frame_id = int(rng.integers(0x200, 0x700))  # unknown IDs
@@ -101,12 +115,13 @@ def test_flood_of_bad_frames_changes_nothing(sbw_bench):
 
     th = threading.Thread(target=flood)
     th.start()
+    bench.start()
     result = bench.wait(timeout_s=600)
     stop.set()
     th.join()
     assert sent[0] > 5000
     plant = result.node("plant")
-    assert plant["trace_rows"] == 500
+    assert plant["trace_rows"] == 2000
     total_bad = sum(
         result.node(n)["unknown_id"] + result.node(n)["bad_length"]
         for n in ("ecu1", "ecu2", "supervisor", "plant")
@@ -115,6 +130,9 @@ def test_flood_of_bad_frames_changes_nothing(sbw_bench):
     for name in ("ecu1", "ecu2", "supervisor", "plant", "injector"):
         assert result.node(name)["handler_errors"] == 0, name
     assert result.node("recorder")["frames_received"] >= sent[0]
+    # the unknown IDs never reached a node (bus filters) but the recorder logged and counted them
+    assert result.node("recorder")["foreign_frames"] >= (sent[0] - 2) // 3
+    assert sum(result.node(n)["unknown_id"] for n in ("ecu1", "ecu2", "supervisor", "plant")) == 0
 
 
 def test_a_handler_exception_is_reported_not_silent(sbw_bench):

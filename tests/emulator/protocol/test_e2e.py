@@ -309,3 +309,13 @@ def test_peek_tick(proto):
         proto.peek_tick("PLANT_Hello", proto.encode("PLANT_Hello", {"NodeState": 1, "ProtocolVersion": 1}), 0)
         is None
     )
+
+
+def test_a_crc_checked_on_arrival_is_not_checked_again(proto):
+    """`Receiver.receive(data, now, crc_ok)`: the node's receive path checks the CRC once, on arrival, and
+    hands the result on; the receiver trusts it (so a wrong result is visible: here, it says WRONGCRC)."""
+    tx, rx = proto.sender("SUP_MotorCmd"), proto.receiver("SUP_MotorCmd")
+    values = {n: 0 for n in proto.codec("SUP_MotorCmd").signal_names if not n.startswith("SUP_MotorCmd_")}
+    frame = tx.encode(values)
+    assert rx.receive(frame, 0.0, crc_ok=False).status is P01Status.WRONGCRC
+    assert rx.receive(frame, 0.001, crc_ok=True).status is P01Status.INITIAL
