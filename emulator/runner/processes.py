@@ -147,8 +147,9 @@ def run_processes(
             start(name)
         _await_ready(list(PARALLEL_NODES), procs, interrupt)
         start("plant")
-        _await_ready(["plant"], procs, interrupt)
-        _wait_plant(procs["plant"], out_dir / "trace.csv", scenario, progress, interrupt)
+        ticks_done: dict[str, int] = {}
+        _await_ready(["plant"], procs, interrupt, ticks_done)
+        _wait_plant(procs["plant"], ticks_done, scenario, progress, interrupt)
         for name in PARALLEL_NODES:
             _stop_after_the_plant(procs[name])
         _stop_after_the_plant(procs["recorder"])
@@ -195,10 +196,14 @@ def _check_interrupt(interrupt: Interrupt | None) -> None:
 
 
 def _await_ready(
-    names: list[str], procs: dict[str, subprocess.Popen], interrupt: Interrupt | None = None
+    names: list[str],
+    procs: dict[str, subprocess.Popen],
+    interrupt: Interrupt | None = None,
+    ticks_done: dict[str, int] | None = None,
 ) -> None:
     """Wait until every named child printed `ready` (its bus is open), all at once; then drain each
-    child's stdout for good so it never blocks on a full pipe."""
+    child's stdout for good so it never blocks on a full pipe. The plant's later lines `tick K` (its tick
+    counter) go into `ticks_done[name]`."""
     answers: dict[str, str] = {}
 
     def read(name: str) -> None:
@@ -206,7 +211,9 @@ def _await_ready(
         assert stdout is not None  # started with stdout=PIPE
         answers[name] = stdout.readline().strip()
         if answers[name] == "ready":
-            stdout.read()
+            for line in stdout:
+                if ticks_done is not None and line.startswith("tick "):
+                    ticks_done[name] = int(line[5:])
 
     readers = {name: threading.Thread(target=read, args=(name,), daemon=True) for name in names}
     for reader in readers.values():
@@ -224,9 +231,13 @@ def _await_ready(
 
 
 def _wait_plant(
-    proc: subprocess.Popen, trace_path: Path, scenario: Scenario, progress: bool, interrupt: Interrupt | None
+    proc: subprocess.Popen,
+    ticks_done: dict[str, int],
+    scenario: Scenario,
+    progress: bool,
+    interrupt: Interrupt | None,
 ) -> None:
-    """Wait for the plant process, showing progress from the trace rows it has written."""
+    """Wait for the plant process, showing progress from the tick counter it reports on stdout."""
     bar = Progress(scenario.n_ticks, scenario.tick_s, enabled=progress)
     try:
         while proc.poll() is None:
@@ -236,17 +247,9 @@ def _wait_plant(
                 pass
             _check_interrupt(interrupt)
             if bar.due():
-                bar.update(_count_lines(trace_path) - 1)
+                bar.update(ticks_done.get("plant", 0))
     finally:
         bar.close()
-
-
-def _count_lines(path: Path) -> int:
-    try:
-        with open(path, "rb") as fh:
-            return sum(chunk.count(b"\n") for chunk in iter(lambda: fh.read(1 << 16), b""))
-    except OSError:
-        return 0
 
 
 def _stop_after_the_plant(proc: subprocess.Popen) -> None:
