@@ -60,6 +60,13 @@ class RxCounters:
 ABSENT_AFTER_MISSES = 2
 #: how many ticks late an absent input's frames are used (deterministic return of a silent sender)
 RETURN_DELAY_TICKS = 2
+#: each node's heartbeat message (DBC: GenMsgCycleTime 100 ms)
+HELLO_OF = {"plant": "PLANT_Hello", "ecu1": "ECU1_Hello", "ecu2": "ECU2_Hello", "supervisor": "SUP_Hello",
+            "injector": "FI_Hello"}
+#: NodeState of a heartbeat (DBC value table): ready (the handshake answer), running (during the run)
+NODE_READY, NODE_RUNNING = 1, 2
+#: ProtocolVersion of a heartbeat (the DBC's SbwProtocolVersion)
+PROTOCOL_VERSION = 1
 
 
 class NodeLogic(ABC):
@@ -208,6 +215,36 @@ class NodeLogic(ABC):
 
     def on_bench_tick(self, k: int) -> None:
         """PLANT_Tick(k) was seen (the injector times node faults on it)."""
+
+    # ----------------------------------------------------------------- heartbeat
+    @property
+    def hello_name(self) -> str | None:
+        return HELLO_OF.get(self.name)
+
+    def hello(self, state: int = NODE_READY, name: str | None = None) -> Outgoing:
+        """This node's heartbeat frame (NodeState ready: the answer to the plant's handshake); `name`
+        overrides the message (a user's logic standing in for a bench node)."""
+        return self.encode(name or self.hello_name, {"NodeState": state, "ProtocolVersion": PROTOCOL_VERSION})
+
+    def heartbeat(self, k: int, name: str | None = None) -> list[Outgoing]:
+        """The heartbeat due with PLANT_Tick(k): every GenMsgCycleTime (100 ms) of bench time, on the tick,
+        so that the offline runner sends the same frames at the same ticks as a bus. A non-clock node's
+        heartbeat of tick 0 is its answer to the plant's handshake, so it sends from the first period on;
+        the plant (no handshake answer) from tick 0."""
+        name = name or self.hello_name
+        if name is None:
+            return []
+        period = self._hello_period_ticks(name)
+        if k % period or (k == 0 and name != HELLO_OF["plant"]):
+            return []
+        return [self.hello(NODE_RUNNING, name)]
+
+    def _hello_period_ticks(self, name: str) -> int:
+        period = getattr(self, "_hello_period", None)
+        if period is None:
+            cycle_s = self.proto.spec(name).cycle_s or 0.1
+            period = self._hello_period = max(1, int(round(cycle_s / self.tick_s)))
+        return period
 
     def stats(self) -> dict:
         """Counters for nodes.json."""

@@ -1,79 +1,81 @@
-"""The recorder: every frame seen on the bus, in candump `-L` format, counted.
+"""The recorder: every frame seen on the bus (or both buses), logged through python-can, counted.
 
-It listens only (sends nothing), so the log is what `candump -L` on the same bus would show:
-`(1700000000.123456) vcan0 123#DEADBEEF`, CAN FD as `123##<flags><data>`.
+It listens only (sends nothing), so `can.log` is what `candump -L` on the same bus would show, written by
+python-can's `CanutilsLogWriter`: `(1700000000.123456) vcan0 123#DEADBEEF R`, CAN FD `123##1<data>`.
+Every `--log FILE` gets the same frames in the format of its extension (`emulator.nodes.canlog`). The
+logs are flushed at least every 100 ms, so `tail -f can.log` keeps up with the run.
 """
 
 from __future__ import annotations
 
+import copy
 import threading
 import time
 from pathlib import Path
 from typing import Callable
 
-from emulator.protocol import ProtocolError
-from emulator.protocol.candump import format_line
+from emulator.nodes.canlog import LogWriters
 
 
 class Recorder:
     def __init__(self, bus, path: str | Path, channel_name: str, stop_event: threading.Event | None = None,
-                 poll_s: float = 0.05, end_of_run: Callable | None = None) -> None:
+                 poll_s: float = 0.05, end_of_run: Callable | None = None,
+                 extra_logs: list[Path] | tuple = ()) -> None:
         """`end_of_run(msg) -> bool`: a frame that ends the run (the plant's stopping tick); the recorder then
-        drains what is still in flight (until the bus is quiet for 0.2 s) and stops by itself."""
+        drains what is still in flight (until the bus is quiet for 0.2 s) and stops by itself.
+        `channel_name` names the bus in the logs for a frame that carries no channel of its own."""
         self.end_of_run = end_of_run
         self.bus = bus
         self.path = Path(path)
+        self.extra_logs = [Path(p) for p in extra_logs]
         self.channel_name = channel_name
         self.stop_event = stop_event or threading.Event()
-        self.poll_s = poll_s
+        self.poll_s = min(poll_s, 0.05)
         self.frames = 0
         self.fd_frames = 0
         self.error_frames = 0
-        self.unloggable = 0
         self.start_time = 0.0
         self.end_time = 0.0
+        self.logs = LogWriters([self.path, *self.extra_logs], channel_name)  # refuses a bad --log at once
 
     def stop(self) -> None:
         self.stop_event.set()
 
-    def _write(self, fh, msg) -> None:
+    def _write(self, msg) -> None:
         if msg.is_error_frame:
             self.error_frames += 1
         if msg.is_fd:
             self.fd_frames += 1
         self.frames += 1
-        ts = msg.timestamp if msg.timestamp else time.time()
-        try:
-            line = format_line(ts, self.channel_name, msg.arbitration_id, bytes(msg.data), is_fd=msg.is_fd,
-                               bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator,
-                               is_extended=msg.is_extended_id)
-        except ProtocolError:  # a frame candump could not print either (e.g. 9+ bytes, classical): count it
-            self.unloggable += 1
-            return
-        fh.write(line)
-        fh.write("\n")
+        if not msg.timestamp or msg.channel is None:
+            msg = copy.copy(msg)  # never change a received frame in place (the local bus shares them)
+            msg.timestamp = msg.timestamp or time.time()
+            msg.channel = msg.channel if msg.channel is not None else self.channel_name
+        self.logs.write(msg)
 
     def run(self) -> None:
         self.start_time = time.time()
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.path, "w", encoding="ascii", buffering=1 << 16) as fh:
+        try:
             while not self.stop_event.is_set():
                 msg = self.bus.recv(timeout=self.poll_s)
-                if msg is not None:
-                    self._write(fh, msg)
-                    if self.end_of_run is not None and self.end_of_run(msg):
-                        break
+                if msg is None:
+                    self.logs.flush()
+                    continue
+                self._write(msg)
+                if self.end_of_run is not None and self.end_of_run(msg):
+                    break
             while True:  # drain what is already queued, then stop
                 msg = self.bus.recv(timeout=0.2 if self.end_of_run is not None else 0.05)
                 if msg is None:
                     break
-                self._write(fh, msg)
-        self.end_time = time.time()
+                self._write(msg)
+        finally:
+            self.logs.stop()
+            self.end_time = time.time()
 
     def stats(self) -> dict:
         return {"frames_received": self.frames, "fd_frames": self.fd_frames, "error_frames": self.error_frames,
-                "unloggable": self.unloggable,
-                "log": str(self.path)}
+                "log": str(self.path), "extra_logs": [str(p) for p in self.extra_logs]}
 
 
 def bench_end_detector(proto) -> Callable:

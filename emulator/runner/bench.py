@@ -22,12 +22,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from emulator.errors import UsageError
+from emulator.nodes.base import HELLO_OF as _HELLO_OF_NODE
 from emulator.runner.busspec import BusSpec
+from emulator.runner.segments import BusLayout
 from emulator.scenario import Scenario
 
 #: start order (the plant is the clock, so it starts last); the recorder is not a bus speaker
 NODE_ORDER = ("recorder", "ecu1", "ecu2", "supervisor", "injector", "plant")
-HELLO_OF = {"ecu1": "ECU1_Hello", "ecu2": "ECU2_Hello", "supervisor": "SUP_Hello", "injector": "FI_Hello"}
+#: the hello each non-clock node answers the plant's handshake with
+HELLO_OF = {name: hello for name, hello in _HELLO_OF_NODE.items() if name != "plant"}
 DBC_NODE_OF = {"plant": "PLANT", "ecu1": "ECU1", "ecu2": "ECU2", "supervisor": "SUP", "injector": "FI"}
 READY_TIMEOUT_S = 180.0  # a node process in the test VM imports numpy and cantools over 9p: slow
 
@@ -53,8 +56,10 @@ class NodeRecord:
         return out
 
 
-def segment_nodes(scenario: Scenario) -> set[str]:
-    """Nodes whose frames a frame-fault rule targets: each is started on its own segment."""
+def segment_nodes(scenario: Scenario, two_buses: bool = False) -> set[str]:
+    """Nodes whose frames a frame-fault rule targets: each is started on its own segment of the control
+    bus. With an io bus of its own, a rule on an io message is refused (the gateway sits on the control
+    bus; on one bus both segments share it)."""
     from emulator.nodes.wire_faults import FRAME_KINDS
     from emulator.protocol import Protocol
 
@@ -63,6 +68,9 @@ def segment_nodes(scenario: Scenario) -> set[str]:
     for fault in scenario.faults:
         if fault["kind"] in FRAME_KINDS:
             proto = proto or Protocol.load()
+            if two_buses and proto.segment(fault["message"]) == "io":
+                raise UsageError(f"frame fault on {fault['message']}: with --io-bus, frame faults act on the "
+                                 "control bus only; run io frame faults on one bus")
             sender = proto.sender_of(fault["message"])
             out.update(n for n, dbc in DBC_NODE_OF.items() if dbc == sender)
     return out
@@ -94,10 +102,12 @@ class _ThreadControl:
 
 def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
                 progress: bool = False, *, logic_factories: dict | None = None,
-                external: tuple[str, ...] = ()) -> list[NodeRecord]:
+                external: tuple[str, ...] = (), io_bus: BusSpec | None = None,
+                logs: tuple[Path, ...] = ()) -> list[NodeRecord]:
     """Every node a thread of this process. `logic_factories` (node name -> callable(scenario, proto,
     control) -> NodeLogic) replaces a node's logic with the user's own; `external` nodes are not started
-    here (the user runs them on the same bus and they answer the plant's handshake themselves)."""
+    here (the user runs them on the same bus and they answer the plant's handshake themselves).
+    `io_bus`: the io segment's own bus (`--io-bus`); `logs`: extra logs of every frame (`--log`)."""
     from emulator.nodes.factory import build_logic
     from emulator.nodes.recorder import Recorder
     from emulator.nodes.gateway import Gateway
@@ -107,19 +117,20 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
 
     shared = Protocol.load()  # immutable lookups and codecs; E2E state lives in per-node senders/receivers
     proto_for = lambda: shared  # noqa: E731
-    segments = segment_nodes(scenario)
+    segments = segment_nodes(scenario, two_buses=io_bus is not None)
+    layout = BusLayout(bus, io_bus)
     timeout = float(scenario.bench["lockstep_timeout_s"])
     control = _ThreadControl()
     stop = threading.Event()
     records: dict[str, NodeRecord] = {}
     buses = []
 
-    def open_bus(spec: BusSpec):
-        b = spec.open()
+    def open_bus(spec: BusSpec | BusLayout):
+        b = spec.open(shared) if isinstance(spec, BusLayout) else spec.open()
         buses.append(b)
         return b
 
-    recorder = Recorder(open_bus(bus), out_dir / "can.log", channel_name=bus.channel)
+    recorder = Recorder(open_bus(layout), out_dir / "can.log", channel_name=bus.channel, extra_logs=logs)
     gateway = None
     if segments:
         main_bus = open_bus(bus)
@@ -130,7 +141,7 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
     for name in ("injector", "ecu1", "ecu2", "supervisor"):
         if name in external:
             continue
-        spec = segment_channel(bus, name) if name in segments else bus
+        spec = layout.with_control(segment_channel(bus, name)) if name in segments else layout
         if name in factories:
             logic = factories[name](scenario, proto_for(), control)
         else:
@@ -139,13 +150,13 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
                                stop_event=stop, hello_name=HELLO_OF[name])
         records[name] = NodeRecord(name, os.getpid(), str(spec))
     control.hosts = hosts
-    plant_spec = segment_channel(bus, "plant") if "plant" in segments else bus
+    plant_spec = layout.with_control(segment_channel(bus, "plant")) if "plant" in segments else layout
     plant_logic = build_logic("plant", scenario, proto_for(), out_dir=out_dir)
     plant = PlantHost(plant_logic, open_bus(plant_spec), realtime=realtime,
                       lockstep_timeout_s=2 * timeout, n_ticks=scenario.n_ticks, tick_s=scenario.tick_s,
                       expected_hellos=[HELLO_OF[n] for n in (*hosts, *external)], stop_event=stop)
     records["plant"] = NodeRecord("plant", os.getpid(), str(plant_spec))
-    records["recorder"] = NodeRecord("recorder", os.getpid(), str(bus))
+    records["recorder"] = NodeRecord("recorder", os.getpid(), str(layout))
 
     errors: dict[str, BaseException] = {}
 

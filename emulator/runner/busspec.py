@@ -1,8 +1,14 @@
-"""`--bus SPEC`: which python-can bus the nodes use, and how to open it.
+"""`--bus SPEC` / `--io-bus SPEC`: which python-can bus the nodes use, and how to open it.
 
 SPEC is `virtual[:CHANNEL]`, `local[:CHANNEL]` (this project's fast in-process bus, see
-`emulator.runner.localbus`), `socketcan:IFACE`, `udp_multicast:GROUP` or any python-can `interface:channel`. Without `--bus`: python-can's own configuration (`CAN_INTERFACE` / `CAN_CHANNEL`,
-`can.conf`) if one is set, else `socketcan:vcan0` if that interface exists, else `virtual`.
+`emulator.runner.localbus`), `socketcan:IFACE`, `udp_multicast:GROUP` or any python-can `interface:channel`,
+optionally followed by bus options `,KEY=VALUE` (python-can's own configuration keys): `bitrate` (nominal,
+bit/s), `data_bitrate` (CAN FD data phase, bit/s), `fd` (1; the plant I/O frames are CAN FD, so 0 is
+refused), or `profile=fd-1m-5m` (the real-hardware profile: CAN FD 1 Mbit/s arbitration, 5 Mbit/s data),
+e.g. `pcan:PCAN_USBBUS1,profile=fd-1m-5m`. They are handed to `can.Bus` for every interface (SocketCAN
+takes its bit timing from `ip link`, the virtual buses have none). Without `--bus`: python-can's own
+configuration (`CAN_INTERFACE` / `CAN_CHANNEL`, `can.conf`, with its `bitrate`, `data_bitrate`, `fd`) if one
+is set, else `socketcan:vcan0` if that interface exists, else `virtual`.
 """
 
 from __future__ import annotations
@@ -19,16 +25,35 @@ PROCESS_INTERFACES = ("socketcan", "udp_multicast")
 DEFAULT_VIRTUAL_CHANNEL = "sbw"
 
 
+#: named bus option sets (`,profile=NAME`)
+PROFILES = {"fd-1m-5m": {"fd": True, "bitrate": 1_000_000, "data_bitrate": 5_000_000}}
+
+
 @dataclass(frozen=True)
 class BusSpec:
-    """A python-can interface and channel. `fd` asks for CAN FD frames (the plant I/O needs them)."""
+    """A python-can interface and channel. `fd` asks for CAN FD frames (the plant I/O needs them);
+    `bitrate` / `data_bitrate` (bit/s, nominal / CAN FD data phase) are passed to `can.Bus` when given."""
 
     interface: str
     channel: str
     fd: bool = True
+    bitrate: int | None = None
+    data_bitrate: int | None = None
 
     def __str__(self) -> str:
-        return f"{self.interface}:{self.channel}"
+        options = "".join(f",{key}={value}" for key, value in (("bitrate", self.bitrate),
+                                                             ("data_bitrate", self.data_bitrate))
+                          if value is not None)
+        return f"{self.interface}:{self.channel}{options}"
+
+    def bus_options(self) -> dict:
+        """The keyword arguments of `can.Bus` beyond interface and channel."""
+        out: dict = {"fd": self.fd}
+        if self.bitrate is not None:
+            out["bitrate"] = self.bitrate
+        if self.data_bitrate is not None:
+            out["data_bitrate"] = self.data_bitrate
+        return out
 
     @property
     def multiprocess(self) -> bool:
@@ -43,9 +68,7 @@ class BusSpec:
         import can
 
         kwargs: dict = {"interface": self.interface, "channel": self.channel,
-                        "receive_own_messages": receive_own_messages}
-        if self.interface in ("socketcan", "udp_multicast"):
-            kwargs["fd"] = self.fd
+                        "receive_own_messages": receive_own_messages, **self.bus_options()}
         if self.interface == "virtual":
             kwargs["rx_queue_size"] = 0  # unbounded: a full queue would block the sender
         try:
@@ -91,6 +114,38 @@ def _interface_exists(name: str) -> bool:
     return Path("/sys/class/net", name).exists()
 
 
+def _bit_rate(spec: str, key: str, text: str) -> int:
+    try:
+        value = int(float(text))
+    except ValueError:
+        value = 0
+    if value <= 0:
+        raise UsageError(f"--bus {spec}: {key} must be a positive number of bit/s, not {text!r}")
+    return value
+
+
+def _options(spec: str, items: list[str]) -> dict:
+    """The `,KEY=VALUE` bus options of SPEC as BusSpec fields."""
+    out: dict = {}
+    for item in items:
+        key, sep, value = (part.strip() for part in item.partition("="))
+        if not sep or not value:
+            raise UsageError(f"--bus {spec}: option {item!r} is not KEY=VALUE")
+        if key == "profile":
+            if value not in PROFILES:
+                raise UsageError(f"--bus {spec}: unknown profile {value!r}; known: {', '.join(PROFILES)}")
+            out.update(PROFILES[value])
+        elif key in ("bitrate", "data_bitrate"):
+            out[key] = _bit_rate(spec, key, value)
+        elif key == "fd":
+            if value.lower() not in ("1", "true", "yes", "on"):
+                raise UsageError(f"--bus {spec}: the plant I/O frames are CAN FD (16 bytes), so the bus needs fd=1")
+            out["fd"] = True
+        else:
+            raise UsageError(f"--bus {spec}: unknown option {key!r} (bitrate, data_bitrate, fd, profile)")
+    return out
+
+
 def parse(spec: str | None) -> BusSpec:
     """Parse `--bus`; None means the default resolution described in the module docstring."""
     if spec is None:
@@ -98,7 +153,13 @@ def parse(spec: str | None) -> BusSpec:
     spec = spec.strip()
     if not spec:
         raise UsageError("--bus must not be empty")
-    interface, _, channel = spec.partition(":")
+    head, *option_items = spec.split(",")
+    options = _options(spec, option_items)
+    return replace(_parse_bus(spec, head), **options)
+
+
+def _parse_bus(spec: str, head: str) -> BusSpec:
+    interface, _, channel = head.partition(":")
     interface = interface.strip()
     channel = channel.strip()
     if interface in ("virtual", "local"):
@@ -130,6 +191,7 @@ def parse(spec: str | None) -> BusSpec:
 def default() -> BusSpec:
     interface = os.environ.get("CAN_INTERFACE")
     channel = os.environ.get("CAN_CHANNEL")
+    config: dict = {}
     if interface is None:
         try:
             import can.util
@@ -140,7 +202,9 @@ def default() -> BusSpec:
         except Exception:  # python-can finds no configuration: fall through to the defaults
             interface = None
     if interface:
-        return parse(f"{interface}:{channel or ''}")
+        options = "".join(f",{key}={config[key]}" for key in ("bitrate", "data_bitrate")
+                          if config.get(key))
+        return parse(f"{interface}:{channel or ''}{options}")
     if _interface_exists("vcan0"):
         return BusSpec("socketcan", "vcan0")
     return BusSpec("virtual", DEFAULT_VIRTUAL_CHANNEL)

@@ -111,6 +111,7 @@ class PlantHost(NodeHost):
         outgoing = self._guard(self.logic.publish, k, self.realtime) or []
         if k < self.n_ticks:
             self._bench_tick(BENCH_RUNNING, k)
+            outgoing += self._guard(self.logic.heartbeat, k) or []
         self.send(outgoing)
         if k < self.n_ticks:
             self._guard(self.logic.advance, k)

@@ -24,7 +24,11 @@ from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.protocol import Protocol
 
 BENCH_WAITING, BENCH_RUNNING, BENCH_STOPPING = 0, 1, 2
-NODE_READY = 1
+
+
+#: a node answers the plant's handshake pings with its hello at most this often (s): 100 ms, the
+#: heartbeat's GenMsgCycleTime, minus a margin for the ping period's jitter
+HELLO_MIN_INTERVAL_S = 0.09
 
 
 @dataclass
@@ -59,6 +63,7 @@ class NodeHost:
         self.frozen_until = 0.0
         self.killed = False
         self._tick_id = self.proto.frame_id("PLANT_Tick")
+        self._last_handshake_hello = -1e9
 
     # ------------------------------------------------------------------ sending
     def send(self, outgoing: list[Outgoing]) -> None:
@@ -87,13 +92,17 @@ class NodeHost:
         state = int(signals["BenchState"])
         if state == BENCH_WAITING and self.bench_state == BENCH_WAITING:
             outgoing = list(self._guard(self.logic.on_handshake) or [])
-            if self.hello_name is not None:
-                outgoing.append(self.logic.encode(self.hello_name, {"NodeState": NODE_READY,
-                                                                    "ProtocolVersion": 1}))
+            now = time.monotonic()
+            # the hello answers the plant's handshake pings (every 50 ms) at most once per heartbeat period
+            if self.hello_name is not None and now - self._last_handshake_hello >= HELLO_MIN_INTERVAL_S:
+                self._last_handshake_hello = now
+                outgoing.append(self.logic.hello(name=self.hello_name))
             self.send(outgoing)
         elif state == BENCH_RUNNING:
             self.bench_state = BENCH_RUNNING
-            self._guard(self.logic.on_bench_tick, int(signals["Tick"]))
+            k = int(signals["Tick"])
+            self._guard(self.logic.on_bench_tick, k)
+            self.send(self._guard(self.logic.heartbeat, k, self.hello_name) or [])
         elif state == BENCH_STOPPING:
             self.bench_state = BENCH_STOPPING
 

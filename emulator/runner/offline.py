@@ -1,9 +1,11 @@
 """The offline runner: the same node logics, the same tick order, the same DBC encode/decode, no bus.
 
 Frames travel between the logics in memory, through the same wire-fault rules the injector's gateway
-applies on a bus, and are written to `can.log` with the bench time as timestamp. Each tick:
+applies on a bus, and are written to `can.log` (python-can's candump writer) with the bench time as
+timestamp. Before tick 0 every node sends its handshake hello (as on a bus); then each tick:
 
     plant.publish(k) -> [PLANT_Tick(k)] + sensor/vehicle/steering frames   (every node receives them)
+    every node's heartbeat of tick k (`NodeLogic.heartbeat`: each 100 ms of bench time)
     injector.on_bench_tick(k); plant.advance(k)
     ecu1.step(k), ecu2.step(k), supervisor.step(k) -> their frames          (every node receives them)
 
@@ -17,8 +19,8 @@ import heapq
 from pathlib import Path
 
 from emulator.nodes.base import Outgoing
+from emulator.nodes.canlog import LogWriters
 from emulator.nodes.wire_faults import WireFaults
-from emulator.protocol.candump import format_line
 from emulator.runner.host import BENCH_RUNNING, BENCH_STOPPING
 from emulator.scenario import Scenario
 
@@ -55,7 +57,7 @@ class OfflineBench:
         self.injector = build_logic("injector", scenario, self.proto, control=self.control)
         self.wire = WireFaults.from_scenario(self.proto, scenario.data)
         self.sender_of = {}
-        self._log = open(out_dir / "can.log", "w", encoding="ascii") if out_dir is not None else None
+        self._log = LogWriters([out_dir / "can.log"], channel) if out_dir is not None else None
         self._held: list = []
         self._seq = 0
         self.frames = 0
@@ -63,6 +65,9 @@ class OfflineBench:
 
     def _victim_ids(self) -> set[int]:
         return {rule.frame_id for rule in self.wire.rules}
+
+    def _live_nodes(self):
+        return [logic for name, logic in self.nodes.items() if name not in self.control.killed]
 
     def _receivers(self):
         yield self.plant
@@ -85,8 +90,11 @@ class OfflineBench:
     def _put(self, frame_id: int, data: bytes, is_fd: bool, k: int) -> None:
         self.frames += 1
         if self._log is not None:
-            self._log.write(format_line(LOG_EPOCH_S + k * self.scenario.tick_s, self.channel, frame_id, data,
-                                        is_fd=is_fd, bitrate_switch=is_fd) + "\n")
+            import can
+
+            self._log.write(can.Message(timestamp=LOG_EPOCH_S + k * self.scenario.tick_s, channel=self.channel,
+                                        arbitration_id=frame_id, is_extended_id=False, data=data, is_fd=is_fd,
+                                        bitrate_switch=is_fd, is_rx=True))
         for logic in self._receivers():
             logic.receive(frame_id, data, k)
 
@@ -102,6 +110,8 @@ class OfflineBench:
     def run(self, progress: bool = False) -> dict:
         n = self.scenario.n_ticks
         self._send(self.injector.on_handshake(), 0)
+        for logic in (self.injector, *self.nodes.values()):  # the answers to the plant's handshake
+            self._send([logic.hello()], 0)
         bar = None
         if progress:
             from tqdm import tqdm
@@ -115,6 +125,8 @@ class OfflineBench:
             self._send([self.plant.encode("PLANT_Tick", {"Tick": k, "BenchState": state})] + frames, k)
             if k >= n:
                 break
+            for logic in (self.plant, self.injector, *self._live_nodes()):
+                self._send(logic.heartbeat(k), k)
             self.injector.on_bench_tick(k)
             self.plant.advance(k)
             for name, logic in self.nodes.items():
@@ -131,5 +143,5 @@ class OfflineBench:
         if bar is not None:
             bar.close()
         if self._log is not None:
-            self._log.close()
+            self._log.stop()
         return {"frames": self.frames}

@@ -6,8 +6,7 @@ import sys
 import pytest
 
 from emulator.cli import main
-from emulator.protocol import BusConfig, bus_load, classical_frame_bits, fd_frame_bits, format_line, parse_line
-from emulator.protocol.candump import CandumpFormatError
+from emulator.protocol import BusConfig, bus_load, classical_frame_bits, fd_frame_bits
 
 from pathlib import Path
 
@@ -68,26 +67,14 @@ def test_dbc_command_bad_input_exits_2(capsys):
     assert "error" in capsys.readouterr().err
 
 
-def test_candump_lines_round_trip():
-    line = format_line(1700000000.123456, "vcan0", 0x123, bytes.fromhex("DEADBEEF"))
-    assert line == "(1700000000.123456) vcan0 123#DEADBEEF"
-    frame = parse_line(line)
-    assert (frame.frame_id, frame.data, frame.is_fd, frame.channel) == (0x123, bytes.fromhex("DEADBEEF"), False, "vcan0")
-    fd = format_line(1.5, "vcan1", 0x60, bytes(range(16)), is_fd=True)
-    assert fd == "(1.500000) vcan1 060##1" + bytes(range(16)).hex().upper()
-    back = parse_line(fd)
-    assert back.is_fd and back.bitrate_switch and not back.error_state_indicator and back.data == bytes(range(16))
-    ext = parse_line(format_line(2.0, "can0", 0x1ABCDE, b"\x01"))
-    assert ext.is_extended and ext.frame_id == 0x1ABCDE
-    assert parse_line("(3.000000) vcan0 123#R").is_remote
-    for bad in ("", "garbage", "(1.0) vcan0 12#00", "(1.0) vcan0 123#0", "(1.0) vcan0 123#" + "00" * 9):
-        with pytest.raises(CandumpFormatError):
-            parse_line(bad)
-
-
 def test_cantools_decode_reads_our_log_classical_and_fd(proto, tmp_path):
     """`cantools decode dbc/sbw.dbc < can.log` decodes every message, classical and CAN FD lines."""
-    lines = []
+    import can
+
+    from emulator.nodes.canlog import LogWriters
+
+    log = tmp_path / "can.log"
+    writers = LogWriters([log], "vcan0")
     for k, name in enumerate(proto.names):
         codec = proto.codec(name)
         values = {s.name: (s.minimum if s.minimum > 0 else 0) for s in codec.signals}
@@ -95,10 +82,11 @@ def test_cantools_decode_reads_our_log_classical_and_fd(proto, tmp_path):
         if e2e:
             values = {k2: v for k2, v in values.items() if k2 not in (e2e.crc_signal, e2e.counter_signal)}
         data = proto.sender(name).encode(values)
-        lines.append(format_line(1700000000 + k * 1e-3, "vcan0", proto.frame_id(name), data,
-                                 is_fd=proto.is_fd(name)))
-    log = tmp_path / "can.log"
-    log.write_text("\n".join(lines) + "\n")
+        writers.write(can.Message(timestamp=1700000000 + k * 1e-3, arbitration_id=proto.frame_id(name),
+                                  is_extended_id=False, data=data, is_fd=proto.is_fd(name),
+                                  bitrate_switch=proto.is_fd(name), channel="vcan0"))
+    writers.stop()
+    lines = log.read_text().splitlines()
     cantools = [sys.executable, "-m", "cantools", "decode", str(DBC_DIR / "sbw.dbc")]
     result = subprocess.run(cantools, stdin=log.open(), capture_output=True, text=True, cwd=REPO, timeout=60)
     assert result.returncode == 0, result.stderr

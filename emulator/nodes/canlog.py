@@ -1,0 +1,138 @@
+"""CAN log files through python-can: `can.Logger` writes them, `can.LogReader` reads them.
+
+The run directory's `can.log` is candump `-L` (python-can's `CanutilsLogWriter`:
+`(1700000000.123456) vcan0 123#DEADBEEF R`, CAN FD `123##1<data>`; the trailing `R`/`T` is the direction
+flag of can-utils' newer log format, which `candump -L` readers, `canplayer` and `cantools decode` accept).
+Every extra `--log FILE` is written by the writer python-can picks for FILE's extension; only formats that
+keep a CAN FD frame whole (ID, data up to 64 bytes, FD and BRS flags) are accepted:
+
+| extension | writer (python-can) | tool |
+|---|---|---|
+| `.log` | CanutilsLogWriter | candump / canplayer / cantools |
+| `.asc` | ASCWriter | Vector CANalyzer / CANoe |
+| `.blf` | BLFWriter | Vector CANalyzer / CANoe |
+| `.mf4` | MF4Writer (needs asammdf: `pip install sbw-hil[mf4]`) | asammdf, CANape |
+
+python-can's `.csv` writer drops the FD flag, its `.trc` writer refuses CAN FD, `.db` (SQLite) stores no
+FD flag and `.txt` is a printout: those are refused with one line.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+from emulator.errors import UsageError
+
+#: extensions whose python-can writer keeps CAN FD frames intact
+FD_LOG_FORMATS = (".log", ".asc", ".blf", ".mf4")
+#: how often an open log is flushed to its file (s): `tail -f can.log | cantools decode ...` keeps up
+FLUSH_PERIOD_S = 0.1
+
+
+class LogFormatError(UsageError):
+    """A log file name whose format python-can cannot write with CAN FD frames intact."""
+
+
+def check_log_path(path: str | Path) -> Path:
+    """`path` as a Path if its extension names a format that holds CAN FD frames; LogFormatError else."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in FD_LOG_FORMATS:
+        raise LogFormatError(f"--log {path}: {suffix or 'no extension'} cannot hold CAN FD frames "
+                             f"(use one of {', '.join(FD_LOG_FORMATS)})")
+    if suffix == ".mf4":
+        try:
+            import asammdf  # noqa: F401
+        except ImportError:
+            raise LogFormatError(f"--log {path}: MF4 needs asammdf (pip install 'sbw-hil[mf4]')") from None
+    return path
+
+
+def _dbc_file() -> str | None:
+    from emulator.protocol import default_dbc_dir
+
+    files = sorted(default_dbc_dir().glob("*.dbc"))
+    return str(files[0]) if len(files) == 1 else None
+
+
+class LogWriters:
+    """Every log of a run (can.log and the `--log` extras) as python-can writers, fed one frame at a time,
+    flushed at least every FLUSH_PERIOD_S. `channel` names the bus in the log when a frame carries none."""
+
+    def __init__(self, paths: list[Path], channel: str) -> None:
+        import can
+
+        self.paths = [check_log_path(p) for p in paths]
+        self.channel = channel
+        self.writers = []
+        try:
+            for path in self.paths:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                kwargs: dict = {}
+                if path.suffix.lower() == ".log":
+                    kwargs["channel"] = channel  # ASC, BLF, MF4 number their channels from the frame's own
+                elif path.suffix.lower() == ".mf4":
+                    kwargs["database"] = _dbc_file()  # attached, so asammdf decodes the file on its own
+                self.writers.append(can.Logger(path, **kwargs))
+        except (OSError, ValueError) as exc:
+            self.stop()
+            raise UsageError(f"cannot write log {path}: {exc}") from None
+        self._next_flush = time.monotonic() + FLUSH_PERIOD_S
+
+    def write(self, msg) -> None:
+        for writer in self.writers:
+            writer.on_message_received(msg)
+        if time.monotonic() >= self._next_flush:
+            self.flush()
+
+    def flush(self) -> None:
+        """Push what is buffered to the files (a BLF writer closes its current container)."""
+        for writer in self.writers:
+            flush_container = getattr(writer, "_flush", None)  # BLFWriter: compress the pending objects
+            if flush_container is not None and getattr(writer, "_buffer_size", 0):
+                flush_container()
+            file = getattr(writer, "file", None)
+            if file is not None and hasattr(file, "flush") and not getattr(file, "closed", False):
+                file.flush()
+        self._next_flush = time.monotonic() + FLUSH_PERIOD_S
+
+    def stop(self) -> None:
+        """Close every log (complete lines and containers only)."""
+        for writer in self.writers:
+            writer.stop()
+        self.writers = []
+
+
+@dataclass(frozen=True)
+class LoggedFrame:
+    """One frame of a log, as `can.LogReader` gives it."""
+
+    timestamp_s: float
+    channel: str | None
+    frame_id: int
+    data: bytes
+    is_extended: bool
+    is_fd: bool
+    bitrate_switch: bool
+    is_error: bool
+    is_remote: bool
+
+
+def read_log(path: str | Path) -> Iterator[LoggedFrame]:
+    """Every frame of a log file in any format python-can reads (can.LogReader), in file order."""
+    import can
+
+    path = Path(path)
+    if not path.is_file():
+        raise UsageError(f"no log file {path}")
+    try:
+        with can.LogReader(path) as reader:
+            for msg in reader:
+                yield LoggedFrame(msg.timestamp, None if msg.channel is None else str(msg.channel),
+                                  msg.arbitration_id, bytes(msg.data), msg.is_extended_id, msg.is_fd,
+                                  msg.bitrate_switch, msg.is_error_frame, msg.is_remote_frame)
+    except (ValueError, OSError, NotImplementedError) as exc:
+        raise UsageError(f"cannot read log {path}: {exc}") from None

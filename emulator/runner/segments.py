@@ -1,0 +1,84 @@
+"""Two buses: `--io-bus SPEC` carries the messages whose DBC attribute `SbwSegment` is `io` (the plant I/O
+that emulates wiring: motor sensors, PWM duties, vehicle sensors, gate-fault command), `--bus` the rest
+(the steer-by-wire network: supervisor command, ECU status, steering request, bench clock, heartbeats).
+
+A node on two buses sees one bus object (`SegmentedBus`): `send` puts each frame on the bus of its
+message's segment, `recv` returns the frames of both, read by python-can's own `can.Notifier` into a
+`can.BufferedReader`. Each frame keeps the channel it came from, so the recorder's `can.log` names the bus
+(`vcan0` / `vcan1`). Without `--io-bus` a node opens `--bus` alone, exactly as before.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from emulator.runner.busspec import BusSpec
+
+
+@dataclass(frozen=True)
+class BusLayout:
+    """The bus(es) one node is on: `control` always, `io` when the io segment has a bus of its own."""
+
+    control: BusSpec
+    io: BusSpec | None = None
+
+    def __str__(self) -> str:
+        return str(self.control) if self.io is None else f"{self.control} + io {self.io}"
+
+    @property
+    def multiprocess(self) -> bool:
+        return self.control.multiprocess
+
+    def with_control(self, control: BusSpec) -> "BusLayout":
+        return replace(self, control=control)
+
+    def open(self, proto=None, *, receive_own_messages: bool = False):
+        """One bus object for the node: the control bus itself, or a SegmentedBus over both."""
+        control = self.control.open(receive_own_messages=receive_own_messages)
+        if self.io is None:
+            return control
+        try:
+            io = self.io.open(receive_own_messages=receive_own_messages)
+        except BaseException:
+            control.shutdown()
+            raise
+        return SegmentedBus(control, io, io_frame_ids(proto))
+
+
+def io_frame_ids(proto=None) -> frozenset[int]:
+    """Frame IDs of the messages whose SbwSegment is io."""
+    if proto is None:
+        from emulator.protocol import Protocol
+
+        proto = Protocol.load()
+    return frozenset(spec.frame_id for spec in proto.specs() if spec.segment == "io")
+
+
+class SegmentedBus:
+    """The control bus and the io bus of one node as one python-can-like bus (send, recv, shutdown)."""
+
+    def __init__(self, control, io, io_ids: frozenset[int]) -> None:
+        import can
+
+        self.control = control
+        self.io = io
+        self.io_ids = io_ids
+        self._reader = can.BufferedReader()
+        self._notifier = can.Notifier([control, io], [self._reader], timeout=0.05)
+        self.channel_info = f"{control.channel_info} + io {io.channel_info}"
+
+    def send(self, msg, timeout: float | None = None) -> None:
+        bus = self.io if msg.arbitration_id in self.io_ids and not msg.is_extended_id else self.control
+        bus.send(msg, timeout)
+
+    def recv(self, timeout: float | None = None):
+        return self._reader.get_message(timeout=0.5 if timeout is None else timeout)
+
+    def set_filters(self, filters=None) -> None:
+        self.control.set_filters(filters)
+        self.io.set_filters(filters)
+
+    def shutdown(self) -> None:
+        self._notifier.stop()
+        self.control.shutdown()
+        self.io.shutdown()
