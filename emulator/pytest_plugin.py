@@ -89,7 +89,8 @@ class Bench:
     def wait(self, timeout_s: float = 300.0) -> RunResult:
         from emulator.commands._common import write_nodes
         from emulator.metrics import read_trace
-        from emulator.protocol import ProtocolError, parse_line
+        from emulator.nodes.canlog import read_log
+        from emulator.protocol import ProtocolError
         from emulator.report import write_report
 
         assert self._thread is not None, "start() the bench first"
@@ -101,14 +102,12 @@ class Bench:
         write_nodes(self.run_dir, [r.as_json() for r in self._records])
         metrics = write_report(self.run_dir, figures=False)
         frames = []
-        with open(self.run_dir / "can.log", encoding="ascii") as fh:
-            for line in fh:
-                try:
-                    frame = parse_line(line)
-                    name, values = self.protocol.decode(frame.frame_id, frame.data)
-                except ProtocolError:
-                    continue
-                frames.append((frame.timestamp_s, name, values))
+        for frame in read_log(self.run_dir / "can.log"):  # python-can's can.LogReader
+            try:
+                name, values = self.protocol.decode(frame.frame_id, frame.data)
+            except ProtocolError:
+                continue
+            frames.append((frame.timestamp_s, name, values))
         nodes = json.loads((self.run_dir / "nodes.json").read_text(encoding="utf-8"))
         return RunResult(self.run_dir, read_trace(self.run_dir / "trace.csv"), metrics, nodes, frames)
 

@@ -1,6 +1,7 @@
 """`sbw-hil node NAME`: one node in the foreground, so that a user can start the bench by hand in several
 terminals, or leave one node out and plug in their own (it must answer the plant's handshake with its
-`*_Hello` frame; see `--expect`)."""
+`*_Hello` frame; see `--expect`). `sbw-hil node replay --log FILE --as NODE` stands in for NODE with its
+recorded frames, sent at the bench ticks they carry (`emulator.nodes.replay`)."""
 
 from __future__ import annotations
 
@@ -11,16 +12,21 @@ import threading
 import time
 from pathlib import Path
 
-from emulator.commands._common import load_scenario
+from emulator.commands._common import add_bus_arguments, bus_layout, load_scenario, log_paths
 from emulator.errors import UsageError
 from emulator.scenario import NODE_NAMES
 
+#: what `sbw-hil node` runs: the bench's nodes and the replay of a recorded one
+COMMAND_NODES = (*NODE_NAMES, "replay")
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("name", choices=NODE_NAMES, metavar="NAME", help=", ".join(NODE_NAMES))
+    parser.add_argument("name", choices=COMMAND_NODES, metavar="NAME", help=", ".join(COMMAND_NODES))
     parser.add_argument("--scenario", required=True, metavar="SCENARIO.toml")
-    parser.add_argument("--bus", metavar="SPEC", help="as for `sbw-hil run`")
+    add_bus_arguments(parser)
+    parser.add_argument("--as", dest="replay_as", metavar="NODE",
+                        help="replay only: the node whose frames from --log are sent (ecu1, ecu2, supervisor, "
+                             "injector); --log is then the recorded log to read")
     parser.add_argument("--clock", choices=("lockstep", "realtime"))
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--out", metavar="DIR", default=".", help="where the plant writes trace.csv and the "
@@ -175,12 +181,19 @@ def _process_usage() -> dict:
 def run(args) -> int:
     from emulator.nodes.factory import build_logic
     from emulator.protocol import Protocol
-    from emulator.runner import busspec
     from emulator.runner.bench import HELLO_OF, host_stats, write_lateness
+    from emulator.runner.segments import BusLayout
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
-    spec = busspec.parse(args.bus)
+    spec, io_spec = bus_layout(args)
+    layout = BusLayout(spec, io_spec)
     out = Path(args.out)
+    if args.replay_as and args.name != "replay":
+        raise UsageError("--as is for `sbw-hil node replay` only")
+    replay_logic = _replay_logic(args) if args.name == "replay" else None
+    if args.name not in ("recorder", "replay") and args.logs:
+        raise UsageError("--log is for the recorder (extra logs) and replay (the log to replay) only")
+    logs = log_paths(args, out) if args.name == "recorder" else []
     out.mkdir(parents=True, exist_ok=True)
     stop = threading.Event()
     signalled: list[int] = []
@@ -194,7 +207,7 @@ def run(args) -> int:
     realtime = scen.clock == "realtime"
     timeout = float(scen.bench["lockstep_timeout_s"])
     start = time.time()
-    bus = spec.open()
+    bus = layout.open()
     stats: dict = {"start_time": start}
     try:
         if args.name == "recorder":
@@ -202,7 +215,7 @@ def run(args) -> int:
 
             proto = Protocol.load()
             recorder = Recorder(bus, out / "can.log", channel_name=spec.channel, stop_event=stop,
-                                end_of_run=bench_end_detector(proto))
+                                end_of_run=bench_end_detector(proto), extra_logs=logs)
             _announce(args)
             recorder.run()
             stats.update(recorder.stats())
@@ -231,9 +244,12 @@ def run(args) -> int:
             gateway = _SegmentGateway(Protocol.load(), scen.data, spec, _parse_gateways(args.gateway),
                                       scen.n_ticks) \
                 if args.gateway else None
-            logic = build_logic(args.name, scen, Protocol.load(), control=control)
+            if replay_logic is not None:
+                logic, hello = replay_logic, HELLO_OF[replay_logic.name]
+            else:
+                logic, hello = build_logic(args.name, scen, Protocol.load(), control=control), HELLO_OF[args.name]
             host = NodeHost(logic, bus, realtime=realtime, lockstep_timeout_s=timeout, stop_event=stop,
-                            hello_name=HELLO_OF[args.name])
+                            hello_name=hello)
             if gateway is not None:
                 gateway.start()
             _announce(args)
@@ -252,6 +268,18 @@ def run(args) -> int:
             Path(args.stats).parent.mkdir(parents=True, exist_ok=True)
             Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n", encoding="utf-8")
     return 1 if stats.get("handler_errors") else 0
+
+
+def _replay_logic(args):
+    """The replay node's logic from --log and --as (read before the bus opens: a bad log is one line)."""
+    from emulator.nodes.replay import REPLAYABLE, ReplayLogic
+    from emulator.protocol import Protocol
+
+    if not args.replay_as:
+        raise UsageError(f"node replay needs --as NODE ({', '.join(REPLAYABLE)})")
+    if len(args.logs) != 1:
+        raise UsageError("node replay needs exactly one --log FILE (the recorded log)")
+    return ReplayLogic(Protocol.load(), args.replay_as, args.logs[0])
 
 
 def _announce(args) -> None:

@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
-from emulator.commands._common import add_scenario_arguments, load_scenario, run_dir_for, write_nodes
+from emulator.commands._common import (add_bus_arguments, add_scenario_arguments, bus_layout, load_scenario, log_paths,
+                                      run_dir_for, write_nodes)
 
 
 
 def add_arguments(parser) -> None:
     add_scenario_arguments(parser)
-    parser.add_argument("--bus", metavar="SPEC",
-                        help="virtual[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or interface:channel")
+    add_bus_arguments(parser)
     parser.add_argument("--clock", choices=("lockstep", "realtime"), help="override the scenario's clock")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
@@ -19,15 +20,17 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from emulator.report import write_report
-    from emulator.runner import bench, busspec
+    from emulator.runner import bench
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
-    spec = busspec.parse(args.bus)
+    spec, io_spec = bus_layout(args)
+    log_paths(args, Path("."))  # a bad --log ends here, before the run directory is made
     out = run_dir_for(args, scen)
+    logs = tuple(log_paths(args, out))
     realtime = scen.clock == "realtime"
     progress = not args.quiet and sys.stderr.isatty()
     runner = bench.run_processes if spec.multiprocess else bench.run_threads
-    records = runner(scen, spec, realtime, out, progress=progress)
+    records = runner(scen, spec, realtime, out, progress=progress, io_bus=io_spec, logs=logs)
     write_nodes(out, [r.as_json() for r in records])
     write_report(out, figures=not args.no_figures)
     bad = [r for r in records if r.exit_status not in (0, None) and not r.killed_on_purpose]

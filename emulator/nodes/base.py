@@ -60,6 +60,8 @@ class RxCounters:
 ABSENT_AFTER_MISSES = 2
 #: how many ticks late an absent input's frames are used (deterministic return of a silent sender)
 RETURN_DELAY_TICKS = 2
+#: each bench node's name in the DBC (message senders)
+DBC_NODE_OF = {"plant": "PLANT", "ecu1": "ECU1", "ecu2": "ECU2", "supervisor": "SUP", "injector": "FI"}
 #: each node's heartbeat message (DBC: GenMsgCycleTime 100 ms)
 HELLO_OF = {"plant": "PLANT_Hello", "ecu1": "ECU1_Hello", "ecu2": "ECU2_Hello", "supervisor": "SUP_Hello",
             "injector": "FI_Hello"}

@@ -18,10 +18,11 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from emulator.errors import UsageError
+from emulator.nodes.base import DBC_NODE_OF
 from emulator.nodes.base import HELLO_OF as _HELLO_OF_NODE
 from emulator.runner.busspec import BusSpec
 from emulator.runner.segments import BusLayout
@@ -31,7 +32,6 @@ from emulator.scenario import Scenario
 NODE_ORDER = ("recorder", "ecu1", "ecu2", "supervisor", "injector", "plant")
 #: the hello each non-clock node answers the plant's handshake with
 HELLO_OF = {name: hello for name, hello in _HELLO_OF_NODE.items() if name != "plant"}
-DBC_NODE_OF = {"plant": "PLANT", "ecu1": "ECU1", "ecu2": "ECU2", "supervisor": "SUP", "injector": "FI"}
 READY_TIMEOUT_S = 180.0  # a node process in the test VM imports numpy and cantools over 9p: slow
 
 
@@ -257,28 +257,32 @@ NON_CLOCK_WAIT_S = 15.0  # after the plant ended: how long the other nodes may t
 LATENESS_FILE = "tick_lateness_us.csv"
 
 
-def process_segments(scenario: Scenario, bus: BusSpec) -> dict[str, BusSpec]:
+def process_segments(scenario: Scenario, bus: BusSpec, io_bus: BusSpec | None = None) -> dict[str, BusSpec]:
     """The own segment of each node a frame-fault rule targets, on a process bus.
 
-    socketcan: the vcan devices after the main one, in node-name order (vcan0 -> vcan1, vcan2, ...); they
-    must exist (one clear line saying how to create them otherwise). udp_multicast: the next IPv4 groups
+    socketcan: the next free vcan devices after the main one, in node-name order (vcan0 -> vcan1, vcan2,
+    ...; with `--io-bus socketcan:vcan1` the io bus takes vcan1, so the first segment is vcan2); they must
+    exist (one clear line saying how to create them otherwise). udp_multicast: the next free IPv4 groups
     (239.74.163.2 -> 239.74.163.3, ...). The injector's own gateway forwards each segment to the bus."""
-    victims = sorted(segment_nodes(scenario))
+    victims = sorted(segment_nodes(scenario, two_buses=io_bus is not None))
     if not victims:
         return {}
     from emulator.runner import busspec
 
+    taken = {bus.channel} | ({io_bus.channel} if io_bus is not None else set())
     if bus.interface == "socketcan":
         stem = bus.channel.rstrip("0123456789")
         digits = bus.channel[len(stem):]
         if not digits:
             raise UsageError(f"frame faults on --bus {bus}: the victim's segment is the next vcan device, "
                              f"so the main one must end in a number (e.g. vcan0)")
+        channels = (f"{stem}{n}" for n in range(int(digits) + 1, int(digits) + 1000))
         out = {}
-        for index, node in enumerate(victims, start=1):
-            channel = f"{stem}{int(digits) + index}"
+        for node in victims:
+            channel = next(c for c in channels if c not in taken)
             try:
-                out[node] = busspec.parse(f"socketcan:{channel}")
+                out[node] = replace(busspec.parse(f"socketcan:{channel}"), fd=bus.fd, bitrate=bus.bitrate,
+                                    data_bitrate=bus.data_bitrate)
             except UsageError as exc:
                 raise UsageError(f"frame faults put {node} on its own segment {channel}: {exc}") from None
         return out
@@ -289,15 +293,19 @@ def process_segments(scenario: Scenario, bus: BusSpec) -> dict[str, BusSpec]:
             group = ipaddress.IPv4Address(bus.channel)
         except ValueError:
             raise UsageError(f"frame faults on --bus {bus}: give an IPv4 multicast group") from None
-        return {node: bus.with_channel(str(group + index)) for index, node in enumerate(victims, start=1)}
+        groups = (str(group + n) for n in range(1, 1000))
+        return {node: bus.with_channel(next(g for g in groups if g not in taken)) for node in victims}
     raise UsageError(f"frame faults need the injector's gateway between segments; not on {bus.interface}")
 
 
-def node_command(name: str, scenario_path: Path, spec: BusSpec, realtime: bool, out_dir: Path,
+def node_command(name: str, scenario_path: Path, spec: BusSpec | BusLayout, realtime: bool, out_dir: Path,
                  extra: list[str] | None = None) -> list[str]:
+    layout = spec if isinstance(spec, BusLayout) else BusLayout(spec)
     cmd = [sys.executable, "-m", "emulator", "node", name, "--scenario", str(scenario_path),
-           "--bus", str(spec), "--clock", "realtime" if realtime else "lockstep", "--out", str(out_dir),
+           "--bus", str(layout.control), "--clock", "realtime" if realtime else "lockstep", "--out", str(out_dir),
            "--stats", str(out_dir / "nodes" / f"{name}.json"), "--announce-ready"]
+    if layout.io is not None:
+        cmd += ["--io-bus", str(layout.io)]
     return cmd + (extra or [])
 
 
@@ -311,7 +319,8 @@ def _extra_arguments(name: str, procs: dict, segments: dict[str, BusSpec]) -> li
 
 
 def run_processes(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
-                  progress: bool = False) -> list[NodeRecord]:
+                  progress: bool = False, *, io_bus: BusSpec | None = None,
+                  logs: tuple[Path, ...] = ()) -> list[NodeRecord]:
     """Every node its own OS process (`sbw-hil node NAME`); nodes.json from each node's own stats file.
 
     Start order: the recorder (ready = its socket is bound, so it logs from the first frame), then the
@@ -321,14 +330,18 @@ def run_processes(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Pat
     and the injector process gateways it to the bus."""
     (out_dir / "nodes").mkdir(parents=True, exist_ok=True)
     scenario_path = out_dir / "scenario.toml"
-    segments = process_segments(scenario, bus)
+    segments = process_segments(scenario, bus, io_bus)
+    layout = BusLayout(bus, io_bus)
     procs: dict[str, subprocess.Popen] = {}
     records: dict[str, NodeRecord] = {}
     env = dict(os.environ, PYTHONUNBUFFERED="1")
 
     def start(name: str) -> None:
-        spec = segments.get(name, bus)
-        cmd = node_command(name, scenario_path, spec, realtime, out_dir, _extra_arguments(name, procs, segments))
+        spec = layout.with_control(segments[name]) if name in segments else layout
+        extra = _extra_arguments(name, procs, segments)
+        if name == "recorder":
+            extra += [f"--log={path}" for path in logs]
+        cmd = node_command(name, scenario_path, spec, realtime, out_dir, extra)
         procs[name] = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=None, env=env,
                                        start_new_session=True, text=True)
         records[name] = NodeRecord(name, procs[name].pid, str(spec), start_time=time.time())

@@ -61,14 +61,14 @@ def test_gate_fault_is_detected_and_handed_over(demo_lockstep):
 
 def test_handover_follows_the_log_curve(demo_lockstep):
     """The faulty motor's share of the total demand follows eq. 10 over 11 steps in 0.05 s."""
-    from emulator.protocol import Protocol, parse_line
+    from emulator.nodes.canlog import read_log
+    from emulator.protocol import Protocol
 
     proto = Protocol.load()
     nodes = demo_lockstep.nodes()
     k0 = nodes["supervisor"]["fault_tick"]
     shares = {}
-    for line in (demo_lockstep.dir / "can.log").read_text().splitlines():
-        frame = parse_line(line)
+    for frame in read_log(demo_lockstep.dir / "can.log"):
         if frame.frame_id != proto.frame_id("SUP_MotorCmd"):
             continue
         cmd = proto.codec("SUP_MotorCmd").decode(frame.data)
@@ -92,20 +92,21 @@ def test_every_frame_decodes_and_every_protected_frame_passes_p01(demo_lockstep)
     import subprocess
     import sys
 
-    from emulator.protocol import Protocol, parse_line
+    from emulator.nodes.canlog import read_log
+    from emulator.protocol import Protocol
 
     proto = Protocol.load()
     lines = (demo_lockstep.dir / "can.log").read_text().splitlines()
-    assert len(lines) > 10 * 1000
+    frames = list(read_log(demo_lockstep.dir / "can.log"))
+    assert len(frames) == len(lines) > 10 * 1000
     protected = 0
-    for line in lines:
-        frame = parse_line(line)
+    for frame in frames:
         name, _ = proto.decode(frame.frame_id, frame.data, strict=True)
         data_id = proto.data_id(name)
         if data_id is not None:
             protected += 1
             assert e2e.p01.e2e_p01_check(bytearray(frame.data), data_id,
-                                         data_id_mode=e2e.p01.E2E_P01_DATAID_BOTH), line
+                                         data_id_mode=e2e.p01.E2E_P01_DATAID_BOTH), frame
     assert protected > 5 * 1000
     out = subprocess.run([sys.executable, "-m", "cantools", "decode", "dbc/sbw.dbc"],
                          input="\n".join(lines[:3000]) + "\n", capture_output=True, text=True, cwd=proto_repo())

@@ -52,8 +52,10 @@ class RunDir:
 
 
 def frame_of(line: str) -> tuple[int, bytes, bool]:
-    """(id, payload, is_fd) of a candump -L line; CAN FD flags are not compared (this kernel adds FDF)."""
-    _, _, text = line.split(" ", 2)
+    """(id, payload, is_fd) of a candump -L line; CAN FD flags are not compared (this kernel adds FDF).
+    The direction flag python-can's writer appends (` R`, can-utils' newer log format) is not compared
+    either: candump here prints none."""
+    text = line.split()[2]
     head, _, data = text.partition("#")
     is_fd = data.startswith("#")
     if is_fd:
