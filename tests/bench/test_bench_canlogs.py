@@ -120,6 +120,10 @@ def test_replay_refuses_the_plant_and_a_log_without_the_node(tmp_path, capsys):
 
 # ------------------------------------------------------------------------------ stand-in supervisors
 DEMAND_A = 4.0
+#: the stand-ins send on wall time (python-can's cyclic thread), so the bench runs in realtime; the ECUs
+#: hold a command for 200 ticks, because a realtime plant that fell behind on a loaded machine catches up
+#: several ticks at once, faster than any wall-time sender
+STAND_IN_SET = ["duration_s=0.4", "faults=[]", "clock=realtime", "coupling=none", "ecu.command_timeout_ticks=200"]
 
 
 def _motor_cmd(proto: Protocol) -> can.Message:
@@ -151,8 +155,7 @@ def _assert_driven_by_the_stand_in(run) -> None:
 @pytest.mark.bench
 def test_a_stand_in_supervisor_made_with_python_can_send_periodic_drives_the_bench(sbw_bench):
     """Not our node code: python-can's cyclic sender, with `e2e_modifier` putting counter and CRC in."""
-    bench = sbw_bench(DEMO, set=["duration_s=0.4", "faults=[]", "clock=realtime", "coupling=none"],
-                      external=["supervisor"])
+    bench = sbw_bench(DEMO, set=STAND_IN_SET, external=["supervisor"])
     bus = bench.open_bus()
     proto = bench.protocol
     tasks = [bus.send_periodic(_motor_cmd(proto), 0.001, modifier_callback=e2e_modifier("SUP_MotorCmd")),
@@ -176,8 +179,7 @@ def test_a_stand_in_supervisor_made_with_a_cantools_tester_drives_the_bench(sbw_
     sup_only = cantools.database.can.Database(
         messages=[m for m in full.messages if m.senders == ["SUP"]], nodes=full.nodes, buses=full.buses)
     assert sorted(m.name for m in sup_only.messages) == ["SUP_Hello", "SUP_MotorCmd"]
-    bench = sbw_bench(DEMO, set=["duration_s=0.4", "faults=[]", "clock=realtime", "coupling=none"],
-                      external=["supervisor"])
+    bench = sbw_bench(DEMO, set=STAND_IN_SET, external=["supervisor"])
     tester = Tester(None, sup_only, e2e_bus(bench.open_bus(), bench.protocol), bus_name="sbw")
     assert tester.messages["SUP_Hello"]["ProtocolVersion"] == 1          # the DBC's GenSigStartValue
     tester.messages["SUP_MotorCmd"].update({"IqDemand1": DEMAND_A, "IqDemand2": DEMAND_A})
