@@ -14,22 +14,40 @@ from emulator.errors import UsageError
 def add_scenario_arguments(parser: argparse.ArgumentParser, positional: bool = True) -> None:
     if positional:
         parser.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a scenario key, dotted for tables (--set motor1.R=0.7185)")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, dotted for tables (--set motor1.R=0.7185)",
+    )
     parser.add_argument("--out", metavar="DIR", help="run directory (default runs/<name>-<time>)")
 
 
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     """`--bus`, `--io-bus` and `--log`, the same on `run` and `node`."""
-    parser.add_argument("--bus", metavar="SPEC",
-                        help="virtual[:CHANNEL], local[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or "
-                             "interface:channel, optionally ,bitrate=B,data_bitrate=B or ,profile=fd-1m-5m")
-    parser.add_argument("--io-bus", metavar="SPEC",
-                        help="a bus of its own for the io segment (DBC SbwSegment io: plant I/O); "
-                             "default: both segments on --bus")
-    parser.add_argument("--log", dest="logs", action="append", default=[], metavar="FILE",
-                        help="an extra log of every frame (repeatable): .asc, .blf, .mf4 or .log, written by "
-                             "python-can's can.Logger; a relative FILE goes into the run directory")
+    parser.add_argument(
+        "--bus",
+        metavar="SPEC",
+        help="virtual[:CHANNEL], local[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or "
+        "interface:channel, optionally ,bitrate=B,data_bitrate=B or ,profile=fd-1m-5m",
+    )
+    parser.add_argument(
+        "--io-bus",
+        metavar="SPEC",
+        help="a bus of its own for the io segment (DBC SbwSegment io: plant I/O); "
+        "default: both segments on --bus",
+    )
+    parser.add_argument(
+        "--log",
+        dest="logs",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="an extra log of every frame (repeatable): .asc, .blf, .mf4 or .log, written by "
+        "python-can's can.Logger; a relative FILE goes into the run directory",
+    )
 
 
 def bus_layout(args):
@@ -41,8 +59,10 @@ def bus_layout(args):
     if io is not None and (io.interface, io.channel) == (control.interface, control.channel):
         raise UsageError(f"--io-bus {args.io_bus} is the same bus as --bus; leave --io-bus out for one bus")
     if io is not None and io.multiprocess != control.multiprocess:
-        raise UsageError(f"--io-bus {args.io_bus} and --bus {control} must both be process buses "
-                         "(socketcan, udp_multicast) or both in-process")
+        raise UsageError(
+            f"--io-bus {args.io_bus} and --bus {control} must both be process buses "
+            "(socketcan, udp_multicast) or both in-process"
+        )
     return control, io
 
 

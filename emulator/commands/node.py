@@ -14,7 +14,8 @@ from pathlib import Path
 
 from emulator.commands._common import add_bus_arguments, bus_layout, load_scenario, log_paths
 from emulator.errors import UsageError
-from emulator.scenario import NODE_NAMES
+from emulator.protocol.bench import HELLO_OF, NODE_NAMES
+from emulator.scenario import Scenario
 
 #: what `sbw-hil node` runs: the bench's nodes and the replay of a recorded one
 COMMAND_NODES = (*NODE_NAMES, "replay")
@@ -24,22 +25,44 @@ def add_arguments(parser) -> None:
     parser.add_argument("name", choices=COMMAND_NODES, metavar="NAME", help=", ".join(COMMAND_NODES))
     parser.add_argument("--scenario", required=True, metavar="SCENARIO.toml")
     add_bus_arguments(parser)
-    parser.add_argument("--as", dest="replay_as", metavar="NODE",
-                        help="replay only: the node whose frames from --log are sent (ecu1, ecu2, supervisor, "
-                             "injector); --log is then the recorded log to read")
+    parser.add_argument(
+        "--as",
+        dest="replay_as",
+        metavar="NODE",
+        help="replay only: the node whose frames from --log are sent (ecu1, ecu2, supervisor, injector); "
+        "--log is then the recorded log to read",
+    )
     parser.add_argument("--clock", choices=("lockstep", "realtime"))
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    parser.add_argument("--out", metavar="DIR", default=".", help="where the plant writes trace.csv and the "
-                        "recorder can.log (default: the current directory)")
-    parser.add_argument("--expect", metavar="NODES", default="ecu1,ecu2,supervisor,injector",
-                        help="plant only: the nodes whose hello it waits for before tick 0")
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        default=".",
+        help="where the plant writes trace.csv and the recorder can.log (default: the current directory)",
+    )
+    parser.add_argument(
+        "--expect",
+        metavar="NODES",
+        default="ecu1,ecu2,supervisor,injector",
+        help="plant only: the nodes whose hello it waits for before tick 0",
+    )
     parser.add_argument("--stats", metavar="FILE", help="write this node's counters as JSON at exit")
     parser.add_argument("--announce-ready", action="store_true", help="print 'ready' once the bus is open")
-    parser.add_argument("--pid", action="append", default=[], metavar="NODE=PID",
-                        help="injector only: process ids for node faults")
-    parser.add_argument("--gateway", action="append", default=[], metavar="NODE=SPEC",
-                        help="injector only: NODE runs on the segment bus SPEC; the injector forwards it to "
-                             "--bus through the scenario's frame-fault rules (repeatable)")
+    parser.add_argument(
+        "--pid",
+        action="append",
+        default=[],
+        metavar="NODE=PID",
+        help="injector only: process ids for node faults",
+    )
+    parser.add_argument(
+        "--gateway",
+        action="append",
+        default=[],
+        metavar="NODE=SPEC",
+        help="injector only: NODE runs on the segment bus SPEC; the injector forwards it to "
+        "--bus through the scenario's frame-fault rules (repeatable)",
+    )
 
 
 class _ProcessControl:
@@ -140,13 +163,15 @@ class _SegmentGateway:
 
     FORWARD_END_TIMEOUT_S = 5.0
 
-    def __init__(self, proto, scenario: dict, main_spec, segments: dict, n_ticks: int) -> None:
+    def __init__(self, proto, scenario: Scenario, main_spec, segments: dict, n_ticks: int) -> None:
         from emulator.nodes.gateway import Gateway
 
         self.n_ticks = n_ticks
         specs = [main_spec, *segments.values()]
-        self.buses = [spec.open() if spec.interface != "udp_multicast" else _OwnEchoFilter(spec.open())
-                      for spec in specs]
+        self.buses = [
+            spec.open() if spec.interface != "udp_multicast" else _OwnEchoFilter(spec.open())
+            for spec in specs
+        ]
         self.gateway = Gateway(proto, scenario, self.buses[0], dict(zip(segments, self.buses[1:])))
         self.thread = threading.Thread(target=self.gateway.run, name="gateway", daemon=True)
 
@@ -173,15 +198,19 @@ def _process_usage() -> dict:
     import resource
 
     usage = resource.getrusage(resource.RUSAGE_SELF)
-    return {"process_cpu_user_s": usage.ru_utime, "process_cpu_system_s": usage.ru_stime,
-            "max_rss_kib": usage.ru_maxrss, "voluntary_switches": usage.ru_nvcsw,
-            "involuntary_switches": usage.ru_nivcsw}
+    return {
+        "process_cpu_user_s": usage.ru_utime,
+        "process_cpu_system_s": usage.ru_stime,
+        "max_rss_kib": usage.ru_maxrss,
+        "voluntary_switches": usage.ru_nvcsw,
+        "involuntary_switches": usage.ru_nivcsw,
+    }
 
 
 def run(args) -> int:
     from emulator.nodes.factory import build_logic
     from emulator.protocol import Protocol
-    from emulator.runner.bench import HELLO_OF, host_stats, write_lateness
+    from emulator.runner.bench import host_stats, write_lateness
     from emulator.runner.segments import BusLayout
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
@@ -190,9 +219,9 @@ def run(args) -> int:
     out = Path(args.out)
     if args.replay_as and args.name != "replay":
         raise UsageError("--as is for `sbw-hil node replay` only")
-    replay_logic = _replay_logic(args) if args.name == "replay" else None
     if args.name not in ("recorder", "replay") and args.logs:
         raise UsageError("--log is for the recorder (extra logs) and replay (the log to replay) only")
+    replay_logic = _replay_logic(args) if args.name == "replay" else None
     logs = log_paths(args, out) if args.name == "recorder" else []
     out.mkdir(parents=True, exist_ok=True)
     stop = threading.Event()
@@ -205,7 +234,7 @@ def run(args) -> int:
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, on_signal)
     realtime = scen.clock == "realtime"
-    timeout = float(scen.bench["lockstep_timeout_s"])
+    timeout = scen.bench.lockstep_timeout_s
     start = time.time()
     bus = layout.open()
     stats: dict = {"start_time": start}
@@ -214,8 +243,14 @@ def run(args) -> int:
             from emulator.nodes.recorder import Recorder, bench_end_detector
 
             proto = Protocol.load()
-            recorder = Recorder(bus, out / "can.log", channel_name=spec.channel, stop_event=stop,
-                                end_of_run=bench_end_detector(proto), extra_logs=logs)
+            recorder = Recorder(
+                bus,
+                out / "can.log",
+                channel_name=spec.channel,
+                stop_event=stop,
+                end_of_run=bench_end_detector(proto),
+                extra_logs=logs,
+            )
             _announce(args)
             recorder.run()
             stats.update(recorder.stats())
@@ -227,9 +262,16 @@ def run(args) -> int:
                 if n not in HELLO_OF:
                     raise UsageError(f"--expect: unknown node {n!r}; allowed: {', '.join(HELLO_OF)}")
             logic = build_logic("plant", scen, Protocol.load(), out_dir=out)
-            host = PlantHost(logic, bus, realtime=realtime, lockstep_timeout_s=2 * timeout,
-                             n_ticks=scen.n_ticks, tick_s=scen.tick_s,
-                             expected_hellos=[HELLO_OF[n] for n in expected], stop_event=stop)
+            host = PlantHost(
+                logic,
+                bus,
+                realtime=realtime,
+                lockstep_timeout_s=2 * timeout,
+                n_ticks=scen.n_ticks,
+                tick_s=scen.tick_s,
+                expected_hellos=[HELLO_OF[n] for n in expected],
+                stop_event=stop,
+            )
             _announce(args)
             host.run()
             stats.update(host_stats(host))
@@ -241,15 +283,26 @@ def run(args) -> int:
             control = _ProcessControl(_parse_pids(args.pid)) if args.name == "injector" else None
             if args.gateway and args.name != "injector":
                 raise UsageError("--gateway is for the injector only")
-            gateway = _SegmentGateway(Protocol.load(), scen.data, spec, _parse_gateways(args.gateway),
-                                      scen.n_ticks) \
-                if args.gateway else None
+            gateway = (
+                _SegmentGateway(Protocol.load(), scen, spec, _parse_gateways(args.gateway), scen.n_ticks)
+                if args.gateway
+                else None
+            )
             if replay_logic is not None:
                 logic, hello = replay_logic, HELLO_OF[replay_logic.name]
             else:
-                logic, hello = build_logic(args.name, scen, Protocol.load(), control=control), HELLO_OF[args.name]
-            host = NodeHost(logic, bus, realtime=realtime, lockstep_timeout_s=timeout, stop_event=stop,
-                            hello_name=hello)
+                logic, hello = (
+                    build_logic(args.name, scen, Protocol.load(), control=control),
+                    HELLO_OF[args.name],
+                )
+            host = NodeHost(
+                logic,
+                bus,
+                realtime=realtime,
+                lockstep_timeout_s=timeout,
+                stop_event=stop,
+                hello_name=hello,
+            )
             if gateway is not None:
                 gateway.start()
             _announce(args)

@@ -5,9 +5,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from emulator.commands._common import (add_bus_arguments, add_scenario_arguments, bus_layout, load_scenario, log_paths,
-                                      run_dir_for, write_nodes)
-
+from emulator.commands._common import (
+    add_bus_arguments,
+    add_scenario_arguments,
+    bus_layout,
+    load_scenario,
+    log_paths,
+    run_dir_for,
+    write_nodes,
+)
 
 
 def add_arguments(parser) -> None:

@@ -17,6 +17,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from emulator.protocol import Protocol, ProtocolError, p01_crc_ok
+from emulator.protocol.bench import HEARTBEAT_OF, NODE_READY, NODE_RUNNING, PROTOCOL_VERSION
 
 
 @dataclass
@@ -60,15 +61,6 @@ class RxCounters:
 ABSENT_AFTER_MISSES = 2
 #: how many ticks late an absent input's frames are used (deterministic return of a silent sender)
 RETURN_DELAY_TICKS = 2
-#: each bench node's name in the DBC (message senders)
-DBC_NODE_OF = {"plant": "PLANT", "ecu1": "ECU1", "ecu2": "ECU2", "supervisor": "SUP", "injector": "FI"}
-#: each node's heartbeat message (DBC: GenMsgCycleTime 100 ms)
-HELLO_OF = {"plant": "PLANT_Hello", "ecu1": "ECU1_Hello", "ecu2": "ECU2_Hello", "supervisor": "SUP_Hello",
-            "injector": "FI_Hello"}
-#: NodeState of a heartbeat (DBC value table): ready (the handshake answer), running (during the run)
-NODE_READY, NODE_RUNNING = 1, 2
-#: ProtocolVersion of a heartbeat (the DBC's SbwProtocolVersion)
-PROTOCOL_VERSION = 1
 
 
 class NodeLogic(ABC):
@@ -221,7 +213,7 @@ class NodeLogic(ABC):
     # ----------------------------------------------------------------- heartbeat
     @property
     def hello_name(self) -> str | None:
-        return HELLO_OF.get(self.name)
+        return HEARTBEAT_OF.get(self.name)
 
     def hello(self, state: int = NODE_READY, name: str | None = None) -> Outgoing:
         """This node's heartbeat frame (NodeState ready: the answer to the plant's handshake); `name`
@@ -237,7 +229,7 @@ class NodeLogic(ABC):
         if name is None:
             return []
         period = self._hello_period_ticks(name)
-        if k % period or (k == 0 and name != HELLO_OF["plant"]):
+        if k % period or (k == 0 and name != HEARTBEAT_OF["plant"]):
             return []
         return [self.hello(NODE_RUNNING, name)]
 

@@ -20,9 +20,9 @@ FD flag and `.txt` is a printout: those are refused with one line.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
 
 from emulator.errors import UsageError
 
@@ -41,8 +41,10 @@ def check_log_path(path: str | Path) -> Path:
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in FD_LOG_FORMATS:
-        raise LogFormatError(f"--log {path}: {suffix or 'no extension'} cannot hold CAN FD frames "
-                             f"(use one of {', '.join(FD_LOG_FORMATS)})")
+        raise LogFormatError(
+            f"--log {path}: {suffix or 'no extension'} cannot hold CAN FD frames "
+            f"(use one of {', '.join(FD_LOG_FORMATS)})"
+        )
     if suffix == ".mf4":
         try:
             import asammdf  # noqa: F401
@@ -131,8 +133,16 @@ def read_log(path: str | Path) -> Iterator[LoggedFrame]:
     try:
         with can.LogReader(path) as reader:
             for msg in reader:
-                yield LoggedFrame(msg.timestamp, None if msg.channel is None else str(msg.channel),
-                                  msg.arbitration_id, bytes(msg.data), msg.is_extended_id, msg.is_fd,
-                                  msg.bitrate_switch, msg.is_error_frame, msg.is_remote_frame)
+                yield LoggedFrame(
+                    msg.timestamp,
+                    None if msg.channel is None else str(msg.channel),
+                    msg.arbitration_id,
+                    bytes(msg.data),
+                    msg.is_extended_id,
+                    msg.is_fd,
+                    msg.bitrate_switch,
+                    msg.is_error_frame,
+                    msg.is_remote_frame,
+                )
     except (ValueError, OSError, NotImplementedError) as exc:
         raise UsageError(f"cannot read log {path}: {exc}") from None

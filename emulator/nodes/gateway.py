@@ -13,11 +13,20 @@ import threading
 
 from emulator.nodes.wire_faults import WireFaults
 from emulator.protocol import Protocol
+from emulator.protocol.bench import BenchTickDecoder
+from emulator.scenario import Scenario
 
 
 class Gateway:
-    def __init__(self, proto: Protocol, scenario: dict, main_bus, segment_buses: dict, poll_s: float = 0.05,
-                 stop_event: threading.Event | None = None) -> None:
+    def __init__(
+        self,
+        proto: Protocol,
+        scenario: Scenario,
+        main_bus,
+        segment_buses: dict,
+        poll_s: float = 0.05,
+        stop_event: threading.Event | None = None,
+    ) -> None:
         self.proto = proto
         self.wire = WireFaults.from_scenario(proto, scenario)
         self.main = main_bus
@@ -28,13 +37,13 @@ class Gateway:
         self._held: list = []
         self._seq = 0
         self.now_tick = 0
-        self._tick_id = proto.frame_id("PLANT_Tick")
+        self._tick_decoder = BenchTickDecoder(proto)
         self.forward_errors = 0
 
     def _observe_tick(self, msg) -> None:
-        if msg.arbitration_id == self._tick_id and not msg.is_extended_id:
+        if self._tick_decoder.matches(msg.arbitration_id, msg.is_extended_id):
             try:
-                tick = int(self.proto.codec("PLANT_Tick").decode(bytes(msg.data))["Tick"])
+                tick = self._tick_decoder.decode(msg.data).tick
             except Exception:  # a bad frame on the bus is not the gateway's business
                 return
             with self._lock:
@@ -77,8 +86,13 @@ class Gateway:
             with self._lock:
                 results = self.wire.apply(msg.arbitration_id, bytes(msg.data), self.now_tick)
             for data, release in results:
-                out = can.Message(arbitration_id=msg.arbitration_id, data=data, is_extended_id=False,
-                                  is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch)
+                out = can.Message(
+                    arbitration_id=msg.arbitration_id,
+                    data=data,
+                    is_extended_id=False,
+                    is_fd=msg.is_fd,
+                    bitrate_switch=msg.bitrate_switch,
+                )
                 if release <= self.now_tick:
                     self._send_to(others, out)
                 else:
@@ -88,7 +102,9 @@ class Gateway:
 
     def run(self) -> None:
         threads = [threading.Thread(target=self._pump_main, daemon=True)]
-        threads += [threading.Thread(target=self._pump_segment, args=(n,), daemon=True) for n in self.segments]
+        threads += [
+            threading.Thread(target=self._pump_segment, args=(n,), daemon=True) for n in self.segments
+        ]
         for th in threads:
             th.start()
         self.stop_event.wait()
@@ -100,6 +116,12 @@ class Gateway:
 
     def stats(self) -> dict:
         c = self.wire.counters
-        return {"forwarded": c.forwarded, "dropped": c.dropped, "corrupted": c.corrupted,
-                "wrong_value": c.wrong_value, "repeated": c.repeated, "delayed": c.delayed,
-                "forward_errors": self.forward_errors}
+        return {
+            "forwarded": c.forwarded,
+            "dropped": c.dropped,
+            "corrupted": c.corrupted,
+            "wrong_value": c.wrong_value,
+            "repeated": c.repeated,
+            "delayed": c.delayed,
+            "forward_errors": self.forward_errors,
+        }

@@ -11,16 +11,23 @@ from __future__ import annotations
 import copy
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from emulator.nodes.canlog import LogWriters
 
 
 class Recorder:
-    def __init__(self, bus, path: str | Path, channel_name: str, stop_event: threading.Event | None = None,
-                 poll_s: float = 0.05, end_of_run: Callable | None = None,
-                 extra_logs: list[Path] | tuple = ()) -> None:
+    def __init__(
+        self,
+        bus,
+        path: str | Path,
+        channel_name: str,
+        stop_event: threading.Event | None = None,
+        poll_s: float = 0.05,
+        end_of_run: Callable | None = None,
+        extra_logs: list[Path] | tuple = (),
+    ) -> None:
         """`end_of_run(msg) -> bool`: a frame that ends the run (the plant's stopping tick); the recorder then
         drains what is still in flight (until the bus is quiet for 0.2 s) and stops by itself.
         `channel_name` names the bus in the logs for a frame that carries no channel of its own."""
@@ -74,22 +81,26 @@ class Recorder:
             self.end_time = time.time()
 
     def stats(self) -> dict:
-        return {"frames_received": self.frames, "fd_frames": self.fd_frames, "error_frames": self.error_frames,
-                "log": str(self.path), "extra_logs": [str(p) for p in self.extra_logs]}
+        return {
+            "frames_received": self.frames,
+            "fd_frames": self.fd_frames,
+            "error_frames": self.error_frames,
+            "log": str(self.path),
+            "extra_logs": [str(p) for p in self.extra_logs],
+        }
 
 
 def bench_end_detector(proto) -> Callable:
     """A predicate for `Recorder(end_of_run=...)`: the plant's PLANT_Tick with BenchState stopping."""
-    from emulator.runner.host import BENCH_STOPPING
+    from emulator.protocol.bench import BENCH_STOPPING, BenchTickDecoder
 
-    tick_id = proto.frame_id("PLANT_Tick")
-    codec = proto.codec("PLANT_Tick")
+    bench_tick = BenchTickDecoder(proto)
 
     def is_end(msg) -> bool:
-        if msg.arbitration_id != tick_id or msg.is_extended_id:
+        if not bench_tick.matches(msg.arbitration_id, msg.is_extended_id):
             return False
         try:
-            return int(codec.decode(bytes(msg.data))["BenchState"]) == BENCH_STOPPING
+            return bench_tick.decode(msg.data).state == BENCH_STOPPING
         except Exception:  # noqa: BLE001 - a malformed frame is not the end of the run
             return False
 

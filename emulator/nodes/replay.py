@@ -26,22 +26,23 @@ from collections import defaultdict
 from pathlib import Path
 
 from emulator.errors import UsageError
-from emulator.nodes.base import DBC_NODE_OF, HELLO_OF, NodeLogic, Outgoing
+from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.nodes.canlog import read_log
 from emulator.protocol import Protocol, ProtocolError, p01_crc_ok
+from emulator.protocol.bench import BENCH_RUNNING, DBC_NODE_OF, HELLO_OF, BenchTickDecoder
 
 #: nodes a replay can stand in for (the plant is the clock; the recorder sends nothing)
-REPLAYABLE = ("ecu1", "ecu2", "supervisor", "injector")
-BENCH_RUNNING = 1  # PLANT_Tick BenchState running (DBC value table)
+REPLAYABLE = tuple(HELLO_OF)
 
 
-def recorded_frames(proto: Protocol, log: str | Path, node: str) -> tuple[list[Outgoing], dict[int, list[Outgoing]]]:
+def recorded_frames(
+    proto: Protocol, log: str | Path, node: str
+) -> tuple[list[Outgoing], dict[int, list[Outgoing]]]:
     """(frames before tick 0, {tick: frames}) that `node` sent in `log`, in log order."""
     if node not in REPLAYABLE:
         raise UsageError(f"--as {node}: a replay stands in for one of {', '.join(REPLAYABLE)}")
     sender = DBC_NODE_OF[node]
-    tick_id = proto.frame_id("PLANT_Tick")
-    tick_codec = proto.codec("PLANT_Tick")
+    bench_tick = BenchTickDecoder(proto)
     hello = HELLO_OF[node]
     before: list[Outgoing] = []
     by_tick: dict[int, list[Outgoing]] = defaultdict(list)
@@ -50,13 +51,13 @@ def recorded_frames(proto: Protocol, log: str | Path, node: str) -> tuple[list[O
     for frame in read_log(log):
         if frame.is_extended or frame.is_error or frame.is_remote or not proto.knows(frame.frame_id):
             continue
-        if frame.frame_id == tick_id:
+        if bench_tick.matches(frame.frame_id):
             try:
-                signals = tick_codec.decode(frame.data)
+                decoded = bench_tick.decode(frame.data)
             except ProtocolError:
                 continue
-            if int(signals["BenchState"]) == BENCH_RUNNING:
-                now = int(signals["Tick"])
+            if decoded.state == BENCH_RUNNING:
+                now = decoded.tick
             continue
         name = proto.name_of(frame.frame_id)
         if proto.sender_of(name) != sender:

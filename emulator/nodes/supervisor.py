@@ -21,6 +21,8 @@ from controllers.steering import Mode
 from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.nodes.signals import clip_all, tick_field
 from emulator.protocol import Protocol
+from emulator.protocol.bench import other_motor
+from emulator.scenario import Scenario
 
 #: ECUx_Status.FaultCode values that mean "this motor's drive is faulty" (open switches/phases, overcurrent);
 #: 12..15 (input lost, supervisor lost, peer lost, internal) are communication states, not motor faults
@@ -29,19 +31,30 @@ MOTOR_FAULT_CODES = (1, 11)
 
 class SupervisorLogic(NodeLogic):
     name = "supervisor"
-    inputs = {"PLANT_SteerReq": 0, "PLANT_Vehicle": 0, "ECU1_Status": -1, "ECU2_Status": -1,
-              "FI_FaultNotice": None}
+    inputs = {
+        "PLANT_SteerReq": 0,
+        "PLANT_Vehicle": 0,
+        "ECU1_Status": -1,
+        "ECU2_Status": -1,
+        "FI_FaultNotice": None,
+    }
     trigger = "PLANT_SteerReq"
 
-    def __init__(self, proto: Protocol, scenario: dict, angle_controller, shaper, splitter,
-                 rack_to_motor_rad_per_m: float) -> None:
+    def __init__(
+        self,
+        proto: Protocol,
+        scenario: Scenario,
+        angle_controller,
+        shaper,
+        splitter,
+        rack_to_motor_rad_per_m: float,
+    ) -> None:
         super().__init__(proto)
-        self.tick_s = float(scenario["tick_s"])
-        cfg = scenario["supervisor"]
-        self.ratio = float(scenario["steering"]["ratio"])
-        self.isolation = scenario["isolation"]
-        self.timeout = int(cfg["status_timeout_ticks"])
-        self.coupling_kind = scenario["coupling"]
+        self.tick_s = scenario.tick_s
+        self.ratio = scenario.steering.ratio
+        self.isolation = scenario.isolation
+        self.timeout = scenario.supervisor.status_timeout_ticks
+        self.coupling_kind = scenario.coupling
         self.angle = angle_controller
         self.shaper = shaper
         self.splitter = splitter
@@ -95,7 +108,7 @@ class SupervisorLogic(NodeLogic):
             if candidates:
                 self.faulty, self.fault_tick = candidates[0], k
         before = self.mode
-        if (self.lost[1] and self.lost[2]) or (self.faulty and self.lost[3 - self.faulty]):
+        if (self.lost[1] and self.lost[2]) or (self.faulty and self.lost[other_motor(self.faulty)]):
             self.mode = Mode.SAFE_STOP
         elif self.lost[1]:
             self.mode = Mode.SINGLE_ECU2
@@ -121,11 +134,26 @@ class SupervisorLogic(NodeLogic):
         if self.mode != Mode.SAFE_STOP:
             total = self.angle.step(ref, measured, None, ref_rate)
         iq1, iq2, step = self.splitter.split(total, k * self.tick_s)
-        return [self.encode("SUP_MotorCmd", clip_all(self.proto, "SUP_MotorCmd", {
-            "Tick": tick_field(self.proto, "SUP_MotorCmd", k), "Mode": self.mode, "IqDemand1": iq1,
-            "IqDemand2": iq2, "CouplingEnable": int(self.mode == Mode.DUAL and self.coupling_kind != "none"),
-            "LoadTransferStep": min(step, 15), "ECU1E2EState": int(self.status_rx[1].state),
-            "ECU2E2EState": int(self.status_rx[2].state), "MotorAngleRef": ref}))]
+        return [
+            self.encode(
+                "SUP_MotorCmd",
+                clip_all(
+                    self.proto,
+                    "SUP_MotorCmd",
+                    {
+                        "Tick": tick_field(self.proto, "SUP_MotorCmd", k),
+                        "Mode": self.mode,
+                        "IqDemand1": iq1,
+                        "IqDemand2": iq2,
+                        "CouplingEnable": int(self.mode == Mode.DUAL and self.coupling_kind != "none"),
+                        "LoadTransferStep": min(step, 15),
+                        "ECU1E2EState": int(self.status_rx[1].state),
+                        "ECU2E2EState": int(self.status_rx[2].state),
+                        "MotorAngleRef": ref,
+                    },
+                ),
+            )
+        ]
 
     def stats(self) -> dict:
         out = super().stats()

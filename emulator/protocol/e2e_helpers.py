@@ -20,7 +20,7 @@ mode BOTH) and bytes 1..n-1, exactly as the bench's own senders do.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from emulator.protocol.e2e import COUNTER_MODULUS, p01_protect
 
@@ -76,7 +76,9 @@ class E2EBus:
             return None
         modifier = self._modifiers.get(msg.arbitration_id)
         if modifier is None:
-            modifier = self._modifiers[msg.arbitration_id] = e2e_modifier(msg.arbitration_id, proto=self._proto)
+            modifier = self._modifiers[msg.arbitration_id] = e2e_modifier(
+                msg.arbitration_id, proto=self._proto
+            )
         return modifier
 
     def send(self, msg, timeout: float | None = None) -> None:
@@ -85,8 +87,15 @@ class E2EBus:
             modifier(msg)
         self.bus.send(msg, timeout)
 
-    def send_periodic(self, msgs, period: float, duration: float | None = None, store_task: bool = True,
-                      autostart: bool = True, modifier_callback: Callable | None = None):
+    def send_periodic(
+        self,
+        msgs,
+        period: float,
+        duration: float | None = None,
+        store_task: bool = True,
+        autostart: bool = True,
+        modifier_callback: Callable | None = None,
+    ):
         first = msgs[0] if isinstance(msgs, (list, tuple)) else msgs
         protect = self._modifier(first)
         if protect is not None and modifier_callback is not None:
@@ -99,8 +108,9 @@ class E2EBus:
             modifier_callback = both
         elif protect is not None:
             modifier_callback = protect
-        return self.bus.send_periodic(msgs, period, duration, store_task, autostart=autostart,
-                                      modifier_callback=modifier_callback)
+        return self.bus.send_periodic(
+            msgs, period, duration, store_task, autostart=autostart, modifier_callback=modifier_callback
+        )
 
     def __getattr__(self, name):
         return getattr(self.bus, name)

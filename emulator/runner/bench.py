@@ -22,16 +22,13 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from emulator.errors import UsageError
-from emulator.nodes.base import DBC_NODE_OF
-from emulator.nodes.base import HELLO_OF as _HELLO_OF_NODE
+from emulator.protocol.bench import DBC_NODE_OF, HELLO_OF
 from emulator.runner.busspec import BusSpec
 from emulator.runner.segments import BusLayout
 from emulator.scenario import Scenario
 
 #: start order (the plant is the clock, so it starts last); the recorder is not a bus speaker
 NODE_ORDER = ("recorder", "ecu1", "ecu2", "supervisor", "injector", "plant")
-#: the hello each non-clock node answers the plant's handshake with
-HELLO_OF = {name: hello for name, hello in _HELLO_OF_NODE.items() if name != "plant"}
 READY_TIMEOUT_S = 180.0  # a node process in the test VM imports numpy and cantools over 9p: slow
 
 
@@ -49,9 +46,15 @@ class NodeRecord:
     stats: dict = field(default_factory=dict)
 
     def as_json(self) -> dict:
-        out = {"name": self.name, "pid": self.pid, "bus": self.bus, "start_time": self.start_time,
-               "end_time": self.end_time, "exit_status": self.exit_status,
-               "killed_on_purpose": self.killed_on_purpose}
+        out = {
+            "name": self.name,
+            "pid": self.pid,
+            "bus": self.bus,
+            "start_time": self.start_time,
+            "end_time": self.end_time,
+            "exit_status": self.exit_status,
+            "killed_on_purpose": self.killed_on_purpose,
+        }
         out.update(self.stats)
         return out
 
@@ -60,18 +63,19 @@ def segment_nodes(scenario: Scenario, two_buses: bool = False) -> set[str]:
     """Nodes whose frames a frame-fault rule targets: each is started on its own segment of the control
     bus. With an io bus of its own, a rule on an io message is refused (the gateway sits on the control
     bus; on one bus both segments share it)."""
-    from emulator.nodes.wire_faults import FRAME_KINDS
     from emulator.protocol import Protocol
 
     proto = None
-    out = set()
+    out: set[str] = set()
     for fault in scenario.faults:
-        if fault["kind"] in FRAME_KINDS:
+        if fault.is_frame_fault and fault.message is not None:
             proto = proto or Protocol.load()
-            if two_buses and proto.segment(fault["message"]) == "io":
-                raise UsageError(f"frame fault on {fault['message']}: with --io-bus, frame faults act on the "
-                                 "control bus only; run io frame faults on one bus")
-            sender = proto.sender_of(fault["message"])
+            if two_buses and proto.segment(fault.message) == "io":
+                raise UsageError(
+                    f"frame fault on {fault.message}: with --io-bus, frame faults act on the control bus "
+                    "only; run io frame faults on one bus"
+                )
+            sender = proto.sender_of(fault.message)
             out.update(n for n, dbc in DBC_NODE_OF.items() if dbc == sender)
     return out
 
@@ -100,17 +104,25 @@ class _ThreadControl:
             host.frozen_until = time.monotonic() + duration_s
 
 
-def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
-                progress: bool = False, *, logic_factories: dict | None = None,
-                external: tuple[str, ...] = (), io_bus: BusSpec | None = None,
-                logs: tuple[Path, ...] = ()) -> list[NodeRecord]:
+def run_threads(
+    scenario: Scenario,
+    bus: BusSpec,
+    realtime: bool,
+    out_dir: Path,
+    progress: bool = False,
+    *,
+    logic_factories: dict | None = None,
+    external: tuple[str, ...] = (),
+    io_bus: BusSpec | None = None,
+    logs: tuple[Path, ...] = (),
+) -> list[NodeRecord]:
     """Every node a thread of this process. `logic_factories` (node name -> callable(scenario, proto,
     control) -> NodeLogic) replaces a node's logic with the user's own; `external` nodes are not started
     here (the user runs them on the same bus and they answer the plant's handshake themselves).
     `io_bus`: the io segment's own bus (`--io-bus`); `logs`: extra logs of every frame (`--log`)."""
     from emulator.nodes.factory import build_logic
-    from emulator.nodes.recorder import Recorder
     from emulator.nodes.gateway import Gateway
+    from emulator.nodes.recorder import Recorder
     from emulator.protocol import Protocol
     from emulator.runner.clock import PlantHost
     from emulator.runner.host import NodeHost
@@ -119,7 +131,7 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
     proto_for = lambda: shared  # noqa: E731
     segments = segment_nodes(scenario, two_buses=io_bus is not None)
     layout = BusLayout(bus, io_bus)
-    timeout = float(scenario.bench["lockstep_timeout_s"])
+    timeout = scenario.bench.lockstep_timeout_s
     control = _ThreadControl()
     stop = threading.Event()
     records: dict[str, NodeRecord] = {}
@@ -135,7 +147,7 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
     if segments:
         main_bus = open_bus(bus)
         segment_buses = {node: open_bus(segment_channel(bus, node)) for node in segments}
-        gateway = Gateway(proto_for(), scenario.data, main_bus, segment_buses, stop_event=stop)
+        gateway = Gateway(proto_for(), scenario, main_bus, segment_buses, stop_event=stop)
     hosts = {}
     factories = logic_factories or {}
     for name in ("injector", "ecu1", "ecu2", "supervisor"):
@@ -146,15 +158,28 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
             logic = factories[name](scenario, proto_for(), control)
         else:
             logic = build_logic(name, scenario, proto_for(), control=control)
-        hosts[name] = NodeHost(logic, open_bus(spec), realtime=realtime, lockstep_timeout_s=timeout,
-                               stop_event=stop, hello_name=HELLO_OF[name])
+        hosts[name] = NodeHost(
+            logic,
+            open_bus(spec),
+            realtime=realtime,
+            lockstep_timeout_s=timeout,
+            stop_event=stop,
+            hello_name=HELLO_OF[name],
+        )
         records[name] = NodeRecord(name, os.getpid(), str(spec))
     control.hosts = hosts
     plant_spec = layout.with_control(segment_channel(bus, "plant")) if "plant" in segments else layout
     plant_logic = build_logic("plant", scenario, proto_for(), out_dir=out_dir)
-    plant = PlantHost(plant_logic, open_bus(plant_spec), realtime=realtime,
-                      lockstep_timeout_s=2 * timeout, n_ticks=scenario.n_ticks, tick_s=scenario.tick_s,
-                      expected_hellos=[HELLO_OF[n] for n in (*hosts, *external)], stop_event=stop)
+    plant = PlantHost(
+        plant_logic,
+        open_bus(plant_spec),
+        realtime=realtime,
+        lockstep_timeout_s=2 * timeout,
+        n_ticks=scenario.n_ticks,
+        tick_s=scenario.tick_s,
+        expected_hellos=[HELLO_OF[n] for n in (*hosts, *external)],
+        stop_event=stop,
+    )
     records["plant"] = NodeRecord("plant", os.getpid(), str(plant_spec))
     records["recorder"] = NodeRecord("recorder", os.getpid(), str(layout))
 
@@ -169,6 +194,7 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
                 errors[name] = exc
                 stop.set()
             records[name].end_time = time.time()
+
         return body
 
     threads = [threading.Thread(target=target("recorder", recorder.run), name="recorder", daemon=True)]
@@ -220,9 +246,15 @@ def run_threads(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
 
 def host_stats(host) -> dict:
     s = host.stats
-    out = {"frames_sent": s.frames_sent, "send_errors": s.send_errors, "handler_errors": s.handler_errors,
-           "first_error": s.first_error, "ticks_run": s.ticks_run, "cpu_s": s.cpu_s,
-           "wall_s": s.end_wall - s.start_wall}
+    out = {
+        "frames_sent": s.frames_sent,
+        "send_errors": s.send_errors,
+        "handler_errors": s.handler_errors,
+        "first_error": s.first_error,
+        "ticks_run": s.ticks_run,
+        "cpu_s": s.cpu_s,
+        "wall_s": s.end_wall - s.start_wall,
+    }
     out.update(host.logic.stats())
     if hasattr(s, "lateness_summary"):
         out["ticks"] = s.ticks
@@ -272,19 +304,21 @@ def process_segments(scenario: Scenario, bus: BusSpec, io_bus: BusSpec | None = 
     taken = {bus.channel} | ({io_bus.channel} if io_bus is not None else set())
     if bus.interface == "socketcan":
         stem = bus.channel.rstrip("0123456789")
-        digits = bus.channel[len(stem):]
+        digits = bus.channel[len(stem) :]
         if not digits:
-            raise UsageError(f"frame faults on --bus {bus}: the victim's segment is the next vcan device, "
-                             f"so the main one must end in a number (e.g. vcan0)")
+            raise UsageError(
+                f"frame faults on --bus {bus}: the victim's segment is the next vcan device, "
+                f"so the main one must end in a number (e.g. vcan0)"
+            )
         channels = (f"{stem}{n}" for n in range(int(digits) + 1, int(digits) + 1000))
         out = {}
         for node in victims:
             channel = next(c for c in channels if c not in taken)
             try:
-                out[node] = replace(busspec.parse(f"socketcan:{channel}"), fd=bus.fd, bitrate=bus.bitrate,
-                                    data_bitrate=bus.data_bitrate)
+                segment = busspec.parse(f"socketcan:{channel}")
             except UsageError as exc:
                 raise UsageError(f"frame faults put {node} on its own segment {channel}: {exc}") from None
+            out[node] = replace(segment, fd=bus.fd, bitrate=bus.bitrate, data_bitrate=bus.data_bitrate)
         return out
     if bus.interface == "udp_multicast":
         import ipaddress
@@ -298,12 +332,33 @@ def process_segments(scenario: Scenario, bus: BusSpec, io_bus: BusSpec | None = 
     raise UsageError(f"frame faults need the injector's gateway between segments; not on {bus.interface}")
 
 
-def node_command(name: str, scenario_path: Path, spec: BusSpec | BusLayout, realtime: bool, out_dir: Path,
-                 extra: list[str] | None = None) -> list[str]:
+def node_command(
+    name: str,
+    scenario_path: Path,
+    spec: BusSpec | BusLayout,
+    realtime: bool,
+    out_dir: Path,
+    extra: list[str] | None = None,
+) -> list[str]:
     layout = spec if isinstance(spec, BusLayout) else BusLayout(spec)
-    cmd = [sys.executable, "-m", "emulator", "node", name, "--scenario", str(scenario_path),
-           "--bus", str(layout.control), "--clock", "realtime" if realtime else "lockstep", "--out", str(out_dir),
-           "--stats", str(out_dir / "nodes" / f"{name}.json"), "--announce-ready"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "emulator",
+        "node",
+        name,
+        "--scenario",
+        str(scenario_path),
+        "--bus",
+        str(layout.control),
+        "--clock",
+        "realtime" if realtime else "lockstep",
+        "--out",
+        str(out_dir),
+        "--stats",
+        str(out_dir / "nodes" / f"{name}.json"),
+        "--announce-ready",
+    ]
     if layout.io is not None:
         cmd += ["--io-bus", str(layout.io)]
     return cmd + (extra or [])
@@ -311,16 +366,24 @@ def node_command(name: str, scenario_path: Path, spec: BusSpec | BusLayout, real
 
 def _extra_arguments(name: str, procs: dict, segments: dict[str, BusSpec]) -> list[str]:
     if name == "injector":
-        return ([f"--pid={n}={p.pid}" for n, p in procs.items() if n in NODE_FAULT_TARGETS]
-                + [f"--gateway={n}={spec}" for n, spec in segments.items()])
+        return [f"--pid={n}={p.pid}" for n, p in procs.items() if n in NODE_FAULT_TARGETS] + [
+            f"--gateway={n}={spec}" for n, spec in segments.items()
+        ]
     if name == "plant":
         return [f"--expect={','.join(PARALLEL_NODES)}"]
     return []
 
 
-def run_processes(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Path,
-                  progress: bool = False, *, io_bus: BusSpec | None = None,
-                  logs: tuple[Path, ...] = ()) -> list[NodeRecord]:
+def run_processes(
+    scenario: Scenario,
+    bus: BusSpec,
+    realtime: bool,
+    out_dir: Path,
+    progress: bool = False,
+    *,
+    io_bus: BusSpec | None = None,
+    logs: tuple[Path, ...] = (),
+) -> list[NodeRecord]:
     """Every node its own OS process (`sbw-hil node NAME`); nodes.json from each node's own stats file.
 
     Start order: the recorder (ready = its socket is bound, so it logs from the first frame), then the
@@ -342,8 +405,9 @@ def run_processes(scenario: Scenario, bus: BusSpec, realtime: bool, out_dir: Pat
         if name == "recorder":
             extra += [f"--log={path}" for path in logs]
         cmd = node_command(name, scenario_path, spec, realtime, out_dir, extra)
-        procs[name] = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=None, env=env,
-                                       start_new_session=True, text=True)
+        procs[name] = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=None, env=env, start_new_session=True, text=True
+        )
         records[name] = NodeRecord(name, procs[name].pid, str(spec), start_time=time.time())
 
     try:
@@ -397,8 +461,10 @@ def _await_ready(names: list[str], procs: dict[str, subprocess.Popen]) -> None:
         while reader.is_alive() and name not in answers and time.monotonic() < deadline:
             reader.join(0.05)
         if answers.get(name) != "ready":
-            raise UsageError(f"node {name} did not start (exit status {procs[name].poll()}, "
-                             f"said {answers.get(name, '')!r})")
+            raise UsageError(
+                f"node {name} did not start (exit status {procs[name].poll()}, "
+                f"said {answers.get(name, '')!r})"
+            )
 
 
 def _wait_plant(proc: subprocess.Popen, trace_path: Path, n_ticks: int, progress: bool) -> None:
@@ -450,7 +516,9 @@ def _kill_group(proc: subprocess.Popen) -> None:
     proc.wait()
 
 
-def write_lateness(out_dir: Path, lateness_us: list[float], command_age_ticks: list[int] | None = None) -> Path:
+def write_lateness(
+    out_dir: Path, lateness_us: list[float], command_age_ticks: list[int] | None = None
+) -> Path:
     """The plant's per-tick lateness (us) and command age (ticks) as CSV, one row per tick, for histograms."""
     path = Path(out_dir) / LATENESS_FILE
     ages = command_age_ticks or []

@@ -41,9 +41,11 @@ class BusSpec:
     data_bitrate: int | None = None
 
     def __str__(self) -> str:
-        options = "".join(f",{key}={value}" for key, value in (("bitrate", self.bitrate),
-                                                             ("data_bitrate", self.data_bitrate))
-                          if value is not None)
+        options = "".join(
+            f",{key}={value}"
+            for key, value in (("bitrate", self.bitrate), ("data_bitrate", self.data_bitrate))
+            if value is not None
+        )
         return f"{self.interface}:{self.channel}{options}"
 
     def bus_options(self) -> dict:
@@ -60,15 +62,19 @@ class BusSpec:
         """True where every node runs as its own OS process."""
         return self.interface in PROCESS_INTERFACES
 
-    def with_channel(self, channel: str) -> "BusSpec":
+    def with_channel(self, channel: str) -> BusSpec:
         return replace(self, channel=channel)
 
     def open(self, *, receive_own_messages: bool = False):
         """Open the python-can bus. Raises UsageError with one line if the interface is unusable."""
         import can
 
-        kwargs: dict = {"interface": self.interface, "channel": self.channel,
-                        "receive_own_messages": receive_own_messages, **self.bus_options()}
+        kwargs: dict = {
+            "interface": self.interface,
+            "channel": self.channel,
+            "receive_own_messages": receive_own_messages,
+            **self.bus_options(),
+        }
         if self.interface == "virtual":
             kwargs["rx_queue_size"] = 0  # unbounded: a full queue would block the sender
         try:
@@ -105,9 +111,11 @@ def _warn_if_multicast_can_leave() -> None:
 
     others = [name for _, name in socket.if_nameindex() if name != "lo"]  # this process's namespace
     if others:
-        sys.stderr.write(f"sbw-hil: warning: udp_multicast traffic can leave this machine through "
-                         f"{', '.join(sorted(others))}; run the bench inside a private network namespace "
-                         "(scripts/netns-run -- sbw-hil run ...)\n")
+        sys.stderr.write(
+            f"sbw-hil: warning: udp_multicast traffic can leave this machine through "
+            f"{', '.join(sorted(others))}; run the bench inside a private network namespace "
+            "(scripts/netns-run -- sbw-hil run ...)\n"
+        )
 
 
 def _interface_exists(name: str) -> bool:
@@ -139,7 +147,9 @@ def _options(spec: str, items: list[str]) -> dict:
             out[key] = _bit_rate(spec, key, value)
         elif key == "fd":
             if value.lower() not in ("1", "true", "yes", "on"):
-                raise UsageError(f"--bus {spec}: the plant I/O frames are CAN FD (16 bytes), so the bus needs fd=1")
+                raise UsageError(
+                    f"--bus {spec}: the plant I/O frames are CAN FD (16 bytes), so the bus needs fd=1"
+                )
             out["fd"] = True
         else:
             raise UsageError(f"--bus {spec}: unknown option {key!r} (bitrate, data_bitrate, fd, profile)")
@@ -168,9 +178,11 @@ def _parse_bus(spec: str, head: str) -> BusSpec:
         if not channel:
             raise UsageError("--bus socketcan needs an interface, e.g. socketcan:vcan0")
         if not _interface_exists(channel):
-            raise UsageError(f"--bus {spec}: no network interface '{channel}' "
-                             f"(create it: modprobe vcan; ip link add dev {channel} type vcan; "
-                             f"ip link set up {channel})")
+            raise UsageError(
+                f"--bus {spec}: no network interface '{channel}' "
+                f"(create it: modprobe vcan; ip link add dev {channel} type vcan; "
+                f"ip link set up {channel})"
+            )
         return BusSpec("socketcan", channel)
     if interface == "udp_multicast":
         if not channel:
@@ -180,9 +192,11 @@ def _parse_bus(spec: str, head: str) -> BusSpec:
     import can
 
     if interface not in can.VALID_INTERFACES:
-        raise UsageError(f"--bus {spec}: unknown interface '{interface}'; use virtual[:CHANNEL], "
-                         f"local[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or one of python-can's "
-                         f"interfaces")
+        raise UsageError(
+            f"--bus {spec}: unknown interface '{interface}'; use virtual[:CHANNEL], "
+            f"local[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or one of python-can's "
+            f"interfaces"
+        )
     if not channel:
         raise UsageError(f"--bus {spec}: give a channel as {interface}:CHANNEL")
     return BusSpec(interface, channel)
@@ -202,8 +216,7 @@ def default() -> BusSpec:
         except Exception:  # python-can finds no configuration: fall through to the defaults
             interface = None
     if interface:
-        options = "".join(f",{key}={config[key]}" for key in ("bitrate", "data_bitrate")
-                          if config.get(key))
+        options = "".join(f",{key}={config[key]}" for key in ("bitrate", "data_bitrate") if config.get(key))
         return parse(f"{interface}:{channel or ''}{options}")
     if _interface_exists("vcan0"):
         return BusSpec("socketcan", "vcan0")

@@ -17,14 +17,17 @@ from __future__ import annotations
 import threading
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.protocol import Protocol
-
-BENCH_WAITING, BENCH_RUNNING, BENCH_STOPPING = 0, 1, 2
-
+from emulator.protocol.bench import (
+    BENCH_RUNNING,
+    BENCH_STOPPING,
+    BENCH_WAITING,
+    BenchTickDecoder,
+)
 
 #: a node answers the plant's handshake pings with its hello at most this often (s): 100 ms, the
 #: heartbeat's GenMsgCycleTime, minus a margin for the ping period's jitter
@@ -47,9 +50,17 @@ class HostStats:
 class NodeHost:
     """Runs a non-clock node (ecu, supervisor, injector) on a bus until the bench stops."""
 
-    def __init__(self, logic: NodeLogic, bus, *, realtime: bool, lockstep_timeout_s: float,
-                 stop_event: threading.Event | None = None, hello_name: str | None = None,
-                 poll_s: float = 0.01) -> None:
+    def __init__(
+        self,
+        logic: NodeLogic,
+        bus,
+        *,
+        realtime: bool,
+        lockstep_timeout_s: float,
+        stop_event: threading.Event | None = None,
+        hello_name: str | None = None,
+        poll_s: float = 0.01,
+    ) -> None:
         self.logic = logic
         self.bus = bus
         self.proto: Protocol = logic.proto
@@ -62,7 +73,7 @@ class NodeHost:
         self.bench_state = BENCH_WAITING
         self.frozen_until = 0.0
         self.killed = False
-        self._tick_id = self.proto.frame_id("PLANT_Tick")
+        self._tick_decoder = BenchTickDecoder(self.proto)
         self._last_handshake_hello = -1e9
 
     # ------------------------------------------------------------------ sending
@@ -70,8 +81,13 @@ class NodeHost:
         import can
 
         for out in outgoing:
-            msg = can.Message(arbitration_id=out.frame_id, data=out.data, is_extended_id=False,
-                              is_fd=out.is_fd, bitrate_switch=out.is_fd)
+            msg = can.Message(
+                arbitration_id=out.frame_id,
+                data=out.data,
+                is_extended_id=False,
+                is_fd=out.is_fd,
+                bitrate_switch=out.is_fd,
+            )
             try:
                 self.bus.send(msg)
                 self.stats.frames_sent += 1
@@ -88,8 +104,8 @@ class NodeHost:
             return None
 
     def _on_bench_tick(self, data: bytes) -> None:
-        signals = self.proto.codec("PLANT_Tick").decode(data)
-        state = int(signals["BenchState"])
+        bench_tick = self._tick_decoder.decode(data)
+        state = bench_tick.state
         if state == BENCH_WAITING and self.bench_state == BENCH_WAITING:
             outgoing = list(self._guard(self.logic.on_handshake) or [])
             now = time.monotonic()
@@ -100,9 +116,8 @@ class NodeHost:
             self.send(outgoing)
         elif state == BENCH_RUNNING:
             self.bench_state = BENCH_RUNNING
-            k = int(signals["Tick"])
-            self._guard(self.logic.on_bench_tick, k)
-            self.send(self._guard(self.logic.heartbeat, k, self.hello_name) or [])
+            self._guard(self.logic.on_bench_tick, bench_tick.tick)
+            self.send(self._guard(self.logic.heartbeat, bench_tick.tick, self.hello_name) or [])
         elif state == BENCH_STOPPING:
             self.bench_state = BENCH_STOPPING
 
@@ -124,7 +139,7 @@ class NodeHost:
                 self.frozen_until = 0.0
             msg = self.bus.recv(timeout=self.poll_s)
             if msg is not None and not msg.is_error_frame and not msg.is_remote_frame:
-                if msg.arbitration_id == self._tick_id and not msg.is_extended_id:
+                if self._tick_decoder.matches(msg.arbitration_id, msg.is_extended_id):
                     try:
                         self._on_bench_tick(bytes(msg.data))
                     except ProtocolError:

@@ -21,7 +21,7 @@ from pathlib import Path
 from emulator.nodes.base import Outgoing
 from emulator.nodes.canlog import LogWriters
 from emulator.nodes.wire_faults import WireFaults
-from emulator.runner.host import BENCH_RUNNING, BENCH_STOPPING
+from emulator.protocol.bench import BENCH_RUNNING, BENCH_STOPPING, bench_tick_signals
 from emulator.scenario import Scenario
 
 LOG_EPOCH_S = 1.7e9  # can.log timestamps of an offline run: this epoch + bench time
@@ -52,10 +52,12 @@ class OfflineBench:
         self.control.tick_s = scenario.tick_s
         self.proto = Protocol.load()  # shared: immutable; E2E state lives in each node's senders/receivers
         self.plant = build_logic("plant", scenario, self.proto, out_dir=out_dir)
-        self.nodes = {name: build_logic(name, scenario, self.proto, control=self.control)
-                      for name in ("ecu1", "ecu2", "supervisor")}
+        self.nodes = {
+            name: build_logic(name, scenario, self.proto, control=self.control)
+            for name in ("ecu1", "ecu2", "supervisor")
+        }
         self.injector = build_logic("injector", scenario, self.proto, control=self.control)
-        self.wire = WireFaults.from_scenario(self.proto, scenario.data)
+        self.wire = WireFaults.from_scenario(self.proto, scenario)
         self.sender_of = {}
         self._log = LogWriters([out_dir / "can.log"], channel) if out_dir is not None else None
         self._held: list = []
@@ -92,9 +94,18 @@ class OfflineBench:
         if self._log is not None:
             import can
 
-            self._log.write(can.Message(timestamp=LOG_EPOCH_S + k * self.scenario.tick_s, channel=self.channel,
-                                        arbitration_id=frame_id, is_extended_id=False, data=data, is_fd=is_fd,
-                                        bitrate_switch=is_fd, is_rx=True))
+            self._log.write(
+                can.Message(
+                    timestamp=LOG_EPOCH_S + k * self.scenario.tick_s,
+                    channel=self.channel,
+                    arbitration_id=frame_id,
+                    is_extended_id=False,
+                    data=data,
+                    is_fd=is_fd,
+                    bitrate_switch=is_fd,
+                    is_rx=True,
+                )
+            )
         for logic in self._receivers():
             logic.receive(frame_id, data, k)
 
@@ -122,7 +133,7 @@ class OfflineBench:
             self._release_held(k)
             frames = self.plant.publish(k)
             state = BENCH_RUNNING if k < n else BENCH_STOPPING
-            self._send([self.plant.encode("PLANT_Tick", {"Tick": k, "BenchState": state})] + frames, k)
+            self._send([self.plant.encode("PLANT_Tick", bench_tick_signals(k, state))] + frames, k)
             if k >= n:
                 break
             for logic in (self.plant, self.injector, *self._live_nodes()):

@@ -29,7 +29,7 @@ class BusLayout:
     def multiprocess(self) -> bool:
         return self.control.multiprocess
 
-    def with_control(self, control: BusSpec) -> "BusLayout":
+    def with_control(self, control: BusSpec) -> BusLayout:
         return replace(self, control=control)
 
     def open(self, proto=None, *, receive_own_messages: bool = False):

@@ -13,7 +13,6 @@ from __future__ import annotations
 import os
 
 import pytest
-
 from socketcan_bench_support import RunDir, cantools_decode, frame_of, sbw
 
 DEMO_TICKS = 250  # past the 0.1 s load step; the late gate fault (0.4 s) is the virtual-bus tests' job
@@ -26,14 +25,24 @@ def demo_on_vcan(vcan_channel, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("demo-vcan")
     with CandumpCapture(vcan_channel) as capture:
-        done = sbw("run", "scenarios/demo.toml", "--bus", f"socketcan:{vcan_channel}", "--out", str(out / "run"),
-                   "--no-figures", "--quiet", *OVERRIDES)
+        done = sbw(
+            "run",
+            "scenarios/demo.toml",
+            "--bus",
+            f"socketcan:{vcan_channel}",
+            "--out",
+            str(out / "run"),
+            "--no-figures",
+            "--quiet",
+            *OVERRIDES,
+        )
         run = RunDir(out / "run")
         expected = len(run.log_lines()) if (out / "run" / "can.log").exists() else 0
         lines = capture.stop(expect=expected)
     assert done.returncode == 0, done.stderr
-    offline = sbw("offline", "scenarios/demo.toml", "--out", str(out / "offline"), "--no-figures", "--quiet",
-                  *OVERRIDES)
+    offline = sbw(
+        "offline", "scenarios/demo.toml", "--out", str(out / "offline"), "--no-figures", "--quiet", *OVERRIDES
+    )
     assert offline.returncode == 0, offline.stderr
     return run, lines, RunDir(out / "offline")
 

@@ -10,7 +10,6 @@ free vcan device (vcan2, created here), the injector's gateway forwards it to vc
 from __future__ import annotations
 
 import pytest
-
 from socketcan_bench_support import RunDir, frame_of, sbw
 
 TICKS = 200
@@ -34,15 +33,26 @@ def two_bus_demo(vcan_channel, vcan_second_channel, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("two-buses")
     with CandumpCapture(vcan_channel) as control_capture, CandumpCapture(vcan_second_channel) as io_capture:
-        done = sbw("run", "scenarios/demo.toml", "--bus", f"socketcan:{vcan_channel}",
-                   "--io-bus", f"socketcan:{vcan_second_channel}", "--out", str(out / "run"), "--no-figures",
-                   "--quiet", *OVERRIDES)
+        done = sbw(
+            "run",
+            "scenarios/demo.toml",
+            "--bus",
+            f"socketcan:{vcan_channel}",
+            "--io-bus",
+            f"socketcan:{vcan_second_channel}",
+            "--out",
+            str(out / "run"),
+            "--no-figures",
+            "--quiet",
+            *OVERRIDES,
+        )
         run = RunDir(out / "run")
         control_lines = control_capture.stop()
         io_lines = io_capture.stop()
     assert done.returncode == 0, done.stderr
-    offline = sbw("offline", "scenarios/demo.toml", "--out", str(out / "offline"), "--no-figures", "--quiet",
-                  *OVERRIDES)
+    offline = sbw(
+        "offline", "scenarios/demo.toml", "--out", str(out / "offline"), "--no-figures", "--quiet", *OVERRIDES
+    )
     assert offline.returncode == 0, offline.stderr
     return run, RunDir(out / "offline"), control_lines, io_lines
 
@@ -55,10 +65,12 @@ def test_vcan0_carries_only_control_ids_and_vcan1_only_io_ids(two_bus_demo):
     assert on_control <= ids["control"] and on_io <= ids["io"]
     sent_io = {i for i in ids["io"] if i != 0x100}  # FI_GateFault: the demo's fault is armed once, on io
     assert sent_io <= on_io and len(on_control) >= 10, (on_control, on_io)
-    assert sum(frame_of(line)[0] == 0x58 for line in io_lines) == TICKS   # ECU1_Duty, once per tick
+    assert sum(frame_of(line)[0] == 0x58 for line in io_lines) == TICKS  # ECU1_Duty, once per tick
 
 
-def test_the_recorder_logs_both_buses_each_frame_with_its_channel(two_bus_demo, vcan_channel, vcan_second_channel):
+def test_the_recorder_logs_both_buses_each_frame_with_its_channel(
+    two_bus_demo, vcan_channel, vcan_second_channel
+):
     run, _, control_lines, io_lines = two_bus_demo
     ids = _segment_ids()
     logged = run.log_lines()
@@ -68,7 +80,9 @@ def test_the_recorder_logs_both_buses_each_frame_with_its_channel(two_bus_demo, 
         expected = vcan_second_channel if frame_of(line)[0] in ids["io"] else vcan_channel
         assert channel == expected, line
     nodes = run.nodes()
-    assert all(n["bus"] == f"socketcan:{vcan_channel} + io socketcan:{vcan_second_channel}" for n in nodes.values())
+    assert all(
+        n["bus"] == f"socketcan:{vcan_channel} + io socketcan:{vcan_second_channel}" for n in nodes.values()
+    )
     assert all(n["exit_status"] == 0 for n in nodes.values())
 
 
@@ -92,17 +106,35 @@ def third_vcan(vcan_channel):
         delete_vcan(name)
 
 
-def test_frame_faults_put_the_victim_on_the_next_free_vcan(vcan_channel, vcan_second_channel, third_vcan,
-                                                           tmp_path):
+def test_frame_faults_put_the_victim_on_the_next_free_vcan(
+    vcan_channel, vcan_second_channel, third_vcan, tmp_path
+):
     overrides = ["--set", "duration_s=0.1", "--set", FAULTS]
-    done = sbw("run", "scenarios/faults/frame_loss.toml", "--bus", f"socketcan:{vcan_channel}",
-               "--io-bus", f"socketcan:{vcan_second_channel}", "--out", str(tmp_path / "run"), "--no-figures",
-               "--quiet", *overrides)
+    done = sbw(
+        "run",
+        "scenarios/faults/frame_loss.toml",
+        "--bus",
+        f"socketcan:{vcan_channel}",
+        "--io-bus",
+        f"socketcan:{vcan_second_channel}",
+        "--out",
+        str(tmp_path / "run"),
+        "--no-figures",
+        "--quiet",
+        *overrides,
+    )
     assert done.returncode == 0, done.stderr
     nodes = RunDir(tmp_path / "run").nodes()
     assert nodes["supervisor"]["bus"] == f"socketcan:{third_vcan} + io socketcan:{vcan_second_channel}"
     assert nodes["injector"]["gateway"]["dropped"] == 5
-    offline = sbw("offline", "scenarios/faults/frame_loss.toml", "--out", str(tmp_path / "offline"),
-                  "--no-figures", "--quiet", *overrides)
+    offline = sbw(
+        "offline",
+        "scenarios/faults/frame_loss.toml",
+        "--out",
+        str(tmp_path / "offline"),
+        "--no-figures",
+        "--quiet",
+        *overrides,
+    )
     assert offline.returncode == 0, offline.stderr
     assert (tmp_path / "run" / "trace.csv").read_bytes() == (tmp_path / "offline" / "trace.csv").read_bytes()

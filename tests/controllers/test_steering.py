@@ -14,6 +14,7 @@ from controllers.steering import (
     split_demand,
     steering_to_motor_angle,
 )
+from emulator.physics.parameters import STEERING_WHEEL_TO_MOTOR_RATIO
 
 # plain numbers of a plausible actuator (not the plant's file): two rotors + gears + rack reflected to the
 # motor shaft, Kt = 1.5 p psi_f = 1.5 * 4 * 0.08 for one motor
@@ -21,8 +22,13 @@ J_TOTAL, B_VISC, KT, TS = 1.2e-3, 1e-3, 0.48, 1e-3
 CURRENT_LIMIT = 120.0  # total of both motors (A)
 
 
-def _simulate(speed_bandwidth_hz=20.0, rate_limit=63.0, loads=((0.1, 20.0), (0.5, 40.0)), duration=1.0,
-              use_measured_speed=True):
+def _simulate(
+    speed_bandwidth_hz=20.0,
+    rate_limit=63.0,
+    loads=((0.1, 20.0), (0.5, 40.0)),
+    duration=1.0,
+    use_measured_speed=True,
+):
     """Rigid body J dw/dt = Kt I - B w - T_load (10 substeps per tick); the current demand reaches the
     shaft two ticks later (bus + ECU computation delay) through a first-order current loop at fs/20."""
     gains = design(J_TOTAL, KT, TS, speed_bandwidth_hz, CURRENT_LIMIT)
@@ -31,7 +37,7 @@ def _simulate(speed_bandwidth_hz=20.0, rate_limit=63.0, loads=((0.1, 20.0), (0.5
     w_current = 2 * math.pi / (20 * TS)
     theta = omega = current = 0.0
     pending = [0.0, 0.0]
-    target = steering_to_motor_angle(math.radians(45.0))
+    target = steering_to_motor_angle(math.radians(45.0), STEERING_WHEEL_TO_MOTOR_RATIO)
     rows = []
     sub = 10
     dt = TS / sub
@@ -58,7 +64,9 @@ def _window(rows, t0, t1):
 
 
 def test_ratio():
-    assert math.degrees(steering_to_motor_angle(math.radians(45.0))) == pytest.approx(720.0)
+    assert math.degrees(
+        steering_to_motor_angle(math.radians(45.0), STEERING_WHEEL_TO_MOTOR_RATIO)
+    ) == pytest.approx(720.0)
 
 
 @pytest.mark.parametrize("use_measured_speed", [True, False])

@@ -1,16 +1,15 @@
-"""Bits on the wire, bus load of the schedule, the `sbw-hil dbc` command, candump lines and `cantools decode`."""
+"""Bits on the wire, bus load of the schedule, the `sbw-hil dbc` command, our can.log (python-can's writer) and `cantools decode`."""
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from emulator.cli import main
 from emulator.protocol import BusConfig, bus_load, classical_frame_bits, fd_frame_bits
 
-from pathlib import Path
-
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 DBC_DIR = REPO / "dbc"
 
 
@@ -40,9 +39,9 @@ def test_bus_load_and_default_configuration(proto):
     vehicle = next(m for m in io if m.name == "PLANT_Vehicle")
     assert vehicle.load(fd_1m_5m) == pytest.approx(135e-6 / 1e-3)
     assert bus_load(control, fd_1m_5m) < 0.5 and bus_load(io, fd_1m_5m) < 0.5
-    assert bus_load(proto.schedule(), fd_1m_5m) > 0.5   # why the io segment exists
+    assert bus_load(proto.schedule(), fd_1m_5m) > 0.5  # why the io segment exists
     with pytest.raises(ValueError):
-        bus_load(control, BusConfig(1_000_000, None))    # classical bus, FD frames
+        bus_load(control, BusConfig(1_000_000, None))  # classical bus, FD frames
 
 
 def test_dbc_command_default_fits_and_single_bus_does_not(capsys):
@@ -52,7 +51,7 @@ def test_dbc_command_default_fits_and_single_bus_does_not(capsys):
         assert name in out
     assert "CAN FD 1M/5M on vcan0" in out and "CAN FD 1M/5M on vcan1" in out and "CAN FD 500k/2M" in out
     assert main(["dbc", "--single-bus"]) == 1
-    assert main(["dbc", "--fd-data-bitrate", "0"]) == 1         # a classical bus cannot carry the FD frames
+    assert main(["dbc", "--fd-data-bitrate", "0"]) == 1  # a classical bus cannot carry the FD frames
     assert main(["dbc", "--bitrate", "500k", "--fd-data-bitrate", "2M"]) == 1
     assert main(["dbc", "--io-channel", "vcan7"]) == 0
     assert "on vcan7" in capsys.readouterr().out
@@ -82,9 +81,17 @@ def test_cantools_decode_reads_our_log_classical_and_fd(proto, tmp_path):
         if e2e:
             values = {k2: v for k2, v in values.items() if k2 not in (e2e.crc_signal, e2e.counter_signal)}
         data = proto.sender(name).encode(values)
-        writers.write(can.Message(timestamp=1700000000 + k * 1e-3, arbitration_id=proto.frame_id(name),
-                                  is_extended_id=False, data=data, is_fd=proto.is_fd(name),
-                                  bitrate_switch=proto.is_fd(name), channel="vcan0"))
+        writers.write(
+            can.Message(
+                timestamp=1700000000 + k * 1e-3,
+                arbitration_id=proto.frame_id(name),
+                is_extended_id=False,
+                data=data,
+                is_fd=proto.is_fd(name),
+                bitrate_switch=proto.is_fd(name),
+                channel="vcan0",
+            )
+        )
     writers.stop()
     lines = log.read_text().splitlines()
     cantools = [sys.executable, "-m", "cantools", "decode", str(DBC_DIR / "sbw.dbc")]
@@ -92,7 +99,7 @@ def test_cantools_decode_reads_our_log_classical_and_fd(proto, tmp_path):
     assert result.returncode == 0, result.stderr
     out = result.stdout
     decoded = [line for line in out.splitlines() if line.startswith("(")]
-    assert len(decoded) == len(lines)                      # one decoded line per frame
+    assert len(decoded) == len(lines)  # one decoded line per frame
     assert "Unknown" not in out and "error" not in out.lower()
     for name in proto.names:
-        assert f"::\n{name}(" in out, name                 # every message decoded by name
+        assert f"::\n{name}(" in out, name  # every message decoded by name
