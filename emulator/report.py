@@ -130,6 +130,31 @@ def _node_lines(nodes: list[dict]) -> list[str]:
     return lines
 
 
+def _bus_lines(run_dir: Path) -> list[str]:
+    """Frames per message and bus in can.log (read with python-can's can.LogReader)."""
+    from collections import Counter
+
+    from emulator.errors import UsageError
+    from emulator.nodes.canlog import read_log
+    from emulator.protocol import Protocol
+
+    path = run_dir / "can.log"
+    if not path.exists():
+        return ["(no can.log)"]
+    proto = Protocol.load()
+    counts: Counter = Counter()
+    note = ""
+    try:
+        for frame in read_log(path):
+            name = proto.name_of(frame.frame_id) if proto.knows(frame.frame_id) else f"0x{frame.frame_id:X}"
+            counts[(frame.channel, name)] += 1
+    except (UsageError, ValueError) as exc:  # e.g. a run cut off in the middle of a line
+        note = f"(can.log read up to a bad line: {exc})"
+    lines = ["| bus | message | frames |", "|---|---|---|"]
+    lines += [f"| {channel} | {name} | {n} |" for (channel, name), n in sorted(counts.items(), key=str)]
+    return lines + ([note] if note else [])
+
+
 def write_report(run_dir: str | Path, figures: bool = True) -> dict[str, Any]:
     run_dir = Path(run_dir)
     scenario = tomllib.loads((run_dir / "scenario.toml").read_text(encoding="utf-8"))
@@ -174,7 +199,8 @@ def write_report(run_dir: str | Path, figures: bool = True) -> dict[str, Any]:
             f"{_fmt(ev['steady_mismatch'])} | {_fmt(nm.get('peak_irms'))} | {_fmt(nm.get('settling_time'))} | "
             f"{_fmt(fy.get('peak_irms'))} | {_fmt(fy.get('settling_time'))} |"
         )
-    lines += ["", "## Nodes", ""] + _node_lines(nodes) + ["", "## Figures", ""]
+    lines += ["", "## Nodes", ""] + _node_lines(nodes)
+    lines += ["", "## Frames on the bus (can.log)", ""] + _bus_lines(run_dir) + ["", "## Figures", ""]
     lines += [f"![{name}]({name})" for name in made]
     (run_dir / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     return result
