@@ -211,7 +211,7 @@ def run(args) -> int:
     from emulator.nodes.factory import build_logic
     from emulator.protocol import Protocol
     from emulator.runner.bench import host_stats, write_lateness
-    from emulator.runner.segments import BusLayout
+    from emulator.runner.buslayout import BusLayout
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec, io_spec = bus_layout(args)

@@ -23,8 +23,8 @@ from pathlib import Path
 
 from emulator.errors import UsageError
 from emulator.protocol.bench import DBC_NODE_OF, HELLO_OF
+from emulator.runner.buslayout import BusLayout
 from emulator.runner.busspec import BusSpec
-from emulator.runner.segments import BusLayout
 from emulator.scenario import Scenario
 
 #: start order (the plant is the clock, so it starts last); the recorder is not a bus speaker

@@ -6,7 +6,7 @@ import pytest
 from emulator.errors import UsageError
 from emulator.protocol import Protocol
 from emulator.runner import busspec
-from emulator.runner.segments import BusLayout, io_frame_ids
+from emulator.runner.buslayout import BusLayout, io_frame_ids
 
 
 def test_bus_options_and_the_real_hardware_profile_reach_can_bus():
