@@ -26,7 +26,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from emulator.report import write_report
-    from emulator.runner import bench
+    from emulator.runner import processes, threads
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec, io_spec = bus_layout(args)
@@ -35,7 +35,7 @@ def run(args) -> int:
     logs = tuple(log_paths(args, out))
     realtime = scen.clock == "realtime"
     progress = not args.quiet and sys.stderr.isatty()
-    runner = bench.run_processes if spec.multiprocess else bench.run_threads
+    runner = processes.run_processes if spec.multiprocess else threads.run_threads
     records = runner(scen, spec, realtime, out, progress=progress, io_bus=io_spec, logs=logs)
     write_nodes(out, [r.as_json() for r in records])
     write_report(out, figures=not args.no_figures)
