@@ -11,7 +11,7 @@ keep a CAN FD frame whole (ID, data up to 64 bytes, FD and BRS flags) are accept
 | `.log` | CanutilsLogWriter | candump / canplayer / cantools |
 | `.asc` | ASCWriter | Vector CANalyzer / CANoe |
 | `.blf` | BLFWriter | Vector CANalyzer / CANoe |
-| `.mf4` | MF4Writer (needs asammdf: `pip install sbw-hil[mf4]`) | asammdf, CANape |
+| `.mf4` | MF4Writer (needs asammdf: `pip install sbw-hil[mf4]`), from can.log at the end | asammdf, CANape |
 
 python-can's `.csv` writer drops the FD flag, its `.trc` writer refuses CAN FD, `.db` (SQLite) stores no
 FD flag and `.txt` is a printout: those are refused with one line.
@@ -30,6 +30,10 @@ from emulator.errors import UsageError
 FD_LOG_FORMATS = (".log", ".asc", ".blf", ".mf4")
 #: how often an open log is flushed to its file (s): `tail -f can.log | cantools decode ...` keeps up
 FLUSH_PERIOD_S = 0.1
+#: formats written from the run's candump log when the logs close, not frame by frame during the run:
+#: python-can's MF4Writer took 176 us per frame here (scripts/bench_logs.py), more than the 100 us a frame
+#: has at the bench's 10 frames per 1 ms tick, and asammdf writes the file only when it closes anyway
+DEFERRED_FORMATS = (".mf4",)
 
 
 class LogFormatError(UsageError):
@@ -60,28 +64,40 @@ def _dbc_file() -> str | None:
     return str(files[0]) if len(files) == 1 else None
 
 
+def _open_writer(path: Path, channel: str):
+    import can
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    kwargs: dict = {}
+    if path.suffix.lower() == ".log":
+        kwargs["channel"] = channel  # ASC, BLF, MF4 number their channels from the frame's own
+    elif path.suffix.lower() == ".mf4":
+        kwargs["database"] = _dbc_file()  # attached, so asammdf decodes the file on its own
+    try:
+        return can.Logger(path, **kwargs)
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"cannot write log {path}: {exc}") from None
+
+
 class LogWriters:
     """Every log of a run (can.log and the `--log` extras) as python-can writers, fed one frame at a time,
-    flushed at least every FLUSH_PERIOD_S. `channel` names the bus in the log when a frame carries none."""
+    flushed at least every FLUSH_PERIOD_S. `channel` names the bus in the log when a frame carries none.
+    A DEFERRED_FORMATS log is written from the first `.log` of `paths` (can.log) when the logs stop."""
 
     def __init__(self, paths: list[Path], channel: str) -> None:
-        import can
-
         self.paths = [check_log_path(p) for p in paths]
         self.channel = channel
+        source = next((p for p in self.paths if p.suffix.lower() == ".log"), None)
+        self.source = source
+        self.deferred = [p for p in self.paths if source is not None and p.suffix.lower() in DEFERRED_FORMATS]
         self.writers = []
         try:
             for path in self.paths:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                kwargs: dict = {}
-                if path.suffix.lower() == ".log":
-                    kwargs["channel"] = channel  # ASC, BLF, MF4 number their channels from the frame's own
-                elif path.suffix.lower() == ".mf4":
-                    kwargs["database"] = _dbc_file()  # attached, so asammdf decodes the file on its own
-                self.writers.append(can.Logger(path, **kwargs))
-        except (OSError, ValueError) as exc:
+                if path not in self.deferred:
+                    self.writers.append(_open_writer(path, channel))
+        except UsageError:
             self.stop()
-            raise UsageError(f"cannot write log {path}: {exc}") from None
+            raise
         self._next_flush = time.monotonic() + FLUSH_PERIOD_S
 
     def write(self, msg) -> None:
@@ -102,10 +118,25 @@ class LogWriters:
         self._next_flush = time.monotonic() + FLUSH_PERIOD_S
 
     def stop(self) -> None:
-        """Close every log (complete lines and containers only)."""
+        """Close every log (complete lines and containers only), then write the deferred ones from can.log."""
         for writer in self.writers:
             writer.stop()
         self.writers = []
+        for path in self.deferred:
+            writer = _open_writer(path, self.channel)
+            try:
+                for msg in _messages(self.source):
+                    writer.on_message_received(msg)
+            finally:
+                writer.stop()
+        self.deferred = []
+
+
+def _messages(path: Path):
+    import can
+
+    with can.LogReader(path) as reader:
+        yield from reader
 
 
 @dataclass(frozen=True)
