@@ -34,6 +34,16 @@ FLUSH_PERIOD_S = 0.1
 #: python-can's MF4Writer took 176 us per frame here (scripts/bench_logs.py), more than the 100 us a frame
 #: has at the bench's 10 frames per 1 ms tick, and asammdf writes the file only when it closes anyway
 DEFERRED_FORMATS = (".mf4",)
+#: wall time per frame to allow for writing a deferred log at the end (s): 176 us measured, with margin
+DEFERRED_S_PER_FRAME = 400e-6
+#: frames per bench tick on the bus (the 1 kHz schedule: 10 messages per tick, heartbeats aside)
+FRAMES_PER_TICK = 10
+
+
+def closing_time_s(paths, n_ticks: int) -> float:
+    """How long closing these logs may take after a run of `n_ticks` (the deferred ones are written then)."""
+    deferred = sum(1 for p in paths if Path(p).suffix.lower() in DEFERRED_FORMATS)
+    return deferred * n_ticks * FRAMES_PER_TICK * DEFERRED_S_PER_FRAME
 
 
 class LogFormatError(UsageError):

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from emulator.errors import UsageError
+from emulator.nodes.canlog import closing_time_s
 from emulator.protocol.bench import FAULTABLE_NODES
 from emulator.runner.buslayout import BusLayout
 from emulator.runner.busspec import BusSpec
@@ -153,7 +154,7 @@ def run_processes(
         _wait_plant(procs["plant"], out_dir / "trace.csv", scenario.n_ticks, progress)
         for name in PARALLEL_NODES:
             _stop_after_the_plant(procs[name])
-        _stop_after_the_plant(procs["recorder"])
+        _stop_after_the_plant(procs["recorder"], closing_time_s(logs, scenario.n_ticks))
     finally:
         for proc in procs.values():
             if proc.poll() is None:
@@ -222,12 +223,12 @@ def _count_lines(path: Path) -> int:
         return 0
 
 
-def _stop_after_the_plant(proc: subprocess.Popen) -> None:
+def _stop_after_the_plant(proc: subprocess.Popen, extra_s: float = 0.0) -> None:
     """Every node stops by itself on the plant's BenchState stopping (the recorder once the bus went quiet
     after it); one that missed it (the plant died, or a lost udp datagram) gets SIGTERM, which makes it
     close its files and write its counters (marked `stopped_by_signal`), and SIGKILL if even that fails."""
     try:
-        proc.wait(timeout=NON_CLOCK_WAIT_S)
+        proc.wait(timeout=NON_CLOCK_WAIT_S + extra_s)
     except subprocess.TimeoutExpired:
         proc.send_signal(signal.SIGTERM)
         _wait_or_kill(proc, NON_CLOCK_WAIT_S)

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from emulator.errors import UsageError
+from emulator.nodes.canlog import closing_time_s
 from emulator.protocol.bench import HELLO_OF
 from emulator.runner.buslayout import BusLayout
 from emulator.runner.busspec import BusSpec
@@ -150,7 +151,7 @@ def run_threads(
         for th in threads[1:]:
             th.join(timeout=10)
         recorder.stop()
-        threads[0].join(timeout=10)
+        threads[0].join(timeout=10 + closing_time_s(logs, scenario.n_ticks))  # MF4 is written now
         for b in buses:
             b.shutdown()
     for name, exc in errors.items():
