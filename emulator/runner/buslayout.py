@@ -42,7 +42,7 @@ class BusLayout:
         except BaseException:
             control.shutdown()
             raise
-        return SegmentedBus(control, io, io_frame_ids(proto))
+        return SegmentedBus(control, io, io_frame_ids(proto), (self.control.channel, self.io.channel))
 
 
 def io_frame_ids(proto=None) -> frozenset[int]:
@@ -54,17 +54,37 @@ def io_frame_ids(proto=None) -> frozenset[int]:
     return frozenset(spec.frame_id for spec in proto.specs() if spec.segment == "io")
 
 
-class SegmentedBus:
-    """The control bus and the io bus of one node as one python-can-like bus (send, recv, shutdown)."""
+class _ChannelTag:
+    """A can.Notifier listener: names the bus on a frame that came without a channel (udp_multicast), then
+    hands it to the shared reader."""
 
-    def __init__(self, control, io, io_ids: frozenset[int]) -> None:
+    def __init__(self, reader, channel: str) -> None:
+        self.reader = reader
+        self.channel = channel
+
+    def __call__(self, msg) -> None:
+        if msg.channel is None:  # a fresh Message per receive on such buses: not shared with anyone
+            msg.channel = self.channel
+        self.reader.on_message_received(msg)
+
+
+class SegmentedBus:
+    """The control bus and the io bus of one node as one python-can-like bus (send, recv, shutdown).
+    `channels`: the names of the two buses, for frames whose interface does not say where they came from."""
+
+    def __init__(
+        self, control, io, io_ids: frozenset[int], channels: tuple[str, str] = ("control", "io")
+    ) -> None:
         import can
 
         self.control = control
         self.io = io
         self.io_ids = io_ids
         self._reader = can.BufferedReader()
-        self._notifier = can.Notifier([control, io], [self._reader], timeout=0.05)
+        self._notifiers = [
+            can.Notifier(bus, [_ChannelTag(self._reader, channel)], timeout=0.05)
+            for bus, channel in zip((control, io), channels)
+        ]
         self.channel_info = f"{control.channel_info} + io {io.channel_info}"
 
     def send(self, msg, timeout: float | None = None) -> None:
@@ -79,6 +99,7 @@ class SegmentedBus:
         self.io.set_filters(filters)
 
     def shutdown(self) -> None:
-        self._notifier.stop()
+        for notifier in self._notifiers:
+            notifier.stop()
         self.control.shutdown()
         self.io.shutdown()
