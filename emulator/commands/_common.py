@@ -55,7 +55,12 @@ def bus_layout(args):
     from emulator.runner import busspec
 
     control = busspec.parse(args.bus)
-    io = busspec.parse(args.io_bus) if getattr(args, "io_bus", None) else None
+    io = None
+    if getattr(args, "io_bus", None):
+        try:
+            io = busspec.parse(args.io_bus)
+        except UsageError as exc:  # busspec speaks of --bus
+            raise UsageError(str(exc).replace("--bus", "--io-bus", 1)) from None
     if io is not None and (io.interface, io.channel) == (control.interface, control.channel):
         raise UsageError(f"--io-bus {args.io_bus} is the same bus as --bus; leave --io-bus out for one bus")
     if io is not None and io.multiprocess != control.multiprocess:
