@@ -173,6 +173,9 @@ def _process_usage() -> dict:
 
 
 def run(args) -> int:
+    from emulator.nodes.canlog import skip_mf4_support
+
+    skip_mf4_support(args.logs)
     from emulator.nodes.factory import build_logic
     from emulator.protocol import Protocol
     from emulator.runner.buslayout import BusLayout

@@ -25,6 +25,9 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    from emulator.nodes.canlog import skip_mf4_support
+
+    skip_mf4_support(args.logs)
     from emulator.report import write_report
     from emulator.runner import processes, threads
 

@@ -46,6 +46,22 @@ def closing_time_s(paths, n_ticks: int) -> float:
     return deferred * n_ticks * FRAMES_PER_TICK * DEFERRED_S_PER_FRAME
 
 
+def skip_mf4_support(logs) -> None:
+    """Keep asammdf out of this process when no log in `logs` is an MF4 file.
+
+    python-can's `can.io` imports asammdf (and with it pandas) at `import can` whenever it is installed:
+    measured, `import can` took 0.69 s of CPU with asammdf on the host and 0.14 s without, and 67 s with it
+    in the TCG test VM (57 s of it asammdf), where four node processes start in parallel. Only a fresh
+    process is changed (one that has not imported python-can yet), so a test process that did is left as
+    it is."""
+    import sys
+
+    if any(Path(p).suffix.lower() == ".mf4" for p in logs):
+        return
+    if "can" not in sys.modules and "asammdf" not in sys.modules:
+        sys.modules["asammdf"] = None  # type: ignore[assignment]  # `import asammdf` -> ImportError
+
+
 class LogFormatError(UsageError):
     """A log file name whose format python-can cannot write with CAN FD frames intact."""
 
