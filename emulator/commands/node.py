@@ -16,6 +16,9 @@ from emulator.errors import UsageError
 from emulator.protocol.bench import HELLO_OF, NODE_NAMES
 from emulator.scenario import Scenario
 
+#: how long the recorder on two buses waits for quiet after the end of the run (s): the io bus's reader
+#: thread may deliver its last frames after the control bus's stopping tick (seen in the TCG VM)
+TWO_BUS_DRAIN_QUIET_S = 1.0
 #: what `sbw-hil node` runs: the bench's nodes and the replay of a recorded one
 COMMAND_NODES = (*NODE_NAMES, "replay")
 
@@ -202,7 +205,7 @@ def run(args) -> int:
     stats: dict = {"start_time": time.time()}
     try:
         if args.name == "recorder":
-            stats.update(_run_recorder(args, spec, bus, out, stop, logs))
+            stats.update(_run_recorder(args, spec, bus, out, stop, logs, two_buses=io_spec is not None))
         elif args.name == "plant":
             stats.update(_run_plant(args, scen, bus, out, stop))
         else:
@@ -230,7 +233,9 @@ def _replay_logic(args):
     return ReplayLogic(Protocol.load(), args.replay_as, args.logs[0])
 
 
-def _run_recorder(args, spec, bus, out: Path, stop: threading.Event, logs: list[Path]) -> dict:
+def _run_recorder(
+    args, spec, bus, out: Path, stop: threading.Event, logs: list[Path], two_buses: bool = False
+) -> dict:
     from emulator.nodes.recorder import Recorder, bench_end_detector
     from emulator.protocol import Protocol
 
@@ -241,6 +246,7 @@ def _run_recorder(args, spec, bus, out: Path, stop: threading.Event, logs: list[
         stop_event=stop,
         end_of_run=bench_end_detector(Protocol.load()),
         extra_logs=logs,
+        drain_quiet_s=TWO_BUS_DRAIN_QUIET_S if two_buses else 0.2,
     )
     _announce(args)
     recorder.run()

@@ -26,12 +26,16 @@ class Recorder:
         stop_event: threading.Event | None = None,
         poll_s: float = 0.05,
         end_of_run: Callable | None = None,
+        drain_quiet_s: float = 0.2,
         extra_logs: list[Path] | tuple = (),
     ) -> None:
         """`end_of_run(msg) -> bool`: a frame that ends the run (the plant's stopping tick); the recorder then
-        drains what is still in flight (until the bus is quiet for 0.2 s) and stops by itself.
+        drains what is still in flight (until the bus is quiet for `drain_quiet_s`) and stops by itself.
+        Two buses read by two threads deliver the io bus's last frames after the control bus's stopping tick:
+        give them longer.
         `channel_name` names the bus in the logs for a frame that carries no channel of its own."""
         self.end_of_run = end_of_run
+        self.drain_quiet_s = drain_quiet_s
         self.bus = bus
         self.path = Path(path)
         self.extra_logs = [Path(p) for p in extra_logs]
@@ -72,7 +76,7 @@ class Recorder:
                 if self.end_of_run is not None and self.end_of_run(msg):
                     break
             while True:  # drain what is already queued, then stop
-                msg = self.bus.recv(timeout=0.2 if self.end_of_run is not None else 0.05)
+                msg = self.bus.recv(timeout=self.drain_quiet_s if self.end_of_run is not None else 0.05)
                 if msg is None:
                     break
                 self._write(msg)

@@ -13,7 +13,10 @@ import pytest
 from socketcan_bench_support import RunDir, frame_of, sbw
 
 TICKS = 200
-OVERRIDES = ["--set", f"duration_s={TICKS / 1000}"]
+# the TCG VM on a loaded host can stall a process for longer than the default 0.5 s lockstep wait, after
+# which a frame counts as missing and the trace departs from offline's: this test is about the buses
+SLOW_VM = ["--set", "bench.lockstep_timeout_s=10"]
+OVERRIDES = ["--set", f"duration_s={TICKS / 1000}", *SLOW_VM]
 FAULTS = "faults=[{t=0.05,kind='frame_drop',message='SUP_MotorCmd',duration_s=0.004}]"
 
 
@@ -88,6 +91,11 @@ def test_the_recorder_logs_both_buses_each_frame_with_its_channel(
 
 def test_the_two_bus_run_equals_the_one_bus_run(two_bus_demo):
     run, offline, _, _ = two_bus_demo
+    for name, node in run.nodes().items():
+        assert not node.get("late_or_missing"), (
+            name,
+            node.get("late_or_missing"),
+        )  # no lockstep wait timed out
     assert (run.path / "trace.csv").read_bytes() == (offline.path / "trace.csv").read_bytes()
 
 
@@ -109,7 +117,7 @@ def third_vcan(vcan_channel):
 def test_frame_faults_put_the_victim_on_the_next_free_vcan(
     vcan_channel, vcan_second_channel, third_vcan, tmp_path
 ):
-    overrides = ["--set", "duration_s=0.1", "--set", FAULTS]
+    overrides = ["--set", "duration_s=0.1", "--set", FAULTS, *SLOW_VM]
     done = sbw(
         "run",
         "scenarios/faults/frame_loss.toml",
