@@ -28,7 +28,8 @@ from emulator.scenario import Scenario
 
 #: start order (the plant is the clock, so it starts last); the recorder is not a bus speaker
 NODE_ORDER = ("recorder", "ecu1", "ecu2", "supervisor", "injector", "plant")
-READY_TIMEOUT_S = 180.0  # a node process in the test VM imports numpy and cantools over 9p: slow
+READY_TIMEOUT_S = 300.0  # a node process in the test VM imports numpy and cantools over 9p: slow (180 s
+# were not enough with four node processes starting at once on a loaded 2-core host)
 #: nodes started together once the recorder is listening (the plant, the clock, comes after them)
 PARALLEL_NODES = ("ecu1", "ecu2", "supervisor", "injector")
 NON_CLOCK_WAIT_S = 15.0  # after the plant ended: how long the other nodes may take to see BenchState stopping
