@@ -96,6 +96,7 @@ class Bench:
         from emulator.commands._common import write_nodes
         from emulator.metrics import read_trace
         from emulator.nodes.canlog import read_log
+        from emulator.outcome import from_nodes
         from emulator.protocol import ProtocolError
         from emulator.report import write_report
 
@@ -105,8 +106,11 @@ class Bench:
             raise TimeoutError(f"the bench did not finish within {timeout_s} s")
         if self._error is not None:
             raise self._error
-        write_nodes(self.run_dir, [r.as_json() for r in self._records])
-        metrics = write_report(self.run_dir, figures=False)
+        records = [r.as_json() for r in self._records]
+        write_nodes(self.run_dir, records)
+        metrics = write_report(
+            self.run_dir, figures=False, outcome=from_nodes(records, self.scenario.n_ticks)
+        )
         frames = []
         for frame in read_log(self.run_dir / "can.log"):  # python-can's can.LogReader
             try:

@@ -75,17 +75,20 @@ def main(argv: list[str] | None = None) -> int:
     print(f"MeanDeviationCoupling(fuzzy-pid).step: {us:6.2f} us/call ({_verdict(us, PER_TICK_BUDGET_US)})")
     from controllers.diagnosis import OpenSwitchDetector
 
-    detector = OpenSwitchDetector()
+    detector = OpenSwitchDetector(motor, ts)
 
     def detect(k: int) -> None:
         theta = (0.1 * k) % (2 * math.pi)
+        va, vb = 0.5 + 0.2 * math.cos(theta + 1.6), 0.5 + 0.2 * math.cos(theta + 1.6 - 2.0944)
         detector.step(
             10 * math.cos(theta),
             10 * math.cos(theta - 2.0944),
             10 * math.cos(theta + 2.0944),
             theta,
-            0.0,
-            10.0,
+            100.0,
+            150.0,
+            (va, vb, 1.5 - va - vb),
+            True,
         )
 
     us = per_call_us(detect)

@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from emulator.commands._common import (
     add_bus_arguments,
     add_scenario_arguments,
     bus_layout,
+    finish_run,
     load_scenario,
     log_paths,
+    outcome_of,
     run_dir_for,
-    write_nodes,
+    warn_events_after_end,
 )
+from emulator.errors import UsageError
+from emulator.outcome import RunOutcome
 
 
 def add_arguments(parser) -> None:
@@ -21,30 +24,45 @@ def add_arguments(parser) -> None:
     add_bus_arguments(parser)
     parser.add_argument("--clock", choices=("lockstep", "realtime"), help="override the scenario's clock")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    parser.add_argument("--quiet", action="store_true", help="no progress, no summary")
 
 
 def run(args) -> int:
+    """Exit status 0 for a complete run; 1 for an incomplete one (divergence, a node that died), 130/143
+    after SIGINT/SIGTERM; the run directory is written in every case."""
     from emulator.nodes.canlog import skip_mf4_support
 
     skip_mf4_support(args.logs)
-    from emulator.report import write_report
     from emulator.runner import processes, threads
+    from emulator.runner.interrupt import catch_signals
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec, io_spec = bus_layout(args)
     log_paths(args, Path("."))  # a bad --log ends here, before the run directory is made
+    warn_events_after_end(scen)
     out = run_dir_for(args, scen)
     logs = tuple(log_paths(args, out))
     realtime = scen.clock == "realtime"
-    progress = not args.quiet and sys.stderr.isatty()
     runner = processes.run_processes if spec.multiprocess else threads.run_threads
-    records = runner(scen, spec, realtime, out, progress=progress, io_bus=io_spec, logs=logs)
-    write_nodes(out, [r.as_json() for r in records])
-    write_report(out, figures=not args.no_figures)
-    bad = [r for r in records if r.exit_status not in (0, None) and not r.killed_on_purpose]
-    if not args.quiet:
-        print(f"run directory: {out}")
-        for r in bad:
-            print(f"node {r.name} ended with status {r.exit_status}", file=sys.stderr)
-    return 1 if bad else 0
+    with catch_signals() as interrupt:
+        try:
+            records = [
+                r.as_json()
+                for r in runner(
+                    scen,
+                    spec,
+                    realtime,
+                    out,
+                    progress=not args.quiet,
+                    interrupt=interrupt,
+                    io_bus=io_spec,
+                    logs=logs,
+                )
+            ]
+        except UsageError as exc:  # the bench could not start: the directory says so too
+            failed = RunOutcome.incomplete(str(exc), 2)
+            finish_run(out, [], failed, figures=False, quiet=True, announce=False)
+            raise
+        return finish_run(
+            out, records, outcome_of(records, scen, interrupt), figures=not args.no_figures, quiet=args.quiet
+        )

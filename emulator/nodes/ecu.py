@@ -10,6 +10,9 @@ Behaviour on loss (stated once, here):
 - peer status: the last valid peer current is held for `peer_timeout_ticks`; after that the coupling is
   disabled (its output decays) and State says degraded;
 - sensor frame: the last sample is held (counted); the current loop runs on it.
+Overcurrent: the gate driver's fault line (`PLANT_Mx_Sense.DriverFault`, its hardware trip latched the
+gates off) makes the ECU report FaultCode `overcurrent` and keep its own gates off; the supervisor treats
+it as any motor fault (hands the load to the other motor, or safe stop when both are faulty).
 Handover: in single-ECUx mode the other ECU follows its (decaying) demand and, once the load transfer
 has reached its last step with zero demand, switches its gates off. Safe stop: gates off.
 """
@@ -21,7 +24,7 @@ from enum import IntEnum
 from controllers.foc import clarke, park
 from controllers.steering import Mode
 from emulator.nodes.base import NodeLogic, Outgoing
-from emulator.nodes.signals import clip_all, tick_field
+from emulator.nodes.signals import tick_field
 from emulator.protocol import Protocol
 from emulator.protocol.bench import other_motor
 from emulator.scenario import Scenario
@@ -42,6 +45,8 @@ class EcuState(IntEnum):
 
 
 COUPLING_CODES = {"none": 0, "pid": 1, "fuzzy-pid": 2}
+#: ECUx_Status.FaultCode values this module sets itself (the DBC value table names them)
+FAULT_OVERCURRENT = 11
 FAULT_SUPERVISOR_LOST = 13
 
 
@@ -69,6 +74,7 @@ class EcuLogic(NodeLogic):
         self.peer_rx = proto.receiver(self.peer_name, self.peer_timeout * self.tick_s)
         self.sense_rx = proto.receiver(self.sense_name, self.command_timeout * self.tick_s)
         self.sample = None
+        self.sample_fresh = False
         self.cmd = None
         self.cmd_age = 1 << 30
         self.peer_iq = 0.0
@@ -81,6 +87,7 @@ class EcuLogic(NodeLogic):
     # ------------------------------------------------------------------ inputs
     def _read_sensor(self, k: int, realtime: bool) -> None:
         sample = self.consume(self.sense_name, self.sense_rx, k, realtime)
+        self.sample_fresh = sample is not None
         if sample is not None:
             self.sample = sample
         else:
@@ -107,20 +114,27 @@ class EcuLogic(NodeLogic):
         theta_e = float(s["ThetaE"])
         omega_e = float(s["OmegaM"]) * self.pole_pairs
 
+        if int(s.get("DriverFault", 0)) and self.fault_code != FAULT_OVERCURRENT:
+            self.fault_code, self.fault_tick = FAULT_OVERCURRENT, k
         gates_on, iq_demand, coupling_on = self._decide()
         id_meas, iq_meas = park(*clarke(ia, ib, ic), theta_e)
         comp = self.coupling.step(iq_meas, self.peer_iq, coupling_on)
         iq_ref = iq_demand + comp if gates_on else 0.0
-        if self.detector is not None and gates_on:
-            code = self.detector.step(ia, ib, ic, theta_e, 0.0, iq_ref)
-            if code and not self.fault_code:
-                self.fault_code, self.fault_tick = int(code), k
         if gates_on:
             out = self.foc.step(ia, ib, ic, theta_e, omega_e, iq_ref, 0.0)
             duties = (out.duty_a, out.duty_b, out.duty_c)
         else:
             self.foc.reset()
             duties = (0.5, 0.5, 0.5)
+        if self.detector is not None:  # every current sample: its own currents and its own voltage command
+            code = self.detector.step(
+                ia, ib, ic, theta_e, omega_e, float(s["Vdc"]), duties, gates_on, self.sample_fresh
+            )
+            # the first report latches the tick; a refinement (switch -> phase or several) updates the code
+            if code and code != self.fault_code:
+                self.fault_code = int(code)
+                if self.fault_tick is None:
+                    self.fault_tick = k
         return self._outputs(k, duties, gates_on, iq_meas, id_meas, iq_ref)
 
     def _decide(self) -> tuple[bool, float, bool]:
@@ -133,6 +147,9 @@ class EcuLogic(NodeLogic):
             return False, 0.0, False
         mode = int(self.cmd["Mode"])
         demand = float(self.cmd[f"IqDemand{self.index}"])
+        if self.fault_code == FAULT_OVERCURRENT:  # the driver has latched the gates off: so does the ECU
+            self.state = EcuState.FAULT
+            return False, 0.0, False
         if mode == Mode.SAFE_STOP:
             self.state = EcuState.GATES_OFF
             return False, 0.0, False
@@ -156,17 +173,14 @@ class EcuLogic(NodeLogic):
         duty_name = f"ECU{self.index}_Duty"
         duty = self.encode(
             duty_name,
-            clip_all(
-                self.proto,
-                duty_name,
-                {
-                    "Tick": tick_field(self.proto, duty_name, k),
-                    "DutyA": duties[0],
-                    "DutyB": duties[1],
-                    "DutyC": duties[2],
-                    "GateEnable": int(gates_on),
-                },
-            ),
+            {
+                "Tick": tick_field(self.proto, duty_name, k),
+                "DutyA": duties[0],
+                "DutyB": duties[1],
+                "DutyC": duties[2],
+                "GateEnable": int(gates_on),
+            },
+            saturate=True,
         )
         status_name = f"ECU{self.index}_Status"
         sample = self.sample or {}
@@ -175,22 +189,19 @@ class EcuLogic(NodeLogic):
         )
         status = self.encode(
             status_name,
-            clip_all(
-                self.proto,
-                status_name,
-                {
-                    "Tick": tick_field(self.proto, status_name, k),
-                    "IqMeas": iq,
-                    "IdMeas": id_,
-                    "IqRef": iq_ref,
-                    "OmegaM": float(sample.get("OmegaM", 0.0)),
-                    "ThetaM": float(sample.get("ThetaM", 0.0)),
-                    "FaultCode": reported,
-                    "State": self.state,
-                    "Controller": self.controller_code,
-                    "Coupling": self.coupling_code,
-                },
-            ),
+            {
+                "Tick": tick_field(self.proto, status_name, k),
+                "IqMeas": iq,
+                "IdMeas": id_,
+                "IqRef": iq_ref,
+                "OmegaM": float(sample.get("OmegaM", 0.0)),
+                "ThetaM": float(sample.get("ThetaM", 0.0)),
+                "FaultCode": reported,
+                "State": self.state,
+                "Controller": self.controller_code,
+                "Coupling": self.coupling_code,
+            },
+            saturate=True,
         )
         return [duty, status]
 

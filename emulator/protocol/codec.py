@@ -84,7 +84,15 @@ def layout_from_cantools(signal) -> SignalLayout:
 class FastCodec:
     """Encode/decode of one message by name-keyed dicts of physical values (SI units of the DBC)."""
 
-    def __init__(self, message_name: str, length: int, signals: list[SignalLayout]) -> None:
+    def __init__(
+        self, message_name: str, length: int, signals: list[SignalLayout], e2e_signals: tuple[str, ...] = ()
+    ) -> None:
+        """`e2e_signals`: the CRC and counter signals of a protected message (`encode_saturating` leaves
+        them 0 for the sender to fill in)."""
+        for signal_name in e2e_signals:
+            layout = next(s for s in signals if s.name == signal_name)
+            if not layout.minimum <= 0 <= layout.maximum or layout.offset != 0:
+                raise DbcError(f"{message_name}.{signal_name}: an E2E field must encode 0 as raw 0")
         self.message_name = message_name
         self.length = length
         self.signals = tuple(signals)
@@ -92,7 +100,24 @@ class FastCodec:
         self._by_name = {s.name: s for s in signals}
         #: signal name -> (minimum, maximum) of its DBC range, physical units
         self.bounds = {s.name: (s.minimum, s.maximum) for s in signals}
-        self._encode, self._decode, self._in_range = _compile(message_name, length, self.signals)
+        self._e2e_signals = tuple(e2e_signals)
+        self._encode, self._decode, self._in_range, self._encode_saturating = _compile(
+            message_name, length, self.signals, frozenset(e2e_signals)
+        )
+
+    def encode_saturating(self, signals: Mapping[str, float | int | str]) -> bytes:
+        """Like `encode`, but float values are saturated to their DBC range (non-finite -> 0.0) first, as
+        a real ADC or frame field would, and the E2E CRC and counter (if any) are not given but left 0.
+        One generated function: the node's fast send path (`Sender.encode(..., saturate=True)`)."""
+        try:
+            return self._encode_saturating(signals)
+        except KeyError as exc:
+            raise self._signal_set_error({**signals, **dict.fromkeys(self._e2e_signals, 0)}) from exc
+        except TypeError as exc:
+            bad = next((k for k, v in signals.items() if not isinstance(v, (int, float, str))), "?")
+            layout = self._by_name.get(bad)
+            lo, hi = (layout.minimum, layout.maximum) if layout else (math.nan, math.nan)
+            raise SignalRangeError(self.message_name, bad, signals.get(bad), lo, hi) from exc
 
     def layout(self, name: str) -> SignalLayout:
         return self._by_name[name]
@@ -149,53 +174,86 @@ class FastCodec:
         return SignalSetError(f"{self.message_name}: " + "; ".join(parts or ["bad signal set"]))
 
 
-def _compile(
-    name: str, length: int, signals: tuple[SignalLayout, ...]
-) -> tuple[Callable, Callable, Callable]:
-    """Generate the straight-line encode, decode and in-range functions of one message."""
-    env: dict = {"_range_error": SignalRangeError, "_set_error": SignalSetError, "_round": round, "_str": str}
-    enc = [
-        "def encode(s):",
-        f"    if len(s) != {len(signals)}:",
+def _encode_source(
+    fn: str, name: str, signals: tuple[SignalLayout, ...], length: int, saturate: bool, zeroed: frozenset[str]
+) -> list[str]:
+    """Source of one straight-line encode function. `saturate`: float values (numpy floats too) are clipped
+    to the DBC range first, non-finite ones become 0.0 (what `emulator.nodes.signals.clip_all` does, in
+    the same function); `zeroed`: signals not taken from the mapping but encoded as 0 (the E2E CRC and
+    counter, which the sender fills in afterwards)."""
+    given = [s for s in signals if s.name not in zeroed]
+    lines = [
+        f"def {fn}(s):",
+        f"    if len(s) != {len(given)}:",
         "        raise KeyError('signal set')",
         "    x = 0",
     ]
-    dec = ["def decode(x):", "    out = {}"]
+    for i, s in enumerate(signals):
+        if s.name in zeroed:
+            continue  # raw 0 (every signal's range holds 0 here: checked when the codec is built)
+        mask = (1 << s.length) - 1
+        lines.append(f"    v = s[{s.name!r}]")
+        if s.choices:
+            lines.append("    if v.__class__ is _str:")
+            lines.append(
+                f"        if v not in _ch{i}: raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})"
+            )
+            lines.append(f"        v = _ch{i}[v]")
+        if saturate:
+            lines.append("    if _isinstance(v, _float):")
+            lines.append(
+                f"        v = _float(_lo{i} if v < _lo{i} else _hi{i} if v > _hi{i} else v) "
+                "if -_inf < v < _inf else 0.0  # false for NaN and +-inf"
+            )
+        lines.append(f"    if not (_lo{i} <= v <= _hi{i}):  # also false for NaN")
+        lines.append(f"        raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})")
+        if s.is_identity:
+            lines.append("    r = _round(v)")
+        elif s.offset == 0:
+            lines.append(f"    r = _round(v / {s.scale!r})")
+        else:
+            lines.append(f"    r = _round((v - {s.offset!r}) / {s.scale!r})")
+        lines.append(f"    if r < {s.raw_min} or r > {s.raw_max}:")
+        lines.append(f"        raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})")
+        lines.append(f"    x |= (r & {mask}) << {s.start}" if s.signed else f"    x |= r << {s.start}")
+    lines.append(f"    return x.to_bytes({length}, 'little')")
+    return lines
+
+
+def _compile(
+    name: str, length: int, signals: tuple[SignalLayout, ...], zeroed: frozenset[str] = frozenset()
+) -> tuple[Callable, Callable, Callable, Callable]:
+    """Generate the straight-line encode, decode, in-range and saturating encode functions of one message."""
+    env: dict = {
+        "_range_error": SignalRangeError,
+        "_set_error": SignalSetError,
+        "_round": round,
+        "_str": str,
+        "_float": float,
+        "_isinstance": isinstance,
+        "_inf": math.inf,
+    }
+    dec = ["def decode(x):"]
+    values = []
     for i, s in enumerate(signals):
         mask = (1 << s.length) - 1
         env[f"_lo{i}"], env[f"_hi{i}"] = s.minimum, s.maximum
-        enc.append(f"    v = s[{s.name!r}]")
         if s.choices:
             env[f"_ch{i}"] = s.choices
-            enc.append("    if v.__class__ is _str:")
-            enc.append(
-                f"        if v not in _ch{i}: raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})"
-            )
-            enc.append(f"        v = _ch{i}[v]")
-        enc.append(f"    if not (_lo{i} <= v <= _hi{i}):  # also false for NaN")
-        enc.append(f"        raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})")
-        if s.is_identity:
-            enc.append("    r = _round(v)")
-        elif s.offset == 0:
-            enc.append(f"    r = _round(v / {s.scale!r})")
-        else:
-            enc.append(f"    r = _round((v - {s.offset!r}) / {s.scale!r})")
-        enc.append(f"    if r < {s.raw_min} or r > {s.raw_max}:")
-        enc.append(f"        raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})")
-        enc.append(f"    x |= (r & {mask}) << {s.start}" if s.signed else f"    x |= r << {s.start}")
-        dec.append(f"    r = (x >> {s.start}) & {mask}" if s.start else f"    r = x & {mask}")
+        dec.append(f"    r{i} = (x >> {s.start}) & {mask}" if s.start else f"    r{i} = x & {mask}")
         if s.signed:
-            dec.append(f"    if r > {s.raw_max}: r -= {1 << s.length}")
+            dec.append(f"    if r{i} > {s.raw_max}: r{i} -= {1 << s.length}")
         if s.is_identity:
-            dec.append(f"    out[{s.name!r}] = r")
+            values.append(f"{s.name!r}: r{i}")
         elif s.offset == 0:
-            dec.append(f"    out[{s.name!r}] = r * {s.scale!r}")
+            values.append(f"{s.name!r}: r{i} * {s.scale!r}")
         else:
-            dec.append(f"    out[{s.name!r}] = r * {s.scale!r} + {s.offset!r}")
-    enc.append(f"    return x.to_bytes({length}, 'little')")
-    dec.append("    return out")
+            values.append(f"{s.name!r}: r{i} * {s.scale!r} + {s.offset!r}")
+    dec.append("    return {" + ", ".join(values) + "}")
+    enc = _encode_source("encode", name, signals, length, False, frozenset())
+    sat = _encode_source("encode_saturating", name, signals, length, True, zeroed)
     checks = " and ".join(f"_lo{i} <= v[{s.name!r}] <= _hi{i}" for i, s in enumerate(signals)) or "True"
     rng = ["def in_range(v):", f"    return {checks}"]
-    source = "\n".join(enc) + "\n\n" + "\n".join(dec) + "\n\n" + "\n".join(rng) + "\n"
+    source = "\n\n".join("\n".join(part) for part in (enc, dec, rng, sat)) + "\n"
     exec(compile(source, f"<codec {name}>", "exec"), env)  # noqa: S102
-    return env["encode"], env["decode"], env["in_range"]
+    return env["encode"], env["decode"], env["in_range"], env["encode_saturating"]

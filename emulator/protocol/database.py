@@ -160,7 +160,10 @@ class Protocol:
                 self._specs[spec.name] = spec
                 self._by_id[spec.frame_id] = spec.name
                 self._codecs[spec.name] = FastCodec(
-                    spec.name, spec.length, [layout_from_cantools(s) for s in message.signals]
+                    spec.name,
+                    spec.length,
+                    [layout_from_cantools(s) for s in message.signals],
+                    (spec.e2e.crc_signal, spec.e2e.counter_signal) if spec.e2e else (),
                 )
         self.names = tuple(sorted(self._specs, key=lambda n: self._specs[n].frame_id))
 

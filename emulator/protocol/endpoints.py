@@ -47,20 +47,27 @@ class Sender:
     def message_name(self) -> str:
         return self.codec.message_name
 
-    def encode(self, signals: Mapping[str, float | int | str], *, counter: int | None = None) -> bytes:
+    def encode(
+        self, signals: Mapping[str, float | int | str], *, counter: int | None = None, saturate: bool = False
+    ) -> bytes:
         """Payload of the next frame. `counter` overrides the alive counter (rest-bus faults); the sequence
-        then continues after it."""
+        then continues after it. `saturate`: float values are clipped to their DBC range first (non-finite
+        -> 0.0), in the codec's one generated function (`FastCodec.encode_saturating`)."""
         e2e = self.e2e
-        if e2e is None:
+        if e2e is not None and (e2e.crc_signal in signals or e2e.counter_signal in signals):
+            raise SignalSetError(
+                f"{self.message_name}: {e2e.crc_signal} and {e2e.counter_signal} "
+                "are set by the sender, do not pass them"
+            )
+        if saturate:
+            data = self.codec.encode_saturating(signals)  # CRC and counter left 0
+        elif e2e is None:
             data = self.codec.encode(signals)
         else:
-            if e2e.crc_signal in signals or e2e.counter_signal in signals:
-                raise SignalSetError(
-                    f"{self.message_name}: {e2e.crc_signal} and {e2e.counter_signal} "
-                    "are set by the sender, do not pass them"
-                )
+            data = self.codec.encode({**signals, e2e.crc_signal: 0, e2e.counter_signal: 0})
+        if e2e is not None:
             c = self.counter if counter is None else counter
-            buffer = bytearray(self.codec.encode({**signals, e2e.crc_signal: 0, e2e.counter_signal: 0}))
+            buffer = bytearray(data)
             p01_protect(buffer, e2e.data_id, c)
             data = bytes(buffer)
             self.counter = (c + 1) % COUNTER_MODULUS
@@ -120,13 +127,14 @@ class Receiver:
         if self._first_call_s is None:
             self._first_call_s = now_s
 
-    def receive(self, data: bytes | bytearray, now_s: float) -> RxResult:
-        """Check and decode one frame (raises only `FrameLengthError` for a payload of the wrong length)."""
+    def receive(self, data: bytes | bytearray, now_s: float, crc_ok: bool | None = None) -> RxResult:
+        """Check and decode one frame (raises only `FrameLengthError` for a payload of the wrong length).
+        `crc_ok`: the P01 CRC result if the caller checked it already (`NodeLogic.receive` does, once)."""
         self._touch(now_s)
         values: dict | None
         values = self.codec.decode(data)  # FrameLengthError propagates: the frame is not this message
         self._frames_since_poll += 1
-        status = self.checker.check(data) if self.checker else P01Status.OK
+        status = self.checker.check(data, crc_ok) if self.checker else P01Status.OK
         usable = status is P01Status.OK or status is P01Status.OKSOMELOST or status is P01Status.INITIAL
         if status is P01Status.WRONGCRC:
             values = None

@@ -10,6 +10,7 @@ message's segment, `recv` returns the frames of both, read by python-can's own `
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 
 from emulator.runner.busspec import BusSpec
@@ -32,13 +33,23 @@ class BusLayout:
     def with_control(self, control: BusSpec) -> BusLayout:
         return replace(self, control=control)
 
-    def open(self, proto=None, *, receive_own_messages: bool = False):
-        """One bus object for the node: the control bus itself, or a SegmentedBus over both."""
-        control = self.control.open(receive_own_messages=receive_own_messages)
+    def open(
+        self,
+        proto=None,
+        *,
+        receive_ids: Iterable[int] | None = None,
+        bench_ids: Iterable[int] | None = None,
+        receive_own_messages: bool = False,
+    ):
+        """One bus object for the node: the control bus itself, or a SegmentedBus over both.
+        `receive_ids` / `bench_ids`: as `BusSpec.open` (the same filter on both buses)."""
+        ids = None if receive_ids is None else sorted(set(receive_ids))
+        options = {"receive_ids": ids, "bench_ids": bench_ids, "receive_own_messages": receive_own_messages}
+        control = self.control.open(**options)
         if self.io is None:
             return control
         try:
-            io = self.io.open(receive_own_messages=receive_own_messages)
+            io = self.io.open(**options)
         except BaseException:
             control.shutdown()
             raise

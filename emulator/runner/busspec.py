@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -65,43 +66,71 @@ class BusSpec:
     def with_channel(self, channel: str) -> BusSpec:
         return replace(self, channel=channel)
 
-    def open(self, *, receive_own_messages: bool = False):
-        """Open the python-can bus. Raises UsageError with one line if the interface is unusable."""
+    def open(
+        self,
+        *,
+        receive_ids: Iterable[int] | None = None,
+        bench_ids: Iterable[int] | None = None,
+        receive_own_messages: bool = False,
+    ):
+        """Open the python-can bus. Raises UsageError with one line if the interface is unusable.
+
+        `receive_ids`: the standard frame IDs the node consumes; the bus delivers nothing else, filtered as
+        early as the interface allows (SocketCAN: kernel acceptance filters; udp_multicast: the node joins
+        only those messages' groups; local/virtual: before the frame is queued or copied; any other
+        interface: python-can's `can_filters`). None (the recorder, gateways): every frame.
+        `bench_ids`: every frame ID of the DBC, for the udp_multicast layout (loaded from dbc/ if not given).
+        """
         import can
 
+        ids = None if receive_ids is None else sorted(set(receive_ids))
         kwargs: dict = {
             "interface": self.interface,
             "channel": self.channel,
             "receive_own_messages": receive_own_messages,
             **self.bus_options(),
         }
-        if self.interface == "virtual":
-            kwargs["rx_queue_size"] = 0  # unbounded: a full queue would block the sender
+        if ids is not None and self.interface not in ("local", "virtual", "udp_multicast"):
+            # extended=False: the kernel (socketcan) also matches the EFF flag, so 29-bit frames never pass
+            kwargs["can_filters"] = [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in ids]
         try:
             if self.interface == "local":
                 from emulator.runner.localbus import LocalBus
 
-                return LocalBus(self.channel, receive_own_messages=receive_own_messages)
-            bus = can.Bus(**kwargs)
+                return LocalBus(self.channel, receive_own_messages=receive_own_messages, receive_ids=ids)
+            if self.interface == "virtual":
+                from emulator.runner.virtualbus import FilteredVirtualBus
+
+                # rx_queue_size 0: unbounded, a full queue would block the sender
+                return FilteredVirtualBus(
+                    self.channel, receive_ids=ids, rx_queue_size=0, receive_own_messages=receive_own_messages
+                )
+            if self.interface == "udp_multicast":
+                from emulator.runner.udpbus import LayoutUdpMulticastBus
+
+                return LayoutUdpMulticastBus(
+                    self.channel,
+                    bench_ids=bench_ids,
+                    receive_ids=ids,
+                    fd=self.fd,
+                    receive_own_messages=receive_own_messages,
+                )
+            opened = can.Bus(**kwargs)
+            if ids is not None and self.interface == "socketcan":
+                _drop_frames_from_before_the_filter(opened)
+            return opened
         except (can.CanError, OSError, ValueError, ImportError) as exc:
             raise UsageError(f"cannot open bus {self}: {exc}") from None
-        if self.interface == "udp_multicast":
-            _only_own_group(bus)
-        return bus
 
 
-IP_MULTICAST_ALL = 49  # Linux <linux/in.h>; not exported by Python's socket module
-
-
-def _only_own_group(bus) -> None:
-    """python-can binds every udp_multicast socket to the same port on INADDR_ANY, and Linux then delivers
-    the datagrams of *every* group joined on the host (IP_MULTICAST_ALL defaults to 1): two groups (a
-    victim's segment, another bench) would see each other's frames. Restrict the socket to its group."""
-    import socket
-
-    sock = getattr(getattr(bus, "_multicast", None), "_socket", None)
-    if sock is not None and sock.family == socket.AF_INET:
-        sock.setsockopt(socket.IPPROTO_IP, IP_MULTICAST_ALL, 0)
+def _drop_frames_from_before_the_filter(bus) -> int:
+    """python-can binds a SocketCAN socket first and sets its acceptance filters after, so frames that came
+    in between (a flood of foreign frames in the VM test brought a dozen) wait in its queue: a node reads
+    nothing before it reports ready, so they are dropped here, once, and never reach its logic."""
+    dropped = 0
+    while bus.recv(timeout=0) is not None:
+        dropped += 1
+    return dropped
 
 
 def _warn_if_multicast_can_leave() -> None:

@@ -17,11 +17,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from emulator.nodes.base import Outgoing
-from emulator.nodes.canlog import LogWriters
+from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.nodes.held_frames import HeldFrames
 from emulator.nodes.wire_faults import WireFaults
 from emulator.protocol.bench import BENCH_RUNNING, BENCH_STOPPING, bench_tick_signals
+from emulator.protocol.candump import format_line
+from emulator.runner.interrupt import Interrupt
+from emulator.runner.progress import Progress
 from emulator.scenario import Scenario
 
 LOG_EPOCH_S = 1.7e9  # can.log timestamps of an offline run: this epoch + bench time
@@ -60,10 +62,14 @@ class OfflineBench:
         }
         self.injector = build_logic("injector", scenario, self.proto, control=self.control)
         self.wire = WireFaults.from_scenario(self.proto, scenario)
-        self._log = LogWriters([out_dir / "can.log"], channel) if out_dir is not None else None
+        self._log = open(out_dir / "can.log", "w", encoding="ascii") if out_dir is not None else None
         self._held: HeldFrames[tuple[int, bytes, bool]] = HeldFrames()
         self.frames = 0
         self._victims = self._victim_ids()
+        self._consumers: dict[int, list[tuple[str, NodeLogic]]] = {}
+        self._log_tick = -1
+        self._log_prefix = ""
+        self._log_heads: dict[tuple[int, bool], str] = {}
 
     def _victim_ids(self) -> set[int]:
         return {rule.frame_id for rule in self.wire.rules}
@@ -71,11 +77,15 @@ class OfflineBench:
     def _live_nodes(self):
         return [logic for name, logic in self.nodes.items() if name not in self.control.killed]
 
-    def _receivers(self):
-        yield self.plant
-        for name, logic in self.nodes.items():
-            if name not in self.control.killed:
-                yield logic
+    def _consumers_of(self, frame_id: int) -> list[tuple[str, NodeLogic]]:
+        """The logics that consume a frame ID (a bus's receive filter does the same on a bus), cached."""
+        consumers = self._consumers.get(frame_id)
+        if consumers is None:
+            logics = [("plant", self.plant), *self.nodes.items()]
+            consumers = self._consumers[frame_id] = [
+                (name, logic) for name, logic in logics if frame_id in logic.consumed_frame_ids()
+            ]
+        return consumers
 
     def _deliver(self, frame_id: int, data: bytes, is_fd: bool, k: int) -> None:
         if frame_id in self._victims:
@@ -91,22 +101,26 @@ class OfflineBench:
     def _put(self, frame_id: int, data: bytes, is_fd: bool, k: int) -> None:
         self.frames += 1
         if self._log is not None:
-            import can
+            self._log.write(self._log_line(frame_id, data, is_fd, k))
+        killed = self.control.killed
+        for name, logic in self._consumers_of(frame_id):
+            if name not in killed:
+                logic.receive(frame_id, data, k)
 
-            self._log.write(
-                can.Message(
-                    timestamp=LOG_EPOCH_S + k * self.scenario.tick_s,
-                    channel=self.channel,
-                    arbitration_id=frame_id,
-                    is_extended_id=False,
-                    data=data,
-                    is_fd=is_fd,
-                    bitrate_switch=is_fd,
-                    is_rx=True,
-                )
+    def _log_line(self, frame_id: int, data: bytes, is_fd: bool, k: int) -> str:
+        """`format_line(...) + "\\n"` for this run's frames (bench-time stamp, classical or FD with BRS), from
+        a per-tick prefix and a per-ID head instead of formatting both for every frame (a tenth of the
+        cost; the same text, tested)."""
+        if k != self._log_tick:
+            self._log_tick = k
+            self._log_prefix = f"({LOG_EPOCH_S + k * self.scenario.tick_s:.6f}) {self.channel} "
+        head = self._log_heads.get((frame_id, is_fd))
+        if head is None or (not is_fd and len(data) > 8):
+            line = format_line(0.0, "", frame_id, data, is_fd=is_fd, bitrate_switch=is_fd)  # checks too
+            head = self._log_heads[(frame_id, is_fd)] = line[line.index(" ", 11) + 1 :].split("#")[0] + (
+                "##1" if is_fd else "#"
             )
-        for logic in self._receivers():
-            logic.receive(frame_id, data, k)
+        return f"{self._log_prefix}{head}{data.hex().upper()}\n"
 
     def _send(self, frames: list[Outgoing], k: int) -> None:
         for out in frames:
@@ -116,17 +130,28 @@ class OfflineBench:
         for frame_id, payload, is_fd in self._held.due(k):
             self._put(frame_id, payload, is_fd, k)
 
-    def run(self, progress: bool = False) -> dict:
+    def run(self, progress: bool = False, interrupt: Interrupt | None = None) -> dict:
+        """Every tick, or until `interrupt` is set or the plant ends the run (`plant.end_reason`); the
+        trace and can.log are closed in every case."""
+        from emulator.runner.realtime import paused_gc
+
+        try:
+            with paused_gc():
+                return self._run(progress, interrupt)
+        finally:
+            self.plant.close()
+            if self._log is not None:
+                self._log.close()
+
+    def _run(self, progress: bool, interrupt: Interrupt | None) -> dict:
         n = self.scenario.n_ticks
         self._send(self.injector.on_handshake(), 0)
         for logic in (self.injector, *self.nodes.values()):  # the answers to the plant's handshake
             self._send([logic.hello()], 0)
-        bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=n, unit="tick", desc="offline", leave=False)
+        bar = Progress(n, self.scenario.tick_s, enabled=progress, label="offline")
         for k in range(n + 1):
+            if (interrupt is not None and interrupt.is_set()) or self.plant.end_reason is not None:
+                break
             self.control.tick = k
             self._release_held(k)
             frames = self.plant.publish(k)
@@ -138,6 +163,8 @@ class OfflineBench:
                 self._send(logic.heartbeat(k), k)
             self.injector.on_bench_tick(k)
             self.plant.advance(k)
+            if self.plant.end_reason is not None:
+                break
             for name, logic in self.nodes.items():
                 if name in self.control.killed:
                     continue
@@ -147,10 +174,7 @@ class OfflineBench:
                 if missing:
                     logic.note_timeout(missing)
                 self._send(logic.step(k), k)
-            if bar is not None and k % 100 == 0:
-                bar.update(100)
-        if bar is not None:
-            bar.close()
-        if self._log is not None:
-            self._log.stop()
+            if k % 100 == 0:
+                bar.update(k)
+        bar.close()
         return {"frames": self.frames}

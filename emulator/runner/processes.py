@@ -22,6 +22,8 @@ from emulator.nodes.canlog import closing_time_s
 from emulator.protocol.bench import FAULTABLE_NODES
 from emulator.runner.buslayout import BusLayout
 from emulator.runner.busspec import BusSpec
+from emulator.runner.interrupt import Interrupt, Interrupted
+from emulator.runner.progress import Progress
 from emulator.runner.records import NodeRecord
 from emulator.runner.segments import process_segments
 from emulator.scenario import Scenario
@@ -30,6 +32,8 @@ from emulator.scenario import Scenario
 NODE_ORDER = ("recorder", "ecu1", "ecu2", "supervisor", "injector", "plant")
 READY_TIMEOUT_S = 300.0  # a node process in the test VM imports numpy and cantools over 9p: slow (180 s
 # were not enough with four node processes starting at once on a loaded 2-core host)
+#: environment variable that overrides READY_TIMEOUT_S (s), for machines slower still (TCG under a flood)
+READY_TIMEOUT_ENV = "SBW_HIL_READY_TIMEOUT_S"
 #: nodes started together once the recorder is listening (the plant, the clock, comes after them)
 PARALLEL_NODES = ("ecu1", "ecu2", "supervisor", "injector")
 NON_CLOCK_WAIT_S = 15.0  # after the plant ended: how long the other nodes may take to see BenchState stopping
@@ -117,6 +121,7 @@ def run_processes(
     *,
     io_bus: BusSpec | None = None,
     logs: tuple[Path, ...] = (),
+    interrupt: Interrupt | None = None,
 ) -> list[NodeRecord]:
     """Every node its own OS process (`sbw-hil node NAME`); nodes.json from each node's own stats file.
 
@@ -124,7 +129,8 @@ def run_processes(
     ECUs, the supervisor and the injector together (each imports numpy and cantools: in parallel that
     takes half the time on two cores), then the plant, whose handshake holds tick 0 until every node has
     answered on the bus. A victim of a frame-fault rule runs on its own segment (`process_segments`)
-    and the injector process gateways it to the bus."""
+    and the injector process gateways it to the bus. When `interrupt` is set (a signal), every node gets
+    SIGTERM (`_terminate_all`) and the records are collected as after a normal end."""
     (out_dir / "nodes").mkdir(parents=True, exist_ok=True)
     scenario_path = out_dir / "scenario.toml"
     segments = process_segments(scenario, bus, io_bus)
@@ -146,16 +152,19 @@ def run_processes(
 
     try:
         start("recorder")
-        _await_ready(["recorder"], procs)
+        _await_ready(["recorder"], procs, interrupt)
         for name in PARALLEL_NODES:
             start(name)
-        _await_ready(list(PARALLEL_NODES), procs)
+        _await_ready(list(PARALLEL_NODES), procs, interrupt)
         start("plant")
-        _await_ready(["plant"], procs)
-        _wait_plant(procs["plant"], out_dir / "trace.csv", scenario.n_ticks, progress)
+        ticks_done: dict[str, int] = {}
+        _await_ready(["plant"], procs, interrupt, ticks_done)
+        _wait_plant(procs["plant"], ticks_done, scenario, progress, interrupt)
         for name in PARALLEL_NODES:
             _stop_after_the_plant(procs[name])
         _stop_after_the_plant(procs["recorder"], closing_time_s(logs, scenario.n_ticks))
+    except Interrupted:
+        _terminate_all(procs)
     finally:
         for proc in procs.values():
             if proc.poll() is None:
@@ -177,9 +186,34 @@ def run_processes(
     return [records[n] for n in NODE_ORDER]
 
 
-def _await_ready(names: list[str], procs: dict[str, subprocess.Popen]) -> None:
+def _terminate_all(procs: dict[str, subprocess.Popen]) -> None:
+    """An interrupted run: SIGTERM to every node's process group (each closes its files and writes its
+    counters), the plant first so the others see its stopping tick; SIGKILL for one that does not end."""
+    order = sorted(procs, key=lambda n: n != "plant")
+    for name in order:
+        if procs[name].poll() is None:
+            try:
+                os.killpg(procs[name].pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+    for name in order:
+        _wait_or_kill(procs[name], NON_CLOCK_WAIT_S)
+
+
+def _check_interrupt(interrupt: Interrupt | None) -> None:
+    if interrupt is not None and interrupt.is_set():
+        raise Interrupted()
+
+
+def _await_ready(
+    names: list[str],
+    procs: dict[str, subprocess.Popen],
+    interrupt: Interrupt | None = None,
+    ticks_done: dict[str, int] | None = None,
+) -> None:
     """Wait until every named child printed `ready` (its bus is open), all at once; then drain each
-    child's stdout for good so it never blocks on a full pipe."""
+    child's stdout for good so it never blocks on a full pipe. The plant's later lines `tick K` (its tick
+    counter) go into `ticks_done[name]`."""
     answers: dict[str, str] = {}
 
     def read(name: str) -> None:
@@ -187,15 +221,18 @@ def _await_ready(names: list[str], procs: dict[str, subprocess.Popen]) -> None:
         assert stdout is not None  # started with stdout=PIPE
         answers[name] = stdout.readline().strip()
         if answers[name] == "ready":
-            stdout.read()
+            for line in stdout:
+                if ticks_done is not None and line.startswith("tick "):
+                    ticks_done[name] = int(line[5:])
 
     readers = {name: threading.Thread(target=read, args=(name,), daemon=True) for name in names}
     for reader in readers.values():
         reader.start()
-    deadline = time.monotonic() + READY_TIMEOUT_S
+    deadline = time.monotonic() + float(os.environ.get(READY_TIMEOUT_ENV, READY_TIMEOUT_S))
     for name, reader in readers.items():
         while reader.is_alive() and name not in answers and time.monotonic() < deadline:
             reader.join(0.05)
+            _check_interrupt(interrupt)
         if answers.get(name) != "ready":
             raise UsageError(
                 f"node {name} did not start (exit status {procs[name].poll()}, "
@@ -203,27 +240,26 @@ def _await_ready(names: list[str], procs: dict[str, subprocess.Popen]) -> None:
             )
 
 
-def _wait_plant(proc: subprocess.Popen, trace_path: Path, n_ticks: int, progress: bool) -> None:
-    """Wait for the plant process; with `progress`, a bar from the trace rows it has written."""
-    if not progress:
-        proc.wait()
-        return
-    from tqdm import tqdm
-
-    with tqdm(total=n_ticks, unit="tick", desc="bench", leave=False, file=sys.stderr) as bar:
-        while proc.poll() is None:
-            time.sleep(0.2)
-            rows = _count_lines(trace_path) - 1
-            if rows > bar.n:
-                bar.update(min(rows, n_ticks) - bar.n)
-
-
-def _count_lines(path: Path) -> int:
+def _wait_plant(
+    proc: subprocess.Popen,
+    ticks_done: dict[str, int],
+    scenario: Scenario,
+    progress: bool,
+    interrupt: Interrupt | None,
+) -> None:
+    """Wait for the plant process, showing progress from the tick counter it reports on stdout."""
+    bar = Progress(scenario.n_ticks, scenario.tick_s, enabled=progress)
     try:
-        with open(path, "rb") as fh:
-            return sum(chunk.count(b"\n") for chunk in iter(lambda: fh.read(1 << 16), b""))
-    except OSError:
-        return 0
+        while proc.poll() is None:
+            try:
+                proc.wait(timeout=0.2)
+            except subprocess.TimeoutExpired:
+                pass
+            _check_interrupt(interrupt)
+            if bar.due():
+                bar.update(ticks_done.get("plant", 0))
+    finally:
+        bar.close()
 
 
 def _stop_after_the_plant(proc: subprocess.Popen, extra_s: float = 0.0) -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import sys
 import threading
 import time
 from pathlib import Path
@@ -13,6 +12,8 @@ from emulator.nodes.canlog import closing_time_s
 from emulator.protocol.bench import HELLO_OF
 from emulator.runner.buslayout import BusLayout
 from emulator.runner.busspec import BusSpec
+from emulator.runner.interrupt import Interrupt
+from emulator.runner.progress import Progress
 from emulator.runner.records import NodeRecord, host_stats
 from emulator.runner.segments import segment_channel, segment_nodes
 from emulator.scenario import Scenario
@@ -48,15 +49,17 @@ def run_threads(
     external: tuple[str, ...] = (),
     io_bus: BusSpec | None = None,
     logs: tuple[Path, ...] = (),
+    interrupt: Interrupt | None = None,
 ) -> list[NodeRecord]:
     """Every node a thread of this process. `logic_factories` (node name -> callable(scenario, proto,
     control) -> NodeLogic) replaces a node's logic with the user's own; `external` nodes are not started
     here (the user runs them on the same bus and they answer the plant's handshake themselves).
-    `io_bus`: the io segment's own bus (`--io-bus`); `logs`: extra logs of every frame (`--log`)."""
+    `io_bus`: the io segment's own bus (`--io-bus`); `logs`: extra logs of every frame (`--log`).
+    `interrupt` (set by a signal) stops every node as at the end of a run: files closed, records returned."""
     layout = BusLayout(bus, io_bus)
     bench = _ThreadBench(scenario, layout, realtime, out_dir, logic_factories or {}, external, tuple(logs))
     try:
-        bench.run(progress)
+        bench.run(progress, interrupt)
     finally:
         bench.close()
     return bench.records()
@@ -80,6 +83,7 @@ class _ThreadBench:
         from emulator.nodes.recorder import Recorder
         from emulator.protocol import Protocol
         from emulator.runner.clock import PlantHost
+        from emulator.runner.host import plant_receive_ids
 
         self.scenario = scenario
         self.layout = layout
@@ -92,8 +96,13 @@ class _ThreadBench:
         self._records: dict[str, NodeRecord] = {}
         self._buses: list = []
         self.errors: dict[str, BaseException] = {}
+        self.bench_ids = [m.frame_id for m in self.proto.specs()]
         self.recorder = Recorder(
-            self._open(layout), out_dir / "can.log", channel_name=bus.channel, extra_logs=logs
+            self._open(layout),
+            out_dir / "can.log",
+            channel_name=bus.channel,
+            extra_logs=logs,
+            known_ids=frozenset(self.bench_ids),
         )
         self._records["recorder"] = NodeRecord("recorder", os.getpid(), str(layout))
         self.gateway = None
@@ -106,20 +115,25 @@ class _ThreadBench:
         self.control.hosts = self.hosts
         plant_spec = self._spec_of("plant")
         self.plant_logic = build_logic("plant", scenario, self.proto, out_dir=out_dir)
+        hellos = [HELLO_OF[n] for n in (*self.hosts, *external)]
         self.plant = PlantHost(
             self.plant_logic,
-            self._open(plant_spec),
+            self._open(plant_spec, plant_receive_ids(self.plant_logic, hellos)),
             realtime=realtime,
             lockstep_timeout_s=2 * scenario.bench.lockstep_timeout_s,
             n_ticks=scenario.n_ticks,
             tick_s=scenario.tick_s,
-            expected_hellos=[HELLO_OF[n] for n in (*self.hosts, *external)],
+            expected_hellos=hellos,
             stop_event=self.stop,
         )
         self._records["plant"] = NodeRecord("plant", os.getpid(), str(plant_spec))
 
-    def _open(self, spec: BusSpec | BusLayout):
-        opened = spec.open(self.proto) if isinstance(spec, BusLayout) else spec.open()
+    def _open(self, spec: BusSpec | BusLayout, receive_ids=None):
+        """`receive_ids`: what the bus delivers (a node's inputs); None for the recorder and gateway."""
+        if isinstance(spec, BusLayout):
+            opened = spec.open(self.proto, receive_ids=receive_ids, bench_ids=self.bench_ids)
+        else:
+            opened = spec.open(receive_ids=receive_ids, bench_ids=self.bench_ids)
         self._buses.append(opened)
         return opened
 
@@ -131,7 +145,7 @@ class _ThreadBench:
 
     def _node_hosts(self, realtime: bool, factories: dict, external: tuple[str, ...]) -> dict:
         from emulator.nodes.factory import build_logic
-        from emulator.runner.host import NodeHost
+        from emulator.runner.host import NodeHost, node_receive_ids
 
         hosts = {}
         for name in ("injector", "ecu1", "ecu2", "supervisor"):
@@ -144,7 +158,7 @@ class _ThreadBench:
                 logic = build_logic(name, self.scenario, self.proto, control=self.control)
             hosts[name] = NodeHost(
                 logic,
-                self._open(spec),
+                self._open(spec, node_receive_ids(logic)),
                 realtime=realtime,
                 lockstep_timeout_s=self.scenario.bench.lockstep_timeout_s,
                 stop_event=self.stop,
@@ -165,7 +179,7 @@ class _ThreadBench:
 
         return threading.Thread(target=body, name=name, daemon=True)
 
-    def run(self, progress: bool) -> None:
+    def run(self, progress: bool, interrupt: Interrupt | None = None) -> None:
         recorder_thread = self._thread("recorder", self.recorder.run)
         others = [self._thread(name, host.run) for name, host in self.hosts.items()]
         if self.gateway is not None:
@@ -175,7 +189,7 @@ class _ThreadBench:
             th.start()
         plant_thread.start()
         try:
-            _wait_with_progress(plant_thread, self.plant_logic, self.scenario.n_ticks, progress)
+            _wait_with_progress(plant_thread, self.plant_logic, self.scenario, progress, interrupt, self.stop)
         except KeyboardInterrupt:
             self.stop.set()
             plant_thread.join()
@@ -223,18 +237,20 @@ class _ThreadBench:
         )
 
 
-def _wait_with_progress(thread: threading.Thread, plant_logic, n_ticks: int, progress: bool) -> None:
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=n_ticks, unit="tick", desc="bench", leave=False, file=sys.stderr)
-    done = 0
-    while thread.is_alive():
-        thread.join(timeout=0.2)
-        if bar is not None:
-            now = min(n_ticks, plant_logic.ticks_done)
-            bar.update(now - done)
-            done = now
-    if bar is not None:
+def _wait_with_progress(
+    thread: threading.Thread,
+    plant_logic,
+    scenario: Scenario,
+    progress: bool,
+    interrupt: Interrupt | None,
+    stop: threading.Event,
+) -> None:
+    bar = Progress(scenario.n_ticks, scenario.tick_s, enabled=progress)
+    try:
+        while thread.is_alive():
+            thread.join(timeout=0.2)
+            if interrupt is not None and interrupt.is_set():
+                stop.set()  # the plant ends its loop and closes the trace; the others see the stop too
+            bar.update(plant_logic.ticks_done)
+    finally:
         bar.close()

@@ -146,7 +146,7 @@ def test_replaying_the_recorded_supervisor_reproduces_the_trace_byte_for_byte(de
 
 def test_replay_refuses_the_plant_and_a_log_without_the_node(tmp_path, capsys):
     log = tmp_path / "empty.log"
-    log.write_text("(1.000000) vcan0 0A0#0000000000 R\n")
+    log.write_text("(1.000000) vcan0 0A0#0000000000\n")
     assert (
         main(["node", "replay", "--log", str(log), "--as", "plant", "--scenario", DEMO, "--bus", "virtual:x"])
         == 2

@@ -1,4 +1,4 @@
-"""Bits on the wire, bus load of the schedule, the `sbw-hil dbc` command, our can.log (python-can's writer) and `cantools decode`."""
+"""Bits on the wire, bus load of the schedule, the `sbw-hil dbc` command, candump lines and `cantools decode`."""
 
 import subprocess
 import sys
@@ -8,6 +8,7 @@ import pytest
 
 from emulator.cli import main
 from emulator.protocol import BusConfig, bus_load, classical_frame_bits, fd_frame_bits
+from emulator.protocol.candump import CandumpFormatError, format_line
 
 REPO = Path(__file__).resolve().parents[3]
 DBC_DIR = REPO / "dbc"
@@ -58,12 +59,35 @@ def test_dbc_command_default_fits_and_single_bus_does_not(capsys):
 
 
 def test_dbc_command_bad_input_exits_2(capsys):
-    with pytest.raises(SystemExit) as info:
-        main(["dbc", "--bitrate", "fast"])
-    assert info.value.code == 2
+    assert main(["dbc", "--bitrate", "fast"]) == 2
     assert main(["dbc", "--bitrate", "0"]) == 2
     assert main(["dbc", "--dbc-dir", "/nonexistent"]) == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_candump_lines_are_exact_and_python_can_reads_them_back(tmp_path):
+    """candump -L lines with no direction flag; python-can's can.LogReader reads them back unchanged."""
+    import can
+
+    line = format_line(1700000000.123456, "vcan0", 0x123, bytes.fromhex("DEADBEEF"))
+    assert line == "(1700000000.123456) vcan0 123#DEADBEEF"
+    fd = format_line(1.5, "vcan1", 0x60, bytes(range(16)), is_fd=True)
+    assert fd == "(1.500000) vcan1 060##1" + bytes(range(16)).hex().upper()
+    ext = format_line(2.0, "can0", 0x1ABCDE, b"\x01")
+    assert ext == "(2.000000) can0 001ABCDE#01"
+    log = tmp_path / "x.log"
+    log.write_text("\n".join([line, fd, ext]) + "\n", encoding="ascii")
+    with can.LogReader(log) as reader:
+        back = list(reader)
+    assert [(m.arbitration_id, bytes(m.data), m.is_fd, m.channel) for m in back] == [
+        (0x123, bytes.fromhex("DEADBEEF"), False, "vcan0"),
+        (0x60, bytes(range(16)), True, "vcan1"),
+        (0x1ABCDE, b"\x01", False, "can0"),
+    ]
+    assert back[1].bitrate_switch and not back[1].error_state_indicator and back[2].is_extended_id
+    for frame_id, data, extended in ((0x800, b"", False), (0x20000000, b"", True), (0x123, bytes(9), False)):
+        with pytest.raises(CandumpFormatError):
+            format_line(0.0, "vcan0", frame_id, data, is_extended=extended)
 
 
 def test_cantools_decode_reads_our_log_classical_and_fd(proto, tmp_path):
@@ -73,7 +97,7 @@ def test_cantools_decode_reads_our_log_classical_and_fd(proto, tmp_path):
     from emulator.nodes.canlog import LogWriters
 
     log = tmp_path / "can.log"
-    writers = LogWriters([log], "vcan0")
+    writers = LogWriters([], "vcan0", candump_log=log)
     for k, name in enumerate(proto.names):
         codec = proto.codec(name)
         values = {s.name: (s.minimum if s.minimum > 0 else 0) for s in codec.signals}
@@ -94,6 +118,7 @@ def test_cantools_decode_reads_our_log_classical_and_fd(proto, tmp_path):
         )
     writers.stop()
     lines = log.read_text().splitlines()
+    assert all(line[-2:] not in (" R", " T") for line in lines)  # exactly candump -L: no direction flag
     cantools = [sys.executable, "-m", "cantools", "decode", str(DBC_DIR / "sbw.dbc")]
     result = subprocess.run(cantools, stdin=log.open(), capture_output=True, text=True, cwd=REPO, timeout=60)
     assert result.returncode == 0, result.stderr

@@ -1,0 +1,76 @@
+"""udp_multicast's transport layout (one group per message): the kernel delivers to a node only what it joined.
+
+Runs inside scripts/netns-run (multicast never leaves the machine); marked vm_host: no vcan needed, on the
+host as root (skipped otherwise, with the reason).
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+NETNS_RUN = REPO / "scripts" / "netns-run"
+
+pytestmark = pytest.mark.vm_host
+
+LAYOUT_CHECK = """
+import json, time, can
+from can.interfaces.udp_multicast import UdpMulticastBus
+from emulator.protocol import Protocol
+from emulator.runner.busspec import BusSpec
+
+proto = Protocol.load()
+ids = [m.frame_id for m in proto.specs()]
+spec = BusSpec("udp_multicast", "239.74.163.2")
+sender = spec.open(receive_ids=(), bench_ids=ids)
+ecu = spec.open(receive_ids=[proto.frame_id("SUP_MotorCmd"), proto.frame_id("PLANT_Tick")], bench_ids=ids)
+recorder = spec.open(bench_ids=ids)
+plain = UdpMulticastBus("239.74.163.2")  # a plain python-can tool on the bench group
+for frame_id in ids:
+    sender.send(can.Message(arbitration_id=frame_id, data=b"\\x01\\x02", is_extended_id=False))
+sender.send(can.Message(arbitration_id=0x12345, data=b"\\x03", is_extended_id=True))
+plain.send(can.Message(arbitration_id=0x123, data=b"\\x04", is_extended_id=False))  # foreign
+time.sleep(0.3)
+
+def drain(bus):
+    out = []
+    while (msg := bus.recv(0.05)) is not None:
+        out.append([msg.arbitration_id, msg.is_extended_id])
+    return out
+
+print(json.dumps({"ecu": drain(ecu), "recorder": drain(recorder), "plain": drain(plain),
+                  "sender": drain(sender), "ids": ids}))
+for bus in (sender, ecu, recorder, plain):
+    bus.shutdown()
+"""
+
+
+@pytest.fixture(autouse=True)
+def _root_only():
+    if os.geteuid() != 0:
+        pytest.skip("netns-run needs root (unshare --net)")
+
+
+def test_each_bus_gets_only_the_groups_it_joined_and_the_recorder_everything():
+    done = subprocess.run(
+        [str(NETNS_RUN), "--", sys.executable, "-c", LAYOUT_CHECK],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO,
+    )
+    assert done.returncode == 0, done.stderr
+    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    ids = seen["ids"]
+    sup_cmd, tick = 0x50, 0xA0
+    assert sorted(f for f, _ in seen["ecu"]) == [sup_cmd, tick]  # nothing else reached the filtered bus
+    recorded = sorted((f, ext) for f, ext in seen["recorder"])
+    assert recorded == sorted([(f, False) for f in ids] + [(0x12345, True), (0x123, False)])
+    # a plain python-can bus keeps Linux's IP_MULTICAST_ALL: it gets every group joined on the host, so
+    # python-can's own tools still see the whole bench (and its own frame, udp loops it back)
+    assert sorted(tuple(frame) for frame in seen["plain"]) == recorded
+    assert seen["sender"] == []  # a bus that joined nothing hears nothing, not even its own frames
