@@ -78,7 +78,9 @@ class Recorder:
             msg.channel = msg.channel if msg.channel is not None else self.channel_name
         try:
             self.logs.write(msg)
-        except CandumpFormatError:  # a frame candump could not print either (e.g. 9+ bytes, classical): count it
+        except (
+            CandumpFormatError
+        ):  # a frame candump could not print either (e.g. 9+ bytes, classical): count it
             self.unloggable += 1
 
     def run(self) -> None:

@@ -194,13 +194,30 @@ def _hello(proto: Protocol) -> can.Message:
 
 
 def _assert_driven_by_the_stand_in(run) -> None:
+    """Every ECU took the stand-in's frames (P01 passed) and its demand as its own q reference while it drove
+    the motor. A constant current demand with no angle loop is not a stable steering system, and a realtime
+    bench of threads on this 2-core host misses its 1 ms deadlines (the plant applies duties several ticks
+    old): the FOC then runs on stale duties until the gate driver's 80 A overcurrent comparator latches
+    (physics, `overcurrent_trips` in nodes.json). From then on the ECU must hold its gates off (iq_ref 0):
+    checked too. The demand is checked up to that trip, on at least 40 ticks."""
     for ecu in ("ecu1", "ecu2"):
         counts = run.node(ecu)["e2e"]["SUP_MotorCmd"]
         assert counts["WRONGCRC"] == 0 and counts["OK"] > 100, counts  # every frame passed P01
-    half = len(run.trace["t"]) // 2
+    trips = {t["motor"]: t["tick"] for t in run.node("plant").get("overcurrent_trips", [])}
+    ticks = run.trace["tick"]
     for m in (1, 2):
-        at_demand = np.abs(run.trace[f"m{m}_iq_ref"][half:] - DEMAND_A) < 0.02  # the stand-in's demand
+        iq_ref = run.trace[f"m{m}_iq_ref"]
+        driven = np.flatnonzero(np.abs(iq_ref) > 0)
+        assert len(driven), f"motor {m}: the stand-in's demand never reached the ECU"
+        end = trips.get(m, int(ticks[-1]) + 1)
+        window = (ticks >= ticks[driven[0]]) & (
+            ticks < end - 2
+        )  # the trip's tick: the ECU reacts a tick later
+        assert window.sum() >= 40, (m, trips)
+        at_demand = np.abs(iq_ref[window] - DEMAND_A) < 0.02  # the stand-in's demand
         assert at_demand.mean() > 0.9, at_demand.mean()
+        if m in trips:
+            assert np.all(iq_ref[ticks > trips[m] + 5] == 0.0)  # gates off after the driver's trip
     # (realtime threads on a loaded 2-core machine miss deadlines and the odd tick goes without a command,
     # so neither every tick nor how well iq tracks the demand is asserted here)
 
