@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
+from typing import Any
 
 from emulator.runner.busspec import BusSpec
 
@@ -44,7 +45,11 @@ class BusLayout:
         """One bus object for the node: the control bus itself, or a SegmentedBus over both.
         `receive_ids` / `bench_ids`: as `BusSpec.open` (the same filter on both buses)."""
         ids = None if receive_ids is None else sorted(set(receive_ids))
-        options = {"receive_ids": ids, "bench_ids": bench_ids, "receive_own_messages": receive_own_messages}
+        options: dict[str, Any] = {
+            "receive_ids": ids,
+            "bench_ids": bench_ids,
+            "receive_own_messages": receive_own_messages,
+        }
         control = self.control.open(**options)
         if self.io is None:
             return control
