@@ -11,6 +11,7 @@ instead of presenting the cut data as a complete run.
 
 from __future__ import annotations
 
+import io
 import signal
 from dataclasses import dataclass
 from pathlib import Path
@@ -107,8 +108,9 @@ def last_line_complete(path: Path) -> bool:
 
 
 def can_log_problems(path: Path, max_lines: int = 2_000_000) -> list[str]:
-    """What is wrong with a can.log: missing, a cut last line, lines that are no candump -L frame."""
-    from emulator.protocol.candump import CandumpFormatError, parse_line
+    """What is wrong with a can.log: missing, a cut last line, lines that are no candump -L frame
+    (python-can's `CanutilsLogReader` reads each line; it skips comments and blank lines, so they count too)."""
+    from can.io.canutils import CanutilsLogReader
 
     if not path.is_file():
         return ["can.log is missing"]
@@ -116,14 +118,18 @@ def can_log_problems(path: Path, max_lines: int = 2_000_000) -> list[str]:
     if not last_line_complete(path):
         problems.append("can.log's last line is cut (no newline)")
     bad, first_bad, total = 0, None, 0
+    reader = CanutilsLogReader(io.StringIO(""))  # fed one line at a time: a bad line is counted, not fatal
     with open(path, "rb") as fh:
         for number, raw in enumerate(fh, start=1):
             if number > max_lines:
                 break
             total += 1
             try:
-                parse_line(raw.decode("ascii").strip())
-            except (UnicodeDecodeError, CandumpFormatError, ValueError):
+                reader.file = io.StringIO(raw.decode("ascii"))
+                frames = list(reader)
+            except (UnicodeDecodeError, ValueError, IndexError, KeyError):
+                frames = []
+            if len(frames) != 1:
                 bad += 1
                 first_bad = first_bad or number
     if bad:

@@ -1,6 +1,7 @@
 """`sbw-hil node NAME`: one node in the foreground, so that a user can start the bench by hand in several
 terminals, or leave one node out and plug in their own (it must answer the plant's handshake with its
-`*_Hello` frame; see `--expect`)."""
+`*_Hello` frame; see `--expect`). `sbw-hil node replay --log FILE --as NODE` stands in for NODE with its
+recorded frames, sent at the bench ticks they carry (`emulator.nodes.replay`)."""
 
 from __future__ import annotations
 
@@ -12,16 +13,35 @@ import threading
 import time
 from pathlib import Path
 
-from emulator.commands._common import load_scenario, require_single_rate
+from emulator.commands._common import (
+    add_bus_arguments,
+    bus_layout,
+    load_scenario,
+    log_paths,
+    require_single_rate,
+)
 from emulator.errors import UsageError
 from emulator.protocol.bench import HELLO_OF, NODE_NAMES
 from emulator.scenario import Scenario
 
+#: how long the recorder on two buses waits for quiet after the end of the run (s): the io bus's reader
+#: thread may deliver its last frames after the control bus's stopping tick (seen in the TCG VM)
+TWO_BUS_DRAIN_QUIET_S = 1.0
+#: what `sbw-hil node` runs: the bench's nodes and the replay of a recorded one
+COMMAND_NODES = (*NODE_NAMES, "replay")
+
 
 def add_arguments(parser) -> None:
-    parser.add_argument("name", choices=NODE_NAMES, metavar="NAME", help=", ".join(NODE_NAMES))
+    parser.add_argument("name", choices=COMMAND_NODES, metavar="NAME", help=", ".join(COMMAND_NODES))
     parser.add_argument("--scenario", required=True, metavar="SCENARIO.toml")
-    parser.add_argument("--bus", metavar="SPEC", help="as for `sbw-hil run`")
+    add_bus_arguments(parser)
+    parser.add_argument(
+        "--as",
+        dest="replay_as",
+        metavar="NODE",
+        help="replay only: the node whose frames from --log are sent (ecu1, ecu2, supervisor, injector); "
+        "--log is then the recorded log to read",
+    )
     parser.add_argument("--clock", choices=("lockstep", "realtime"))
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument(
@@ -172,12 +192,22 @@ def _process_usage() -> dict:
 
 
 def run(args) -> int:
-    from emulator.runner import busspec
+    from emulator.nodes.canlog import skip_mf4_support
+
+    skip_mf4_support(args.logs)
+    from emulator.runner.buslayout import BusLayout
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     require_single_rate(scen, "node")
-    spec = busspec.parse(args.bus)
+    spec, io_spec = bus_layout(args)
+    layout = BusLayout(spec, io_spec)
     out = Path(args.out)
+    if args.replay_as and args.name != "replay":
+        raise UsageError("--as is for `sbw-hil node replay` only")
+    if args.name not in ("recorder", "replay") and args.logs:
+        raise UsageError("--log is for the recorder (extra logs) and replay (the log to replay) only")
+    replay_logic = _replay_logic(args) if args.name == "replay" else None
+    logs = log_paths(args, out) if args.name == "recorder" else []
     out.mkdir(parents=True, exist_ok=True)
     stop = threading.Event()
     signalled: list[int] = []
@@ -197,17 +227,19 @@ def run(args) -> int:
 
     def open_bus(receive_ids=None):
         """The node's bus; `receive_ids`: the frame IDs its logic consumes (None: every frame)."""
-        bus = spec.open(receive_ids=receive_ids, bench_ids=bench_ids)
+        bus = layout.open(proto, receive_ids=receive_ids, bench_ids=bench_ids)
         opened.append(bus)
         return bus
 
     try:
         if args.name == "recorder":
-            stats.update(_run_recorder(args, spec, proto, open_bus, out, stop))
+            stats.update(
+                _run_recorder(args, spec, proto, open_bus, out, stop, logs, two_buses=io_spec is not None)
+            )
         elif args.name == "plant":
             stats.update(_run_plant(args, scen, proto, open_bus, out, stop))
         else:
-            stats.update(_run_node(args, scen, spec, proto, open_bus, stop))
+            stats.update(_run_node(args, scen, spec, proto, open_bus, stop, replay_logic))
     finally:
         for bus in opened:
             bus.shutdown()
@@ -220,7 +252,21 @@ def run(args) -> int:
     return 1 if stats.get("handler_errors") else 0
 
 
-def _run_recorder(args, spec, proto, open_bus, out: Path, stop: threading.Event) -> dict:
+def _replay_logic(args):
+    """The replay node's logic from --log and --as (read before the bus opens: a bad log is one line)."""
+    from emulator.nodes.replay import REPLAYABLE, ReplayLogic
+    from emulator.protocol import Protocol
+
+    if not args.replay_as:
+        raise UsageError(f"node replay needs --as NODE ({', '.join(REPLAYABLE)})")
+    if len(args.logs) != 1:
+        raise UsageError("node replay needs exactly one --log FILE (the recorded log)")
+    return ReplayLogic(Protocol.load(), args.replay_as, args.logs[0])
+
+
+def _run_recorder(
+    args, spec, proto, open_bus, out: Path, stop: threading.Event, logs: list[Path], two_buses: bool = False
+) -> dict:
     from emulator.nodes.recorder import Recorder, bench_end_detector
 
     recorder = Recorder(
@@ -230,6 +276,8 @@ def _run_recorder(args, spec, proto, open_bus, out: Path, stop: threading.Event)
         stop_event=stop,
         end_of_run=bench_end_detector(proto),
         known_ids=frozenset(m.frame_id for m in proto.specs()),
+        extra_logs=logs,
+        drain_quiet_s=TWO_BUS_DRAIN_QUIET_S if two_buses else 0.2,
     )
     niceness = _lower_priority(RECORDER_NICE)
     _announce(args)
@@ -268,8 +316,9 @@ def _run_plant(args, scen: Scenario, proto, open_bus, out: Path, stop: threading
     return {**host_stats(host), **hygiene}
 
 
-def _run_node(args, scen: Scenario, spec, proto, open_bus, stop: threading.Event) -> dict:
-    """An ECU, the supervisor or the injector (with its segment gateway for frame faults)."""
+def _run_node(args, scen: Scenario, spec, proto, open_bus, stop: threading.Event, replay_logic=None) -> dict:
+    """An ECU, the supervisor or the injector (with its segment gateway for frame faults), or the replay
+    of a recorded one (`replay_logic`)."""
     from emulator.nodes.factory import build_logic
     from emulator.runner.host import NodeHost, node_receive_ids
     from emulator.runner.processes import ProcessNodeControl
@@ -284,14 +333,17 @@ def _run_node(args, scen: Scenario, spec, proto, open_bus, stop: threading.Event
         if args.gateway
         else None
     )
-    logic = build_logic(args.name, scen, proto, control=control)
+    if replay_logic is not None:
+        logic, hello = replay_logic, HELLO_OF[replay_logic.name]
+    else:
+        logic, hello = build_logic(args.name, scen, proto, control=control), HELLO_OF[args.name]
     host = NodeHost(
         logic,
         open_bus(node_receive_ids(logic)),
         realtime=scen.clock == "realtime",
         lockstep_timeout_s=scen.bench.lockstep_timeout_s,
         stop_event=stop,
-        hello_name=HELLO_OF[args.name],
+        hello_name=hello,
     )
     stats: dict = _realtime_hygiene(args, scen.clock == "realtime", REALTIME_PRIORITY_NODE)
     if gateway is not None:

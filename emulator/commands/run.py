@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from emulator.commands._common import (
+    add_bus_arguments,
     add_scenario_arguments,
+    bus_layout,
     finish_run,
     load_scenario,
+    log_paths,
     outcome_of,
     require_single_rate,
     run_dir_for,
@@ -17,11 +22,7 @@ from emulator.outcome import RunOutcome
 
 def add_arguments(parser) -> None:
     add_scenario_arguments(parser)
-    parser.add_argument(
-        "--bus",
-        metavar="SPEC",
-        help="virtual[:CHANNEL], socketcan:IFACE, udp_multicast:GROUP or interface:channel",
-    )
+    add_bus_arguments(parser)
     parser.add_argument("--clock", choices=("lockstep", "realtime"), help="override the scenario's clock")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--quiet", action="store_true", help="no progress, no summary")
@@ -30,21 +31,35 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     """Exit status 0 for a complete run; 1 for an incomplete one (divergence, a node that died), 130/143
     after SIGINT/SIGTERM; the run directory is written in every case."""
-    from emulator.runner import busspec, processes, threads
+    from emulator.nodes.canlog import skip_mf4_support
+
+    skip_mf4_support(args.logs)
+    from emulator.runner import processes, threads
     from emulator.runner.interrupt import catch_signals
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     require_single_rate(scen, "run")
-    spec = busspec.parse(args.bus)
+    spec, io_spec = bus_layout(args)
+    log_paths(args, Path("."))  # a bad --log ends here, before the run directory is made
     warn_events_after_end(scen)
     out = run_dir_for(args, scen)
+    logs = tuple(log_paths(args, out))
     realtime = scen.clock == "realtime"
     runner = processes.run_processes if spec.multiprocess else threads.run_threads
     with catch_signals() as interrupt:
         try:
             records = [
                 r.as_json()
-                for r in runner(scen, spec, realtime, out, progress=not args.quiet, interrupt=interrupt)
+                for r in runner(
+                    scen,
+                    spec,
+                    realtime,
+                    out,
+                    progress=not args.quiet,
+                    interrupt=interrupt,
+                    io_bus=io_spec,
+                    logs=logs,
+                )
             ]
         except UsageError as exc:  # the bench could not start: the directory says so too
             failed = RunOutcome.incomplete(str(exc), 2)

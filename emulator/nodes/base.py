@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from emulator.protocol import Protocol, ProtocolError, p01_crc_ok, unwrap_tick
+from emulator.protocol.bench import HEARTBEAT_OF, NODE_READY, NODE_RUNNING, PROTOCOL_VERSION
 
 
 class Outgoing(NamedTuple):
@@ -263,6 +264,36 @@ class NodeLogic(ABC):
 
     def on_bench_tick(self, k: int) -> None:
         """PLANT_Tick(k) was seen (the injector times node faults on it)."""
+
+    # ----------------------------------------------------------------- heartbeat
+    @property
+    def hello_name(self) -> str | None:
+        return HEARTBEAT_OF.get(self.name)
+
+    def hello(self, state: int = NODE_READY, name: str | None = None) -> Outgoing:
+        """This node's heartbeat frame (NodeState ready: the answer to the plant's handshake); `name`
+        overrides the message (a user's logic standing in for a bench node)."""
+        return self.encode(name or self.hello_name, {"NodeState": state, "ProtocolVersion": PROTOCOL_VERSION})
+
+    def heartbeat(self, k: int, name: str | None = None) -> list[Outgoing]:
+        """The heartbeat due with PLANT_Tick(k): every GenMsgCycleTime (100 ms) of bench time, on the tick,
+        so that the offline runner sends the same frames at the same ticks as a bus. A non-clock node's
+        heartbeat of tick 0 is its answer to the plant's handshake, so it sends from the first period on;
+        the plant (no handshake answer) from tick 0."""
+        name = name or self.hello_name
+        if name is None:
+            return []
+        period = self._hello_period_ticks(name)
+        if k % period or (k == 0 and name != HEARTBEAT_OF["plant"]):
+            return []
+        return [self.hello(NODE_RUNNING, name)]
+
+    def _hello_period_ticks(self, name: str) -> int:
+        period = getattr(self, "_hello_period", None)
+        if period is None:
+            cycle_s = self.proto.spec(name).cycle_s or 0.1
+            period = self._hello_period = max(1, int(round(cycle_s / self.tick_s)))
+        return period
 
     def close(self) -> None:
         """The run is over (normally or not): close any file this node writes."""

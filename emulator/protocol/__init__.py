@@ -1,4 +1,4 @@
-"""The protocol layer: DBC loading (cantools), the fast codec, AUTOSAR E2E P01, ticks, candump lines, bus load.
+"""The protocol layer: DBC loading (cantools), the fast codec, AUTOSAR E2E P01 (and helpers for stand-in nodes), ticks, bus load.
 
     from emulator.protocol import Protocol
     proto = Protocol.load()                 # every dbc/*.dbc, strict
@@ -17,7 +17,6 @@ from emulator.protocol.busload import (
     fd_frame_bits,
     frame_time_s,
 )
-from emulator.protocol.candump import CandumpFormatError, LogFrame, format_line, parse_line
 from emulator.protocol.codec import FastCodec, SignalLayout
 from emulator.protocol.database import PROTECTED_SENDERS, SEGMENTS, MessageSpec, Protocol, default_dbc_dir
 from emulator.protocol.e2e import (
@@ -29,6 +28,7 @@ from emulator.protocol.e2e import (
     p01_crc_ok,
     p01_protect,
 )
+from emulator.protocol.e2e_helpers import E2EBus, e2e_bus, e2e_modifier
 from emulator.protocol.endpoints import E2EFields, Receiver, RxResult, Sender
 from emulator.protocol.errors import (
     DbcError,
@@ -42,15 +42,14 @@ from emulator.protocol.ticks import TICK_BITS, truncate_tick, unwrap_tick
 
 __all__ = [
     "BusConfig",
-    "CandumpFormatError",
     "DbcError",
+    "E2EBus",
     "E2EConfig",
     "E2EFields",
     "E2EState",
     "E2EStateMachine",
     "FastCodec",
     "FrameLengthError",
-    "LogFrame",
     "MessageSpec",
     "P01Checker",
     "P01Status",
@@ -70,10 +69,10 @@ __all__ = [
     "bus_load",
     "classical_frame_bits",
     "default_dbc_dir",
+    "e2e_bus",
+    "e2e_modifier",
     "fd_frame_bits",
-    "format_line",
     "frame_time_s",
-    "parse_line",
     "p01_crc_ok",
     "p01_protect",
     "truncate_tick",

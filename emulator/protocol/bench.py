@@ -16,13 +16,17 @@ from emulator.protocol.database import Protocol
 NODE_NAMES = ("plant", "ecu1", "ecu2", "supervisor", "injector", "recorder")
 #: the nodes that answer the plant's handshake, and the message each answers with
 HELLO_OF = {"ecu1": "ECU1_Hello", "ecu2": "ECU2_Hello", "supervisor": "SUP_Hello", "injector": "FI_Hello"}
+#: every node's heartbeat (GenMsgCycleTime 100 ms): the handshake answerers' hellos and the plant's
+HEARTBEAT_OF = {"plant": "PLANT_Hello", **HELLO_OF}
+#: each bus speaker's node name in the DBC (the senders of its messages)
+DBC_NODE_OF = {"plant": "PLANT", "ecu1": "ECU1", "ecu2": "ECU2", "supervisor": "SUP", "injector": "FI"}
 #: nodes the injector may kill or freeze
 FAULTABLE_NODES = ("ecu1", "ecu2", "supervisor")
 
 #: PLANT_Tick.BenchState (DBC value table)
 BENCH_WAITING, BENCH_RUNNING, BENCH_STOPPING = 0, 1, 2
-#: *_Hello.NodeState: ready
-NODE_READY = 1
+#: *_Hello.NodeState: ready (the handshake answer), running (the heartbeat during the run)
+NODE_READY, NODE_RUNNING = 1, 2
 #: *_Hello.ProtocolVersion of this bench
 PROTOCOL_VERSION = 1
 

@@ -26,10 +26,12 @@ from emulator.protocol.bench import (
     BENCH_RUNNING,
     BENCH_STOPPING,
     BENCH_WAITING,
-    NODE_READY,
-    PROTOCOL_VERSION,
     BenchTickDecoder,
 )
+
+#: a node answers the plant's handshake pings with its hello at most this often (s): 100 ms, the
+#: heartbeat's GenMsgCycleTime, minus a margin for the ping period's jitter
+HELLO_MIN_INTERVAL_S = 0.09
 
 
 @dataclass
@@ -94,6 +96,7 @@ class NodeHost:
         self.frozen_until = 0.0
         self.killed = False
         self._tick_decoder = BenchTickDecoder(self.proto)
+        self._last_handshake_hello = -1e9
 
     # ------------------------------------------------------------------ node faults (threads)
     def kill(self) -> None:
@@ -136,16 +139,16 @@ class NodeHost:
         state = bench_tick.state
         if state == BENCH_WAITING and self.bench_state == BENCH_WAITING:
             outgoing = list(self._guard(self.logic.on_handshake) or [])
-            if self.hello_name is not None:
-                outgoing.append(
-                    self.logic.encode(
-                        self.hello_name, {"NodeState": NODE_READY, "ProtocolVersion": PROTOCOL_VERSION}
-                    )
-                )
+            now = time.monotonic()
+            # the hello answers the plant's handshake pings (every 50 ms) at most once per heartbeat period
+            if self.hello_name is not None and now - self._last_handshake_hello >= HELLO_MIN_INTERVAL_S:
+                self._last_handshake_hello = now
+                outgoing.append(self.logic.hello(name=self.hello_name))
             self.send(outgoing)
         elif state == BENCH_RUNNING:
             self.bench_state = BENCH_RUNNING
             self._guard(self.logic.on_bench_tick, bench_tick.tick)
+            self.send(self._guard(self.logic.heartbeat, bench_tick.tick, self.hello_name) or [])
         elif state == BENCH_STOPPING:
             self.bench_state = BENCH_STOPPING
 

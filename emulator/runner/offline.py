@@ -1,9 +1,11 @@
 """The offline runner: the same node logics, the same tick order, the same DBC encode/decode, no bus.
 
 Frames travel between the logics in memory, through the same wire-fault rules the injector's gateway
-applies on a bus, and are written to `can.log` with the bench time as timestamp. Each tick:
+applies on a bus, and are written to `can.log` (python-can's candump writer) with the bench time as
+timestamp. Before tick 0 every node sends its handshake hello (as on a bus); then each tick:
 
     plant.publish(k) -> [PLANT_Tick(k)] + sensor/vehicle/steering frames   (every node receives them)
+    every node's heartbeat of tick k (`NodeLogic.heartbeat`: each 100 ms of bench time)
     injector.on_bench_tick(k); plant.advance(k)
     ecu1.step(k), ecu2.step(k), supervisor.step(k) -> their frames          (every node receives them)
 
@@ -81,6 +83,9 @@ class OfflineBench:
 
     def _victim_ids(self) -> set[int]:
         return {rule.frame_id for rule in self.wire.rules}
+
+    def _live_nodes(self):
+        return [logic for name, logic in self.nodes.items() if name not in self.control.killed]
 
     def _consumers_of(self, frame_id: int) -> list[tuple[str, NodeLogic]]:
         """The logics that consume a frame ID (a bus's receive filter does the same on a bus), cached."""
@@ -180,6 +185,8 @@ class OfflineBench:
     def _run(self, progress: bool, interrupt: Interrupt | None) -> dict:
         n = self.scenario.n_ticks
         self._send(self.injector.on_handshake(), 0)
+        for logic in (self.injector, *self.nodes.values()):  # the answers to the plant's handshake
+            self._send([logic.hello()], 0)
         bar = Progress(n, self.scenario.tick_s, enabled=progress, label="offline")
         for k in range(n + 1):
             if (interrupt is not None and interrupt.is_set()) or self.plant.end_reason is not None:
@@ -191,6 +198,8 @@ class OfflineBench:
             self._send([self.plant.encode("PLANT_Tick", bench_tick_signals(k, state))] + frames, k)
             if k >= n:
                 break
+            for logic in (self.plant, self.injector, *self._live_nodes()):
+                self._send(logic.heartbeat(k), k)
             self.injector.on_bench_tick(k)
             if self.io_per_tick > 1:
                 self._run_io_periods(k)

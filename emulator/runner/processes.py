@@ -18,7 +18,9 @@ import time
 from pathlib import Path
 
 from emulator.errors import UsageError
+from emulator.nodes.canlog import closing_time_s
 from emulator.protocol.bench import FAULTABLE_NODES
+from emulator.runner.buslayout import BusLayout
 from emulator.runner.busspec import BusSpec
 from emulator.runner.interrupt import Interrupt, Interrupted
 from emulator.runner.progress import Progress
@@ -28,7 +30,8 @@ from emulator.scenario import Scenario
 
 #: start order (the plant is the clock, so it starts last); the recorder is not a bus speaker
 NODE_ORDER = ("recorder", "ecu1", "ecu2", "supervisor", "injector", "plant")
-READY_TIMEOUT_S = 180.0  # a node process in the test VM imports numpy and cantools over 9p: slow
+READY_TIMEOUT_S = 300.0  # a node process in the test VM imports numpy and cantools over 9p: slow (180 s
+# were not enough with four node processes starting at once on a loaded 2-core host)
 #: environment variable that overrides READY_TIMEOUT_S (s), for machines slower still (TCG under a flood)
 READY_TIMEOUT_ENV = "SBW_HIL_READY_TIMEOUT_S"
 #: nodes started together once the recorder is listening (the plant, the clock, comes after them)
@@ -70,11 +73,12 @@ def _signal_quietly(pid: int, sig: int) -> bool:
 def node_command(
     name: str,
     scenario_path: Path,
-    spec: BusSpec,
+    spec: BusSpec | BusLayout,
     realtime: bool,
     out_dir: Path,
     extra: list[str] | None = None,
 ) -> list[str]:
+    layout = spec if isinstance(spec, BusLayout) else BusLayout(spec)
     cmd = [
         sys.executable,
         "-m",
@@ -84,7 +88,7 @@ def node_command(
         "--scenario",
         str(scenario_path),
         "--bus",
-        str(spec),
+        str(layout.control),
         "--clock",
         "realtime" if realtime else "lockstep",
         "--out",
@@ -93,6 +97,8 @@ def node_command(
         str(out_dir / "nodes" / f"{name}.json"),
         "--announce-ready",
     ]
+    if layout.io is not None:
+        cmd += ["--io-bus", str(layout.io)]
     return cmd + (extra or [])
 
 
@@ -113,6 +119,8 @@ def run_processes(
     out_dir: Path,
     progress: bool = False,
     *,
+    io_bus: BusSpec | None = None,
+    logs: tuple[Path, ...] = (),
     interrupt: Interrupt | None = None,
 ) -> list[NodeRecord]:
     """Every node its own OS process (`sbw-hil node NAME`); nodes.json from each node's own stats file.
@@ -125,16 +133,18 @@ def run_processes(
     SIGTERM (`_terminate_all`) and the records are collected as after a normal end."""
     (out_dir / "nodes").mkdir(parents=True, exist_ok=True)
     scenario_path = out_dir / "scenario.toml"
-    segments = process_segments(scenario, bus)
+    segments = process_segments(scenario, bus, io_bus)
+    layout = BusLayout(bus, io_bus)
     procs: dict[str, subprocess.Popen] = {}
     records: dict[str, NodeRecord] = {}
     env = dict(os.environ, PYTHONUNBUFFERED="1")
 
     def start(name: str) -> None:
-        spec = segments.get(name, bus)
-        cmd = node_command(
-            name, scenario_path, spec, realtime, out_dir, _extra_arguments(name, procs, segments)
-        )
+        spec = layout.with_control(segments[name]) if name in segments else layout
+        extra = _extra_arguments(name, procs, segments)
+        if name == "recorder":
+            extra += [f"--log={path}" for path in logs]
+        cmd = node_command(name, scenario_path, spec, realtime, out_dir, extra)
         procs[name] = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, stderr=None, env=env, start_new_session=True, text=True
         )
@@ -152,7 +162,7 @@ def run_processes(
         _wait_plant(procs["plant"], ticks_done, scenario, progress, interrupt)
         for name in PARALLEL_NODES:
             _stop_after_the_plant(procs[name])
-        _stop_after_the_plant(procs["recorder"])
+        _stop_after_the_plant(procs["recorder"], closing_time_s(logs, scenario.n_ticks))
     except Interrupted:
         _terminate_all(procs)
     finally:
@@ -252,12 +262,12 @@ def _wait_plant(
         bar.close()
 
 
-def _stop_after_the_plant(proc: subprocess.Popen) -> None:
+def _stop_after_the_plant(proc: subprocess.Popen, extra_s: float = 0.0) -> None:
     """Every node stops by itself on the plant's BenchState stopping (the recorder once the bus went quiet
     after it); one that missed it (the plant died, or a lost udp datagram) gets SIGTERM, which makes it
     close its files and write its counters (marked `stopped_by_signal`), and SIGKILL if even that fails."""
     try:
-        proc.wait(timeout=NON_CLOCK_WAIT_S)
+        proc.wait(timeout=NON_CLOCK_WAIT_S + extra_s)
     except subprocess.TimeoutExpired:
         proc.send_signal(signal.SIGTERM)
         _wait_or_kill(proc, NON_CLOCK_WAIT_S)

@@ -8,7 +8,9 @@ import time
 from pathlib import Path
 
 from emulator.errors import UsageError
+from emulator.nodes.canlog import closing_time_s
 from emulator.protocol.bench import HELLO_OF
+from emulator.runner.buslayout import BusLayout
 from emulator.runner.busspec import BusSpec
 from emulator.runner.interrupt import Interrupt
 from emulator.runner.progress import Progress
@@ -45,13 +47,17 @@ def run_threads(
     *,
     logic_factories: dict | None = None,
     external: tuple[str, ...] = (),
+    io_bus: BusSpec | None = None,
+    logs: tuple[Path, ...] = (),
     interrupt: Interrupt | None = None,
 ) -> list[NodeRecord]:
     """Every node a thread of this process. `logic_factories` (node name -> callable(scenario, proto,
     control) -> NodeLogic) replaces a node's logic with the user's own; `external` nodes are not started
     here (the user runs them on the same bus and they answer the plant's handshake themselves).
+    `io_bus`: the io segment's own bus (`--io-bus`); `logs`: extra logs of every frame (`--log`).
     `interrupt` (set by a signal) stops every node as at the end of a run: files closed, records returned."""
-    bench = _ThreadBench(scenario, bus, realtime, out_dir, logic_factories or {}, external)
+    layout = BusLayout(bus, io_bus)
+    bench = _ThreadBench(scenario, layout, realtime, out_dir, logic_factories or {}, external, tuple(logs))
     try:
         bench.run(progress, interrupt)
     finally:
@@ -65,11 +71,12 @@ class _ThreadBench:
     def __init__(
         self,
         scenario: Scenario,
-        bus: BusSpec,
+        layout: BusLayout,
         realtime: bool,
         out_dir: Path,
         factories: dict,
         external: tuple[str, ...],
+        logs: tuple[Path, ...] = (),
     ) -> None:
         from emulator.nodes.factory import build_logic
         from emulator.nodes.gateway import Gateway
@@ -79,9 +86,11 @@ class _ThreadBench:
         from emulator.runner.host import plant_receive_ids
 
         self.scenario = scenario
-        self.bus = bus
+        self.layout = layout
+        self.bus = bus = layout.control
+        self.logs = logs
         self.proto = Protocol.load()  # immutable lookups and codecs; E2E state lives in senders/receivers
-        self.segments = segment_nodes(scenario)
+        self.segments = segment_nodes(scenario, two_buses=layout.io is not None)
         self.control = ThreadNodeControl()
         self.stop = threading.Event()
         self._records: dict[str, NodeRecord] = {}
@@ -89,12 +98,13 @@ class _ThreadBench:
         self.errors: dict[str, BaseException] = {}
         self.bench_ids = [m.frame_id for m in self.proto.specs()]
         self.recorder = Recorder(
-            self._open(bus),
+            self._open(layout),
             out_dir / "can.log",
             channel_name=bus.channel,
+            extra_logs=logs,
             known_ids=frozenset(self.bench_ids),
         )
-        self._records["recorder"] = NodeRecord("recorder", os.getpid(), str(bus))
+        self._records["recorder"] = NodeRecord("recorder", os.getpid(), str(layout))
         self.gateway = None
         if self.segments:
             main_bus = self._open(bus)
@@ -118,14 +128,20 @@ class _ThreadBench:
         )
         self._records["plant"] = NodeRecord("plant", os.getpid(), str(plant_spec))
 
-    def _open(self, spec: BusSpec, receive_ids=None):
+    def _open(self, spec: BusSpec | BusLayout, receive_ids=None):
         """`receive_ids`: what the bus delivers (a node's inputs); None for the recorder and gateway."""
-        opened = spec.open(receive_ids=receive_ids, bench_ids=self.bench_ids)
+        if isinstance(spec, BusLayout):
+            opened = spec.open(self.proto, receive_ids=receive_ids, bench_ids=self.bench_ids)
+        else:
+            opened = spec.open(receive_ids=receive_ids, bench_ids=self.bench_ids)
         self._buses.append(opened)
         return opened
 
-    def _spec_of(self, name: str) -> BusSpec:
-        return segment_channel(self.bus, name) if name in self.segments else self.bus
+    def _spec_of(self, name: str) -> BusLayout:
+        """The node's buses: its own segment of the control bus if a frame fault targets it."""
+        if name in self.segments:
+            return self.layout.with_control(segment_channel(self.bus, name))
+        return self.layout
 
     def _node_hosts(self, realtime: bool, factories: dict, external: tuple[str, ...]) -> dict:
         from emulator.nodes.factory import build_logic
@@ -183,7 +199,7 @@ class _ThreadBench:
             for th in others:
                 th.join(timeout=10)
             self.recorder.stop()
-            recorder_thread.join(timeout=10)
+            recorder_thread.join(timeout=10 + closing_time_s(self.logs, self.scenario.n_ticks))  # MF4 now
         self._raise_first_error()
 
     def close(self) -> None:

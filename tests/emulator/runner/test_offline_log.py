@@ -2,8 +2,10 @@
 
 from pathlib import Path
 
+import can
+
 from emulator.cli import main
-from emulator.protocol.candump import format_line, parse_line
+from emulator.protocol.candump import format_line
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -14,13 +16,15 @@ def test_every_offline_log_line_is_what_format_line_writes(tmp_path):
     assert main([*args, "--set", "duration_s=0.02"]) == 0
     lines = (out / "can.log").read_text(encoding="ascii").splitlines()
     assert len(lines) > 200
-    for line in lines:
-        frame = parse_line(line)
+    with can.LogReader(out / "can.log") as reader:
+        frames = list(reader)
+    assert len(frames) == len(lines)
+    for line, frame in zip(lines, frames):
         expected = format_line(
-            frame.timestamp_s,
+            frame.timestamp,
             "offline",
-            frame.frame_id,
-            frame.data,
+            frame.arbitration_id,
+            bytes(frame.data),
             is_fd=frame.is_fd,
             bitrate_switch=frame.is_fd,
         )
