@@ -256,6 +256,8 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
         for name, cls in BENCH_TABLES.items()
     }
     check_enum("steering.kind", tables["steering"].kind, STEERING_KINDS)
+    for key in ("speed_bandwidth_hz", "max_speed_rad_s", "current_limit_a"):
+        check_number(f"supervisor.{key}", getattr(tables["supervisor"], key), positive=True)
     _check_duration(data["duration_s"], tables["bench"].max_duration_s)
     check_enum("ecu.stsmc_discretisation", tables["ecu"].stsmc_discretisation, STSMC_DISCRETISATIONS)
     tables["ecu"] = _resolve_current_loop(tables["ecu"], data["tick_s"])

@@ -160,7 +160,8 @@ class EcuLogic(NodeLogic):
             return
         code = self.detector.step(ia, ib, ic, theta_e, omega_e, vdc, duties, gates_on, self.sample_fresh)
         # the first report latches the tick; a refinement (switch -> phase or several) updates the code
-        if code and code != self.fault_code:
+        # a latched driver trip (overcurrent) outranks what the detector reads from the dead currents
+        if code and code != self.fault_code and self.fault_code != FAULT_OVERCURRENT:
             self.fault_code = int(code)
             if self.fault_tick is None:
                 self.fault_tick = k

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from emulator.errors import UsageError
 from emulator.metrics import RMS_WINDOW_S, rms_window_ticks
 from emulator.protocol import Protocol
 from emulator.scenario import Scenario
@@ -66,14 +67,17 @@ def build_supervisor(scenario: Scenario, proto: Protocol):
     rack_to_motor = mech.G / mech.r_p  # rad of motor per m of rack
     wheel_to_motor = mech.motor_per_wheel_ratio
     j_total = 2.0 * motor.J + mech.M_r / rack_to_motor**2 + 2.0 * mech.J_fw / wheel_to_motor**2
-    gains = steering.design(
-        j_total,
-        motor.torque_constant_nm_per_a,
-        scenario.tick_s,
-        cfg.speed_bandwidth_hz,
-        2.0 * cfg.current_limit_a,
-        speed_limit_rad_s=cfg.max_speed_rad_s,
-    )
+    try:
+        gains = steering.design(
+            j_total,
+            motor.torque_constant_nm_per_a,
+            scenario.tick_s,
+            cfg.speed_bandwidth_hz,
+            2.0 * cfg.current_limit_a,
+            speed_limit_rad_s=cfg.max_speed_rad_s,
+        )
+    except ValueError as exc:  # a [supervisor] value the angle-loop design cannot use: the user's input
+        raise UsageError(f"[supervisor]: {exc}") from None
     shaper = steering.ReferenceShaper(
         steering.ReferenceShaperConfig(
             tick_s=scenario.tick_s,

@@ -14,12 +14,13 @@ import hashlib
 import json
 import math
 
+import can
 import e2e.p01
 import pytest
 
 from emulator.cli import main
 from emulator.metrics import read_trace
-from emulator.protocol import Protocol, parse_line
+from emulator.protocol import Protocol
 from tests.bench.conftest import REPO
 
 SINGLE_RATE_DEMO_0_45S_SHA256 = "cd27671c7259e525224f5069e0d49d0c34a3e3cf29989c46abcc16bfe5ba321f"
@@ -49,9 +50,8 @@ def e3_20khz(tmp_path_factory):
 
 def _frames(run_dir):
     """(stamp s, frame ID, payload) of every can.log line."""
-    for line in (run_dir / "can.log").read_text().splitlines():
-        frame = parse_line(line)
-        yield frame.timestamp_s, frame.frame_id, frame.data
+    for msg in can.LogReader(run_dir / "can.log"):
+        yield msg.timestamp, msg.arbitration_id, bytes(msg.data)
 
 
 def test_io_frames_run_at_the_current_loop_rate(e3_20khz):
