@@ -74,6 +74,8 @@ class FocConfig:
     modulation_limit: float = 1.0
     angle_advance_ticks: float = 1.5
     stsmc_discretisation: str = "explicit"
+    pi_anti_windup: bool = True  #: PI only: back-calculation anti-windup (False = the paper-like PI)
+    pi_bandwidth_rad_s: float | None = None  #: PI only: closed-loop bandwidth, rad/s (None = common target)
 
 
 @dataclass(frozen=True)
@@ -104,6 +106,8 @@ class FocCurrentControl:
                 config.motor,
                 config.tick_s,
                 stsmc_discretisation=config.stsmc_discretisation,
+                pi_anti_windup=config.pi_anti_windup,
+                pi_bandwidth_rad_s=config.pi_bandwidth_rad_s,
             )
 
         self.d_loop = d_loop if d_loop is not None else mk("d")

@@ -176,6 +176,19 @@ def chatter_a(t: np.ndarray, iq: np.ndarray, duration_s: float) -> float | None:
     return float(np.sqrt(np.mean((iq[tail] - local_mean[tail]) ** 2)))
 
 
+def peak_and_steady(t: np.ndarray, d: np.ndarray, t0: float, t_next: float) -> tuple[float | None, float | None]:
+    """(peak, steady) of a difference signal d for the event at t0: the signed d of largest |d| in
+    [t0, t0 + PEAK_WINDOW_S], and the RMS of d over the last STEADY_WINDOW_S before t_next (the next event
+    or the run's end); None where the window holds no row. Same unit as d (A for the current mismatch)."""
+    i0 = _index_at(t, t0)
+    i1 = int(np.searchsorted(t, t0 + PEAK_WINDOW_S + _T_EPS, side="right"))
+    window = d[i0:i1]
+    peak = float(window[np.argmax(np.abs(window))]) if len(window) else None
+    steady_part = d[_index_at(t, t_next - STEADY_WINDOW_S) : _index_at(t, t_next)]
+    steady = float(np.sqrt(np.mean(steady_part**2))) if len(steady_part) else None
+    return peak, steady
+
+
 def compute(
     trace: dict[str, np.ndarray], scenario: dict[str, Any], rms_window_s: float = RMS_WINDOW_S
 ) -> dict[str, Any]:
@@ -190,14 +203,8 @@ def compute(
     out_events = []
     for i, ev in enumerate(events):
         i0 = _index_at(t, ev.t0)
-        i1 = int(np.searchsorted(t, ev.t0 + PEAK_WINDOW_S + _T_EPS, side="right"))
-        window = d[i0:i1]
-        peak = float(window[np.argmax(np.abs(window))]) if len(window) else None
         t_next = events[i + 1].t0 if i + 1 < len(events) else t_end
-        s0 = _index_at(t, t_next - STEADY_WINDOW_S)
-        s1 = _index_at(t, t_next)
-        steady_part = d[s0:s1]
-        steady = float(np.sqrt(np.mean(steady_part**2))) if len(steady_part) else None
+        peak, steady = peak_and_steady(t, d, ev.t0, t_next)
         item: dict[str, Any] = {
             "name": ev.name,
             "t0": ev.t0,

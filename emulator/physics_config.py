@@ -28,5 +28,11 @@ def resolve_physics_tables(raw: dict[str, Any]) -> tuple[PlantParams, dict[str, 
             raise UsageError(f"[{name}] must be a table")
     params = plant_params({k: v for k, v in raw.items() if v})
     out = {name: asdict(getattr(params, name)) for name in _TABLES}
+    given_sensors = raw.get("sensors") or {}
+    for index, motor in enumerate(("motor1", "motor2"), start=1):
+        # a motor's own sensor keys only where given: a scenario without them resolves as before
+        if isinstance(given_sensors, dict) and given_sensors.get(motor):
+            own = asdict(params.motor_sensors(index))
+            out["sensors"][motor] = {key: own[key] for key in given_sensors[motor]}
     out["plant"] = {"substep_s": params.substep_s, "model": params.model}
     return params, out

@@ -12,6 +12,7 @@ built from; `Scenario.data` is the same thing as a resolved dict (what `scenario
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -35,7 +36,9 @@ from emulator.scenario_tables import (  # re-exported: the typed tables are part
     FRAME_FAULTS,
     GATE_FAULT,
     ISOLATIONS,
+    LEGS,
     LOAD_ENTRY_KEYS,
+    LOAD_SEMANTICS,
     NODE_FAULTS,
     PHYSICS_TABLES,
     STEERING_KINDS,
@@ -65,6 +68,7 @@ class Scenario:
     coupling: str
     isolation: str
     clock: str
+    load_semantics: str  #: "shaft" (loads stay on the shafts) or "paper" (eq. 10 moves them at a gate fault)
     plant: PlantParams
     steering: SteeringConfig
     supervisor: SupervisorConfig
@@ -162,11 +166,14 @@ def _validate_faults(entries: Any) -> list[dict[str, Any]]:
         if kind == GATE_FAULT:
             motor_of(f"{where}.motor", entry.get("motor"), allow_both=False)
             switches = entry.get("switches", [entry["switch"]] if "switch" in entry else None)
-            if not switches:
-                raise UsageError(f"{where}: gate_open needs 'switch' (one of {', '.join(SWITCHES)})")
+            if not switches or not isinstance(switches, list):
+                targets = ", ".join((*SWITCHES, *LEGS))
+                raise UsageError(f"{where}: gate_open needs 'switch' (one of {targets}) or a list 'switches'")
+            expanded: list[str] = []
             for s in switches:
-                check_enum(f"{where}.switch", s, SWITCHES)
-            fault["switches"] = list(switches)
+                check_enum(f"{where}.switch", s, (*SWITCHES, *LEGS))
+                expanded += [x for x in LEGS.get(s, (s,)) if x not in expanded]
+            fault["switches"] = expanded
             fault.pop("switch", None)
         elif kind in FRAME_FAULTS:
             if not isinstance(entry.get("message"), str):
@@ -261,6 +268,8 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
     _check_duration(data["duration_s"], tables["bench"].max_duration_s)
     check_enum("ecu.stsmc_discretisation", tables["ecu"].stsmc_discretisation, STSMC_DISCRETISATIONS)
     tables["ecu"] = _resolve_current_loop(tables["ecu"], data["tick_s"])
+    _check_pi_bandwidth(tables["ecu"])
+    check_enum("load_semantics", data["load_semantics"], LOAD_SEMANTICS)
     data.update({name: asdict(table) for name, table in tables.items()})
     data["load"] = _validate_load(raw.get("load"))
     data["faults"] = _validate_faults(raw.get("faults"))
@@ -274,6 +283,7 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
         coupling=data["coupling"],
         isolation=data["isolation"],
         clock=data["clock"],
+        load_semantics=data["load_semantics"],
         plant=plant,
         steering=tables["steering"],
         supervisor=tables["supervisor"],
@@ -284,6 +294,18 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
         data=data,
         source=source,
     )
+
+
+def _check_pi_bandwidth(ecu: EcuConfig) -> None:
+    """`ecu.pi_bandwidth_hz`: 0 (the common target) or a bandwidth the PI design can place at the current
+    loop's sample time (dominant pole exp(-wb ts) >= 0.5, i.e. at most ln 2 / (2 pi ts))."""
+    hz = ecu.pi_bandwidth_hz
+    highest = math.log(2.0) * ecu.current_loop_hz / (2.0 * math.pi)
+    if hz < 0 or hz > highest:
+        raise UsageError(
+            f"ecu.pi_bandwidth_hz = {hz:g} must be 0 (the common target) or in (0, {highest:.6g}] Hz at "
+            f"ecu.current_loop_hz = {ecu.current_loop_hz:g}"
+        )
 
 
 def _check_duration(duration_s: float, limit_s: float) -> None:

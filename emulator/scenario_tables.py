@@ -13,6 +13,10 @@ CONTROLLERS = ("pi", "stsmc", "hinf", "sade-stsmc")
 COUPLINGS = ("none", "pid", "fuzzy-pid")
 ISOLATIONS = ("oracle", "detected")
 CLOCKS = ("lockstep", "realtime")
+#: what happens to the external loads at a gate fault: "shaft" (ours: they stay on each motor's shaft, the
+#: supervisor moves the current demand) or "paper" (the paper's: the loads themselves follow eq. 10 from
+#: the faulty motor to the healthy one, faulty to 0 and healthy to the sum)
+LOAD_SEMANTICS = ("shaft", "paper")
 STEERING_KINDS = ("step", "dlc", "hold")
 STSMC_DISCRETISATIONS = ("explicit", "implicit")
 GATE_FAULT = "gate_open"
@@ -20,6 +24,8 @@ FRAME_FAULTS = ("frame_drop", "frame_corrupt", "frame_wrong_value", "frame_delay
 NODE_FAULTS = ("node_kill", "node_freeze")
 FAULT_KINDS = (GATE_FAULT, *FRAME_FAULTS, *NODE_FAULTS)
 SWITCHES = ("S1", "S2", "S3", "S4", "S5", "S6")
+#: a whole open leg (both switches of a phase) as one fault target: `switch = "leg_b"` = S3 and S4
+LEGS: dict[str, tuple[str, str]] = {"leg_a": ("S1", "S2"), "leg_b": ("S3", "S4"), "leg_c": ("S5", "S6")}
 
 #: top-level scalar keys: name -> default
 TOP_DEFAULTS: dict[str, Any] = {
@@ -32,6 +38,7 @@ TOP_DEFAULTS: dict[str, Any] = {
     "coupling": "fuzzy-pid",
     "isolation": "detected",
     "clock": "lockstep",
+    "load_semantics": "shaft",
 }
 PHYSICS_TABLES = ("motor1", "motor2", "inverter", "mechanics", "vehicle", "sensors", "plant")
 
@@ -71,6 +78,11 @@ class EcuConfig:
     #: rate of the plant I/O (sense in, duties out) and of the current law, Hz; a whole multiple of the CAN
     #: rate 1/tick_s; 0 = the CAN rate (the single-rate bench), resolved to 1/tick_s when loaded
     current_loop_hz: float = 0.0
+    #: PI only: back-calculation anti-windup against the inverter's voltage limit (false = the textbook PI
+    #: without it, the paper-like baseline)
+    pi_anti_windup: bool = True
+    #: PI only: closed-loop current bandwidth, Hz (0 = the common target current_loop_hz / 20 of every law)
+    pi_bandwidth_hz: float = 0.0
 
 
 @dataclass(frozen=True)

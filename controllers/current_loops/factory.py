@@ -18,6 +18,8 @@ def make_current_loop(
     tick_s: float,
     *,
     stsmc_discretisation: str = "explicit",
+    pi_anti_windup: bool = True,
+    pi_bandwidth_rad_s: float | None = None,
     **stsmc_overrides,
 ) -> CurrentLoop:
     """Build the ``axis`` ("d" or "q") loop of ``kind`` for ``motor`` (nominal) at sample time ``tick_s`` (s).
@@ -26,10 +28,12 @@ def make_current_loop(
     bound; ``sade-stsmc``: the same law with (gamma, beta) read from ``controllers/data/
     sade_stsmc_gains.json`` (nearest tuned ts). ``stsmc_discretisation`` is "explicit" (the paper's
     sat(s/phi) form, default) or "implicit"; other keyword arguments override StsmcConfig fields.
+    ``pi``: ``pi_anti_windup`` (default on) and ``pi_bandwidth_rad_s`` (None = the common target).
     """
     plant = motor.axis(axis)
     if kind == "pi":
-        return PiCurrentLoop(PiGains.design(plant, tick_s), tick_s)
+        gains = PiGains.design(plant, tick_s, pi_bandwidth_rad_s)
+        return PiCurrentLoop(gains, tick_s, anti_windup=pi_anti_windup)
     if kind == "hinf":
         return HinfCurrentLoop.from_stored(plant, tick_s)
     if kind in ("stsmc", "sade-stsmc"):

@@ -42,11 +42,14 @@ class PiGains:
 
 
 class PiCurrentLoop(CurrentLoop):
-    """PI law of the module docstring."""
+    """PI law of the module docstring. ``anti_windup=False`` is the textbook PI without it (the paper's
+    baseline as its 83-101 A peaks suggest): the integral state keeps the unlimited voltage, so it runs
+    past the inverter's limit while the current cannot follow and overshoots when the limit lets go."""
 
-    def __init__(self, gains: PiGains, tick_s: float) -> None:
+    def __init__(self, gains: PiGains, tick_s: float, *, anti_windup: bool = True) -> None:
         self.gains = gains
         self.tick_s = tick_s
+        self.anti_windup = anti_windup
         self.reset()
 
     def reset(self) -> None:
@@ -58,6 +61,6 @@ class PiCurrentLoop(CurrentLoop):
         g = self.gains
         u_fb = self._u_fb_v + g.kp_v_per_a * (e - g.zero * self._e_prev_a)
         v = clamp(v_ff_v + u_fb, -v_limit_v, v_limit_v)
-        self._u_fb_v = v - v_ff_v
+        self._u_fb_v = v - v_ff_v if self.anti_windup else u_fb
         self._e_prev_a = e
         return v

@@ -39,6 +39,8 @@ def build_ecu(index: int, scenario: Scenario, proto: Protocol):
             tick_s=scenario.io_s,  # the current law runs on every io sample
             vdc_v=scenario.plant.inverter.vdc,
             stsmc_discretisation=scenario.ecu.stsmc_discretisation,
+            pi_anti_windup=scenario.ecu.pi_anti_windup,
+            pi_bandwidth_rad_s=2.0 * math.pi * scenario.ecu.pi_bandwidth_hz or None,
         )
     )
     coupling_config = CouplingConfig(kind=scenario.coupling, tick_s=scenario.tick_s)
@@ -128,14 +130,22 @@ def build_plant(scenario: Scenario, proto: Protocol, out_dir: Path | None):
         [{"t": e.t_s, "motor": e.motor, "torque": e.torque_nm, "ramp_s": e.ramp_s} for e in scenario.load]
     )
     trace_path = Path(out_dir) / "trace.csv" if out_dir is not None else None
+    load, on_gate_fault = profile.torques, None
+    if scenario.load_semantics == "paper":
+        from emulator.nodes.load_semantics import PaperLoadTransfer
+
+        cfg = scenario.supervisor
+        transfer = PaperLoadTransfer(profile.torques, cfg.transfer_duration_s, cfg.transfer_steps)
+        load, on_gate_fault = transfer, transfer.note_gate_fault
     return PlantLogic(
         proto,
         scenario,
         plant,
         _steering_input(scenario),
-        profile.torques,
+        load,
         trace_path,
         rms_window_ticks(RMS_WINDOW_S, scenario.tick_s),
+        on_gate_fault,
     )
 
 

@@ -63,6 +63,7 @@ class PlantLogic(NodeLogic):
         load: Callable,
         trace_path: str | Path | None,
         rms_window_ticks: int,
+        on_gate_fault: Callable[[int, float], None] | None = None,
     ) -> None:
         self.io_per_tick = scenario.io_per_tick
         if self.io_per_tick > 1:
@@ -75,6 +76,8 @@ class PlantLogic(NodeLogic):
         self.plant = plant
         self.steering = steering
         self.load = load
+        #: told (motor, t_s) when a gate fault takes effect (the paper's load semantics move the loads then)
+        self.on_gate_fault = on_gate_fault
         self.tick_s = scenario.tick_s
         self.n_ticks = scenario.n_ticks
         self.ratio = scenario.steering.ratio
@@ -285,6 +288,8 @@ class PlantLogic(NodeLogic):
                 self.plant.set_gate_open(motor, mask)
                 self.gate_arms.remove(arm)
                 self.applied_gate_faults.append({"tick": k, "motor": motor, "open_mask": mask})
+                if self.on_gate_fault is not None:
+                    self.on_gate_fault(motor, k * self.tick_s)
 
     def advance(self, k: int) -> None:
         p = self.plant

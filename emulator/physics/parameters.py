@@ -59,6 +59,7 @@ __all__ = [
     "VehicleParams",
     "SensorParams",
     "PlantParams",
+    "PER_MOTOR_SENSOR_KEYS",
     "DivergenceBounds",
     "plant_params_from_tables",
     "STEERING_WHEEL_TO_MOTOR_RATIO",
@@ -208,7 +209,19 @@ class VehicleParams:
 
 @dataclass(frozen=True)
 class SensorParams:
-    """What the ECUs and the supervisor get. Defaults are ideal (noise-free, no quantisation)."""
+    """What the ECUs and the supervisor get. Defaults are ideal (noise-free, no quantisation).
+
+    ``[sensors]`` holds the values both motors share; its sub-tables ``[sensors.motor1]`` and
+    ``[sensors.motor2]`` override any of :data:`PER_MOTOR_SENSOR_KEYS` for one motor only (each motor has its
+    own shunts, amplifiers and encoder on a real dual-motor rack). Real figures for an asymmetry study
+    (the defaults stay ideal so that a scenario without the keys is unchanged):
+
+    * ``current_gain``: 1 + gain error of shunt and amplifier. A 1 % shunt (e.g. Vishay WSLP2726,
+      +-1 %) behind a current-sense amplifier with +-0.2 % gain error (TI INA240 datasheet) gives up to
+      about +-1.2 % per phase, uncalibrated; an end-of-line calibration brings it to about +-0.2 %.
+    * ``current_offset_a``: zero-current offset. The INA240's input offset of +-25 uV max across a
+      0.5 mOhm shunt is +-50 mA; with the ADC's offset typically +-0.05..0.1 A per phase uncalibrated.
+    """
 
     current_shunts: int = 3  #: 2 (ia, ib measured, ic = -ia - ib) or 3
     current_offset_a: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: per-shunt offset, A
@@ -224,7 +237,10 @@ class SensorParams:
         if self.current_shunts not in (2, 3):
             raise ValueError(f"sensors.current_shunts must be 2 or 3, got {self.current_shunts!r}")
         for name in ("current_offset_a", "current_gain"):
-            value = tuple(float(v) for v in getattr(self, name))
+            try:
+                value = tuple(float(v) for v in getattr(self, name))
+            except (TypeError, ValueError):
+                value = ()
             if len(value) != 3 or not all(math.isfinite(v) for v in value):
                 raise ValueError(f"sensors.{name} must be three finite numbers, got {getattr(self, name)!r}")
             object.__setattr__(self, name, value)
@@ -238,6 +254,18 @@ class SensorParams:
             _require_finite_nonneg(f"sensors.{name}", getattr(self, name))
         if int(self.encoder_counts_per_rev) != self.encoder_counts_per_rev or self.encoder_counts_per_rev < 0:
             raise ValueError("sensors.encoder_counts_per_rev must be a non-negative integer")
+
+
+#: the sensor keys one motor can override in ``[sensors.motor1]`` / ``[sensors.motor2]``
+PER_MOTOR_SENSOR_KEYS = (
+    "current_shunts",
+    "current_offset_a",
+    "current_gain",
+    "current_noise_a",
+    "current_lsb_a",
+    "encoder_counts_per_rev",
+    "speed_noise_rad_s",
+)
 
 
 @dataclass(frozen=True)
@@ -274,6 +302,10 @@ class PlantParams:
     mechanics: MechanicsParams = field(default_factory=MechanicsParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     sensors: SensorParams = field(default_factory=SensorParams)
+    #: motor 1's / motor 2's sensors: ``sensors`` with the overrides of ``[sensors.motor1]`` /
+    #: ``[sensors.motor2]`` (None = exactly ``sensors``)
+    sensors1: SensorParams | None = None
+    sensors2: SensorParams | None = None
     substep_s: float = 50e-6  #: fixed integration substep, s (one PWM period at 20 kHz)
     model: str = "averaged"
     bounds: DivergenceBounds = field(default_factory=DivergenceBounds)  #: where a run counts as diverged
@@ -282,6 +314,13 @@ class PlantParams:
         _require_positive("plant.substep_s", self.substep_s)
         if self.model not in ("averaged", "switching"):
             raise ValueError(f"plant.model must be 'averaged' or 'switching', got {self.model!r}")
+
+    def motor_sensors(self, index: int) -> SensorParams:
+        """The sensors of motor 1 or 2 (the shared ``sensors`` unless that motor overrides them)."""
+        own = self.sensors1 if index == 1 else self.sensors2 if index == 2 else None
+        if index not in (1, 2):
+            raise ValueError(f"motor must be 1 or 2, got {index!r}")
+        return own if own is not None else self.sensors
 
     def motor(self, index: int) -> MotorParams:
         """Motor 1 or 2."""
@@ -316,8 +355,22 @@ def plant_params_from_tables(tables: Mapping[str, Mapping[str, Any]]) -> PlantPa
         if name not in allowed_tables:
             raise ValueError(f"unknown parameter table {name!r}; allowed: {', '.join(allowed_tables)}")
     built: dict[str, Any] = {}
+    shared_sensors = dict(tables.get("sensors", {}))
+    per_motor = {m: shared_sensors.pop(m, None) for m in ("motor1", "motor2")}
     for name, cls in _TABLES.items():
-        built[name] = _build(cls, name, tables.get(name, {}))
+        built[name] = _build(cls, name, shared_sensors if name == "sensors" else tables.get(name, {}))
+    for index, (m, overrides) in enumerate(per_motor.items(), start=1):
+        if overrides is None:
+            continue
+        if not isinstance(overrides, Mapping):
+            raise ValueError(f"[sensors.{m}] must be a table of sensor keys")
+        for key in overrides:
+            if key not in PER_MOTOR_SENSOR_KEYS:
+                raise ValueError(
+                    f"unknown key {key!r} in [sensors.{m}]; allowed: {', '.join(PER_MOTOR_SENSOR_KEYS)}"
+                )
+        own = _build(SensorParams, f"sensors.{m}", {**shared_sensors, **overrides})
+        built[f"sensors{index}"] = own
     plant_table = dict(tables.get("plant", {}))
     for key in plant_table:
         if key not in _PLANT_KEYS:
@@ -340,7 +393,7 @@ def _build(cls: type, table: str, values: Mapping[str, Any]):
     try:
         return cls(**kwargs)
     except ValueError as exc:  # the dataclass names its keys "motor.R": say which motor
-        prefix = "motor." if cls is MotorParams else f"{table}."
+        prefix = "motor." if cls is MotorParams else f"{table.split('.')[0]}."
         text = str(exc)
         raise ValueError(f"{table}.{text[len(prefix) :]}" if text.startswith(prefix) else text) from None
 

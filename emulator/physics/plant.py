@@ -129,8 +129,8 @@ class Plant:
         self._last_split = (1, params.substep_s, (np.eye(6), np.zeros((6, 3))))
         seeds = np.random.SeedSequence(seed).spawn(3)
         self._sensors = (
-            MotorSensors(params.sensors, params.motor1.pole_pairs, np.random.default_rng(seeds[0])),
-            MotorSensors(params.sensors, params.motor2.pole_pairs, np.random.default_rng(seeds[1])),
+            MotorSensors(params.motor_sensors(1), params.motor1.pole_pairs, np.random.default_rng(seeds[0])),
+            MotorSensors(params.motor_sensors(2), params.motor2.pole_pairs, np.random.default_rng(seeds[1])),
         )
         self._vehicle_sensors = VehicleSensors(params.sensors, np.random.default_rng(seeds[2]))
         self._last_sample: list[MotorSample | None] = [None, None]
