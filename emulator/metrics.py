@@ -176,7 +176,9 @@ def chatter_a(t: np.ndarray, iq: np.ndarray, duration_s: float) -> float | None:
     return float(np.sqrt(np.mean((iq[tail] - local_mean[tail]) ** 2)))
 
 
-def peak_and_steady(t: np.ndarray, d: np.ndarray, t0: float, t_next: float) -> tuple[float | None, float | None]:
+def peak_and_steady(
+    t: np.ndarray, d: np.ndarray, t0: float, t_next: float
+) -> tuple[float | None, float | None]:
     """(peak, steady) of a difference signal d for the event at t0: the signed d of largest |d| in
     [t0, t0 + PEAK_WINDOW_S], and the RMS of d over the last STEADY_WINDOW_S before t_next (the next event
     or the run's end); None where the window holds no row. Same unit as d (A for the current mismatch)."""

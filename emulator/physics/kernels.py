@@ -71,6 +71,7 @@ N_TRIP = 3
 ALL_GATES_MASK = 63
 # layout of the mechanics parameter vector
 P_G, P_RP, P_RL, P_FR, P_TFW, P_VS, P_K1, P_K2, P_C1, P_C2 = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
+P_BL1, P_BL2 = 10, 11  # half of each gear's backlash (dead band of the twist), rad at the motor shaft
 # layout of the vehicle parameter vector
 V_U, V_M, V_IZ, V_A, V_B, V_CF, V_CR, V_TRAIL, V_ASL, V_UMIN = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
 # layout of the per-motor accumulator rows (averages over one advance call)
@@ -498,11 +499,33 @@ def rack_force(mech, veh, mechp, vehp):
 
 @jit
 def gear_torque(m, mech, mechp):
-    """Torque the gear of motor m takes from its shaft (paper eq. 7 plus the gear damper), N m."""
+    """Torque the gear of motor m takes from its shaft (paper eq. 7 plus the gear damper), N m; with a
+    backlash the linear torque minus :func:`backlash_correction`."""
     ratio = mechp[P_G] / mechp[P_RP]
     k = mechp[P_K1] if m == 0 else mechp[P_K2]
     c = mechp[P_C1] if m == 0 else mechp[P_C2]
-    return k * (mech[2 * m] - ratio * mech[4]) + c * (mech[2 * m + 1] - ratio * mech[5])
+    linear = k * (mech[2 * m] - ratio * mech[4]) + c * (mech[2 * m + 1] - ratio * mech[5])
+    return linear - backlash_correction(m, mech, mechp)
+
+
+@jit
+def backlash_correction(m, mech, mechp):
+    """What the linear gear model of ``mechanics`` over-counts for motor m's gear with a backlash, N m:
+    inside the dead band |twist| < b the teeth do not touch (no spring, no damper), outside it the spring
+    acts on the twist beyond b: true torque = K (twist - clip(twist, -b, b)) [+ damper when touching] =
+    linear - correction. 0 when the gear has no backlash (then nothing changes)."""
+    b = mechp[P_BL1] if m == 0 else mechp[P_BL2]
+    if b <= 0.0:
+        return 0.0
+    ratio = mechp[P_G] / mechp[P_RP]
+    twist = mech[2 * m] - ratio * mech[4]
+    k = mechp[P_K1] if m == 0 else mechp[P_K2]
+    if twist > b:
+        return k * b
+    if twist < -b:
+        return -k * b
+    c = mechp[P_C1] if m == 0 else mechp[P_C2]
+    return k * twist + c * (mech[2 * m + 1] - ratio * mech[5])
 
 
 @jit
@@ -602,6 +625,15 @@ def advance(
         u0 = te0 - ext[0]
         u1 = te1 - ext[1]
         u2 = rack_force(mech, veh, mechp, vehp)
+        if mechp[P_BL1] > 0.0 or mechp[P_BL2] > 0.0:
+            # backlash: the linear (exact) step over-counts the gear torque inside the dead band; the
+            # correction is held over the substep like the other nonlinear inputs (contact mode
+            # sqrt(K/J) = 447 rad/s: 0.022 rad per 50 us substep)
+            g0 = backlash_correction(0, mech, mechp)
+            g1 = backlash_correction(1, mech, mechp)
+            u0 += g0
+            u1 += g1
+            u2 += (mechp[P_G] / mechp[P_RP]) * (g0 + g1)
         for i in range(N_MECH):
             work[i] = Bd[i, 0] * u0 + Bd[i, 1] * u1 + Bd[i, 2] * u2
             for j in range(N_MECH):

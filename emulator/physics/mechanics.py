@@ -11,6 +11,9 @@ the rack), inputs ``u = [T_e1 - T_ext1, T_e2 - T_ext2, F_nl]`` (N m, N m, N).
   kingpin torque ``T_kp`` gives ``M_eff dV/dt = (G/r_p)(T_g1 + T_g2) - B_eff V - F_nl`` with
   ``M_eff = M_r + 2 J_fw / r_L^2``, ``B_eff = B_r + 2 B_fw / r_L^2``; ``F_nl`` holds the smooth Coulomb
   friction of rack and kingpins and the aligning moment (see ``kernels.rack_force``).
+* a gear backlash (``MechanicsParams.backlash_m1_rad`` / ``backlash_m2_rad``, default none) is not in these
+  matrices: the kernel adds what the linear spring and damper over-count inside the dead band as a held
+  input (``kernels.backlash_correction``).
 
 The gear springs make the system stiff (the light rack between two stiff gears gives an overdamped mode with
 |lambda| ~ 1.2e4 1/s, and the anti-phase rotor mode rings at sqrt(K/J) = 447 rad/s); the exact

@@ -146,6 +146,11 @@ class MechanicsParams:
     c_m1: float = 0.2  #: gear damping of motor 1 at the motor shaft, N m s/rad (chosen: zeta ~ 0.2 of the
     #: anti-phase mode sqrt(K/J) = 447 rad/s; the paper's eq. 7 has none, set 0 to drop it)
     c_m2: float = 0.2  #: gear damping of motor 2, N m s/rad
+    backlash_m1_rad: float = 0.0  #: total backlash of motor 1's reduction gear at the motor shaft, rad
+    #: (default 0: eq. 7 has none. A real figure: 10-20 arcmin at the gear output of a standard worm or
+    #: planetary stage, e.g. 0.2-0.4 deg, times G = 16 at the motor shaft: 0.05-0.1 rad; inside it the
+    #: teeth do not touch, no spring and no damper)
+    backlash_m2_rad: float = 0.0  #: total backlash of motor 2's gear at the motor shaft, rad
     M_r: float = 2.0  #: rack mass, kg (chosen: typical 1.5-3 kg)
     B_r: float = 300.0  #: rack viscous damping, N s/m (chosen)
     F_r: float = 200.0  #: rack Coulomb friction, N (chosen: typical 100-400 N)

@@ -93,6 +93,8 @@ class Plant:
                 mp.K_m2,
                 mp.c_m1,
                 mp.c_m2,
+                0.5 * mp.backlash_m1_rad,
+                0.5 * mp.backlash_m2_rad,
             ],
             dtype=float,
         )
