@@ -35,7 +35,7 @@ END = "<!-- e1-asymmetry-fit:end -->"
 SCENARIO = REPO / "scenarios" / "paper" / "e1_angle_step.toml"
 PARAMETER = "sensors.motor1.current_gain"
 #: the grid of motor 1's gain error, percent
-EPS_GRID_PCT = (-2.0, -1.5, -1.0, -0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0)
+EPS_GRID_PCT = (-1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0)
 PAPER = {  # Table 2: coupling -> (0.1 s peak, steady, 0.5 s peak, steady), A
     "none": (1.85, 0.03, -1.09, 0.15),
     "pid": (1.80, 0.02, -0.95, 0.08),

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """The post-fault surge of e3 and e4 under each fault-semantics option, as a docs/results.md section.
 
-    .venv/bin/python scripts/make_surge_table.py [--seeds 3] [--current-loop-hz HZ] [--out runs/surge]
-                                                 [--workers 2] [--no-doc]
+    .venv/bin/python scripts/make_surge_table.py [--seeds 2] [--duration-s 0.6] [--current-loop-hz HZ]
+                                                 [--out runs/surge] [--workers 2] [--no-doc]
 
 Options, each a scenario key, crossed for every current law below:
 - fault: one open switch (`faults.0.switch = "S3"`, the scenarios' main case) or the whole open leg of
@@ -15,7 +15,8 @@ Options, each a scenario key, crossed for every current law below:
   (`ecu.pi_bandwidth_hz = 10`, the slow PI of the paper's 1-1.4 s settling), the paper-like PI with the
   gate driver's overcurrent trip out of the way (`inverter.overcurrent_trip_a = 1000`: the paper's model
   shows no protection), and SADE-STSMC (the paper's explicit form).
-Isolation is the paper's oracle. Every run also has the seeds' sensor noise and +-3 % motor spread. Runs
+Isolation is the paper's oracle. The runs are cut to `--duration-s` (0.6 s: 0.35-0.45 s after the fault,
+well past the load transfer, which ends 0.05 s after it; the surge and the peak are over by then). Every run also has the seeds' sensor noise and +-3 % motor spread. Runs
 on the campaign runner (offline, N local workers). Writes OUT/surge.json and the section between the
 fault-semantics markers of docs/results.md.
 """
@@ -54,11 +55,11 @@ PAPER_PI_FAULTY_PEAK_A = {"e3": 101.2, "e4": 83.25}
 PAPER_PI_NORMAL_PEAK_A = {"e3": 39.75, "e4": 36.7}
 
 
-def campaign(seeds: list[int], hz: float) -> dict:
+def campaign(seeds: list[int], hz: float, duration_s: float) -> dict:
     parts = []
     for exp, scenario in EXPERIMENTS.items():
         for law, (_, settings) in LAWS.items():
-            fixed = {"isolation": "oracle", **json.loads(json.dumps(settings))}
+            fixed = {"isolation": "oracle", "duration_s": duration_s, **json.loads(json.dumps(settings))}
             if hz:
                 fixed.setdefault("ecu", {})["current_loop_hz"] = hz
             parts.append({"name": f"{exp}-{law}", "base": str(REPO / "scenarios" / "paper" / scenario),
@@ -117,7 +118,8 @@ def _trip_text(out_dir: Path, row: dict[str, str]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--duration-s", type=float, default=0.6, help="run length, s (the scenarios have 2 s)")
     ap.add_argument("--current-loop-hz", type=float, default=0.0, help="ecu.current_loop_hz (0 = scenario's)")
     ap.add_argument("--out", type=Path, default=REPO / "runs" / "surge")
     ap.add_argument("--workers", type=int, default=2)
@@ -127,8 +129,10 @@ def main(argv: list[str] | None = None) -> int:
     seeds = list(range(1, args.seeds + 1))
     started = time.monotonic()
     out_dir = args.out / "campaign"
-    rows = run_campaign(campaign(seeds, args.current_loop_hz), out_dir, args.workers, allow_failed=True)
-    result = {"current_loop_hz": args.current_loop_hz or 1000.0, "seeds": seeds,
+    rows = run_campaign(
+        campaign(seeds, args.current_loop_hz, args.duration_s), out_dir, args.workers, allow_failed=True
+    )
+    result = {"current_loop_hz": args.current_loop_hz or 1000.0, "seeds": seeds, "duration_s": args.duration_s,
               "cells": collect(rows, out_dir), "wall_s": time.monotonic() - started, "commit": git_commit()}  # fmt: skip
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "surge.json").write_text(json.dumps(result, indent=1), encoding="utf-8")
@@ -143,7 +147,8 @@ def section(result: dict, command: str) -> str:
     hz = result["current_loop_hz"]
     lines = [BEGIN, f"## Fault semantics and the post-fault surge ({hz:g} Hz current loop)", "",
              f"- command: `{command}`; commit `{result['commit']}`; {len(result['seeds'])} seeds per cell, "
-             f"{result['wall_s']:.0f} s wall; isolation oracle; each cell mean ± sd over the seeds",
+             f"{result['wall_s']:.0f} s wall; runs of {result['duration_s']:g} s; isolation oracle; each cell mean ± sd "
+             "over the seeds",
              "- `surge_irms` = peak_irms - irms(t0) after the fault (docs/contracts.md); peak_irms = max irms "
              "from t0 on; trips = runs in which a gate driver's overcurrent trip (80 A phase) latched; angle "
              "error = |theta_m2 - motor_angle_ref| at the end (deg, > 10 = steering lost)", "",
