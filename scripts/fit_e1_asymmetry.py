@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     fixed: dict = {"coupling": "none"}
     if args.current_loop_hz:
         fixed["ecu"] = {"current_loop_hz": args.current_loop_hz}
-    started = time.monotonic()
+    started, commit = time.monotonic(), git_commit()  # the code the runs are made with
     rows = run_campaign(
         campaign("e1_fit", seeds, fixed, {PARAMETER: [gain_of(e) for e in EPS_GRID_PCT]}),
         args.out / "fit",
@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         "seeds": seeds,
         "table": table,
         "wall_s": time.monotonic() - started,
-        "commit": git_commit(),
+        "commit": commit,
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "fit.json").write_text(json.dumps(result, indent=1), encoding="utf-8")

@@ -76,7 +76,9 @@ class MotorParams:
     R: float = 0.958  #: stator phase resistance, ohm (paper)
     Ld: float = 3.95e-4  #: d-axis inductance, H (chosen = Lq: surface PM, the paper uses Kt*i and id = 0)
     Lq: float = 3.95e-4  #: q-axis inductance, H (paper)
-    psi_f: float = 0.125  #: PM flux linkage, Wb (chosen: Kt = 1.5 p psi_f = 0.75 N m/A, see module doc)
+    psi_f: float = 0.125  #: PM flux linkage, Wb (chosen: Kt = 1.5 p psi_f = 0.75 N m/A, see module doc;
+    #: a Kt tolerance between the motors is [motor1] psi_f / [motor2] psi_f: `sbw-hil paper`'s seeds draw
+    #: +-3 % on each, chosen as a matched pair from one production lot)
     pole_pairs: int = 4  #: pole pairs (chosen: common for EPS/SBW motors, 53 Hz electrical at 84 rad/s)
     J: float = 1.0e-3  #: rotor inertia, kg m^2 (chosen: order of catalogue servo PMSMs of 20-30 N m peak)
     B: float = 1.0e-3  #: rotor viscous damping, N m s/rad (chosen: 0.08 N m at 84 rad/s, ~1 % of load)
@@ -225,7 +227,8 @@ class SensorParams:
       +-1 %) behind a current-sense amplifier with +-0.2 % gain error (TI INA240 datasheet) gives up to
       about +-1.2 % per phase, uncalibrated; an end-of-line calibration brings it to about +-0.2 %.
     * ``current_offset_a``: zero-current offset. The INA240's input offset of +-25 uV max across a
-      0.5 mOhm shunt is +-50 mA; with the ADC's offset typically +-0.05..0.1 A per phase uncalibrated.
+      0.5 mOhm shunt is +-50 mA (chosen shunt value: 0.5 mOhm keeps the loss at 40 A under 1 W); an ECU
+      measures and subtracts it with the gates off at start-up, so what remains is a fraction of that.
     """
 
     current_shunts: int = 3  #: 2 (ia, ib measured, ic = -ia - ib) or 3
