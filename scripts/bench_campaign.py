@@ -37,12 +37,18 @@ controller = ["pi", "stsmc", "hinf", "sade-stsmc"]
 """
 
 
+#: the campaign process (the Dask client and the local cluster's parent) runs with single-threaded BLAS, as
+#: dask's nanny runs every worker (distributed.nanny.pre-spawn-environ): with 1 worker, a multi-threaded
+#: BLAS in the parent would borrow the second core and flatter the 1-worker time
+SINGLE_THREADED_BLAS = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
 def one_campaign(path: Path, workers: int) -> float:
     with tempfile.TemporaryDirectory() as out:
         cmd = [sys.executable, "-m", "emulator", "campaign", str(path), "--out", out, "--workers", str(workers),
                "--quiet"]  # fmt: skip
         t0 = time.perf_counter()
-        subprocess.run(cmd, cwd=REPO, check=True)
+        subprocess.run(cmd, cwd=REPO, check=True, env={**os.environ, **SINGLE_THREADED_BLAS})
         return time.perf_counter() - t0
 
 
