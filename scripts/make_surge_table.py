@@ -55,10 +55,11 @@ PAPER_PI_FAULTY_PEAK_A = {"e3": 101.2, "e4": 83.25}
 PAPER_PI_NORMAL_PEAK_A = {"e3": 39.75, "e4": 36.7}
 
 
-def campaign(seeds: list[int], hz: float, duration_s: float) -> dict:
+def campaign(seeds: list[int], hz: float, duration_s: float, laws: list[str]) -> dict:
     parts = []
     for exp, scenario in EXPERIMENTS.items():
-        for law, (_, settings) in LAWS.items():
+        for law in laws:
+            settings = LAWS[law][1]
             fixed = {"isolation": "oracle", "duration_s": duration_s, **json.loads(json.dumps(settings))}
             if hz:
                 fixed.setdefault("ecu", {})["current_loop_hz"] = hz
@@ -84,10 +85,10 @@ def final_angle_error_deg(run_dir: Path) -> float:
     return math.degrees(abs(float(tr["m2_theta_m"][-1] - tr["motor_angle_ref"][-1])))
 
 
-def collect(rows: list[dict[str, str]], out_dir: Path) -> list[dict]:
+def collect(rows: list[dict[str, str]], out_dir: Path, laws: list[str]) -> list[dict]:
     cells = []
     for exp in EXPERIMENTS:
-        for law in LAWS:
+        for law in laws:
             for fault in FAULTS:
                 for load in LOADS:
                     mine = [r for r in rows if r["part"] == f"{exp}-{law}" and r["faults.0.switch"] == fault
@@ -124,16 +125,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=REPO / "runs" / "surge")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--no-doc", action="store_true", help="do not touch docs/results.md")
+    ap.add_argument("--laws", default=",".join(LAWS), help=f"comma-separated subset of {', '.join(LAWS)}")
     argv = sys.argv[1:] if argv is None else argv
     args = ap.parse_args(argv)
+    laws = [law.strip() for law in args.laws.split(",") if law.strip()]
+    unknown = [law for law in laws if law not in LAWS]
+    if unknown or not laws:
+        ap.error(f"--laws: unknown {unknown[0] if unknown else 'empty'}; choose from {', '.join(LAWS)}")
     seeds = list(range(1, args.seeds + 1))
     started, commit = time.monotonic(), git_commit()  # the code the runs are made with
     out_dir = args.out / "campaign"
     rows = run_campaign(
-        campaign(seeds, args.current_loop_hz, args.duration_s), out_dir, args.workers, allow_failed=True
+        campaign(seeds, args.current_loop_hz, args.duration_s, laws), out_dir, args.workers, allow_failed=True
     )
     result = {"current_loop_hz": args.current_loop_hz or 1000.0, "seeds": seeds, "duration_s": args.duration_s,
-              "cells": collect(rows, out_dir), "wall_s": time.monotonic() - started, "commit": commit}  # fmt: skip
+              "cells": collect(rows, out_dir, laws), "wall_s": time.monotonic() - started, "commit": commit}  # fmt: skip
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "surge.json").write_text(json.dumps(result, indent=1), encoding="utf-8")
     text = section(result, " ".join(["python scripts/make_surge_table.py", *argv]))
