@@ -77,3 +77,15 @@ def replace_section(doc: Path, begin: str, end: str, text: str) -> None:
     else:
         body = body.rstrip("\n") + "\n\n" + text + "\n"
     doc.write_text(body, encoding="utf-8")
+
+
+def publish(result: dict[str, Any], json_path: Path, text: str, doc_markers: tuple[str, str] | None) -> None:
+    """Write ``result`` as JSON to json_path, print the section ``text`` and, with ``doc_markers``
+    (begin, end), put it into docs/results.md in place of the marked section."""
+    import json
+
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    json_path.write_text(json.dumps(result, indent=1), encoding="utf-8")
+    print(text)
+    if doc_markers is not None:
+        replace_section(REPO / "docs" / "results.md", *doc_markers, text)

@@ -28,7 +28,7 @@ import sys
 import time
 from pathlib import Path
 
-from campaign_tables import REPO, fmt, git_commit, mean_sd, number, replace_section, run_campaign
+from campaign_tables import REPO, fmt, git_commit, mean_sd, number, publish, run_campaign
 
 BEGIN = "<!-- e1-asymmetry-fit:begin -->"
 END = "<!-- e1-asymmetry-fit:end -->"
@@ -127,12 +127,8 @@ def main(argv: list[str] | None = None) -> int:
         "wall_s": time.monotonic() - started,
         "commit": commit,
     }
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "fit.json").write_text(json.dumps(result, indent=1), encoding="utf-8")
     text = section(result, " ".join(["python scripts/fit_e1_asymmetry.py", *argv]))
-    print(text)
-    if not args.no_doc:
-        replace_section(REPO / "docs" / "results.md", BEGIN, END, text)
+    publish(result, args.out / "fit.json", text, None if args.no_doc else (BEGIN, END))
     return 0
 
 

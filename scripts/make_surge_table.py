@@ -30,7 +30,7 @@ import sys
 import time
 from pathlib import Path
 
-from campaign_tables import REPO, fmt, git_commit, number, replace_section, run_campaign
+from campaign_tables import REPO, fmt, git_commit, number, publish, run_campaign
 
 BEGIN = "<!-- fault-semantics-surge:begin -->"
 END = "<!-- fault-semantics-surge:end -->"
@@ -140,12 +140,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     result = {"current_loop_hz": args.current_loop_hz or 1000.0, "seeds": seeds, "duration_s": args.duration_s,
               "cells": collect(rows, out_dir, laws), "wall_s": time.monotonic() - started, "commit": commit}  # fmt: skip
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "surge.json").write_text(json.dumps(result, indent=1), encoding="utf-8")
     text = section(result, " ".join(["python scripts/make_surge_table.py", *argv]))
-    print(text)
-    if not args.no_doc:
-        replace_section(REPO / "docs" / "results.md", BEGIN, END, text)
+    publish(result, args.out / "surge.json", text, None if args.no_doc else (BEGIN, END))
     return 0
 
 
