@@ -61,11 +61,11 @@ def mean_sd(values: list[float]) -> tuple[float, float]:
 
 
 def fmt(values: list[float], digits: int = 2) -> str:
-    """'mean ± sd' of values, or 'n/a' when there are none."""
+    """'mean ± sd' of values ('mean' of one value), or 'n/a' when there are none."""
     if not values:
         return "n/a"
     m, s = mean_sd(values)
-    return f"{m:.{digits}f} ± {s:.{digits}f}"
+    return f"{m:.{digits}f} ± {s:.{digits}f}" if len(values) > 1 else f"{m:.{digits}f}"
 
 
 def replace_section(doc: Path, begin: str, end: str, text: str) -> None:
@@ -89,3 +89,8 @@ def publish(result: dict[str, Any], json_path: Path, text: str, doc_markers: tup
     print(text)
     if doc_markers is not None:
         replace_section(REPO / "docs" / "results.md", *doc_markers, text)
+
+
+def markers(name: str, current_loop_hz: float) -> tuple[str, str]:
+    """The begin / end markers of a script's docs/results.md section at one current-loop rate."""
+    return f"<!-- {name}-{current_loop_hz:g}hz:begin -->", f"<!-- {name}-{current_loop_hz:g}hz:end -->"

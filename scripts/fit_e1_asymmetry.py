@@ -16,7 +16,7 @@ Method: e1 with coupling = none over a grid of eps, every seed (sensor noise and
 `sbw-hil paper`); the fitted eps minimises the sum of the squared relative errors of the four seed means
 against (1.85, 0.03, -1.09, 0.15) A. At that eps the PID and fuzzy-PID couplings are run as predictions.
 Each cell also gets the torque mismatch T_e1 - T_e2 (N m, the trace's electromagnetic torques) with the
-same peak / steady definitions. Writes OUT/fit.json and the section between the e1-asymmetry-fit markers
+same peak / steady definitions. Writes OUT/fit.json and the section between the e1-asymmetry-fit-<rate>hz markers
 of docs/results.md.
 """
 
@@ -28,10 +28,9 @@ import sys
 import time
 from pathlib import Path
 
-from campaign_tables import REPO, fmt, git_commit, mean_sd, number, publish, run_campaign
+from campaign_tables import REPO, fmt, git_commit, markers, mean_sd, number, publish, run_campaign
 
-BEGIN = "<!-- e1-asymmetry-fit:begin -->"
-END = "<!-- e1-asymmetry-fit:end -->"
+SECTION = "e1-asymmetry-fit"  #: docs/results.md holds one section per current-loop rate
 SCENARIO = REPO / "scenarios" / "paper" / "e1_angle_step.toml"
 PARAMETER = "sensors.motor1.current_gain"
 #: the grid of motor 1's gain error, percent
@@ -87,20 +86,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=REPO / "runs" / "e1_fit")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--no-doc", action="store_true", help="do not touch docs/results.md")
+    ap.add_argument(
+        "--grid",
+        default=",".join(f"{e:g}" for e in EPS_GRID_PCT),
+        help="comma-separated gain errors of motor 1, percent (default: %(default)s)",
+    )
     argv = sys.argv[1:] if argv is None else argv
     args = ap.parse_args(argv)
+    try:
+        grid = [float(x) for x in args.grid.split(",")]
+    except ValueError:
+        ap.error(f"--grid: not a comma-separated list of numbers: {args.grid!r}")
     seeds = list(range(1, args.seeds + 1))
     fixed: dict = {"coupling": "none"}
     if args.current_loop_hz:
         fixed["ecu"] = {"current_loop_hz": args.current_loop_hz}
     started, commit = time.monotonic(), git_commit()  # the code the runs are made with
     rows = run_campaign(
-        campaign("e1_fit", seeds, fixed, {PARAMETER: [gain_of(e) for e in EPS_GRID_PCT]}),
+        campaign("e1_fit", seeds, fixed, {PARAMETER: [gain_of(e) for e in grid]}),
         args.out / "fit",
         args.workers,
     )
     scan = []
-    for eps in EPS_GRID_PCT:
+    for eps in grid:
         mine = [r for r in rows if json.loads(r[PARAMETER]) == gain_of(eps)]
         cells = cells_of(mine, args.out / "fit")
         means = [mean_sd(v)[0] for v in cells["current_a"]]
@@ -119,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     result = {
         "parameter": PARAMETER,
         "fitted_eps_pct": best["eps_pct"],
-        "grid_pct": list(EPS_GRID_PCT),
+        "grid_pct": grid,
         "objective_scan": [{"eps_pct": s["eps_pct"], "objective": s["objective"]} for s in scan],
         "current_loop_hz": args.current_loop_hz or 1000.0,
         "seeds": seeds,
@@ -128,7 +136,12 @@ def main(argv: list[str] | None = None) -> int:
         "commit": commit,
     }
     text = section(result, " ".join(["python scripts/fit_e1_asymmetry.py", *argv]))
-    publish(result, args.out / "fit.json", text, None if args.no_doc else (BEGIN, END))
+    publish(
+        result,
+        args.out / "fit.json",
+        text,
+        None if args.no_doc else markers(SECTION, result["current_loop_hz"]),
+    )
     return 0
 
 
@@ -139,7 +152,8 @@ def _within(mean: float, paper: float) -> str:
 def section(result: dict, command: str) -> str:
     eps = result["fitted_eps_pct"]
     hz = result["current_loop_hz"]
-    lines = [BEGIN, f"## Table 2 (e1) with a fitted sensor asymmetry ({hz:g} Hz current loop)", "",
+    begin, end = markers(SECTION, hz)
+    lines = [begin, f"## Table 2 (e1) with a fitted sensor asymmetry ({hz:g} Hz current loop)", "",
              f"- command: `{command}`; commit `{result['commit']}`; {len(result['seeds'])} seeds; "
              f"{result['wall_s']:.0f} s wall",
              f"- fitted parameter (the only one): motor 1's current-sensor gain error eps, "
@@ -169,7 +183,7 @@ def section(result: dict, command: str) -> str:
               "so it cannot give both 0.03 A and 0.15 A (a factor 5 for a factor 2 in current); and the "
               "paper's peaks of opposite sign (+1.85 A at 0.1 s, -1.09 A at 0.5 s) need an asymmetry whose "
               "transient changes sign with the operating point, which a gain error (one sign) is not. "
-              "The peaks here are set by the seeds' +-3 % motor spread as much as by eps.", END]  # fmt: skip
+              "The peaks here are set by the seeds' +-3 % motor spread as much as by eps.", end]  # fmt: skip
     return "\n".join(lines)
 
 

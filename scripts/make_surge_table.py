@@ -18,7 +18,7 @@ Options, each a scenario key, crossed for every current law below:
 Isolation is the paper's oracle. The runs are cut to `--duration-s` (0.6 s: 0.35-0.45 s after the fault,
 well past the load transfer, which ends 0.05 s after it; the surge and the peak are over by then). Every run also has the seeds' sensor noise and +-3 % motor spread. Runs
 on the campaign runner (offline, N local workers). Writes OUT/surge.json and the section between the
-fault-semantics markers of docs/results.md.
+fault-semantics-surge-<rate>hz markers of docs/results.md (one section per current-loop rate).
 """
 
 from __future__ import annotations
@@ -30,10 +30,9 @@ import sys
 import time
 from pathlib import Path
 
-from campaign_tables import REPO, fmt, git_commit, number, publish, run_campaign
+from campaign_tables import REPO, fmt, git_commit, markers, number, publish, run_campaign
 
-BEGIN = "<!-- fault-semantics-surge:begin -->"
-END = "<!-- fault-semantics-surge:end -->"
+SECTION = "fault-semantics-surge"  #: docs/results.md holds one section per current-loop rate
 EXPERIMENTS = {"e3": "e3_fault_early.toml", "e4": "e4_fault_late.toml"}
 #: law name -> (label, scenario settings)
 LAWS: dict[str, tuple[str, dict]] = {
@@ -141,8 +140,26 @@ def main(argv: list[str] | None = None) -> int:
     result = {"current_loop_hz": args.current_loop_hz or 1000.0, "seeds": seeds, "duration_s": args.duration_s,
               "cells": collect(rows, out_dir, laws), "wall_s": time.monotonic() - started, "commit": commit}  # fmt: skip
     text = section(result, " ".join(["python scripts/make_surge_table.py", *argv]))
-    publish(result, args.out / "surge.json", text, None if args.no_doc else (BEGIN, END))
+    publish(
+        result,
+        args.out / "surge.json",
+        text,
+        None if args.no_doc else markers(SECTION, result["current_loop_hz"]),
+    )
     return 0
+
+
+def _anti_windup_effect(noaw: list[float], ours: list[float]) -> str:
+    """One sentence on the healthy motor's peaks of the PI without anti-windup against ours (A)."""
+    if not noaw or not ours:
+        return ""
+    span = f"{min(noaw):.1f}-{max(noaw):.1f} A against {min(ours):.1f}-{max(ours):.1f} A with it"
+    if max(noaw) - max(ours) > 2.0:
+        return (
+            f"Leaving out the PI's anti-windup is what raises the healthy motor's peak: {span}, the level "
+            "of the paper's normal-motor PI peaks (39.75 / 36.7 A)."
+        )
+    return f"Leaving out the PI's anti-windup changes the healthy motor's peak by little: {span}."
 
 
 def _reading(cells: list[dict]) -> str:
@@ -159,17 +176,16 @@ def _reading(cells: list[dict]) -> str:
         "so its current falls, whichever fault (switch or leg) and load semantics; and the gate "
         "driver's trip would stop any phase current above 80 A (an irms above 57 A); it latched in "
         f"{trips} run(s). Where the loads sit hardly matters for the currents, since both motors drive one "
-        "rack through stiff gears and the rack sums the loads (the paper's semantics only end the runs nearer "
-        "the angle reference: see the last column). Leaving out the PI's anti-windup is what raises the healthy motor's peak: "
-        f"{min(noaw, default=0):.1f}-{max(noaw, default=0):.1f} A against {min(ours, default=0):.1f}-"
-        f"{max(ours, default=0):.1f} A with it, the level of the paper's normal-motor PI peaks (39.75 / 36.7 A)"
-        + (f"; steering lost (angle error > 10 deg) with: {', '.join(lost)}." if lost else ".")
+        "rack through stiff gears and the rack sums the loads (the last column gives the angle error of each). "
+        + _anti_windup_effect(noaw, ours)
+        + (f" Steering lost (angle error > 10 deg) with: {', '.join(lost)}." if lost else "")
     )
 
 
 def section(result: dict, command: str) -> str:
     hz = result["current_loop_hz"]
-    lines = [BEGIN, f"## Fault semantics and the post-fault surge ({hz:g} Hz current loop)", "",
+    begin, end = markers(SECTION, hz)
+    lines = [begin, f"## Fault semantics and the post-fault surge ({hz:g} Hz current loop)", "",
              f"- command: `{command}`; commit `{result['commit']}`; {len(result['seeds'])} seeds per cell, "
              f"{result['wall_s']:.0f} s wall; runs of {result['duration_s']:g} s; isolation oracle; each cell mean ± sd "
              "over the seeds",
@@ -202,7 +218,7 @@ def section(result: dict, command: str) -> str:
               "(e3 / e4).", "",
               ("**A combination reaches the paper's 80-100 A PI peaks**: "
                + "; ".join(f"{c['experiment']} {LAWS[c['law']][0]}, {FAULTS[c['fault']]}, {LOADS[c['load']]}" for c in reached))
-              if reached else "**No combination reaches the paper's 80-100 A PI peaks.**", END]  # fmt: skip
+              if reached else "**No combination reaches the paper's 80-100 A PI peaks.**", end]  # fmt: skip
     return "\n".join(lines)
 
 
