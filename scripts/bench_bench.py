@@ -2,10 +2,13 @@
 """Benchmark of the whole bench: offline speed, node start-up, lockstep ticks per wall second, CPU per node.
 
     .venv/bin/python scripts/bench_bench.py [--scenario scenarios/demo.toml] [--repeats 3] [--profile]
+        [--current-loop-hz HZ] [--long-s 10] [--offline-only]
 
 1. offline: simulated seconds per wall second of `sbw-hil offline` as a whole process (start-up included),
    and in steady state: (10 s - 0.01 s) of simulated time over (wall of the 10 s run - wall of the 0.01 s
    run), with the wall of the 0.01 s run (the start-up); targets >= 20x and <= 0.8 s;
+   `--current-loop-hz 20000` runs the two-rate bench (`ecu.current_loop_hz`; target >= 1x, goal 5x),
+   `--long-s 2` a 2 s long run instead of 10 s, `--offline-only` stops after the offline figures;
    then the start-up of each node process (`sbw-hil node NAME --announce-ready`: process start to
    `ready`, imports, DBC, logic and the open bus included; target <= 0.8 s);
 2. lockstep on python-can's virtual bus (every node a thread of one process): ticks per wall second of
@@ -32,16 +35,17 @@ LOCKSTEP_TARGETS = {"virtual": 1000, "local": 5000}  # ticks per wall s in the t
 sys.path.insert(0, str(REPO))
 
 
-def offline_speed(scenario: Path, repeats: int) -> tuple[float, float]:
+def offline_speed(scenario: Path, repeats: int, overrides: tuple[str, ...] = ()) -> tuple[float, float]:
     from emulator import scenario as scenario_mod
 
     duration = scenario_mod.load(scenario).duration_s
-    wall = offline_wall(scenario, duration, repeats)
+    wall = offline_wall(scenario, duration, repeats, overrides)
     return duration / wall, wall
 
 
-def offline_wall(scenario: Path, duration_s: float, repeats: int) -> float:
-    """Median wall time of `sbw-hil offline SCENARIO --set duration_s=D` as a whole process."""
+def offline_wall(scenario: Path, duration_s: float, repeats: int, overrides: tuple[str, ...] = ()) -> float:
+    """Median wall time of `sbw-hil offline SCENARIO --set duration_s=D [--set OVERRIDE...]` as a whole
+    process."""
     walls = []
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as out:
@@ -59,6 +63,7 @@ def offline_wall(scenario: Path, duration_s: float, repeats: int) -> float:
                     "--no-figures",
                     "--set",
                     f"duration_s={duration_s}",
+                    *(arg for item in overrides for arg in ("--set", item)),
                 ],
                 check=True,
                 cwd=REPO,
@@ -105,21 +110,31 @@ def main() -> int:
     parser.add_argument("--scenario", type=Path, default=REPO / "scenarios" / "demo.toml")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--profile", action="store_true")
+    parser.add_argument("--current-loop-hz", type=float, help="offline runs on the two-rate bench at this rate")
+    parser.add_argument("--long-s", type=float, default=10.0, help="simulated s of the long offline run")
+    parser.add_argument("--offline-only", action="store_true", help="only the offline figures")
     args = parser.parse_args()
 
-    speed, wall = offline_speed(args.scenario, args.repeats)
+    overrides = () if args.current_loop_hz is None else (f"ecu.current_loop_hz={args.current_loop_hz:g}",)
+    label = "" if not overrides else f" [{overrides[0]}]"
+    speed, wall = offline_speed(args.scenario, args.repeats, overrides)
     print(
-        f"offline (whole process): {speed:.2f} simulated s per wall s ({wall:.2f} s wall, median of {args.repeats})"
+        f"offline{label} (whole process): {speed:.2f} simulated s per wall s ({wall:.2f} s wall, "
+        f"median of {args.repeats})"
     )
+    long_s = args.long_s
     short, long = (
-        offline_wall(args.scenario, 0.01, args.repeats),
-        offline_wall(args.scenario, 10.0, args.repeats),
+        offline_wall(args.scenario, 0.01, args.repeats, overrides),
+        offline_wall(args.scenario, long_s, args.repeats, overrides),
     )
-    steady = (10.0 - 0.01) / (long - short)
+    steady = (long_s - 0.01) / (long - short)
     print(
-        f"offline steady state: {steady:.2f} simulated s per wall s ((10 - 0.01) s / ({long:.2f} - {short:.2f}) s "
-        f"wall; target >= 20); 0.01 s scenario {short:.2f} s wall (target <= 0.8 s); medians of {args.repeats}"
+        f"offline{label} steady state: {steady:.2f} simulated s per wall s (({long_s:g} - 0.01) s / "
+        f"({long:.2f} - {short:.2f}) s wall; target >= {1 if overrides else 20}); 0.01 s scenario "
+        f"{short:.2f} s wall (target <= 0.8 s); medians of {args.repeats}"
     )
+    if args.offline_only:
+        return 0
     startup = {
         name: node_startup(args.scenario, name, args.repeats)
         for name in ("recorder", "ecu1", "supervisor", "injector", "plant")
