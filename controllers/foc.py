@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from controllers.current_loops.base import CurrentLoop
 from controllers.current_loops.factory import make_current_loop
@@ -76,9 +77,9 @@ class FocConfig:
     stsmc_discretisation: str = "explicit"
 
 
-@dataclass(frozen=True)
-class FocOutput:
-    """Duties (0..1), the commanded dq voltages (V) and the measured dq currents (A) of this tick."""
+class FocOutput(NamedTuple):
+    """Duties (0..1), the commanded dq voltages (V) and the measured dq currents (A) of this tick (a
+    tuple: one is made per current sample, 20,000 a second per ECU at a 20 kHz current loop)."""
 
     duty_a: float
     duty_b: float
@@ -109,6 +110,11 @@ class FocCurrentControl:
         self.d_loop = d_loop if d_loop is not None else mk("d")
         self.q_loop = q_loop if q_loop is not None else mk("q")
         self.vdc_v = config.vdc_v
+        # per-sample constants, computed once with the same expressions as before (bit-identical)
+        m = config.motor
+        self._ff = (m.lq_h, m.ld_h, m.psi_f_wb) if config.decoupling else None
+        self._v_max = config.modulation_limit * config.vdc_v * INV_SQRT3
+        self._advance = (config.angle_advance_ticks, config.tick_s)
 
     def reset(self) -> None:
         self.d_loop.reset()
@@ -125,22 +131,23 @@ class FocCurrentControl:
         id_ref: float = 0.0,
     ) -> FocOutput:
         """Currents (A), electrical angle (rad) and speed (rad/s) sampled at tick k -> duties for tick k+1."""
-        cfg = self.config
-        m = cfg.motor
         i_alpha = TWO_THIRDS * (ia - 0.5 * (ib + ic))
         i_beta = INV_SQRT3 * (ib - ic)
         c, s = math.cos(theta_e), math.sin(theta_e)
         i_d = i_alpha * c + i_beta * s
         i_q = -i_alpha * s + i_beta * c
-        if cfg.decoupling:
-            vd_ff = -omega_e * m.lq_h * i_q
-            vq_ff = omega_e * (m.ld_h * i_d + m.psi_f_wb)
+        ff = self._ff
+        if ff is not None:
+            lq_h, ld_h, psi_f_wb = ff
+            vd_ff = -omega_e * lq_h * i_q
+            vq_ff = omega_e * (ld_h * i_d + psi_f_wb)
         else:
             vd_ff = vq_ff = 0.0
-        v_max = cfg.modulation_limit * self.vdc_v * INV_SQRT3
+        v_max = self._v_max
         vd = self.d_loop.step(id_ref, i_d, vd_ff, v_max)
         vq = self.q_loop.step(iq_ref, i_q, vq_ff, math.sqrt(max(v_max * v_max - vd * vd, 1e-12)))
-        theta = theta_e + cfg.angle_advance_ticks * omega_e * cfg.tick_s
+        advance_ticks, tick_s = self._advance
+        theta = theta_e + advance_ticks * omega_e * tick_s
         c, s = math.cos(theta), math.sin(theta)
         v_alpha = vd * c - vq * s
         v_beta = vd * s + vq * c

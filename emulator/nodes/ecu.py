@@ -62,6 +62,10 @@ class EcuLogic(NodeLogic):
         self.peer = other_motor(index)
         self.name = f"ecu{index}"
         self.sense_name = f"PLANT_M{index}_Sense"
+        self.duty_name = f"ECU{index}_Duty"
+        duty_bits = proto.spec(self.duty_name).tick_bits or 32
+        #: the duty frame's Tick as a mask (`tick_field`, once per io period); 0: a full-width field
+        self._duty_tick_mask = (1 << duty_bits) - 1 if duty_bits < 32 else 0
         self.peer_name = f"ECU{self.peer}_Status"
         self.inputs = {self.sense_name: 0, "SUP_MotorCmd": -1, self.peer_name: -1}
         self.trigger = self.sense_name
@@ -234,11 +238,11 @@ class EcuLogic(NodeLogic):
 
     def _duty_frame(self, tag: int, duties, gates_on: bool) -> Outgoing:
         """ECUx_Duty tagged `tag` (the CAN tick on the single-rate bench, else the io period index)."""
-        duty_name = f"ECU{self.index}_Duty"
+        duty_name = self.duty_name
         return self.encode(
             duty_name,
             {
-                "Tick": tick_field(self.proto, duty_name, tag),
+                "Tick": tag & self._duty_tick_mask if self._duty_tick_mask else tick_field(self.proto, duty_name, tag),
                 "DutyA": duties[0],
                 "DutyB": duties[1],
                 "DutyC": duties[2],

@@ -71,7 +71,9 @@ class PlantLogic(NodeLogic):
         self.io_s = scenario.io_s
         #: io periods without a fresh duty frame before the gate watchdog trips (WATCHDOG_TICKS CAN ticks)
         self.watchdog_periods = WATCHDOG_TICKS * self.io_per_tick
-        self._row_sums: dict[str, float] = {}
+        #: sums over the io periods of the tick of the plant's step averages (two-rate bench)
+        self._row_sums = plant.new_step_average_sums()
+        self._average_columns = plant.step_average_columns()
         self.plant = plant
         self.steering = steering
         self.load = load
@@ -107,6 +109,13 @@ class PlantLogic(NodeLogic):
             + ["steer_rate"]
         )
         self.trace = TraceWriter(trace_path, extra)
+        self._sense_names = {m: f"PLANT_M{m}_Sense" for m in (1, 2)}
+        bits = {proto.spec(name).tick_bits for name in self._sense_names.values()}
+        if len(bits) != 1 or not 0 < next(iter(bits)) < 32:
+            raise ValueError(f"PLANT_Mx_Sense: expected one narrow Tick width, the DBC says {sorted(bits)}")
+        #: `tick_field` of a sense frame's Tick as a mask (it runs twice per io period)
+        self._sense_tick_mask = (1 << bits.pop()) - 1
+        self._trip_limit_a = plant.params.inverter.overcurrent_trip_a
 
     # ------------------------------------------------------------------ inputs of tick k-1
     def _consume_duty(self, m: int, tag: int, realtime: bool, period_s: float | None = None) -> None:
@@ -202,13 +211,13 @@ class PlantLogic(NodeLogic):
     def _sense_frames(self, samples: dict, tag: int) -> list[Outgoing]:
         p = self.plant
         out = []
+        tick = tag & self._sense_tick_mask
         for m, s in samples.items():
-            name = f"PLANT_M{m}_Sense"
             out.append(
                 self.encode(
-                    name,
+                    self._sense_names[m],
                     {
-                        "Tick": tick_field(self.proto, name, tag),
+                        "Tick": tick,
                         "Ia": s.ia,
                         "Ib": s.ib,
                         "Ic": s.ic,
@@ -261,21 +270,19 @@ class PlantLogic(NodeLogic):
         self._note_trips(k)
         sums = self._row_sums
         if sub == 0:
-            sums.clear()
-        for m in (1, 2):
-            avg = p.last_step_averages(m)
-            pre = self._prefix[m]
-            for key in ("vd", "vq", "va", "vb", "vc", "torque", "gear_torque"):
-                sums[pre + key] = sums.get(pre + key, 0.0) + avg[key]
+            sums.fill(0.0)
+        p.add_step_averages(sums)
         if sub == self.io_per_tick - 1:
             row = self.pending_row
             n = float(self.io_per_tick)
+            col = self._average_columns
             for m in (1, 2):
                 pre = self._prefix[m]
+                motor_sums = sums[m - 1].tolist()  # Python floats: the trace formats floats
                 for key in ("vd", "vq", "va", "vb", "vc"):
-                    row[pre + key] = sums[pre + key] / n
-                row[pre + "torque_avg"] = sums[pre + "torque"] / n
-                row[pre + "gear_torque_avg"] = sums[pre + "gear_torque"] / n
+                    row[pre + key] = motor_sums[col[key]] / n
+                row[pre + "torque_avg"] = motor_sums[col["torque"]] / n
+                row[pre + "gear_torque_avg"] = motor_sums[col["gear_torque"]] / n
             self.ticks_done = k + 1
 
     def _apply_gate_arms(self, k: int) -> None:
@@ -311,10 +318,12 @@ class PlantLogic(NodeLogic):
         self.ticks_done = k + 1
 
     def _note_trips(self, k: int) -> None:
+        if len(self.overcurrent_trips) == 2:  # both noted already (this runs once per io period)
+            return
         for m in (1, 2):
             tripped = (
                 self.plant.overcurrent_trip(m) is not None
-                or self.plant.peak_phase_current(m) > self.plant.params.inverter.overcurrent_trip_a
+                or self.plant.peak_phase_current(m) > self._trip_limit_a
             )
             if tripped and not any(t["motor"] == m for t in self.overcurrent_trips):
                 self.overcurrent_trips.append(

@@ -360,6 +360,29 @@ class Plant:
             "gear_torque": float(row[k.A_GEAR]),
         }
 
+    def step_average_columns(self) -> dict[str, int]:
+        """Column of each `last_step_averages` key in the (2, n) arrays `add_step_averages` sums into."""
+        k = self._k
+        return {
+            "vd": k.A_VD,
+            "vq": k.A_VQ,
+            "va": k.A_VA,
+            "vb": k.A_VB,
+            "vc": k.A_VC,
+            "torque": k.A_TORQUE,
+            "gear_torque": k.A_GEAR,
+        }
+
+    def new_step_average_sums(self) -> np.ndarray:
+        """A zeroed (2 motors, n) float array for `add_step_averages`."""
+        return np.zeros_like(self._acc)
+
+    def add_step_averages(self, sums: np.ndarray) -> None:
+        """Add the averages of the last step (both motors, every `last_step_averages` column) to `sums` in
+        place: one array add per step instead of 14 dict updates (the same float64 additions in the same
+        order, so the sums are bit-identical to adding `last_step_averages` values one by one)."""
+        np.add(sums, self._acc, out=sums)
+
     def sense(self, motor: int) -> MotorSample:
         """Sensor sample of motor 1|2 at the present state (shunts, encoder, speed)."""
         i = self._motor_index(motor)

@@ -144,7 +144,7 @@ class Receiver:
             except SignalRangeError:
                 self.counts.out_of_range += 1
                 usable, values = False, None
-        self.counts.by_status[status.value] += 1
+        self.counts.by_status[status._value_] += 1  # _value_: `.value` is a Python-level property
         if self.checker:
             self.counts.lost_frames = self.checker.lost_frames
         state = self.machine.update(status)
@@ -166,7 +166,7 @@ class Receiver:
         self._touch(now_s)
         if self._frames_since_poll == 0:
             status = self.checker.no_new_data() if self.checker else P01Status.NONEWDATA
-            self.counts.by_status[status.value] += 1
+            self.counts.by_status[status._value_] += 1
             self.machine.update(status)
         self._frames_since_poll = 0
         if self.timed_out(now_s) and not self._timeout_reported:
