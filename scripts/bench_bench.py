@@ -110,7 +110,9 @@ def main() -> int:
     parser.add_argument("--scenario", type=Path, default=REPO / "scenarios" / "demo.toml")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--profile", action="store_true")
-    parser.add_argument("--current-loop-hz", type=float, help="offline runs on the two-rate bench at this rate")
+    parser.add_argument(
+        "--current-loop-hz", type=float, help="offline runs on the two-rate bench at this rate"
+    )
     parser.add_argument("--long-s", type=float, default=10.0, help="simulated s of the long offline run")
     parser.add_argument("--offline-only", action="store_true", help="only the offline figures")
     args = parser.parse_args()

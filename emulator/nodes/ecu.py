@@ -242,7 +242,9 @@ class EcuLogic(NodeLogic):
         return self.encode(
             duty_name,
             {
-                "Tick": tag & self._duty_tick_mask if self._duty_tick_mask else tick_field(self.proto, duty_name, tag),
+                "Tick": tag & self._duty_tick_mask
+                if self._duty_tick_mask
+                else tick_field(self.proto, duty_name, tag),
                 "DutyA": duties[0],
                 "DutyB": duties[1],
                 "DutyC": duties[2],
