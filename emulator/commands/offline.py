@@ -22,6 +22,9 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Exit status as for `sbw-hil run`: 0 complete, 1 incomplete (divergence), 130/143 after a signal."""
+    from emulator.nodes.canlog import skip_mf4_support
+
+    skip_mf4_support(())  # offline writes can.log only: no asammdf/pandas import (about 1 s of start-up)
     from emulator.runner.interrupt import catch_signals
     from emulator.runner.offline import OfflineBench
     from emulator.runner.records import offline_records
