@@ -282,15 +282,17 @@ class Plant:
         return "plant state", math.nan, None  # pragma: no cover - advance said non-finite
 
     def _beyond_bounds(self, bounds: DivergenceBounds) -> tuple[str, float, float] | None:
+        elec = self._elec.tolist()  # Python floats: the same comparisons without numpy scalars (every step)
+        mech = self._mech.tolist()
         for i in (0, 1):
-            amplitude = math.hypot(self._elec[i, 0], self._elec[i, 1])
+            amplitude = math.hypot(elec[i][0], elec[i][1])
             if amplitude > bounds.max_phase_current_a:
                 return f"m{i + 1}_current_amplitude", amplitude, bounds.max_phase_current_a
-            speed = float(self._mech[2 * i + 1])
+            speed = mech[2 * i + 1]
             if abs(speed) > bounds.max_motor_speed_rad_s:
                 return f"m{i + 1}_omega_m", speed, bounds.max_motor_speed_rad_s
-        if abs(self._mech[4]) > bounds.max_rack_travel_m:
-            return "rack_x", float(self._mech[4]), bounds.max_rack_travel_m
+        if abs(mech[4]) > bounds.max_rack_travel_m:
+            return "rack_x", mech[4], bounds.max_rack_travel_m
         return None
 
     def overcurrent_trip(self, motor: int) -> float | None:
@@ -311,9 +313,10 @@ class Plant:
     def phase_currents(self, motor: int) -> tuple[float, float, float]:
         """True (ia, ib, ic) of motor 1|2 (inverse Park, amplitude-invariant), A."""
         i = self._motor_index(motor)
-        theta_e = self.params.motor(motor).pole_pairs * self._mech[2 * i]
+        # Python floats, not numpy scalars: the same IEEE operations at a tenth of the cost (per io sample)
+        theta_e = self.params.motor(motor).pole_pairs * float(self._mech[2 * i])
         c, s = math.cos(theta_e), math.sin(theta_e)
-        i_d, i_q = self._elec[i]
+        i_d, i_q = self._elec[i].tolist()
         alpha = c * i_d - s * i_q
         beta = s * i_d + c * i_q
         half, root = 0.5 * alpha, 0.5 * math.sqrt(3.0) * beta
@@ -387,7 +390,8 @@ class Plant:
         """Sensor sample of motor 1|2 at the present state (shunts, encoder, speed)."""
         i = self._motor_index(motor)
         ia, ib, ic = self.phase_currents(motor)
-        sample = self._sensors[i].sample(ia, ib, ic, self._mech[2 * i], self._mech[2 * i + 1])
+        theta_m, omega_m = float(self._mech[2 * i]), float(self._mech[2 * i + 1])  # floats: see phase_currents
+        sample = self._sensors[i].sample(ia, ib, ic, theta_m, omega_m)
         self._last_sample[i] = sample
         return sample
 
