@@ -110,13 +110,17 @@ def last_line_complete(path: Path) -> bool:
 def can_log_problems(path: Path, max_lines: int = 2_000_000) -> list[str]:
     """What is wrong with a can.log: missing, a cut last line, lines that are no candump -L frame
     (python-can's `CanutilsLogReader` reads each line; it skips comments and blank lines, so they count too)."""
-    from can.io.canutils import CanutilsLogReader
-
     if not path.is_file():
         return ["can.log is missing"]
+    from emulator.nodes.canlog import count_strict_candump
+
     problems = []
     if not last_line_complete(path):
         problems.append("can.log's last line is cut (no newline)")
+    elif count_strict_candump(path) is not None:  # every line one frame: python-can's verdict, known
+        return problems
+    from can.io.canutils import CanutilsLogReader
+
     bad, first_bad, total = 0, None, 0
     reader = CanutilsLogReader(io.StringIO(""))  # fed one line at a time: a bad line is counted, not fatal
     with open(path, "rb") as fh:

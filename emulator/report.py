@@ -132,21 +132,29 @@ def _bus_lines(run_dir: Path) -> list[str]:
     from collections import Counter
 
     from emulator.errors import UsageError
-    from emulator.nodes.canlog import read_log
+    from emulator.nodes.canlog import count_strict_candump, read_log
     from emulator.protocol import Protocol
 
     path = run_dir / "can.log"
     if not path.exists():
         return ["(no can.log)"]
     proto = Protocol.load()
+
+    def message(frame_id: int) -> str:
+        return proto.name_of(frame_id) if proto.knows(frame_id) else f"0x{frame_id:X}"
+
     counts: Counter = Counter()
     note = ""
-    try:
-        for frame in read_log(path):
-            name = proto.name_of(frame.frame_id) if proto.knows(frame.frame_id) else f"0x{frame.frame_id:X}"
-            counts[(frame.channel, name)] += 1
-    except (UsageError, ValueError) as exc:  # e.g. a run cut off in the middle of a line
-        note = f"(can.log read up to a bad line: {exc})"
+    strict = count_strict_candump(path)  # what python-can would read, without its per-line cost
+    if strict is not None:
+        for (channel, frame_id), n in strict.items():
+            counts[(channel, message(frame_id))] += n
+    else:
+        try:
+            for frame in read_log(path):
+                counts[(frame.channel, message(frame.frame_id))] += 1
+        except (UsageError, ValueError) as exc:  # e.g. a run cut off in the middle of a line
+            note = f"(can.log read up to a bad line: {exc})"
     lines = ["| bus | message | frames |", "|---|---|---|"]
     lines += [f"| {channel} | {name} | {n} |" for (channel, name), n in sorted(counts.items(), key=str)]
     return lines + ([note] if note else [])

@@ -22,7 +22,9 @@ FD flag and `.txt` is a printout: those are refused with one line.
 
 from __future__ import annotations
 
+import re
 import time
+from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -191,6 +193,37 @@ class LoggedFrame:
     bitrate_switch: bool
     is_error: bool
     is_remote: bool
+
+
+#: one can.log line in the strict form this bench writes (candump -L data frame, classical `ID#HEX` or FD
+#: `ID##<flags>HEX`, upper-case hex, an ID below the error flag, a printable channel): python-can's
+#: `CanutilsLogReader` reads every such line as exactly one frame of that channel and ID, so a file made
+#: only of them needs no per-line parse; any other line is left to python-can to judge
+_STRICT_CANDUMP_LINE = re.compile(
+    rb"\(\d+\.\d+\) ([\x21-\x7e]+) ([0-9A-F]{3}|[01][0-9A-F]{7})#(?:#[0-9])?(?:[0-9A-F]{2})*\n"
+)
+
+
+def count_strict_candump(path: str | Path) -> Counter[tuple[str, int]] | None:
+    """Frames per (channel as `read_log` names it, frame ID) of a can.log whose every line has the strict
+    form above, or None as soon as one line has not (the caller then reads it with python-can).
+
+    Why: python-can's reader costs 12 us a line and the per-line check of a run's can.log 43 us; the
+    two-rate bench writes 86,000 lines per simulated second (20 kHz io frames), so reading its can.log
+    back after the run cost more than the run. A regular-expression match is about 1 us a line."""
+    counts: Counter[tuple[bytes, bytes]] = Counter()
+    match = _STRICT_CANDUMP_LINE.fullmatch
+    with open(path, "rb") as fh:
+        for line in fh:
+            found = match(line)
+            if found is None:
+                return None
+            counts[found.group(1, 2)] += 1
+    out: Counter[tuple[str, int]] = Counter()
+    for (channel, frame_id), n in counts.items():
+        name = channel.decode("ascii")
+        out[(str(int(name)) if name.isdigit() else name, int(frame_id, 16))] += n  # python-can: "01" -> 1
+    return out
 
 
 def read_log(path: str | Path) -> Iterator[LoggedFrame]:

@@ -390,7 +390,10 @@ class Plant:
         """Sensor sample of motor 1|2 at the present state (shunts, encoder, speed)."""
         i = self._motor_index(motor)
         ia, ib, ic = self.phase_currents(motor)
-        theta_m, omega_m = float(self._mech[2 * i]), float(self._mech[2 * i + 1])  # floats: see phase_currents
+        theta_m, omega_m = (
+            float(self._mech[2 * i]),
+            float(self._mech[2 * i + 1]),
+        )  # floats: see phase_currents
         sample = self._sensors[i].sample(ia, ib, ic, theta_m, omega_m)
         self._last_sample[i] = sample
         return sample

@@ -175,7 +175,7 @@ class OfflineBench:
         from emulator.runner.realtime import paused_gc
 
         try:
-            with paused_gc():
+            with paused_gc(collect=False):  # a short run is mostly start-up: no collection first
                 return self._run(progress, interrupt)
         finally:
             self.plant.close()

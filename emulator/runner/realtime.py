@@ -65,10 +65,13 @@ def apply_realtime_hygiene(priority: int, cpus: Iterable[int] | None = None) -> 
 
 
 @contextlib.contextmanager
-def paused_gc() -> Iterator[None]:
-    """The cyclic GC frozen and off inside, restored (and one collection run) after."""
+def paused_gc(collect: bool = True) -> Iterator[None]:
+    """The cyclic GC frozen and off inside, restored (and one collection run) after. `collect` False skips
+    the collection before the freeze (about 0.12 s after the imports: what a short offline run saves; the
+    garbage of the set-up then stays frozen, a few MB)."""
     was_enabled = gc.isenabled()
-    gc.collect()
+    if collect:
+        gc.collect()
     gc.freeze()
     gc.disable()
     try:
