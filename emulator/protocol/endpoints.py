@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from emulator.protocol.codec import FastCodec
 from emulator.protocol.e2e import (
@@ -75,9 +76,9 @@ class Sender:
         return data
 
 
-@dataclass(frozen=True, slots=True)
-class RxResult:
-    """Outcome of one received frame."""
+class RxResult(NamedTuple):
+    """Outcome of one received frame (a tuple: one is made per received frame, and a frozen dataclass's
+    `__init__` cost a third of the receive)."""
 
     status: P01Status
     state: E2EState
@@ -130,11 +131,13 @@ class Receiver:
     def receive(self, data: bytes | bytearray, now_s: float, crc_ok: bool | None = None) -> RxResult:
         """Check and decode one frame (raises only `FrameLengthError` for a payload of the wrong length).
         `crc_ok`: the P01 CRC result if the caller checked it already (`NodeLogic.receive` does, once)."""
-        self._touch(now_s)
+        if self._first_call_s is None:  # `_touch`, inlined: this runs per frame
+            self._first_call_s = now_s
         values: dict | None
         values = self.codec.decode(data)  # FrameLengthError propagates: the frame is not this message
         self._frames_since_poll += 1
-        status = self.checker.check(data, crc_ok) if self.checker else P01Status.OK
+        checker = self.checker
+        status = checker.check(data, crc_ok) if checker is not None else P01Status.OK
         usable = status is P01Status.OK or status is P01Status.OKSOMELOST or status is P01Status.INITIAL
         if status is P01Status.WRONGCRC:
             values = None
@@ -144,9 +147,10 @@ class Receiver:
             except SignalRangeError:
                 self.counts.out_of_range += 1
                 usable, values = False, None
-        self.counts.by_status[status._value_] += 1  # _value_: `.value` is a Python-level property
-        if self.checker:
-            self.counts.lost_frames = self.checker.lost_frames
+        counts = self.counts
+        counts.by_status[status._value_] += 1  # _value_: `.value` is a Python-level property
+        if checker is not None:
+            counts.lost_frames = checker.lost_frames
         state = self.machine.update(status)
         if usable:
             self.last_signals = values
