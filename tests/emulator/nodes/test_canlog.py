@@ -68,3 +68,49 @@ def test_a_cut_off_log_is_one_usage_error(tmp_path):
         list(read_log(path))
     with pytest.raises(UsageError, match="no log file"):
         list(read_log(tmp_path / "missing.log"))
+
+
+STRICT_LINES = [
+    b"(1700000000.000000) offline 0A0#0000000000\n",
+    b"(1700000000.001000) offline 060##1000102030405060708090A0B0C0D0E0F\n",
+    b"(1700000000.002000) 01 1FFFFFFF#\n",  # an extended ID, no data, a numeric channel ("01" -> "1")
+    b"(1700000000.003000) vcan0 123##0AB\n",
+]
+
+
+def test_the_strict_scan_counts_what_python_can_reads(tmp_path):
+    """count_strict_candump: the same (channel, ID) counts as python-can's reader for a file of strict
+    lines, so the after-run check and the report may skip python-can's per-line parse."""
+    from collections import Counter
+
+    from emulator.nodes.canlog import count_strict_candump
+
+    path = tmp_path / "can.log"
+    path.write_bytes(b"".join(STRICT_LINES * 3))
+    expected = Counter((f.channel, f.frame_id) for f in read_log(path))
+    assert count_strict_candump(path) == expected
+    assert expected[("1", 0x1FFFFFFF)] == 3
+
+
+@pytest.mark.parametrize(
+    "line",
+    [
+        b"(1700000000.000000) offline 0A0#R\n",  # a remote frame: python-can decides
+        b"(1700000000.000000) offline 0a0#00\n",  # lower-case hex
+        b"(1700000000.000000) offline 0A0#000\n",  # half a byte
+        b"(1700000000.000000) offline 20000000#00\n",  # the error flag
+        b"(1700000000.000000) offline 0A0#00 R\n",  # python-can's direction flag
+        b"# a comment\n",
+        b"\n",
+        b"(1700000000.000000) offline 0A0#00",  # a cut last line
+    ],
+)
+def test_any_other_line_leaves_the_verdict_to_python_can(tmp_path, line):
+    from emulator.nodes.canlog import count_strict_candump
+    from emulator.outcome import can_log_problems
+
+    path = tmp_path / "can.log"
+    path.write_bytes(STRICT_LINES[0] + line)
+    assert count_strict_candump(path) is None
+    if line.strip() in (b"", b"# a comment"):
+        assert "lines are not candump -L frames" in can_log_problems(path)[0]

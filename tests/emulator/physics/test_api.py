@@ -197,3 +197,21 @@ def test_double_lane_change_driver_stays_in_the_iso_lanes():
     for lane in range(3):
         assert worst[lane] < halves[lane] - 0.5 * vp.width_m
     assert peak_y > 3.2
+
+
+def test_step_average_sums_equal_the_per_key_sums_bit_for_bit():
+    """add_step_averages (one array add per step, the two-rate plant's tick averages) gives the same
+    floats as adding last_step_averages value by value."""
+    plant = Plant(PlantParams())
+    columns = plant.step_average_columns()
+    sums = plant.new_step_average_sums()
+    by_key = {(m, key): 0.0 for m in (1, 2) for key in columns}
+    for s in range(20):
+        duties = (0.5 + 0.01 * s, 0.45, 0.5)
+        plant.step(duties, True, GOOD, True, 0.3, -0.2, 5e-5)
+        plant.add_step_averages(sums)
+        for m in (1, 2):
+            for key, value in plant.last_step_averages(m).items():
+                by_key[(m, key)] += value
+    assert {(m, key): sums[m - 1, col] for m in (1, 2) for key, col in columns.items()} == by_key
+    assert any(v != 0.0 for v in by_key.values())
