@@ -471,6 +471,8 @@ class Plant:
     # ------------------------------------------------------------------ helpers
     @staticmethod
     def _motor_index(motor: int) -> int:
+        if motor.__class__ is int and 0 < motor < 3:  # the common case first (about ten calls per io period)
+            return motor - 1
         if motor not in (1, 2) or isinstance(motor, bool):
             raise ValueError(f"motor must be 1 or 2, got {motor!r}")
         return motor - 1
