@@ -79,16 +79,21 @@ def replace_section(doc: Path, begin: str, end: str, text: str) -> None:
     doc.write_text(body, encoding="utf-8")
 
 
-def publish(result: dict[str, Any], json_path: Path, text: str, doc_markers: tuple[str, str] | None) -> None:
-    """Write ``result`` as JSON to json_path, print the section ``text`` and, with ``doc_markers``
-    (begin, end), put it into docs/results.md in place of the marked section."""
+def publish(result: dict[str, Any], json_path: Path, text: str, section: str | None) -> None:
+    """Write ``result`` as JSON to json_path, print the section ``text`` and, unless ``section`` is None,
+    put it into docs/results.md in place of that section at the result's current-loop rate."""
     import json
 
     json_path.parent.mkdir(parents=True, exist_ok=True)
     json_path.write_text(json.dumps(result, indent=1), encoding="utf-8")
     print(text)
-    if doc_markers is not None:
-        replace_section(REPO / "docs" / "results.md", *doc_markers, text)
+    if section is not None:
+        replace_section(REPO / "docs" / "results.md", *markers(section, result["current_loop_hz"]), text)
+
+
+def command_line(script: str, argv: list[str]) -> str:
+    """How the script was called, for the section's "command" line."""
+    return " ".join(["python", f"scripts/{Path(script).name}", *argv])
 
 
 def markers(name: str, current_loop_hz: float) -> tuple[str, str]:

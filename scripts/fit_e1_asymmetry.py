@@ -28,7 +28,17 @@ import sys
 import time
 from pathlib import Path
 
-from campaign_tables import REPO, fmt, git_commit, markers, mean_sd, number, publish, run_campaign
+from campaign_tables import (
+    REPO,
+    command_line,
+    fmt,
+    git_commit,
+    markers,
+    mean_sd,
+    number,
+    publish,
+    run_campaign,
+)
 
 SECTION = "e1-asymmetry-fit"  #: docs/results.md holds one section per current-loop rate
 SCENARIO = REPO / "scenarios" / "paper" / "e1_angle_step.toml"
@@ -135,13 +145,8 @@ def main(argv: list[str] | None = None) -> int:
         "wall_s": time.monotonic() - started,
         "commit": commit,
     }
-    text = section(result, " ".join(["python scripts/fit_e1_asymmetry.py", *argv]))
-    publish(
-        result,
-        args.out / "fit.json",
-        text,
-        None if args.no_doc else markers(SECTION, result["current_loop_hz"]),
-    )
+    text = section(result, command_line(__file__, argv))
+    publish(result, args.out / "fit.json", text, None if args.no_doc else SECTION)
     return 0
 
 

@@ -30,7 +30,7 @@ import sys
 import time
 from pathlib import Path
 
-from campaign_tables import REPO, fmt, git_commit, markers, number, publish, run_campaign
+from campaign_tables import REPO, command_line, fmt, git_commit, markers, number, publish, run_campaign
 
 SECTION = "fault-semantics-surge"  #: docs/results.md holds one section per current-loop rate
 EXPERIMENTS = {"e3": "e3_fault_early.toml", "e4": "e4_fault_late.toml"}
@@ -139,13 +139,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     result = {"current_loop_hz": args.current_loop_hz or 1000.0, "seeds": seeds, "duration_s": args.duration_s,
               "cells": collect(rows, out_dir, laws), "wall_s": time.monotonic() - started, "commit": commit}  # fmt: skip
-    text = section(result, " ".join(["python scripts/make_surge_table.py", *argv]))
-    publish(
-        result,
-        args.out / "surge.json",
-        text,
-        None if args.no_doc else markers(SECTION, result["current_loop_hz"]),
-    )
+    text = section(result, command_line(__file__, argv))
+    publish(result, args.out / "surge.json", text, None if args.no_doc else SECTION)
     return 0
 
 
