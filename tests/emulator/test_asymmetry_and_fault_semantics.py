@@ -121,6 +121,11 @@ def test_a_pi_without_anti_windup_runs_past_the_voltage_limit():
     assert PiGains.design(nominal.axis("q"), 1e-3, 2 * math.pi * 10.0).kp_v_per_a < gains.kp_v_per_a
 
 
+def test_a_negative_backlash_is_one_clear_error():
+    with pytest.raises(UsageError, match="mechanics.backlash_m2_rad must be a finite non-negative number"):
+        _validate(mechanics={"backlash_m2_rad": -0.01})
+
+
 def test_backlash_is_a_dead_band_in_the_gear_torque():
     mp = MechanicsParams(backlash_m1_rad=0.02)
     plant = Plant(PlantParams(mechanics=mp))
