@@ -150,6 +150,15 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _peak_spread(cells: dict) -> str:
+    """How much the non-synchronous peaks vary from seed to seed (the +-3 % motor spread and the noise)."""
+    spreads = [mean_sd([v for v in cells["current_a"][i] if v is not None])[1] for i in (0, 2)]
+    return (
+        f"Seed-to-seed spread of the non-synchronous peaks: {spreads[0]:.2f} A (0.1 s) and {spreads[1]:.2f} A "
+        "(0.5 s), from the seeds' +-3 % motor spread and sensor noise."
+    )
+
+
 def _within(mean: float, paper: float) -> str:
     return "yes" if abs(mean - paper) <= 0.2 * abs(paper) else "no"
 
@@ -188,7 +197,7 @@ def section(result: dict, command: str) -> str:
               "so it cannot give both 0.03 A and 0.15 A (a factor 5 for a factor 2 in current); and the "
               "paper's peaks of opposite sign (+1.85 A at 0.1 s, -1.09 A at 0.5 s) need an asymmetry whose "
               "transient changes sign with the operating point, which a gain error (one sign) is not. "
-              "The peaks here are set by the seeds' +-3 % motor spread as much as by eps.", end]  # fmt: skip
+              + _peak_spread(result["table"]["none"]), end]  # fmt: skip
     return "\n".join(lines)
 
 
