@@ -115,16 +115,6 @@ def load_scenario(path: str, overrides: list[str], clock: str | None = None) -> 
     return scenario_mod.load(path, overrides)
 
 
-def require_single_rate(scen: scenario_mod.Scenario, command: str) -> None:
-    """The bus runners (`run`, `node`) run the single-rate bench only in this build (docs/design.md, "Two
-    rates"): a two-rate scenario is refused with one line instead of being run at the wrong rate."""
-    if scen.io_per_tick > 1:
-        raise UsageError(
-            f"{command}: ecu.current_loop_hz = {scen.ecu.current_loop_hz:g} Hz (two rates) runs only with "
-            f"`sbw-hil offline` in this build; on a bus use --set ecu.current_loop_hz={1 / scen.tick_s:g}"
-        )
-
-
 #: what a run writes into its directory; --force removes these (and nothing else) before a new run
 RUN_FILES = (
     "scenario.toml",

@@ -18,7 +18,6 @@ from emulator.commands._common import (
     bus_layout,
     load_scenario,
     log_paths,
-    require_single_rate,
 )
 from emulator.errors import UsageError
 from emulator.protocol.bench import HELLO_OF, NODE_NAMES
@@ -198,7 +197,6 @@ def run(args) -> int:
     from emulator.runner.buslayout import BusLayout
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
-    require_single_rate(scen, "node")
     spec, io_spec = bus_layout(args)
     layout = BusLayout(spec, io_spec)
     out = Path(args.out)

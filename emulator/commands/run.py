@@ -12,7 +12,6 @@ from emulator.commands._common import (
     load_scenario,
     log_paths,
     outcome_of,
-    require_single_rate,
     run_dir_for,
     warn_events_after_end,
 )
@@ -38,7 +37,6 @@ def run(args) -> int:
     from emulator.runner.interrupt import catch_signals
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
-    require_single_rate(scen, "run")
     spec, io_spec = bus_layout(args)
     log_paths(args, Path("."))  # a bad --log ends here, before the run directory is made
     warn_events_after_end(scen)

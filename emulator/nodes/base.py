@@ -125,6 +125,10 @@ class NodeLogic(ABC):
             for name in self.inputs
         }
         self.last_tick_seen = -1
+        #: two-rate bench: the io input whose arrival starts an io period (offset 0: the ECU's sense
+        #: frame), and the newest io period index it has brought; None / -1 when there is none
+        self.io_trigger = next((n for n in sorted(self.io_inputs) if self.inputs.get(n) == 0), None)
+        self.last_io_seen = -1
         self._senders: dict = {}
 
     # ----------------------------------------------------------------- reception (any thread of the host)
@@ -154,8 +158,11 @@ class NodeLogic(ABC):
         if tick_bits and crc_ok:  # a frame whose CRC fails carries no trustworthy tick: deliver it at once
             raw = (int.from_bytes(data, "little") >> tick_start) & tick_mask
             tick = raw if tick_bits >= 32 else unwrap_tick(raw, now_tick * tags_per_tick, tick_bits)
-        if tick is not None and tick > self.last_tick_seen and name == self.trigger:
-            self.last_tick_seen = tick
+        if tick is not None:
+            if name == self.trigger and tick > self.last_tick_seen:
+                self.last_tick_seen = tick
+            elif name == self.io_trigger and tick > self.last_io_seen:
+                self.last_io_seen = tick
         self.pending[name].append(Pending(tick, data, crc_ok))
         # an absent input becomes present again in take(), at a tick fixed by the frame's own tag, never
         # here: when a frame *arrives* depends on scheduling, and lockstep must not
@@ -177,7 +184,10 @@ class NodeLogic(ABC):
                 out.append(queue.popleft())
             return out
         state = self.input_state[name]
-        due = k + offset - (RETURN_DELAY_TICKS if state.absent else 0)
+        if state.absent:  # the delay is physical time: RETURN_DELAY_TICKS CAN ticks also for an io input
+            due = k + offset - RETURN_DELAY_TICKS * (self.io_per_tick if name in self.io_inputs else 1)
+        else:
+            due = k + offset
         while queue and (queue[0].tick is None or queue[0].tick <= due):
             out.append(queue.popleft())
         if out:
@@ -226,6 +236,19 @@ class NodeLogic(ABC):
             due = k + offset
             if due < 0:
                 continue
+            if not any(p.tick is not None and p.tick >= due for p in self.pending[name]):
+                missing.append(name)
+        return missing
+
+    def missing_io_inputs(self, j: int) -> list[str]:
+        """Io inputs io period j still waits for in lockstep (two-rate bench): the frame tagged j + offset
+        (or a later one: a frame lost on the way is then held, not waited for) has not arrived."""
+        missing = []
+        for name in self.io_inputs:
+            offset = self.inputs[name]
+            if offset is None or j + offset < 0 or self.input_state[name].absent:
+                continue
+            due = j + offset
             if not any(p.tick is not None and p.tick >= due for p in self.pending[name]):
                 missing.append(name)
         return missing

@@ -42,6 +42,14 @@ class ClockStats(HostStats):
     loop_wall_s: float = 0.0  # wall time from tick 0 to the last tick (handshake excluded), s
     deadline_misses: int | None = None
     lateness_us: list[float] = field(default_factory=list)
+    #: two-rate bench: the io rate asked for (`ecu.current_loop_hz`), the io periods run, and in realtime
+    #: each io period's lateness (us) against its deadline t0 + j / current_loop_hz
+    current_loop_hz: float | None = None
+    io_periods: int = 0
+    io_deadline_misses: int | None = None
+    io_lateness_us: list[float] = field(default_factory=list)
+    realtime: bool = False
+    tick_s: float = 1e-3
 
     def as_dict(self) -> dict:
         out = super().as_dict()
@@ -51,12 +59,35 @@ class ClockStats(HostStats):
             deadline_misses=self.deadline_misses,
             tick_lateness_us=self.lateness_summary(),
         )
+        if self.current_loop_hz is not None:
+            out["io_link"] = self.io_link()
         return out
 
-    def lateness_summary(self) -> dict | None:
-        if not self.lateness_us:
+    def io_link(self) -> dict:
+        """The io rate asked for and the one actually run: in lockstep the simulated rate (exact by
+        construction: every io period is run, waiting for its inputs) and the wall-time speed; in realtime
+        io periods per second of wall time, the io deadline misses (lateness >= one io period) and the
+        lateness summary."""
+        simulated_s = self.ticks * self.tick_s
+        out: dict = {
+            "current_loop_hz_asked": self.current_loop_hz,
+            "io_periods": self.io_periods,
+            "clock": "realtime" if self.realtime else "lockstep",
+        }
+        if self.realtime:
+            out["current_loop_hz_run"] = self.io_periods / self.loop_wall_s if self.loop_wall_s > 0 else None
+            out["io_deadline_misses"] = self.io_deadline_misses
+            out["io_lateness_us"] = self.lateness_summary(self.io_lateness_us)
+        else:
+            out["current_loop_hz_run"] = self.io_periods / simulated_s if simulated_s > 0 else None
+            out["realtime_factor"] = simulated_s / self.loop_wall_s if self.loop_wall_s > 0 else None
+        return out
+
+    def lateness_summary(self, values: list[float] | None = None) -> dict | None:
+        values = self.lateness_us if values is None else values
+        if not values:
             return None
-        arr = np.asarray(self.lateness_us)
+        arr = np.asarray(values)
         return {
             "p50": float(np.percentile(arr, 50)),
             "p99": float(np.percentile(arr, 99)),
@@ -98,7 +129,12 @@ class PlantHost(NodeHost):
         self.tick_s = tick_s
         self.expected_hellos = set(expected_hellos)
         self.handshake_timeout_s = handshake_timeout_s
-        self.stats = ClockStats()
+        self.io_per_tick = getattr(logic, "io_per_tick", 1)
+        self.io_s = tick_s / self.io_per_tick
+        self._t0 = 0.0
+        self.stats = ClockStats(realtime=realtime, tick_s=tick_s)
+        if self.io_per_tick > 1:
+            self.stats.current_loop_hz = self.io_per_tick / tick_s
         self._hello_ids = {self.proto.frame_id(name): name for name in expected_hellos}
         self.hellos_seen: set[str] = set()
         self.progress_out = progress_out
@@ -186,7 +222,49 @@ class PlantHost(NodeHost):
             outgoing += self._guard(self.logic.heartbeat, k) or []
         self.send(outgoing)
         if k < self.n_ticks:
-            self._guard(self.logic.advance, k)
+            if self.io_per_tick > 1:
+                self._io_periods(k)
+            else:
+                self._guard(self.logic.advance, k)
+
+    def _io_periods(self, k: int) -> None:
+        """The N io periods of tick k on the two-rate bench, in the offline runner's order: the sense
+        frames of j (those of j = k N went out with the tick's frames), then, in lockstep, the wait for
+        the duty frames tagged j-1 (with the timeout; a later frame means a lost one: held, not waited
+        for); in realtime the deadline t0 + j / current_loop_hz; then the integration of [t_j, t_j+1)."""
+        logic = self.logic
+        first = k * self.io_per_tick
+        for j in range(first, first + self.io_per_tick):
+            if j > first:
+                if self.realtime:
+                    self._note_io_lateness(self._await_deadline(self._t0 + j * self.io_s))
+                self.send(self._guard(logic.io_sample, j) or [])
+            if not self.realtime:
+                self._await_io_inputs(j)
+            self._guard(logic.io_advance, j, self.realtime)
+            self.stats.io_periods += 1
+            if logic.end_reason is not None:
+                return
+
+    def _await_io_inputs(self, j: int) -> None:
+        missing = self.logic.missing_io_inputs(j)
+        if not missing:
+            return
+        started = time.monotonic()
+        recv = self.bus.recv
+        while True:
+            self._dispatch(recv(timeout=0.01))
+            missing = self.logic.missing_io_inputs(j)
+            if not missing:
+                return
+            if time.monotonic() - started >= self.lockstep_timeout_s:
+                self.logic.note_timeout(missing)
+                return
+
+    def _note_io_lateness(self, lateness_s: float) -> None:
+        self.stats.io_lateness_us.append(lateness_s * 1e6)
+        if lateness_s >= self.io_s:
+            self.stats.io_deadline_misses = (self.stats.io_deadline_misses or 0) + 1
 
     def _run_lockstep(self) -> None:
         for k in range(self.n_ticks + 1):
@@ -204,28 +282,36 @@ class PlantHost(NodeHost):
                 self._dispatch(self.bus.recv(timeout=0.01))
             self._tick(k)
 
+    def _await_deadline(self, deadline: float) -> float:
+        """Realtime: take what has arrived, sleep for more while `deadline` (perf_counter s) is ahead,
+        then poll; returns the lateness (s) at which the wait ended."""
+        recv = self.bus.recv
+        while True:
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0:
+                msg = recv(timeout=0)
+                if msg is None:
+                    break
+            else:
+                wait = remaining - SPIN_BEFORE_DEADLINE_S
+                msg = recv(timeout=wait if wait > 0 else 0)
+                if msg is None:
+                    continue
+            self._dispatch(msg)
+        return time.perf_counter() - deadline
+
     def _run_realtime(self) -> None:
         self.stats.deadline_misses = 0
-        t0 = time.perf_counter() + 0.01
+        if self.io_per_tick > 1:
+            self.stats.io_deadline_misses = 0
+        self._t0 = t0 = time.perf_counter() + 0.01
         for k in range(self.n_ticks + 1):
             if self._ended():
                 break
-            deadline = t0 + k * self.tick_s
-            recv = self.bus.recv
-            while True:  # take what has arrived; sleep for more while the deadline is ahead, then poll
-                remaining = deadline - time.perf_counter()
-                if remaining <= 0:
-                    msg = recv(timeout=0)
-                    if msg is None:
-                        break
-                else:
-                    wait = remaining - SPIN_BEFORE_DEADLINE_S
-                    msg = recv(timeout=wait if wait > 0 else 0)
-                    if msg is None:
-                        continue
-                self._dispatch(msg)
-            lateness = time.perf_counter() - deadline
+            lateness = self._await_deadline(t0 + k * self.tick_s)
             self.stats.lateness_us.append(lateness * 1e6)
             if lateness >= self.tick_s:
                 self.stats.deadline_misses += 1
+            if self.io_per_tick > 1 and k < self.n_ticks:
+                self._note_io_lateness(lateness)
             self._tick(k)

@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from emulator.nodes.base import NodeLogic, Outgoing
-from emulator.protocol import Protocol
+from emulator.protocol import Protocol, ProtocolError
 from emulator.protocol.bench import (
     BENCH_RUNNING,
     BENCH_STOPPING,
@@ -56,6 +56,7 @@ class HostStats:
             "ticks_run": self.ticks_run,
             "cpu_s": self.cpu_s,
             "wall_s": self.end_wall - self.start_wall,
+            **self.extra,
         }
 
 
@@ -153,32 +154,49 @@ class NodeHost:
             self.bench_state = BENCH_STOPPING
 
     # ------------------------------------------------------------------ the loop
-    def run(self) -> HostStats:
-        from emulator.protocol import ProtocolError
+    def _dispatch_frame(self, msg, now_tick: int) -> None:
+        """One received frame: the bench clock to the host, everything else to the logic."""
+        if msg is None or msg.is_error_frame or msg.is_remote_frame:
+            return
+        if self._tick_decoder.matches(msg.arbitration_id, msg.is_extended_id):
+            try:
+                self._on_bench_tick(bytes(msg.data))
+            except ProtocolError:
+                self.logic.rx.bad_payload += 1
+        elif msg.is_extended_id:
+            self.logic.rx.unknown_id += 1
+        else:
+            self._guard(self.logic.receive, msg.arbitration_id, bytes(msg.data), now_tick)
 
+    def _running(self) -> bool:
+        """Not stopped, not at the bench's end, not killed; a frozen host sleeps here until it thaws."""
+        while self.frozen_until and not self.stop_event.is_set():
+            remaining = self.frozen_until - time.monotonic()
+            if remaining <= 0:
+                self.frozen_until = 0.0
+                break
+            time.sleep(min(remaining, 0.05))
+        return not self.stop_event.is_set() and self.bench_state != BENCH_STOPPING and not self.killed
+
+    def run(self) -> HostStats:
         self.stats.start_wall = time.time()
         cpu0 = time.thread_time()
+        try:
+            if self.logic.io_trigger is not None:
+                self._run_io()
+            else:
+                self._run_ticks()
+        finally:
+            self.stats.cpu_s = time.thread_time() - cpu0
+            self.stats.end_wall = time.time()
+        return self.stats
+
+    def _run_ticks(self) -> None:
         k = 0
         wait_started: float | None = None
         logic = self.logic
-        while not self.stop_event.is_set() and self.bench_state != BENCH_STOPPING and not self.killed:
-            if self.frozen_until:
-                remaining = self.frozen_until - time.monotonic()
-                if remaining > 0:
-                    time.sleep(min(remaining, 0.05))
-                    continue
-                self.frozen_until = 0.0
-            msg = self.bus.recv(timeout=self.poll_s)
-            if msg is not None and not msg.is_error_frame and not msg.is_remote_frame:
-                if self._tick_decoder.matches(msg.arbitration_id, msg.is_extended_id):
-                    try:
-                        self._on_bench_tick(bytes(msg.data))
-                    except ProtocolError:
-                        logic.rx.bad_payload += 1
-                elif msg.is_extended_id:
-                    logic.rx.unknown_id += 1
-                else:
-                    self._guard(logic.receive, msg.arbitration_id, bytes(msg.data), k)
+        while self._running():
+            self._dispatch_frame(self.bus.recv(timeout=self.poll_s), k)
             if logic.trigger is None or logic.last_tick_seen < k:
                 continue
             if self.realtime:
@@ -198,6 +216,42 @@ class NodeHost:
                 self.send(outgoing)
             self.stats.ticks_run += 1
             k += 1
-        self.stats.cpu_s = time.thread_time() - cpu0
-        self.stats.end_wall = time.time()
-        return self.stats
+
+    def _run_io(self) -> None:
+        """A node stepped per io period (the two-rate ECU, docs/design.md "Two rates"): io period j runs
+        once its io trigger tagged j (or later: a lost one is held) has arrived; at the first io period of
+        tick k (j = k N) lockstep also waits, with the timeout, for the CAN-cycle inputs of tick k, exactly
+        as a single-rate node waits per tick. Realtime: at once, on the newest io trigger frame (io periods
+        passed over are counted in `io_periods_skipped`)."""
+        logic = self.logic
+        n_io = logic.io_per_tick
+        j = 0
+        skipped = 0
+        wait_started: float | None = None
+        recv = self.bus.recv
+        while self._running():
+            self._dispatch_frame(recv(timeout=self.poll_s), j // n_io)
+            while logic.last_io_seen >= j:
+                if self.realtime:
+                    skipped += logic.last_io_seen - j
+                    j = logic.last_io_seen
+                k, sub = divmod(j, n_io)
+                if sub == 0 and not self.realtime:
+                    missing = logic.missing_inputs(k)
+                    if missing:
+                        now = time.monotonic()
+                        if wait_started is None:
+                            wait_started = now
+                        if now - wait_started < self.lockstep_timeout_s:
+                            break  # receive more, then look again
+                        logic.note_timeout(missing)
+                    wait_started = None
+                outgoing = self._guard(logic.io_step, j, self.realtime)
+                if outgoing:
+                    self.send(outgoing)
+                if sub == 0:
+                    self.stats.ticks_run += 1
+                j += 1
+        self.stats.extra["io_periods_run"] = j - skipped
+        if self.realtime:
+            self.stats.extra["io_periods_skipped"] = skipped
