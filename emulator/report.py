@@ -117,6 +117,8 @@ def _node_lines(nodes: list[dict]) -> list[str]:
             f"{n.get('handler_errors', 0)} |"
         )
     for n in nodes:
+        if n["name"] == "plant" and isinstance(n.get("io_link"), dict):
+            lines += ["", _io_link_line(n["io_link"])]
         if n["name"] == "plant" and isinstance(n.get("tick_lateness_us"), dict):
             lat = n["tick_lateness_us"]
             lines += [
@@ -125,6 +127,23 @@ def _node_lines(nodes: list[dict]) -> list[str]:
                 f"tick lateness p50 {_fmt(lat.get('p50'))} us, p99 {_fmt(lat.get('p99'))} us, max {_fmt(lat.get('max'))} us.",
             ]
     return lines
+
+
+def _io_link_line(link: dict) -> str:
+    """The io rate of a two-rate run: the one actually run first, then the one asked for."""
+    asked, run = link.get("current_loop_hz_asked"), link.get("current_loop_hz_run")
+    ran = f"{run:.0f} Hz" if isinstance(run, (int, float)) else "n/a"
+    if link.get("clock") == "realtime":
+        late = link.get("io_lateness_us") or {}
+        return (
+            f"Io link (current loop) run at {ran} of wall time (asked {asked:g} Hz): {link.get('io_periods')} "
+            f"io periods, {link.get('io_deadline_misses')} io deadline misses, io lateness p50 "
+            f"{_fmt(late.get('p50'))} us, p99 {_fmt(late.get('p99'))} us, max {_fmt(late.get('max'))} us."
+        )
+    return (
+        f"Io link (current loop) run at {ran} of simulated time (asked {asked:g} Hz, lockstep: every io "
+        f"period run): {link.get('io_periods')} io periods, {_fmt(link.get('realtime_factor'))}x real time."
+    )
 
 
 def _bus_lines(run_dir: Path) -> list[str]:

@@ -129,6 +129,7 @@ class NodeLogic(ABC):
         #: frame), and the newest io period index it has brought; None / -1 when there is none
         self.io_trigger = next((n for n in sorted(self.io_inputs) if self.inputs.get(n) == 0), None)
         self.last_io_seen = -1
+        self._last_io_tag: dict[str, int] = {}
         self._senders: dict = {}
 
     # ----------------------------------------------------------------- reception (any thread of the host)
@@ -158,6 +159,16 @@ class NodeLogic(ABC):
         if tick_bits and crc_ok:  # a frame whose CRC fails carries no trustworthy tick: deliver it at once
             raw = (int.from_bytes(data, "little") >> tick_start) & tick_mask
             tick = raw if tick_bits >= 32 else unwrap_tick(raw, now_tick * tags_per_tick, tick_bits)
+            if tags_per_tick > 1:
+                self._last_io_tag[name] = tick
+        elif tick_bits and tags_per_tick > 1:
+            # an io frame whose CRC fails is due as the sender's next frame (its predecessor's tag + 1):
+            # io frames are pipelined (the next one may arrive before its receiver's io period), so "at once"
+            # would depend on scheduling; each sender's frames arrive in order, so this does not
+            tick = self._last_io_tag.get(name, -1) + 1
+            self._last_io_tag[name] = tick
+            self.pending[name].append(Pending(tick, data, crc_ok))
+            return
         if tick is not None:
             if name == self.trigger and tick > self.last_tick_seen:
                 self.last_tick_seen = tick

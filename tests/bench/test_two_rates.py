@@ -114,12 +114,103 @@ def test_dropped_duty_frames_are_held_counted_and_trip_the_watchdog(tmp_path):
     assert all(math.isfinite(v) for v in trace["m2_iq"])
 
 
-def test_bus_runs_refuse_two_rates_with_one_line(tmp_path, capsys):
-    args = ["run", DEMO, "--bus", "virtual:two-rate", "--out", str(tmp_path / "r")]
-    code = main([*args, "--set", "ecu.current_loop_hz=20000"])
-    assert code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "offline" in err[0]
+HANDSHAKE_IDS = {0x0A0, 0x701, 0x702, 0x703, 0x705}  # repeated while a bus bench starts: timing-dependent
+
+
+def lockstep(out, bus: str, scenario: str, *sets: str) -> int:
+    args = ["run", scenario, "--bus", bus, "--out", str(out), "--no-figures", "--quiet"]
+    for item in sets:
+        args += ["--set", item]
+    return main(args)
+
+
+def _per_id(run_dir) -> dict[int, list[bytes]]:
+    """Every message's payloads in can.log, in order (the global interleaving of two senders on a bus
+    depends on scheduling; each sender's order does not)."""
+    out: dict[int, list[bytes]] = {}
+    for _, frame_id, data in _frames(run_dir):
+        if frame_id not in HANDSHAKE_IDS:
+            out.setdefault(frame_id, []).append(data)
+    return out
+
+
+def _nodes(run_dir) -> dict:
+    return {n["name"]: n for n in json.loads((run_dir / "nodes.json").read_text())}
+
+
+@pytest.mark.parametrize("bus", ["virtual:two-rate-lockstep", "local:two-rate-lockstep"])
+def test_two_rate_lockstep_equals_offline_byte_for_byte(e3_20khz, tmp_path, bus):
+    out = tmp_path / "run"
+    assert lockstep(out, bus, E3, "controller=pi", "duration_s=0.08", "ecu.current_loop_hz=20000") == 0
+    assert (out / "trace.csv").read_bytes() == (e3_20khz / "trace.csv").read_bytes()
+    assert _per_id(out) == _per_id(e3_20khz)
+    nodes = _nodes(out)
+    for name in ("ecu1", "ecu2", "supervisor", "plant"):
+        assert nodes[name]["late_or_missing"] == {}, name  # every io period waited for, never timed out
+    assert nodes["ecu1"]["io_periods_run"] == 1600
+    link = nodes["plant"]["io_link"]
+    assert link["io_periods"] == 1600 and link["current_loop_hz_run"] == pytest.approx(20000)
+    assert link["clock"] == "lockstep" and link["realtime_factor"] > 0
+    report = (out / "report.md").read_text()
+    assert "20000 Hz" in report
+
+
+IO_FRAME_FAULTS = (
+    'faults=[{t = 0.03, kind = "frame_drop", message = "ECU2_Duty", duration_s = 0.0},'
+    ' {t = 0.035, kind = "frame_corrupt", message = "ECU1_Duty", duration_s = 0.0},'
+    ' {t = 0.04, kind = "frame_drop", message = "PLANT_M1_Sense", duration_s = 0.0}]'
+)
+
+
+def test_io_frame_faults_in_lockstep_equal_offline(tmp_path):
+    """A dropped duty frame, a corrupted one and a dropped sense frame (one each, through the injector's
+    gateway on a bus): held and counted, the run equal to offline's."""
+    sets = ("controller=pi", "duration_s=0.05", "ecu.current_loop_hz=20000", IO_FRAME_FAULTS)
+    assert offline(tmp_path / "off", E3, *sets) == 0
+    assert lockstep(tmp_path / "lock", "virtual:two-rate-faults", E3, *sets) == 0
+    off, lock = tmp_path / "off", tmp_path / "lock"
+    assert (lock / "trace.csv").read_bytes() == (off / "trace.csv").read_bytes()
+    nodes = _nodes(lock)
+    assert nodes["gateway"]["dropped"] == 2 and nodes["gateway"]["corrupted"] == 1
+    assert nodes["ecu1"]["sensor_holds"] == 1 and nodes["ecu2"]["sensor_holds"] == 0
+    assert nodes["plant"]["e2e"]["ECU1_Duty"]["WRONGCRC"] == 1
+    assert nodes["plant"]["late_or_missing"] == {}  # a later frame came: the lost one was held, not awaited
+    assert nodes["plant"]["e2e"] == _nodes(off)["plant"]["e2e"]
+
+
+def test_a_duty_gap_on_the_bus_trips_the_watchdog_in_physical_time_without_a_hang(tmp_path):
+    gap = 'faults=[{t = 0.03, kind = "frame_drop", message = "ECU2_Duty", duration_s = 0.005}]'
+    sets = ("controller=pi", "duration_s=0.05", "ecu.current_loop_hz=20000", "bench.lockstep_timeout_s=0.25")
+    assert lockstep(tmp_path, "virtual:two-rate-gap", E3, *sets, gap) == 0
+    nodes = _nodes(tmp_path)
+    plant = nodes["plant"]
+    assert plant["watchdog_trips"] == {"1": 0, "2": 1}
+    assert plant["late_or_missing"] == {"ECU2_Duty": 2}  # waited twice, then not waited for (absent)
+    assert nodes["gateway"]["dropped"] == 101  # [0.03 s, 0.035 s] inclusive of 20 kHz duty frames
+    assert plant["io_link"]["io_periods"] == 1000
+    trace = read_trace(tmp_path / "trace.csv")
+    assert len(trace["t"]) == 50 and all(math.isfinite(v) for v in trace["m2_iq"])
+
+
+def test_a_killed_ecu_does_not_stall_the_two_rate_bench(tmp_path):
+    kill = 'faults=[{t = 0.02, kind = "node_kill", node = "ecu2"}]'
+    sets = ("controller=pi", "duration_s=0.05", "ecu.current_loop_hz=20000", "bench.lockstep_timeout_s=0.25")
+    assert lockstep(tmp_path, "virtual:two-rate-kill", E3, *sets, kill) == 0
+    nodes = _nodes(tmp_path)
+    assert nodes["ecu2"]["killed_on_purpose"] is True
+    plant = nodes["plant"]
+    assert plant["watchdog_trips"] == {"1": 0, "2": 1}
+    assert plant["late_or_missing"]["ECU2_Duty"] == 2  # then absent: not waited for any more
+    assert plant["io_link"]["io_periods"] == 1000
+    assert nodes["ecu1"]["io_periods_run"] == 1000
+
+
+def test_the_sbw_bench_fixture_runs_a_two_rate_scenario(sbw_bench):
+    run = sbw_bench(E3, set=["controller=pi", "duration_s=0.03", "ecu.current_loop_hz=20000"]).run()
+    assert run.node("plant")["io_link"]["io_periods"] == 600
+    duties = run.signal("ECU1_Duty", "Tick")
+    assert len(duties) == 600 and [int(v) for _, v in duties[:3]] == [0, 1, 2]
+    assert len(run.trace["t"]) == 30
 
 
 @pytest.mark.parametrize("hz", ["1500", "-1000", "1e7"])
