@@ -130,15 +130,28 @@ def _node_lines(nodes: list[dict]) -> list[str]:
 
 
 def _io_link_line(link: dict) -> str:
-    """The io rate of a two-rate run: the one actually run first, then the one asked for."""
-    asked, run = link.get("current_loop_hz_asked"), link.get("current_loop_hz_run")
+    """The io rate of a two-rate run: the one actually run first, then the one asked for (and, in
+    realtime, the one the start-up calibration chose)."""
+    configured = link.get("current_loop_hz")
+    asked = link.get("current_loop_hz_asked", configured)
+    chosen = link.get("current_loop_hz_chosen")
+    run = link.get("current_loop_hz_run")
     ran = f"{run:.0f} Hz" if isinstance(run, (int, float)) else "n/a"
+    calibration = (
+        f" The start-up calibration chose {chosen:g} Hz of the {asked:g} Hz asked "
+        f"({_fmt(link.get('calibration_us_per_io_period'))} us per io period of the bench's logics)."
+        if chosen is not None
+        else ""
+    )
+    if "io_periods" not in link:  # the calibration chose the CAN rate: the single-rate bench ran
+        return f"Io link (current loop): the single-rate bench ran at the CAN rate.{calibration}"
     if link.get("clock") == "realtime":
         late = link.get("io_lateness_us") or {}
         return (
-            f"Io link (current loop) run at {ran} of wall time (asked {asked:g} Hz): {link.get('io_periods')} "
-            f"io periods, {link.get('io_deadline_misses')} io deadline misses, io lateness p50 "
-            f"{_fmt(late.get('p50'))} us, p99 {_fmt(late.get('p99'))} us, max {_fmt(late.get('max'))} us."
+            f"Io link (current loop) run at {ran} of wall time ({configured:g} Hz scheduled): "
+            f"{link.get('io_periods')} io periods, {link.get('io_deadline_misses')} io deadline misses, io "
+            f"lateness p50 {_fmt(late.get('p50'))} us, p99 {_fmt(late.get('p99'))} us, max "
+            f"{_fmt(late.get('max'))} us.{calibration}"
         )
     return (
         f"Io link (current loop) run at {ran} of simulated time (asked {asked:g} Hz, lockstep: every io "

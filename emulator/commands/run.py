@@ -38,6 +38,9 @@ def run(args) -> int:
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec, io_spec = bus_layout(args)
+    io_rate = None
+    if scen.clock == "realtime" and scen.io_per_tick > 1:
+        scen, io_rate = _realtime_io_rate(args, scen)
     log_paths(args, Path("."))  # a bad --log ends here, before the run directory is made
     warn_events_after_end(scen)
     out = run_dir_for(args, scen)
@@ -63,6 +66,25 @@ def run(args) -> int:
             failed = RunOutcome.incomplete(str(exc), 2)
             finish_run(out, [], failed, figures=False, quiet=True, announce=False)
             raise
+        if io_rate is not None:
+            for record in records:
+                if record["name"] == "plant":
+                    record["io_link"] = {**record.get("io_link", {}), **io_rate.as_dict()}
         return finish_run(
             out, records, outcome_of(records, scen, interrupt), figures=not args.no_figures, quiet=args.quiet
         )
+
+
+def _realtime_io_rate(args, scen):
+    """A realtime two-rate run: the io rate this machine holds (`emulator.runner.io_rate`), said on stderr
+    when it is lower than asked; the scenario of the run at that rate."""
+    import sys
+
+    from emulator.runner.io_rate import choose_io_rate
+
+    choice = choose_io_rate(scen)
+    if not choice.reduced:
+        return scen, choice
+    sys.stderr.write(choice.line() + "\n")
+    overrides = [*args.overrides, f"ecu.current_loop_hz={choice.chosen_hz:g}"]
+    return load_scenario(args.scenario, overrides, args.clock), choice

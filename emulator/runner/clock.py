@@ -70,7 +70,7 @@ class ClockStats(HostStats):
         lateness summary."""
         simulated_s = self.ticks * self.tick_s
         out: dict = {
-            "current_loop_hz_asked": self.current_loop_hz,
+            "current_loop_hz": self.current_loop_hz,
             "io_periods": self.io_periods,
             "clock": "realtime" if self.realtime else "lockstep",
         }
