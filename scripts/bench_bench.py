@@ -12,7 +12,11 @@
    the plant's tick loop (handshake excluded) and of the whole run;
 3. CPU per tick of every node thread (time.thread_time), and the frames each node's bus delivered per tick
    (every node takes only what it consumes: receive filters before the copy);
-4. --profile: cProfile of one lockstep run, the 25 most expensive functions by own time.
+4. --profile: cProfile of one lockstep run, the 25 most expensive functions by own time;
+5. the two-rate bench in lockstep on `local` (`--current-loop-hz`, default 20 kHz; `--two-rate-only` runs
+   this part alone): simulated s per wall s of the plant's loop (nodes.json `io_link.realtime_factor`,
+   target >= 0.3) on `--two-rate-scenario` for `--two-rate-duration` s, and the CPU per io period of each
+   node thread.
 Medians of `--repeats` runs.
 """
 
@@ -29,6 +33,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 LOCKSTEP_TARGETS = {"virtual": 1000, "local": 5000}  # ticks per wall s in the tick loop
+TWO_RATE_TARGET = 0.3  # simulated s per wall s of two-rate lockstep on `local`
 sys.path.insert(0, str(REPO))
 
 
@@ -87,12 +92,14 @@ def node_startup(scenario: Path, name: str, repeats: int) -> float:
     return statistics.median(walls)
 
 
-def lockstep_run(scenario: Path, channel: str, interface: str = "virtual"):
+def lockstep_run(
+    scenario: Path, channel: str, interface: str = "virtual", overrides: list[str] | None = None
+):
     from emulator import scenario as scenario_mod
     from emulator.runner.busspec import BusSpec
     from emulator.runner.threads import run_threads
 
-    scen = scenario_mod.load(scenario)
+    scen = scenario_mod.load(scenario, overrides)
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
         records = run_threads(scen, BusSpec(interface, channel), False, Path(out))
@@ -105,7 +112,17 @@ def main() -> int:
     parser.add_argument("--scenario", type=Path, default=REPO / "scenarios" / "demo.toml")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--profile", action="store_true")
+    parser.add_argument("--current-loop-hz", type=float, default=20000.0)
+    parser.add_argument(
+        "--two-rate-scenario", type=Path, default=REPO / "scenarios/paper/e3_fault_early.toml"
+    )
+    parser.add_argument("--two-rate-duration", type=float, default=0.3)
+    parser.add_argument("--two-rate-only", action="store_true")
     args = parser.parse_args()
+    two_rate = two_rate_speed(args)
+    if args.two_rate_only:
+        print(json.dumps({"two_rate_local_sim_s_per_wall_s": two_rate}))
+        return 0
 
     speed, wall = offline_speed(args.scenario, args.repeats)
     print(
@@ -162,10 +179,36 @@ def main() -> int:
                 "node_startup_s": startup,
                 **{f"lockstep_{i}_ticks_per_s": r[0] for i, r in results.items()},
                 **{f"lockstep_{i}_ticks_per_s_whole": r[1] for i, r in results.items()},
+                "two_rate_local_sim_s_per_wall_s": two_rate,
             }
         )
     )
     return 0
+
+
+def two_rate_speed(args) -> float:
+    """Two-rate lockstep on `local`: the median simulated s per wall s of the plant's loop, printed with the
+    CPU per io period of each node thread of the median run."""
+    hz = args.current_loop_hz
+    overrides = ["controller=pi", f"duration_s={args.two_rate_duration}", f"ecu.current_loop_hz={hz:g}"]
+    runs = [
+        lockstep_run(args.two_rate_scenario, f"bench-two-rate-{i}", "local", overrides)
+        for i in range(args.repeats)
+    ]
+    factors = sorted((r[1]["plant"]["io_link"]["realtime_factor"], i) for i, r in enumerate(runs))
+    factor, median_index = factors[len(factors) // 2]
+    nodes = runs[median_index][1]
+    n_io = nodes["plant"]["io_link"]["io_periods"]
+    print(
+        f"two-rate lockstep, local bus, current loop {hz:g} Hz: {factor:.3f} simulated s per wall s in the "
+        f"plant's loop (target >= {TWO_RATE_TARGET}; {args.two_rate_duration:g} s of "
+        f"{args.two_rate_scenario.name}, PI; median of {args.repeats}: "
+        + ", ".join(f"{f:.3f}" for f, _ in factors)
+        + ")"
+    )
+    for name in ("plant", "ecu1", "ecu2", "supervisor", "injector"):
+        print(f"    {name:10s} {1e6 * nodes[name].get('cpu_s', 0.0) / n_io:7.1f} us CPU per io period")
+    return factor
 
 
 def print_cpu(nodes: dict, n: int, interface: str) -> None:

@@ -278,6 +278,10 @@ class NodeLogic(ABC):
     def step(self, k: int, realtime: bool = False) -> list[Outgoing]:
         """Run tick k on the inputs due; return the frames to send."""
 
+    def io_step(self, j: int, realtime: bool = False) -> list[Outgoing]:
+        """Two-rate bench: run io period j (a node with an `io_trigger`, e.g. the ECU); return its frames."""
+        raise NotImplementedError(f"{self.name} has no io period step")
+
     def encode(self, name: str, signals: dict, *, saturate: bool = False) -> Outgoing:
         """Encode one frame; protected messages get this node's own E2E counter and CRC. `saturate`: float
         values are clipped to their DBC range first (non-finite -> 0.0), as `signals.clip_all` does."""

@@ -218,3 +218,53 @@ def test_a_current_loop_rate_that_is_not_a_whole_multiple_of_the_can_rate_is_ref
     assert offline(tmp_path / "r", DEMO, f"ecu.current_loop_hz={hz}") == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "current_loop_hz" in err[0]
+
+
+@pytest.mark.parametrize(
+    ("cost_us", "chosen_hz"), [(10.0, 20000.0), (100.0, 5000.0), (400.0, 1000.0), (5000.0, 1000.0)]
+)
+def test_the_realtime_io_rate_is_the_highest_that_fits_a_can_tick(cost_us, chosen_hz):
+    from emulator import scenario as scenario_mod
+    from emulator.runner.io_rate import choose_io_rate
+
+    scen = scenario_mod.load(E3, ["ecu.current_loop_hz=20000"])
+    choice = choose_io_rate(scen, cost_s=cost_us * 1e-6)
+    assert (choice.asked_hz, choice.chosen_hz) == (20000.0, chosen_hz)
+    assert choice.reduced == (chosen_hz < 20000.0)
+
+
+def test_a_realtime_two_rate_run_states_the_io_rate_asked_chosen_and_run(tmp_path, capsys):
+    out = tmp_path / "rt"
+    args = ["run", E3, "--bus", "virtual:two-rate-rt", "--clock", "realtime", "--out", str(out), "--quiet"]
+    sets = ["controller=pi", "duration_s=0.02", "ecu.current_loop_hz=20000"]
+    assert main([*args, "--no-figures", *[a for s in sets for a in ("--set", s)]]) == 0
+    link = _nodes(out)["plant"]["io_link"]
+    assert link["current_loop_hz_asked"] == 20000.0
+    chosen = link["current_loop_hz_chosen"]
+    assert 1000.0 <= chosen <= 20000.0 and link["calibration_us_per_io_period"] > 0
+    err = [line for line in capsys.readouterr().err.splitlines() if "realtime: the io link" in line]
+    assert len(err) == (1 if chosen < 20000.0 else 0)
+    assert f"current_loop_hz = {chosen}" in (out / "scenario.toml").read_text()  # the rate of this run
+    assert "Io link (current loop)" in (out / "report.md").read_text()
+
+
+def test_the_realtime_plant_runs_every_io_period_on_its_deadline_and_measures_the_rate(tmp_path):
+    """The plant host's realtime io link itself (no calibration: the runner is called directly at 4 kHz)."""
+    from emulator import scenario as scenario_mod
+    from emulator.runner.busspec import BusSpec
+    from emulator.runner.threads import run_threads
+
+    scen = scenario_mod.load(
+        E3, ["controller=pi", "duration_s=0.02", "ecu.current_loop_hz=4000", "clock=realtime"]
+    )
+    records = {
+        r.name: r.as_json() for r in run_threads(scen, BusSpec("virtual", "two-rate-rt-io"), True, tmp_path)
+    }
+    link = records["plant"]["io_link"]
+    assert link["clock"] == "realtime" and link["io_periods"] == 80
+    assert 0 < link["current_loop_hz_run"] <= 4000 * 1.05
+    assert (
+        link["io_deadline_misses"] is not None
+        and link["io_lateness_us"]["max"] >= link["io_lateness_us"]["p50"]
+    )
+    assert records["ecu1"]["io_periods_run"] + records["ecu1"]["io_periods_skipped"] <= 80
