@@ -205,6 +205,20 @@ def test_a_killed_ecu_does_not_stall_the_two_rate_bench(tmp_path):
     assert nodes["ecu1"]["io_periods_run"] == 1000
 
 
+def test_a_frozen_ecu_costs_two_timeouts_then_returns_late_by_two_can_ticks(tmp_path):
+    freeze = 'faults=[{t = 0.02, kind = "node_freeze", node = "ecu2", duration_s = 0.6}]'
+    sets = ("controller=pi", "duration_s=0.05", "ecu.current_loop_hz=20000", "bench.lockstep_timeout_s=0.1")
+    assert lockstep(tmp_path, "virtual:two-rate-freeze", E3, *sets, freeze) == 0
+    nodes = _nodes(tmp_path)
+    plant = nodes["plant"]
+    assert plant["late_or_missing"] == {"ECU2_Duty": 2}  # 2 x 0.2 s, then absent until its frames return
+    assert plant["io_link"]["io_periods"] == 1000
+    # every sense frame reached the thawed ECU, which ran every io period; its duty frames counted again
+    # RETURN_DELAY_TICKS = 2 CAN ticks (40 io periods) late, then were waited for again
+    assert nodes["ecu2"]["io_periods_run"] == 1000 and nodes["ecu2"]["sensor_holds"] == 0
+    assert plant["e2e"]["ECU2_Duty"]["NONEWDATA"] >= 40
+
+
 def test_the_sbw_bench_fixture_runs_a_two_rate_scenario(sbw_bench):
     run = sbw_bench(E3, set=["controller=pi", "duration_s=0.03", "ecu.current_loop_hz=20000"]).run()
     assert run.node("plant")["io_link"]["io_periods"] == 600
