@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -240,21 +241,23 @@ class PlantHost(NodeHost):
                     self._note_io_lateness(self._await_deadline(self._t0 + j * self.io_s))
                 self.send(self._guard(logic.io_sample, j) or [])
             if not self.realtime:
-                self._await_io_inputs(j)
+                self._await_inputs(logic.missing_io_inputs, j)
             self._guard(logic.io_advance, j, self.realtime)
             self.stats.io_periods += 1
             if logic.end_reason is not None:
                 return
 
-    def _await_io_inputs(self, j: int) -> None:
-        missing = self.logic.missing_io_inputs(j)
+    def _await_inputs(self, missing_of: Callable[[int], list[str]], index: int) -> None:
+        """Lockstep: receive until `missing_of(index)` (a tick's or an io period's missing inputs) is
+        empty, or note the missing inputs after the timeout."""
+        missing = missing_of(index)
         if not missing:
             return
         started = time.monotonic()
         recv = self.bus.recv
         while True:
             self._dispatch(recv(timeout=0.01))
-            missing = self.logic.missing_io_inputs(j)
+            missing = missing_of(index)
             if not missing:
                 return
             if time.monotonic() - started >= self.lockstep_timeout_s:
@@ -271,15 +274,7 @@ class PlantHost(NodeHost):
             if self._ended():
                 break
             self._k = k
-            wait_started = time.monotonic()
-            while True:
-                missing = self.logic.missing_inputs(k)
-                if not missing:
-                    break
-                if time.monotonic() - wait_started >= self.lockstep_timeout_s:
-                    self.logic.note_timeout(missing)
-                    break
-                self._dispatch(self.bus.recv(timeout=0.01))
+            self._await_inputs(self.logic.missing_inputs, k)
             self._tick(k)
 
     def _await_deadline(self, deadline: float) -> float:

@@ -98,6 +98,7 @@ class NodeHost:
         self.killed = False
         self._tick_decoder = BenchTickDecoder(self.proto)
         self._last_handshake_hello = -1e9
+        self._wait_started: float | None = None
 
     # ------------------------------------------------------------------ node faults (threads)
     def kill(self) -> None:
@@ -178,6 +179,19 @@ class NodeHost:
             time.sleep(min(remaining, 0.05))
         return not self.stop_event.is_set() and self.bench_state != BENCH_STOPPING and not self.killed
 
+    def _waited_for(self, missing: list[str]) -> bool:
+        """Lockstep: whether the step may run: nothing `missing`, or the wait for it (started at the first
+        call that found it missing) has reached `lockstep_timeout_s` of wall time (then it is counted)."""
+        if missing:
+            now = time.monotonic()
+            if self._wait_started is None:
+                self._wait_started = now
+            if now - self._wait_started < self.lockstep_timeout_s:
+                return False
+            self.logic.note_timeout(missing)
+        self._wait_started = None
+        return True
+
     def run(self) -> HostStats:
         self.stats.start_wall = time.time()
         cpu0 = time.thread_time()
@@ -193,7 +207,6 @@ class NodeHost:
 
     def _run_ticks(self) -> None:
         k = 0
-        wait_started: float | None = None
         logic = self.logic
         while self._running():
             self._dispatch_frame(self.bus.recv(timeout=self.poll_s), k)
@@ -201,16 +214,8 @@ class NodeHost:
                 continue
             if self.realtime:
                 k = logic.last_tick_seen
-            else:
-                missing = logic.missing_inputs(k)
-                if missing:
-                    now = time.monotonic()
-                    if wait_started is None:
-                        wait_started = now
-                    if now - wait_started < self.lockstep_timeout_s:
-                        continue
-                    logic.note_timeout(missing)
-                wait_started = None
+            elif not self._waited_for(logic.missing_inputs(k)):
+                continue
             outgoing = self._guard(logic.step, k, self.realtime)
             if outgoing:
                 self.send(outgoing)
@@ -227,7 +232,6 @@ class NodeHost:
         n_io = logic.io_per_tick
         j = 0
         skipped = 0
-        wait_started: float | None = None
         recv = self.bus.recv
         while self._running():
             self._dispatch_frame(recv(timeout=self.poll_s), j // n_io)
@@ -236,16 +240,8 @@ class NodeHost:
                     skipped += logic.last_io_seen - j
                     j = logic.last_io_seen
                 k, sub = divmod(j, n_io)
-                if sub == 0 and not self.realtime:
-                    missing = logic.missing_inputs(k)
-                    if missing:
-                        now = time.monotonic()
-                        if wait_started is None:
-                            wait_started = now
-                        if now - wait_started < self.lockstep_timeout_s:
-                            break  # receive more, then look again
-                        logic.note_timeout(missing)
-                    wait_started = None
+                if sub == 0 and not self.realtime and not self._waited_for(logic.missing_inputs(k)):
+                    break  # receive more, then look again
                 outgoing = self._guard(logic.io_step, j, self.realtime)
                 if outgoing:
                     self.send(outgoing)
