@@ -114,8 +114,9 @@ def test_dropped_duty_frames_are_held_counted_and_trip_the_watchdog(tmp_path):
     assert all(math.isfinite(v) for v in trace["m2_iq"])
 
 
-#: sent again on every waiting PLANT_Tick of the start-up handshake (the clock, the hellos, the injector's
-#: arming frames FI_GateFault / FI_FaultNotice): how often depends on start-up timing, so compared as sets
+#: the messages of the start-up handshake (the clock's waiting ticks, the hellos with their own E2E counters,
+#: the injector's arming frames FI_GateFault / FI_FaultNotice, sent again on every waiting tick): a bus has as
+#: many as start-up timing makes, offline has none of the waiting ones, so they are not compared
 HANDSHAKE_IDS = {0x0A0, 0x100, 0x110, 0x701, 0x702, 0x703, 0x705}
 
 
@@ -131,8 +132,9 @@ def _per_id(run_dir) -> dict[int, list[bytes]]:
     depends on scheduling; each sender's order does not)."""
     out: dict[int, list[bytes]] = {}
     for _, frame_id, data in _frames(run_dir):
-        out.setdefault(frame_id, []).append(data)
-    return {i: sorted(set(frames)) if i in HANDSHAKE_IDS else frames for i, frames in out.items()}
+        if frame_id not in HANDSHAKE_IDS:
+            out.setdefault(frame_id, []).append(data)
+    return out
 
 
 def _nodes(run_dir) -> dict:

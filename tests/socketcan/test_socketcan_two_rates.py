@@ -19,8 +19,9 @@ OVERRIDES = [
     "--set",
     f"ecu.current_loop_hz={CURRENT_LOOP_HZ}",
 ]
-#: sent again on every waiting PLANT_Tick of the start-up handshake (the clock, the hellos, the injector's
-#: arming frames FI_GateFault / FI_FaultNotice): how often depends on start-up timing, so compared as sets
+#: the messages of the start-up handshake (the clock's waiting ticks, the hellos with their own E2E counters,
+#: the injector's arming frames FI_GateFault / FI_FaultNotice, sent again on every waiting tick): a bus has as
+#: many as start-up timing makes, offline has none of the waiting ones, so they are not compared
 HANDSHAKE_IDS = {0x0A0, 0x100, 0x110, 0x701, 0x702, 0x703, 0x705}
 
 
@@ -38,8 +39,9 @@ def two_rates_on_vcan(vcan_channel, tmp_path_factory):
 def _per_id(run: RunDir) -> dict[int, list[bytes]]:
     out: dict[int, list[bytes]] = {}
     for frame_id, data, _ in map(frame_of, run.log_lines()):
-        out.setdefault(frame_id, []).append(data)
-    return {i: sorted(set(frames)) if i in HANDSHAKE_IDS else frames for i, frames in out.items()}
+        if frame_id not in HANDSHAKE_IDS:
+            out.setdefault(frame_id, []).append(data)
+    return out
 
 
 def test_two_rate_lockstep_on_vcan_equals_offline(two_rates_on_vcan):
