@@ -181,11 +181,21 @@ def test_io_frame_faults_in_lockstep_equal_offline(tmp_path):
     assert nodes["plant"]["e2e"] == _nodes(off)["plant"]["e2e"]
 
 
+def _faulted_lockstep(out, channel: str, fault: str, timeout_s: float) -> dict:
+    """0.05 s of e3 at 20 kHz in lockstep on `virtual:CHANNEL` with one fault table entry; nodes.json."""
+    sets = (
+        "controller=pi",
+        "duration_s=0.05",
+        "ecu.current_loop_hz=20000",
+        f"bench.lockstep_timeout_s={timeout_s}",
+    )
+    assert lockstep(out, f"virtual:{channel}", E3, *sets, f"faults=[{fault}]") == 0
+    return _nodes(out)
+
+
 def test_a_duty_gap_on_the_bus_trips_the_watchdog_in_physical_time_without_a_hang(tmp_path):
-    gap = 'faults=[{t = 0.03, kind = "frame_drop", message = "ECU2_Duty", duration_s = 0.005}]'
-    sets = ("controller=pi", "duration_s=0.05", "ecu.current_loop_hz=20000", "bench.lockstep_timeout_s=0.25")
-    assert lockstep(tmp_path, "virtual:two-rate-gap", E3, *sets, gap) == 0
-    nodes = _nodes(tmp_path)
+    gap = '{t = 0.03, kind = "frame_drop", message = "ECU2_Duty", duration_s = 0.005}'
+    nodes = _faulted_lockstep(tmp_path, "two-rate-gap", gap, 0.25)
     plant = nodes["plant"]
     assert plant["watchdog_trips"] == {"1": 0, "2": 1}
     assert plant["late_or_missing"] == {"ECU2_Duty": 2}  # waited twice, then not waited for (absent)
@@ -196,10 +206,9 @@ def test_a_duty_gap_on_the_bus_trips_the_watchdog_in_physical_time_without_a_han
 
 
 def test_a_killed_ecu_does_not_stall_the_two_rate_bench(tmp_path):
-    kill = 'faults=[{t = 0.02, kind = "node_kill", node = "ecu2"}]'
-    sets = ("controller=pi", "duration_s=0.05", "ecu.current_loop_hz=20000", "bench.lockstep_timeout_s=0.25")
-    assert lockstep(tmp_path, "virtual:two-rate-kill", E3, *sets, kill) == 0
-    nodes = _nodes(tmp_path)
+    nodes = _faulted_lockstep(
+        tmp_path, "two-rate-kill", '{t = 0.02, kind = "node_kill", node = "ecu2"}', 0.25
+    )
     assert nodes["ecu2"]["killed_on_purpose"] is True
     plant = nodes["plant"]
     assert plant["watchdog_trips"] == {"1": 0, "2": 1}
@@ -209,10 +218,8 @@ def test_a_killed_ecu_does_not_stall_the_two_rate_bench(tmp_path):
 
 
 def test_a_frozen_ecu_costs_two_timeouts_then_returns_late_by_two_can_ticks(tmp_path):
-    freeze = 'faults=[{t = 0.02, kind = "node_freeze", node = "ecu2", duration_s = 0.6}]'
-    sets = ("controller=pi", "duration_s=0.05", "ecu.current_loop_hz=20000", "bench.lockstep_timeout_s=0.1")
-    assert lockstep(tmp_path, "virtual:two-rate-freeze", E3, *sets, freeze) == 0
-    nodes = _nodes(tmp_path)
+    freeze = '{t = 0.02, kind = "node_freeze", node = "ecu2", duration_s = 0.6}'
+    nodes = _faulted_lockstep(tmp_path, "two-rate-freeze", freeze, 0.1)
     plant = nodes["plant"]
     assert plant["late_or_missing"] == {"ECU2_Duty": 2}  # 2 x 0.2 s, then absent until its frames return
     assert plant["io_link"]["io_periods"] == 1000
