@@ -226,8 +226,9 @@ class NodeHost:
         """A node stepped per io period (the two-rate ECU, docs/design.md "Two rates"): io period j runs
         once its io trigger tagged j (or later: a lost one is held) has arrived; at the first io period of
         tick k (j = k N) lockstep also waits, with the timeout, for the CAN-cycle inputs of tick k, exactly
-        as a single-rate node waits per tick. Realtime: at once, on the newest io trigger frame (io periods
-        passed over are counted in `io_periods_skipped`)."""
+        as a single-rate node waits per tick. Realtime: at once, on the newest io trigger frame, except that the
+        first io period of a tick is never passed over (it sends the tick's status); io periods passed over
+        are counted in `io_periods_skipped`."""
         logic = self.logic
         n_io = logic.io_per_tick
         j = 0
@@ -236,9 +237,11 @@ class NodeHost:
         while self._running():
             self._dispatch_frame(recv(timeout=self.poll_s), j // n_io)
             while logic.last_io_seen >= j:
-                if self.realtime:
-                    skipped += logic.last_io_seen - j
-                    j = logic.last_io_seen
+                if self.realtime:  # the newest io period, but never past a tick's first one (its status)
+                    boundary = -(-j // n_io) * n_io
+                    target = boundary if boundary <= logic.last_io_seen else logic.last_io_seen
+                    skipped += target - j
+                    j = target
                 k, sub = divmod(j, n_io)
                 if sub == 0 and not self.realtime and not self._waited_for(logic.missing_inputs(k)):
                     break  # receive more, then look again

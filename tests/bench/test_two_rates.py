@@ -292,3 +292,6 @@ def test_the_realtime_plant_runs_every_io_period_on_its_deadline_and_measures_th
         and link["io_lateness_us"]["max"] >= link["io_lateness_us"]["p50"]
     )
     assert records["ecu1"]["io_periods_run"] + records["ecu1"]["io_periods_skipped"] <= 80
+    # an ECU that falls behind passes io periods over, never a tick's first one: one status per tick
+    statuses = [1 for _, i, _ in _frames(tmp_path) if i == Protocol.load().frame_id("ECU1_Status")]
+    assert len(statuses) == records["ecu1"]["ticks_run"] >= 19
