@@ -5,6 +5,8 @@ period is a round trip of a few ms between the plant and ECU processes."""
 
 from __future__ import annotations
 
+import subprocess
+
 import pytest
 from socketcan_bench_support import RunDir, frame_of, sbw
 
@@ -56,3 +58,29 @@ def test_two_rate_lockstep_on_vcan_equals_offline(two_rates_on_vcan):
     assert nodes["plant"]["io_link"]["current_loop_hz_run"] == pytest.approx(CURRENT_LOOP_HZ)
     for name in ("ecu1", "ecu2", "supervisor", "plant"):
         assert nodes[name]["late_or_missing"] == {}, name  # lockstep never timed out on a frame
+
+
+@pytest.mark.vm_host
+def test_two_rate_lockstep_on_udp_multicast_processes_equals_offline(tmp_path):
+    """The same run with every node its own process on udp_multicast, inside scripts/netns-run (on the host,
+    as root: multicast never leaves the private namespace)."""
+    import os
+    import sys
+
+    from socketcan_bench_support import CHILD_ENV, REPO
+
+    if os.geteuid() != 0:
+        pytest.skip("netns-run needs root (unshare --net)")
+    common = ["--no-figures", "--quiet", *OVERRIDES]
+    bus_run = subprocess.run(
+        [str(REPO / "scripts" / "netns-run"), "--", sys.executable, "-m", "emulator", "run", SCENARIO,
+         "--bus", "udp_multicast:239.74.170.1", "--out", str(tmp_path / "run"), *common],
+        cwd=REPO, env=CHILD_ENV, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert bus_run.returncode == 0, bus_run.stderr
+    offline = sbw("offline", SCENARIO, "--out", str(tmp_path / "offline"), *common)
+    assert offline.returncode == 0, offline.stderr
+    run, off = RunDir(tmp_path / "run"), RunDir(tmp_path / "offline")
+    assert (run.path / "trace.csv").read_bytes() == (off.path / "trace.csv").read_bytes()
+    assert _per_id(run) == _per_id(off)
+    assert len({n["pid"] for n in run.nodes().values()}) == 6
