@@ -2,10 +2,13 @@
 """Benchmark of the whole bench: offline speed, node start-up, lockstep ticks per wall second, CPU per node.
 
     .venv/bin/python scripts/bench_bench.py [--scenario scenarios/demo.toml] [--repeats 3] [--profile]
+        [--current-loop-hz HZ] [--long-s 10] [--offline-only]
 
 1. offline: simulated seconds per wall second of `sbw-hil offline` as a whole process (start-up included),
    and in steady state: (10 s - 0.01 s) of simulated time over (wall of the 10 s run - wall of the 0.01 s
    run), with the wall of the 0.01 s run (the start-up); targets >= 20x and <= 0.8 s;
+   `--current-loop-hz 20000` runs the two-rate bench (`ecu.current_loop_hz`; target >= 1x, goal 5x),
+   `--long-s 2` a 2 s long run instead of 10 s, `--offline-only` stops after the offline figures;
    then the start-up of each node process (`sbw-hil node NAME --announce-ready`: process start to
    `ready`, imports, DBC, logic and the open bus included; target <= 0.8 s);
 2. lockstep on python-can's virtual bus (every node a thread of one process): ticks per wall second of
@@ -13,7 +16,7 @@
 3. CPU per tick of every node thread (time.thread_time), and the frames each node's bus delivered per tick
    (every node takes only what it consumes: receive filters before the copy);
 4. --profile: cProfile of one lockstep run, the 25 most expensive functions by own time;
-5. the two-rate bench in lockstep on `local` (`--current-loop-hz`, default 20 kHz; `--two-rate-only` runs
+5. the two-rate bench in lockstep on `local` (`--two-rate-hz`, default 20 kHz; `--two-rate-only` runs
    this part alone): simulated s per wall s of the plant's loop (nodes.json `io_link.realtime_factor`,
    target >= 0.3) on `--two-rate-scenario` for `--two-rate-duration` s, and the CPU per io period of each
    node thread.
@@ -37,16 +40,17 @@ TWO_RATE_TARGET = 0.3  # simulated s per wall s of two-rate lockstep on `local`
 sys.path.insert(0, str(REPO))
 
 
-def offline_speed(scenario: Path, repeats: int) -> tuple[float, float]:
+def offline_speed(scenario: Path, repeats: int, overrides: tuple[str, ...] = ()) -> tuple[float, float]:
     from emulator import scenario as scenario_mod
 
     duration = scenario_mod.load(scenario).duration_s
-    wall = offline_wall(scenario, duration, repeats)
+    wall = offline_wall(scenario, duration, repeats, overrides)
     return duration / wall, wall
 
 
-def offline_wall(scenario: Path, duration_s: float, repeats: int) -> float:
-    """Median wall time of `sbw-hil offline SCENARIO --set duration_s=D` as a whole process."""
+def offline_wall(scenario: Path, duration_s: float, repeats: int, overrides: tuple[str, ...] = ()) -> float:
+    """Median wall time of `sbw-hil offline SCENARIO --set duration_s=D [--set OVERRIDE...]` as a whole
+    process."""
     walls = []
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as out:
@@ -64,6 +68,7 @@ def offline_wall(scenario: Path, duration_s: float, repeats: int) -> float:
                     "--no-figures",
                     "--set",
                     f"duration_s={duration_s}",
+                    *(arg for item in overrides for arg in ("--set", item)),
                 ],
                 check=True,
                 cwd=REPO,
@@ -112,31 +117,42 @@ def main() -> int:
     parser.add_argument("--scenario", type=Path, default=REPO / "scenarios" / "demo.toml")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--profile", action="store_true")
-    parser.add_argument("--current-loop-hz", type=float, default=20000.0)
+    parser.add_argument(
+        "--current-loop-hz", type=float, help="offline runs on the two-rate bench at this rate"
+    )
+    parser.add_argument("--long-s", type=float, default=10.0, help="simulated s of the long offline run")
+    parser.add_argument("--offline-only", action="store_true", help="only the offline figures")
+    parser.add_argument("--two-rate-hz", type=float, default=20000.0, help="current loop of the lockstep case")
     parser.add_argument(
         "--two-rate-scenario", type=Path, default=REPO / "scenarios/paper/e3_fault_early.toml"
     )
     parser.add_argument("--two-rate-duration", type=float, default=0.3)
-    parser.add_argument("--two-rate-only", action="store_true")
+    parser.add_argument("--two-rate-only", action="store_true", help="only the two-rate lockstep case")
     args = parser.parse_args()
-    two_rate = two_rate_speed(args)
     if args.two_rate_only:
-        print(json.dumps({"two_rate_local_sim_s_per_wall_s": two_rate}))
+        print(json.dumps({"two_rate_local_sim_s_per_wall_s": two_rate_speed(args)}))
         return 0
 
-    speed, wall = offline_speed(args.scenario, args.repeats)
+    overrides = () if args.current_loop_hz is None else (f"ecu.current_loop_hz={args.current_loop_hz:g}",)
+    label = "" if not overrides else f" [{overrides[0]}]"
+    speed, wall = offline_speed(args.scenario, args.repeats, overrides)
     print(
-        f"offline (whole process): {speed:.2f} simulated s per wall s ({wall:.2f} s wall, median of {args.repeats})"
+        f"offline{label} (whole process): {speed:.2f} simulated s per wall s ({wall:.2f} s wall, "
+        f"median of {args.repeats})"
     )
+    long_s = args.long_s
     short, long = (
-        offline_wall(args.scenario, 0.01, args.repeats),
-        offline_wall(args.scenario, 10.0, args.repeats),
+        offline_wall(args.scenario, 0.01, args.repeats, overrides),
+        offline_wall(args.scenario, long_s, args.repeats, overrides),
     )
-    steady = (10.0 - 0.01) / (long - short)
+    steady = (long_s - 0.01) / (long - short)
     print(
-        f"offline steady state: {steady:.2f} simulated s per wall s ((10 - 0.01) s / ({long:.2f} - {short:.2f}) s "
-        f"wall; target >= 20); 0.01 s scenario {short:.2f} s wall (target <= 0.8 s); medians of {args.repeats}"
+        f"offline{label} steady state: {steady:.2f} simulated s per wall s (({long_s:g} - 0.01) s / "
+        f"({long:.2f} - {short:.2f}) s wall; target >= {1 if overrides else 20}); 0.01 s scenario "
+        f"{short:.2f} s wall (target <= 0.8 s); medians of {args.repeats}"
     )
+    if args.offline_only:
+        return 0
     startup = {
         name: node_startup(args.scenario, name, args.repeats)
         for name in ("recorder", "ecu1", "supervisor", "injector", "plant")
@@ -161,6 +177,7 @@ def main() -> int:
         )
         nodes = runs[len(runs) // 2][1]
         print_cpu(nodes, n, interface)
+    two_rate = two_rate_speed(args)
     if args.profile:
         import cProfile
         import pstats
@@ -189,7 +206,7 @@ def main() -> int:
 def two_rate_speed(args) -> float:
     """Two-rate lockstep on `local`: the median simulated s per wall s of the plant's loop, printed with the
     CPU per io period of each node thread of the median run."""
-    hz = args.current_loop_hz
+    hz = args.two_rate_hz
     overrides = ["controller=pi", f"duration_s={args.two_rate_duration}", f"ecu.current_loop_hz={hz:g}"]
     runs = [
         lockstep_run(args.two_rate_scenario, f"bench-two-rate-{i}", "local", overrides)
