@@ -122,7 +122,9 @@ def main() -> int:
     )
     parser.add_argument("--long-s", type=float, default=10.0, help="simulated s of the long offline run")
     parser.add_argument("--offline-only", action="store_true", help="only the offline figures")
-    parser.add_argument("--two-rate-hz", type=float, default=20000.0, help="current loop of the lockstep case")
+    parser.add_argument(
+        "--two-rate-hz", type=float, default=20000.0, help="current loop of the lockstep case"
+    )
     parser.add_argument(
         "--two-rate-scenario", type=Path, default=REPO / "scenarios/paper/e3_fault_early.toml"
     )
