@@ -114,12 +114,127 @@ def test_dropped_duty_frames_are_held_counted_and_trip_the_watchdog(tmp_path):
     assert all(math.isfinite(v) for v in trace["m2_iq"])
 
 
-def test_bus_runs_refuse_two_rates_with_one_line(tmp_path, capsys):
-    args = ["run", DEMO, "--bus", "virtual:two-rate", "--out", str(tmp_path / "r")]
-    code = main([*args, "--set", "ecu.current_loop_hz=20000"])
-    assert code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "offline" in err[0]
+#: the messages of the start-up handshake (the clock's waiting ticks, the hellos with their own E2E counters,
+#: the injector's arming frames FI_GateFault / FI_FaultNotice, sent again on every waiting tick): a bus has as
+#: many as start-up timing makes, offline has none of the waiting ones, so they are not compared
+HANDSHAKE_IDS = {0x0A0, 0x100, 0x110, 0x701, 0x702, 0x703, 0x705}
+
+
+def lockstep(out, bus: str, scenario: str, *sets: str) -> int:
+    args = ["run", scenario, "--bus", bus, "--out", str(out), "--no-figures", "--quiet"]
+    for item in sets:
+        args += ["--set", item]
+    return main(args)
+
+
+def _per_id(run_dir) -> dict[int, list[bytes]]:
+    """Every message's payloads in can.log, in order (the global interleaving of two senders on a bus
+    depends on scheduling; each sender's order does not)."""
+    out: dict[int, list[bytes]] = {}
+    for _, frame_id, data in _frames(run_dir):
+        if frame_id not in HANDSHAKE_IDS:
+            out.setdefault(frame_id, []).append(data)
+    return out
+
+
+def _nodes(run_dir) -> dict:
+    return {n["name"]: n for n in json.loads((run_dir / "nodes.json").read_text())}
+
+
+@pytest.mark.parametrize("bus", ["virtual:two-rate-lockstep", "local:two-rate-lockstep"])
+def test_two_rate_lockstep_equals_offline_byte_for_byte(e3_20khz, tmp_path, bus):
+    out = tmp_path / "run"
+    assert lockstep(out, bus, E3, "controller=pi", "duration_s=0.08", "ecu.current_loop_hz=20000") == 0
+    assert (out / "trace.csv").read_bytes() == (e3_20khz / "trace.csv").read_bytes()
+    assert _per_id(out) == _per_id(e3_20khz)
+    nodes = _nodes(out)
+    for name in ("ecu1", "ecu2", "supervisor", "plant"):
+        assert nodes[name]["late_or_missing"] == {}, name  # every io period waited for, never timed out
+    assert nodes["ecu1"]["io_periods_run"] == 1600
+    link = nodes["plant"]["io_link"]
+    assert link["io_periods"] == 1600 and link["current_loop_hz_run"] == pytest.approx(20000)
+    assert link["clock"] == "lockstep" and link["realtime_factor"] > 0
+    report = (out / "report.md").read_text()
+    assert "20000 Hz" in report
+
+
+IO_FRAME_FAULTS = (
+    'faults=[{t = 0.03, kind = "frame_drop", message = "ECU2_Duty", duration_s = 0.0},'
+    ' {t = 0.035, kind = "frame_corrupt", message = "ECU1_Duty", duration_s = 0.0},'
+    ' {t = 0.04, kind = "frame_drop", message = "PLANT_M1_Sense", duration_s = 0.0}]'
+)
+
+
+def test_io_frame_faults_in_lockstep_equal_offline(tmp_path):
+    """A dropped duty frame, a corrupted one and a dropped sense frame (one each, through the injector's
+    gateway on a bus): held and counted, the run equal to offline's."""
+    sets = ("controller=pi", "duration_s=0.05", "ecu.current_loop_hz=20000", IO_FRAME_FAULTS)
+    assert offline(tmp_path / "off", E3, *sets) == 0
+    assert lockstep(tmp_path / "lock", "virtual:two-rate-faults", E3, *sets) == 0
+    off, lock = tmp_path / "off", tmp_path / "lock"
+    assert (lock / "trace.csv").read_bytes() == (off / "trace.csv").read_bytes()
+    nodes = _nodes(lock)
+    assert nodes["gateway"]["dropped"] == 2 and nodes["gateway"]["corrupted"] == 1
+    assert nodes["ecu1"]["sensor_holds"] == 1 and nodes["ecu2"]["sensor_holds"] == 0
+    assert nodes["plant"]["e2e"]["ECU1_Duty"]["WRONGCRC"] == 1
+    assert nodes["plant"]["late_or_missing"] == {}  # a later frame came: the lost one was held, not awaited
+    assert nodes["plant"]["e2e"] == _nodes(off)["plant"]["e2e"]
+
+
+def _faulted_lockstep(out, channel: str, fault: str, timeout_s: float) -> dict:
+    """0.05 s of e3 at 20 kHz in lockstep on `virtual:CHANNEL` with one fault table entry; nodes.json."""
+    sets = (
+        "controller=pi",
+        "duration_s=0.05",
+        "ecu.current_loop_hz=20000",
+        f"bench.lockstep_timeout_s={timeout_s}",
+    )
+    assert lockstep(out, f"virtual:{channel}", E3, *sets, f"faults=[{fault}]") == 0
+    return _nodes(out)
+
+
+def test_a_duty_gap_on_the_bus_trips_the_watchdog_in_physical_time_without_a_hang(tmp_path):
+    gap = '{t = 0.03, kind = "frame_drop", message = "ECU2_Duty", duration_s = 0.005}'
+    nodes = _faulted_lockstep(tmp_path, "two-rate-gap", gap, 0.25)
+    plant = nodes["plant"]
+    assert plant["watchdog_trips"] == {"1": 0, "2": 1}
+    assert plant["late_or_missing"] == {"ECU2_Duty": 2}  # waited twice, then not waited for (absent)
+    assert nodes["gateway"]["dropped"] == 101  # [0.03 s, 0.035 s] inclusive of 20 kHz duty frames
+    assert plant["io_link"]["io_periods"] == 1000
+    trace = read_trace(tmp_path / "trace.csv")
+    assert len(trace["t"]) == 50 and all(math.isfinite(v) for v in trace["m2_iq"])
+
+
+def test_a_killed_ecu_does_not_stall_the_two_rate_bench(tmp_path):
+    nodes = _faulted_lockstep(
+        tmp_path, "two-rate-kill", '{t = 0.02, kind = "node_kill", node = "ecu2"}', 0.25
+    )
+    assert nodes["ecu2"]["killed_on_purpose"] is True
+    plant = nodes["plant"]
+    assert plant["watchdog_trips"] == {"1": 0, "2": 1}
+    assert plant["late_or_missing"]["ECU2_Duty"] == 2  # then absent: not waited for any more
+    assert plant["io_link"]["io_periods"] == 1000
+    assert nodes["ecu1"]["io_periods_run"] == 1000
+
+
+def test_a_frozen_ecu_costs_two_timeouts_then_returns_late_by_two_can_ticks(tmp_path):
+    freeze = '{t = 0.02, kind = "node_freeze", node = "ecu2", duration_s = 0.6}'
+    nodes = _faulted_lockstep(tmp_path, "two-rate-freeze", freeze, 0.1)
+    plant = nodes["plant"]
+    assert plant["late_or_missing"] == {"ECU2_Duty": 2}  # 2 x 0.2 s, then absent until its frames return
+    assert plant["io_link"]["io_periods"] == 1000
+    # every sense frame reached the thawed ECU, which ran every io period; its duty frames counted again
+    # RETURN_DELAY_TICKS = 2 CAN ticks (40 io periods) late, then were waited for again
+    assert nodes["ecu2"]["io_periods_run"] == 1000 and nodes["ecu2"]["sensor_holds"] == 0
+    assert plant["e2e"]["ECU2_Duty"]["NONEWDATA"] >= 40
+
+
+def test_the_sbw_bench_fixture_runs_a_two_rate_scenario(sbw_bench):
+    run = sbw_bench(E3, set=["controller=pi", "duration_s=0.03", "ecu.current_loop_hz=20000"]).run()
+    assert run.node("plant")["io_link"]["io_periods"] == 600
+    duties = run.signal("ECU1_Duty", "Tick")
+    assert len(duties) == 600 and [int(v) for _, v in duties[:3]] == [0, 1, 2]
+    assert len(run.trace["t"]) == 30
 
 
 @pytest.mark.parametrize("hz", ["1500", "-1000", "1e7"])
@@ -127,3 +242,56 @@ def test_a_current_loop_rate_that_is_not_a_whole_multiple_of_the_can_rate_is_ref
     assert offline(tmp_path / "r", DEMO, f"ecu.current_loop_hz={hz}") == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "current_loop_hz" in err[0]
+
+
+@pytest.mark.parametrize(
+    ("cost_us", "chosen_hz"), [(10.0, 20000.0), (100.0, 5000.0), (400.0, 1000.0), (5000.0, 1000.0)]
+)
+def test_the_realtime_io_rate_is_the_highest_that_fits_a_can_tick(cost_us, chosen_hz):
+    from emulator import scenario as scenario_mod
+    from emulator.runner.io_rate import choose_io_rate
+
+    scen = scenario_mod.load(E3, ["ecu.current_loop_hz=20000"])
+    choice = choose_io_rate(scen, cost_s=cost_us * 1e-6)
+    assert (choice.asked_hz, choice.chosen_hz) == (20000.0, chosen_hz)
+    assert choice.reduced == (chosen_hz < 20000.0)
+
+
+def test_a_realtime_two_rate_run_states_the_io_rate_asked_chosen_and_run(tmp_path, capsys):
+    out = tmp_path / "rt"
+    args = ["run", E3, "--bus", "virtual:two-rate-rt", "--clock", "realtime", "--out", str(out), "--quiet"]
+    sets = ["controller=pi", "duration_s=0.02", "ecu.current_loop_hz=20000"]
+    assert main([*args, "--no-figures", *[a for s in sets for a in ("--set", s)]]) == 0
+    link = _nodes(out)["plant"]["io_link"]
+    assert link["current_loop_hz_asked"] == 20000.0
+    chosen = link["current_loop_hz_chosen"]
+    assert 1000.0 <= chosen <= 20000.0 and link["calibration_us_per_io_period"] > 0
+    err = [line for line in capsys.readouterr().err.splitlines() if "realtime: the io link" in line]
+    assert len(err) == (1 if chosen < 20000.0 else 0)
+    assert f"current_loop_hz = {chosen}" in (out / "scenario.toml").read_text()  # the rate of this run
+    assert "Io link (current loop)" in (out / "report.md").read_text()
+
+
+def test_the_realtime_plant_runs_every_io_period_on_its_deadline_and_measures_the_rate(tmp_path):
+    """The plant host's realtime io link itself (no calibration: the runner is called directly at 4 kHz)."""
+    from emulator import scenario as scenario_mod
+    from emulator.runner.busspec import BusSpec
+    from emulator.runner.threads import run_threads
+
+    scen = scenario_mod.load(
+        E3, ["controller=pi", "duration_s=0.02", "ecu.current_loop_hz=4000", "clock=realtime"]
+    )
+    records = {
+        r.name: r.as_json() for r in run_threads(scen, BusSpec("virtual", "two-rate-rt-io"), True, tmp_path)
+    }
+    link = records["plant"]["io_link"]
+    assert link["clock"] == "realtime" and link["io_periods"] == 80
+    assert 0 < link["current_loop_hz_run"] <= 4000 * 1.05
+    assert (
+        link["io_deadline_misses"] is not None
+        and link["io_lateness_us"]["max"] >= link["io_lateness_us"]["p50"]
+    )
+    assert records["ecu1"]["io_periods_run"] + records["ecu1"]["io_periods_skipped"] <= 80
+    # an ECU that falls behind passes io periods over, never a tick's first one: one status per tick
+    statuses = [1 for _, i, _ in _frames(tmp_path) if i == Protocol.load().frame_id("ECU1_Status")]
+    assert len(statuses) == records["ecu1"]["ticks_run"] >= 19
