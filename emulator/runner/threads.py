@@ -8,7 +8,6 @@ import time
 from pathlib import Path
 
 from emulator.errors import UsageError
-from emulator.nodes.canlog import closing_time_s
 from emulator.protocol.bench import HELLO_OF
 from emulator.runner.buslayout import BusLayout
 from emulator.runner.busspec import BusSpec
@@ -199,7 +198,10 @@ class _ThreadBench:
             for th in others:
                 th.join(timeout=10)
             self.recorder.stop()
-            recorder_thread.join(timeout=10 + closing_time_s(self.logs, self.scenario.n_ticks))  # MF4 now
+            # no timeout: the recorder writes its deferred logs (MF4) now, a finite job that can take longer
+            # than closing_time_s on a loaded machine; returning before it ends reported a complete run
+            # whose MF4 file was still empty
+            recorder_thread.join()
         self._raise_first_error()
 
     def close(self) -> None:
