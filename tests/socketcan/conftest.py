@@ -182,6 +182,22 @@ def _usable_channel(config, index: int) -> str:
 
 
 @pytest.fixture(scope="session")
+def demo_offline(tmp_path_factory):
+    """`sbw-hil offline` of scenarios/demo.toml for DEMO_TICKS: the reference whose trace.csv the demo runs
+    on vcan0 must equal byte for byte (lockstep == offline on every bus). Made once for the folder: in the
+    TCG VM every process start costs a minute or more."""
+    from socketcan_bench_support import DEMO_TICKS, RunDir, sbw
+
+    out = tmp_path_factory.mktemp("demo-offline") / "offline"
+    done = sbw(
+        "offline", "scenarios/demo.toml", "--out", str(out), "--no-figures", "--quiet",
+        "--set", f"duration_s={DEMO_TICKS / 1000}",
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    return RunDir(out)
+
+
+@pytest.fixture(scope="session")
 def vcan_channel(pytestconfig) -> str:
     """The main vcan device (up, CAN FD MTU), "vcan0"."""
     return _usable_channel(pytestconfig, 0)

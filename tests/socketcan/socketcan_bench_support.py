@@ -20,6 +20,9 @@ REPO = Path(__file__).resolve().parents[2]
 DBC = REPO / "dbc" / "sbw.dbc"
 CHILD_ENV = dict(os.environ, SBW_PHYSICS_JIT="0", PYTHONUNBUFFERED="1")
 RUN_TIMEOUT_S = 600.0
+#: the demo runs of this folder that compare with the shared offline reference (conftest `demo_offline`):
+#: past the 0.1 s load step; the late gate fault (0.4 s) is the virtual-bus tests' job
+DEMO_TICKS = 250
 CANFD_FDF = 0x04
 
 

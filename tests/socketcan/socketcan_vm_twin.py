@@ -28,17 +28,6 @@ INNER_ENV = "SBW_HIL_SOCKETCAN_INNER"  # "1" in the inner run: never start anoth
 REPORT_ENV = "SBW_HIL_SOCKETCAN_REPORT"  # path of the inner run's JSON report
 VM_TIMEOUT_ENV = "SBW_HIL_SOCKETCAN_VM_TIMEOUT"
 DEFAULT_VM_TIMEOUT_S = 1800.0  # the group took > 900 s under a loaded 2-core host (measured Dec 2026)
-#: numba compiles for this CPU model on the host and in the VM alike, so the VM loads the kernels the host
-#: compiled into the on-disk cache (the cache key holds the CPU name and features; the VM's TCG CPU differs
-#: from the host's). Measured: a 0.01 s offline run in the VM took 301 s of CPU compiling its kernels under
-#: TCG and 59 s from the cache; the host compiles them in about 8 s.
-NUMBA_CPU_ENV = {"NUMBA_CPU_NAME": "generic"}
-#: what the host runs (with NUMBA_CPU_ENV) to fill the cache before the VM boots: the kernels of the
-#: single-rate and the two-rate demo
-PREWARM_RUNS = (
-    ("--set", "duration_s=0.002"),
-    ("--set", "duration_s=0.002", "--set", "ecu.current_loop_hz=20000"),
-)
 
 
 class VmTwinFailure(Exception):
@@ -97,7 +86,6 @@ class VmGroupRun:
             "--timing",
             "--env",
             f"{INNER_ENV}=1",
-            *(arg for name, value in NUMBA_CPU_ENV.items() for arg in ("--env", f"{name}={value}")),
             "--env",
             f"{REPORT_ENV}={report_path}",
             "--",
@@ -115,17 +103,6 @@ class VmGroupRun:
             *self.nodeids,
         ]
 
-    def prewarm_numba_cache(self, work: Path) -> None:
-        """Compile the bench's numba kernels on the host for the CPU model the VM uses (NUMBA_CPU_ENV):
-        short offline runs; a failure here is no test failure (the VM then compiles them itself)."""
-        env = {**os.environ, **NUMBA_CPU_ENV}
-        for extra in PREWARM_RUNS:
-            subprocess.run(
-                [sys.executable, "-m", "emulator", "offline", "scenarios/demo.toml", *extra, "--out",
-                 str(work / "prewarm"), "--force", "--no-figures", "--quiet"],
-                cwd=self.rootdir, env=env, stdin=subprocess.DEVNULL, capture_output=True, check=False,
-            )  # fmt: skip
-
     def run(self) -> None:
         work = self.rootdir / ".vm"
         work.mkdir(exist_ok=True)
@@ -133,7 +110,6 @@ class VmGroupRun:
         self.log_path = work / "socketcan-inner.log"
         report_path.unlink(missing_ok=True)
         t0 = time.monotonic()
-        self.prewarm_numba_cache(work)
         self._proc = subprocess.Popen(
             self.command(report_path),
             cwd=self.rootdir,

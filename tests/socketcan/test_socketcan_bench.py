@@ -13,14 +13,13 @@ from __future__ import annotations
 import os
 
 import pytest
-from socketcan_bench_support import RunDir, cantools_decode, frame_of, sbw
+from socketcan_bench_support import DEMO_TICKS, RunDir, cantools_decode, frame_of, sbw
 
-DEMO_TICKS = 250  # past the 0.1 s load step; the late gate fault (0.4 s) is the virtual-bus tests' job
 OVERRIDES = ["--set", f"duration_s={DEMO_TICKS / 1000}"]
 
 
 @pytest.fixture(scope="module")
-def demo_on_vcan(vcan_channel, tmp_path_factory):
+def demo_on_vcan(vcan_channel, demo_offline, tmp_path_factory):
     from socketcan_support import CandumpCapture
 
     out = tmp_path_factory.mktemp("demo-vcan")
@@ -40,11 +39,7 @@ def demo_on_vcan(vcan_channel, tmp_path_factory):
         expected = len(run.log_lines()) if (out / "run" / "can.log").exists() else 0
         lines = capture.stop(expect=expected)
     assert done.returncode == 0, done.stderr
-    offline = sbw(
-        "offline", "scenarios/demo.toml", "--out", str(out / "offline"), "--no-figures", "--quiet", *OVERRIDES
-    )
-    assert offline.returncode == 0, offline.stderr
-    return run, lines, RunDir(out / "offline")
+    return run, lines, demo_offline
 
 
 def test_every_node_is_its_own_process(demo_on_vcan):

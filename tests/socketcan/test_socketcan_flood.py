@@ -12,9 +12,9 @@ import subprocess
 import sys
 
 import pytest
-from socketcan_bench_support import CHILD_ENV, REPO, RUN_TIMEOUT_S, RunDir, sbw
+from socketcan_bench_support import CHILD_ENV, REPO, RUN_TIMEOUT_S, RunDir
+from socketcan_bench_support import DEMO_TICKS as TICKS  # the length of the shared offline reference
 
-TICKS = 250
 # the lockstep wait's wall-time safety timeout, for both runs: under TCG with the flood's sender and the
 # recorder busy, a node can be descheduled for longer than the default 0.5 s, and a timeout (a held frame)
 # is the one thing that may change a lockstep trace; it never fires in a healthy run
@@ -37,7 +37,7 @@ def _sbw_flooded(*args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="module")
-def flooded_and_virtual(vcan_channel, tmp_path_factory):
+def flooded_and_virtual(vcan_channel, demo_offline, tmp_path_factory):
     if shutil.which("cangen") is None:
         pytest.skip("cangen (can-utils) is not installed")
     out = tmp_path_factory.mktemp("flood")
@@ -63,19 +63,9 @@ def flooded_and_virtual(vcan_channel, tmp_path_factory):
     assert flooded.returncode == 0, flooded.stderr + (
         nodes.read_text() if nodes.exists() else "no nodes.json"
     )
-    virtual = sbw(
-        "run",
-        "scenarios/demo.toml",
-        "--bus",
-        "virtual",
-        "--out",
-        str(out / "virtual"),
-        "--no-figures",
-        "--quiet",
-        *OVERRIDES,
-    )
-    assert virtual.returncode == 0, virtual.stderr
-    return RunDir(out / "flooded"), RunDir(out / "virtual")
+    # the unflooded reference: the offline run of the same demo (= the `--bus virtual` lockstep run, byte for
+    # byte: tests/bench), shared with the other demo tests of this folder
+    return RunDir(out / "flooded"), demo_offline
 
 
 def test_the_flooded_run_finishes_with_the_unflooded_trace(flooded_and_virtual):

@@ -10,9 +10,9 @@ free vcan device (vcan2, created here), the injector's gateway forwards it to vc
 from __future__ import annotations
 
 import pytest
+from socketcan_bench_support import DEMO_TICKS as TICKS  # the length of the shared offline reference
 from socketcan_bench_support import RunDir, frame_of, sbw
 
-TICKS = 200
 # the TCG VM on a loaded host can stall a process for longer than the default 0.5 s lockstep wait, after
 # which a frame counts as missing and the trace departs from offline's: this test is about the buses
 SLOW_VM = ["--set", "bench.lockstep_timeout_s=10"]
@@ -31,7 +31,7 @@ def _segment_ids() -> dict[str, set[int]]:
 
 
 @pytest.fixture(scope="module")
-def two_bus_demo(vcan_channel, vcan_second_channel, tmp_path_factory):
+def two_bus_demo(vcan_channel, vcan_second_channel, demo_offline, tmp_path_factory):
     from socketcan_support import CandumpCapture
 
     out = tmp_path_factory.mktemp("two-buses")
@@ -53,11 +53,7 @@ def two_bus_demo(vcan_channel, vcan_second_channel, tmp_path_factory):
         control_lines = control_capture.stop()
         io_lines = io_capture.stop()
     assert done.returncode == 0, done.stderr
-    offline = sbw(
-        "offline", "scenarios/demo.toml", "--out", str(out / "offline"), "--no-figures", "--quiet", *OVERRIDES
-    )
-    assert offline.returncode == 0, offline.stderr
-    return run, RunDir(out / "offline"), control_lines, io_lines
+    return run, demo_offline, control_lines, io_lines
 
 
 def test_vcan0_carries_only_control_ids_and_vcan1_only_io_ids(two_bus_demo):
