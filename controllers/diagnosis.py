@@ -46,9 +46,32 @@ that is what this detector compares with the measurement.
 
 Isolation: the first confirmed switch latches ``open_Sx`` (``latched_tick`` and ``latched_time_s``
 stay that first report). The detector keeps watching: both switches of one phase confirmed is
-``open_phase_x``; switches of two or more phases confirmed is ``open_multiple``. Samples taken while the
-gates are off, or whose interval followed a gate-off or a held (stale) sample, only restart the
-observer.
+``open_phase_x``; switches of two or more phases confirmed is ``open_multiple``.
+
+3. Leg test (open switch or open phase?). One blocked sign cannot tell an open switch from an open leg:
+   at a standstill the law asks the phase for one sign only, the law's integrator winds up along the
+   blocked phase axis with that sign, and the supervisor switches the faulty drive off before the motion
+   asks for the other. So after the first confirmed switch ``leg_test_pending`` is True, and once the
+   ECU has handed its load over (q demand 0) it calls ``start_leg_test()`` (True the first time: the
+   ECU then resets its current law, so no wound-up integrator holds the old sign) and keeps its gates
+   on while the test runs: for ``test_s`` (or until the phase's other switch is confirmed)
+   ``id_reference_a(theta_e)`` asks for a torque-free d-axis current of ``test_current_a`` with the sign
+   that makes the suspect phase's share ``test_current_a |cos(theta_e - phi_x)|`` take the *other*
+   sign. A working complementary switch carries that current; an open leg keeps the phase at zero while
+   the model predicts it, which method 1 confirms (for the tested switch the share of the predicted
+   vector is not required: the test itself puts the current there). Where the d axis is nearly
+   perpendicular to the phase (share below ``min_current_a``), the test cannot tell and
+   the single switch stands. A d-axis current makes no torque here: iq is 0 once the handover is done,
+   so the reluctance torque (Ld - Lq) id iq is 0 too. (Open-circuit diagnosis from currents and from
+   voltages is reviewed in B. Lu and S. K. Sharma, "A literature review of IGBT fault diagnostic and
+   protection methods for power inverters", IEEE Trans. Ind. Appl. 45(5), 2009; the test current is
+   this project's answer to the standstill case that current-signature methods leave open.) It costs
+   ``test_current_a`` of d current for at most ``test_s`` in a drive that is already faulty, and nothing
+   in a healthy one (the test starts only after a confirmed switch, so a healthy run's trace is
+   unchanged).
+
+Samples taken while the gates are off, or whose interval followed a gate-off or a held (stale) sample,
+only restart the observer.
 """
 
 from __future__ import annotations
@@ -122,6 +145,9 @@ class DetectorConfig:
     #: largest phase-voltage error of the inverter that the model leaves out (dead time: 4/3 vdc t_dead
     #: f_pwm), V; the current it can make is added to ``min_current_a`` (0 for an ideal inverter)
     inverter_voltage_error_v: float = 0.0
+    #: d-axis leg-test current after the handover (open switch or open leg?), A; 0 = no test
+    test_current_a: float = 10.0
+    test_s: float = 20e-3  #: length of the leg test after the handover, s
 
     def __post_init__(self) -> None:
         if self.computation_delay_samples < 0:
@@ -142,8 +168,17 @@ class DetectorConfig:
         fractions = (self.zero_fraction, self.off_axis_fraction)
         if not 0.0 < self.predicted_fraction <= 1.0 or not all(0.0 <= f < 1.0 for f in fractions):
             raise ValueError("predicted_fraction in (0, 1], zero_fraction and off_axis_fraction in [0, 1)")
-        if not (self.zero_band_a >= 0.0 and self.decay_ratio >= 0.0 and self.inverter_voltage_error_v >= 0.0):
-            raise ValueError("zero_band_a, decay_ratio and inverter_voltage_error_v must be >= 0")
+        non_negative = (
+            "zero_band_a",
+            "decay_ratio",
+            "inverter_voltage_error_v",
+            "test_current_a",
+            "test_s",
+        )
+        for name in non_negative:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be a number >= 0, got {value!r}")
 
 
 def _phases(x: complex) -> tuple[float, float, float]:
@@ -199,8 +234,41 @@ class OpenSwitchDetector:
         self._window_direction = 0.0
         self._average_suspect: int | None = None
         self._average_since = 0.0
+        self._test_switch: int | None = None  # the switch the leg test asks to conduct
+        self._test_left_s: float | None = None  # None: not started
+        self.code_tick: int | None = None  #: sample index of the last change of ``code``
         self.residual = 0j  #: last innovation i_meas - i_pred (alpha-beta, A), for traces and tests
         self.predicted = 0j  #: last prediction (alpha-beta, A)
+
+    # ------------------------------------------------------------------ the leg test
+    @property
+    def leg_test_pending(self) -> bool:
+        """True from the first confirmed switch until the leg test is over (the ECU keeps its gates on)."""
+        return self._test_switch is not None
+
+    def start_leg_test(self) -> bool:
+        """Start the leg test (the drive has no q demand now); True only on the call that starts it."""
+        if self._test_switch is None or self._test_left_s is not None:
+            return False
+        self._test_left_s = self.config.test_s
+        return True
+
+    def id_reference_a(self, theta_e_rad: float) -> float:
+        """The d-axis current (A) the FOC should follow at this sample: the running leg test's, else 0."""
+        switch = self._test_switch
+        if switch is None or self._test_left_s is None:
+            return 0.0
+        share = math.cos(theta_e_rad - _TWO_PI * (switch // 2) / 3.0)  # phase x current per A of id
+        wanted = 1.0 if switch % 2 == 0 else -1.0  # upper switches carry positive phase current
+        return math.copysign(self.config.test_current_a, wanted * share)
+
+    def _test_tick(self) -> None:
+        if self._test_switch in self._confirmed:
+            self._test_switch = None
+        elif self._test_left_s is not None:
+            self._test_left_s -= self.sample_period_s
+            if self._test_left_s <= 0.0:
+                self._test_switch = None
 
     # ------------------------------------------------------------------ the sample
     def step(
@@ -251,6 +319,8 @@ class OpenSwitchDetector:
             self._clear_window()
         self._theta_prev = theta_e_rad
         self._omega_prev = omega_e_rad_s
+        if self._test_switch is not None:
+            self._test_tick()
         self.tick += 1
         return self.code
 
@@ -271,9 +341,12 @@ class OpenSwitchDetector:
             single = abs(residual - along * axis) <= off_axis_limit  # the residual lies on this phase's axis
             near_zero = single and -zero_limit <= measured[phase] <= zero_limit
             p = predicted[phase]
+            # the leg test puts the current on its phase itself: no share of the vector asked there
+            tested = self._test_left_s is not None and self._test_switch in (2 * phase, 2 * phase + 1)
+            limit = self._min_predicted_a if tested else exp_limit
             for switch, blocked in (
-                (2 * phase, near_zero and p >= exp_limit),
-                (2 * phase + 1, near_zero and p <= -exp_limit),
+                (2 * phase, near_zero and p >= limit),
+                (2 * phase + 1, near_zero and p <= -limit),
             ):
                 if blocked:
                     evidence[switch] += h
@@ -338,7 +411,10 @@ class OpenSwitchDetector:
             return
         self._confirmed.add(switch)
         self.code = code_of_open_switches(self._confirmed)
+        self.code_tick = self.tick
         if self.latched_tick is None:
             self.latched_tick = self.tick
             self.latched_time_s = self.tick * self.sample_period_s
             self.detected_by = method
+            if self.config.test_current_a > 0.0 and self.config.test_s > 0.0:
+                self._test_switch = switch ^ 1  # the phase's other switch: does it conduct?

@@ -146,7 +146,8 @@ class EcuLogic(NodeLogic):
     ) -> tuple[float, float, float]:
         """FOC + the current law on one sample (gates off: reset, mid duties), then the detector on it."""
         if gates_on:
-            out = self.foc.step(ia, ib, ic, theta_e, omega_e, iq_ref, 0.0)
+            id_ref = self.detector.id_reference_a(theta_e) if self.detector is not None else 0.0  # leg test
+            out = self.foc.step(ia, ib, ic, theta_e, omega_e, iq_ref, id_ref)
             duties = (out.duty_a, out.duty_b, out.duty_c)
         else:
             self.foc.reset()
@@ -215,6 +216,10 @@ class EcuLogic(NodeLogic):
             return False, 0.0, False
         if mode in (Mode.SINGLE_ECU1, Mode.SINGLE_ECU2) and mode != self.index:
             done = int(self.cmd["LoadTransferStep"]) >= self.transfer_steps and abs(demand) < 1e-9
+            if done and self.detector is not None and self.detector.leg_test_pending:
+                if self.detector.start_leg_test():  # open switch or open leg: a d-axis test, gates on
+                    self.foc.reset()
+                done = False
             self.state = EcuState.GATES_OFF if done else EcuState.HANDOVER
             return (not done), demand, False
         peer_fresh = self.peer_age <= self.peer_timeout
