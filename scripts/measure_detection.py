@@ -2,7 +2,7 @@
 """Measure the ECU's open-switch diagnosis in the bench: right code, latency, false alarms (a campaign).
 
     .venv/bin/python scripts/measure_detection.py [--seeds 5] [--jobs 2] [--tick-s 1e-3] [--json FILE]
-    .venv/bin/python scripts/measure_detection.py --tick-s 5e-5 --seeds 1 --healthy-seeds 0 --no-legs
+    .venv/bin/python scripts/measure_detection.py --set ecu.current_loop_hz=20000 --seeds 1 --healthy-seeds 1
 
 Every run is the offline bench (the same nodes, frames and tick order as lockstep) with
 ``isolation = detected``, one seed = 0.1 A current noise, ADC and encoder quantisation and a +-3 %
@@ -87,6 +87,7 @@ class Result:
     ecu1_tick: int | None = None
     ecu2_code: int = 0
     ecu2_tick: int | None = None
+    ecu1_code_s: float | None = None  # time of the detector's last code change (leg test: the phase code), s
     currents: list = field(default_factory=list)  # motor 1 true (ia, ib, ic) per tick (fault groups only)
     wall_s: float = 0.0
 
@@ -112,8 +113,17 @@ def run_job(job: Job) -> Result:
     t0 = time.perf_counter()
     bench.run()
     e1, e2 = bench.nodes["ecu1"], bench.nodes["ecu2"]
+    det = e1.detector
+    code_s = det.code_tick * det.sample_period_s if det is not None and det.code_tick is not None else None
     return Result(
-        job, e1.fault_code, e1.fault_tick, e2.fault_code, e2.fault_tick, currents, time.perf_counter() - t0
+        job,
+        e1.fault_code,
+        e1.fault_tick,
+        e2.fault_code,
+        e2.fault_tick,
+        code_s,
+        currents,
+        time.perf_counter() - t0,
     )
 
 
@@ -231,6 +241,7 @@ def analyse(results: list[Result], tick_s: float) -> dict:
             "active_tick": active,
             "fault_tick": k_fault,
             "latency_s": (r.ecu1_tick - k_fault) * tick_s if r.ecu1_tick is not None else None,
+            "code_latency_s": r.ecu1_code_s - j.fault_t if r.ecu1_code_s is not None else None,
             "latency_from_active_s": (r.ecu1_tick - active) * tick_s
             if r.ecu1_tick is not None and active is not None
             else None,
@@ -261,9 +272,10 @@ def summary(data: dict) -> str:
     faulty = data["faulty"]
     lines.append(
         "| law | condition | fault | runs | active | right code | wrong | missed | latent | "
-        "latency from fault, median / max (ms) | from activity, median / max (ms) | ECU2 alarms |"
+        "latency from fault, median / max (ms) | from activity, median / max (ms) | "
+        "final code from fault, median / max (ms) | ECU2 alarms |"
     )
-    lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for law in LAWS:
         for cond in CONDITIONS:
             for group, pick in (
@@ -280,10 +292,12 @@ def summary(data: dict) -> str:
                 latent = [e for e in rows if e["active_tick"] is None]
                 lat = [e["latency_s"] for e in right]
                 lat_a = [e["latency_from_active_s"] for e in right]
+                lat_c = [e["code_latency_s"] for e in right]
                 lines.append(
                     f"| {law} | {cond} | {'S1..S6' if group == 'switch' else 'legs a, b, c'} | {len(rows)} | "
                     f"{len(act)} | {len(right)} | {len(wrong)} | {len(missed)} | {len(latent)} | "
-                    f"{_fmt_ms(lat)} | {_fmt_ms(lat_a)} | {sum(1 for e in rows if e['ecu2_code'])} |"
+                    f"{_fmt_ms(lat)} | {_fmt_ms(lat_a)} | {_fmt_ms(lat_c)} | "
+                    f"{sum(1 for e in rows if e['ecu2_code'])} |"
                 )
     healthy = data["healthy"]
     lines.append("")
