@@ -146,7 +146,7 @@ class DetectorConfig:
     #: f_pwm), V; the current it can make is added to ``min_current_a`` (0 for an ideal inverter)
     inverter_voltage_error_v: float = 0.0
     #: d-axis leg-test current after the handover (open switch or open leg?), A; 0 = no test
-    test_current_a: float = 10.0
+    test_current_a: float = 0.0
     test_s: float = 20e-3  #: length of the leg test after the handover, s
 
     def __post_init__(self) -> None:

@@ -260,6 +260,9 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
         check_number(f"supervisor.{key}", getattr(tables["supervisor"], key), positive=True)
     _check_duration(data["duration_s"], tables["bench"].max_duration_s)
     check_enum("ecu.stsmc_discretisation", tables["ecu"].stsmc_discretisation, STSMC_DISCRETISATIONS)
+    check_number("ecu.leg_test_current_a", tables["ecu"].leg_test_current_a)
+    if tables["ecu"].leg_test_current_a < 0:
+        raise UsageError(f"ecu.leg_test_current_a must be >= 0, got {tables['ecu'].leg_test_current_a!r}")
     tables["ecu"] = _resolve_current_loop(tables["ecu"], data["tick_s"])
     data.update({name: asdict(table) for name, table in tables.items()})
     data["load"] = _validate_load(raw.get("load"))

@@ -67,6 +67,8 @@ class EcuConfig:
     command_timeout_ticks: int = 10  #: SUP_MotorCmd E2E timeout -> all gates off, ticks
     peer_timeout_ticks: int = 5  #: peer status timeout -> coupling off (hold before that), ticks
     detector: bool = True  #: run the open-switch detector on the sampled currents
+    #: d-axis leg-test current after a handover (tells an open leg from one open switch), A; 0 = off
+    leg_test_current_a: float = 0.0
     stsmc_discretisation: str = "explicit"  #: "explicit" (the paper's sat(s/phi) form) or "implicit"
     #: rate of the plant I/O (sense in, duties out) and of the current law, Hz; a whole multiple of the CAN
     #: rate 1/tick_s; 0 = the CAN rate (the single-rate bench), resolved to 1/tick_s when loaded

@@ -51,7 +51,9 @@ def build_ecu(index: int, scenario: Scenario, proto: Protocol):
     inverter = scenario.plant.inverter
     # the ECU programs its inverter's dead time: the phase-voltage error it makes is known, not measured
     dead_time_error_v = 4.0 / 3.0 * inverter.vdc * inverter.dead_time_s * inverter.pwm_hz
-    diagnosis = DetectorConfig(inverter_voltage_error_v=dead_time_error_v)
+    diagnosis = DetectorConfig(
+        inverter_voltage_error_v=dead_time_error_v, test_current_a=float(scenario.ecu.leg_test_current_a)
+    )
     # one current sample per io period (per tick on the single-rate bench)
     detector = OpenSwitchDetector(nominal, scenario.io_s, diagnosis) if scenario.ecu.detector else None
     return EcuLogic(proto, scenario, index, foc, coupling, detector)

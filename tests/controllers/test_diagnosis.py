@@ -95,12 +95,22 @@ class Harness:
                                 self.i[y] += shift
             self.theta = (self.theta + self.omega_e * h) % (2.0 * math.pi)
 
-    def run(self, duration_s, iq_ref_of=lambda t: 15.0, gates_on=lambda t: True):
+    def run(self, duration_s, iq_ref_of=lambda t: 15.0, gates_on=lambda t: True, handover_s=None):
+        """``handover_s``: as the ECU, hand the load over this long after the first report (q demand 0),
+        then run the detector's leg test and switch the gates off when it is over."""
         for _ in range(int(round(duration_s / self.ts))):
             sampled = [c + self.noise * self.rng.standard_normal() for c in self.i]
             on = gates_on(self.t)
+            iq_ref, id_ref = iq_ref_of(self.t), 0.0
+            if handover_s is not None and self.first_code_s is not None:
+                if self.t >= self.first_code_s + handover_s:
+                    iq_ref = 0.0
+                    on = on and self.detector.leg_test_pending
+                    if self.detector.start_leg_test():
+                        self.foc.reset()
+                id_ref = self.detector.id_reference_a(self.theta)
             if on:
-                out = self.foc.step(*sampled, self.theta, self.omega_e, iq_ref_of(self.t), 0.0)
+                out = self.foc.step(*sampled, self.theta, self.omega_e, iq_ref, id_ref)
                 duties = (out.duty_a, out.duty_b, out.duty_c)
             else:
                 self.foc.reset()
@@ -121,6 +131,7 @@ def standstill_angle(phase, upper):
 
 
 RATES = [1e-3, 5e-5]
+LEG_TEST = DetectorConfig(test_current_a=10.0)  # the leg test is off unless configured
 
 
 @pytest.mark.parametrize("ts_s", RATES, ids=["1kHz", "20kHz"])
@@ -165,6 +176,45 @@ def test_open_leg_while_turning_is_an_open_phase(ts_s, phase):
     assert h.run(0.12) == FaultCode(FaultCode.OPEN_PHASE_A + phase)
     assert 0.05 <= h.first_code_s <= 0.07
     assert h.detector.latched_time_s == pytest.approx(h.first_code_s, abs=h.ts)
+
+
+@pytest.mark.parametrize("ts_s", RATES, ids=["1kHz", "20kHz"])
+@pytest.mark.parametrize("law", ["pi", "sade-stsmc"])
+@pytest.mark.parametrize("switch", range(6), ids=[f"S{s + 1}" for s in range(6)])
+def test_leg_test_after_the_handover_tells_an_open_leg_from_one_switch(ts_s, law, switch):
+    """At a standstill the law asks the phase for one sign only: the first report is a switch; the d-axis
+    leg test after the handover names the open phase, and leaves a single open switch as it is."""
+    phase, upper = switch // 2, switch % 2 == 0
+    theta0 = standstill_angle(phase, upper)
+    for leg in (False, True):
+        opened = (2 * phase, 2 * phase + 1) if leg else (switch,)
+        h = Harness(
+            ts_s, law=law, theta0=theta0, open_switches=opened, fault_s=0.05, seed=switch, config=LEG_TEST
+        )
+        code = h.run(0.12, handover_s=0.012)
+        assert h.detector.latched_time_s == pytest.approx(h.first_code_s, abs=h.ts)
+        assert 0.05 <= h.first_code_s <= 0.06, h.first_code_s
+        if leg:
+            assert code == FaultCode(FaultCode.OPEN_PHASE_A + phase), (leg, code)
+            assert h.detector.code_tick * h.ts <= h.first_code_s + 0.012 + 0.02
+        else:
+            assert code == switch_code(phase, upper), (leg, code)
+        assert not h.detector.leg_test_pending  # over: the gates may go off
+
+
+def test_no_leg_test_without_a_report_or_when_configured_off():
+    h = Harness(1e-3, theta0=0.3, config=LEG_TEST)
+    h.run(0.05, handover_s=0.0)
+    assert not h.detector.leg_test_pending and h.detector.id_reference_a(0.3) == 0.0
+    h = Harness(
+        1e-3,
+        theta0=standstill_angle(1, True),
+        open_switches=(2, 3),
+        fault_s=0.02,
+        config=DetectorConfig(),
+    )
+    assert h.run(0.1, handover_s=0.012) == FaultCode.OPEN_S3
+    assert not h.detector.start_leg_test()
 
 
 def test_switches_of_two_phases_are_open_multiple():
