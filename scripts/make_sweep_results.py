@@ -4,7 +4,8 @@
     .venv/bin/sbw-hil campaign campaigns/fault_time_sweep.toml --out runs/fault_time_sweep
     .venv/bin/python scripts/make_sweep_results.py [--dir runs/fault_time_sweep] [--wall-s S]
 
-Reads DIR/results.csv (one row per run) and each run's trace.csv, writes docs/results/fault_time_sweep.png
+Reads DIR/results.csv (one row per run) and each run's trace.csv, copies that results.csv to
+docs/results/fault_time_sweep.csv (the campaign's table as it came out), writes docs/results/fault_time_sweep.png
 (per current loop: the ECU's detection latency and the healthy motor's RMS-current surge against the fault
 time, one line per switch) and replaces the section between the fault-time-sweep markers of
 docs/results.md (appended when there is none), leaving the rest of the file as it is.
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import shutil
 import statistics
 import sys
 from pathlib import Path
@@ -27,6 +29,7 @@ END = "<!-- fault-time-sweep:end -->"
 LAWS = ("pi", "stsmc", "hinf", "sade-stsmc")
 SWITCHES = ("S1", "S2", "S3", "S4", "S5", "S6")
 FIGURE = "fault_time_sweep.png"
+TABLE = "fault_time_sweep.csv"
 
 
 def _float(text: str) -> float | None:
@@ -164,7 +167,9 @@ def section(
                       "near or at the 720 deg standstill, where a switch whose phase current keeps one sign "
                       "(or stays near zero) leaves little for the detector to see; 'not detected' means no "
                       "report before the run's end (0.8 s), not a wrong one.")  # fmt: skip
-    lines += ["", f"![fault-time sweep](results/{FIGURE})", "", END]
+    lines += ["", f"![fault-time sweep](results/{FIGURE})", "",
+              f"The campaign's results.csv (one row per run, the columns of the campaign contract): "
+              f"[results/{TABLE}](results/{TABLE}).", "", END]  # fmt: skip
     return "\n".join(lines)
 
 
@@ -182,6 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     docs = REPO / "docs"
     (docs / "results").mkdir(exist_ok=True)
     figure(records, docs / "results" / FIGURE)
+    shutil.copyfile(Path(args.dir) / "results.csv", docs / "results" / TABLE)
     text = (docs / "results.md").read_text(encoding="utf-8") if (docs / "results.md").exists() else ""
     new = section(records, args.wall_s, args.workers, args.load, args.note)
     if BEGIN in text and END in text:
