@@ -3,6 +3,7 @@
 
     .venv/bin/python scripts/measure_detection.py [--seeds 5] [--jobs 2] [--tick-s 1e-3] [--json FILE]
     .venv/bin/python scripts/measure_detection.py --set ecu.current_loop_hz=20000 --seeds 1 --healthy-seeds 1
+    add ``--set ecu.leg_test_current_a=10.0`` for the ECU's leg test (open leg vs one open switch)
 
 Every run is the offline bench (the same nodes, frames and tick order as lockstep) with
 ``isolation = detected``, one seed = 0.1 A current noise, ADC and encoder quantisation and a +-3 %
@@ -19,8 +20,9 @@ from the first tick at which the twin carries more than 1 A in the faulted phase
 switch blocks, and keeps carrying it for 3 ms, while the faulty run's true current there is clamped at
 zero (the open switch takes current away; a clip at the tail of a half-wave does not count); a fault that never becomes active within the run is *latent* (its
 switch never had to conduct: at a standstill only one switch per phase carries the current), and no
-detector can see it. Latency is given from the gate fault and from activity; the code must be the
-opened switch (``open_Sx``) or the opened leg (``open_phase_x``). The healthy ECU (ecu2) must stay
+detector can see it. Latency is given from the gate fault and from activity (the first report), and
+the final code's from the fault; the code must be the opened switch (``open_Sx``) or the opened leg
+(``open_phase_x``). The healthy ECU (ecu2) must stay
 quiet.
 
 Healthy runs (any code is a false alarm): the twins plus e1 (load steps 10 N m at 0.1 s and 20 N m at
