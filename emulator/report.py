@@ -117,6 +117,8 @@ def _node_lines(nodes: list[dict]) -> list[str]:
             f"{n.get('handler_errors', 0)} |"
         )
     for n in nodes:
+        if n["name"] == "plant" and isinstance(n.get("io_link"), dict):
+            lines += ["", _io_link_line(n["io_link"])]
         if n["name"] == "plant" and isinstance(n.get("tick_lateness_us"), dict):
             lat = n["tick_lateness_us"]
             lines += [
@@ -127,26 +129,64 @@ def _node_lines(nodes: list[dict]) -> list[str]:
     return lines
 
 
+def _io_link_line(link: dict) -> str:
+    """The io rate of a two-rate run: the one actually run first, then the one asked for (and, in
+    realtime, the one the start-up calibration chose)."""
+    configured = link.get("current_loop_hz")
+    asked = link.get("current_loop_hz_asked", configured)
+    chosen = link.get("current_loop_hz_chosen")
+    run = link.get("current_loop_hz_run")
+    ran = f"{run:.0f} Hz" if isinstance(run, (int, float)) else "n/a"
+    calibration = (
+        f" The start-up calibration chose {chosen:g} Hz of the {asked:g} Hz asked "
+        f"({_fmt(link.get('calibration_us_per_io_period'))} us per io period of the bench's logics)."
+        if chosen is not None
+        else ""
+    )
+    if "io_periods" not in link:  # the calibration chose the CAN rate: the single-rate bench ran
+        return f"Io link (current loop): the single-rate bench ran at the CAN rate.{calibration}"
+    if link.get("clock") == "realtime":
+        late = link.get("io_lateness_us") or {}
+        return (
+            f"Io link (current loop) run at {ran} of wall time ({configured:g} Hz scheduled): "
+            f"{link.get('io_periods')} io periods, {link.get('io_deadline_misses')} io deadline misses, io "
+            f"lateness p50 {_fmt(late.get('p50'))} us, p99 {_fmt(late.get('p99'))} us, max "
+            f"{_fmt(late.get('max'))} us.{calibration}"
+        )
+    return (
+        f"Io link (current loop) run at {ran} of simulated time (asked {asked:g} Hz, lockstep: every io "
+        f"period run): {link.get('io_periods')} io periods, {_fmt(link.get('realtime_factor'))}x real time."
+    )
+
+
 def _bus_lines(run_dir: Path) -> list[str]:
     """Frames per message and bus in can.log (read with python-can's can.LogReader)."""
     from collections import Counter
 
     from emulator.errors import UsageError
-    from emulator.nodes.canlog import read_log
+    from emulator.nodes.canlog import count_strict_candump, read_log
     from emulator.protocol import Protocol
 
     path = run_dir / "can.log"
     if not path.exists():
         return ["(no can.log)"]
     proto = Protocol.load()
+
+    def message(frame_id: int) -> str:
+        return proto.name_of(frame_id) if proto.knows(frame_id) else f"0x{frame_id:X}"
+
     counts: Counter = Counter()
     note = ""
-    try:
-        for frame in read_log(path):
-            name = proto.name_of(frame.frame_id) if proto.knows(frame.frame_id) else f"0x{frame.frame_id:X}"
-            counts[(frame.channel, name)] += 1
-    except (UsageError, ValueError) as exc:  # e.g. a run cut off in the middle of a line
-        note = f"(can.log read up to a bad line: {exc})"
+    strict = count_strict_candump(path)  # what python-can would read, without its per-line cost
+    if strict is not None:
+        for (channel, frame_id), n in strict.items():
+            counts[(channel, message(frame_id))] += n
+    else:
+        try:
+            for frame in read_log(path):
+                counts[(frame.channel, message(frame.frame_id))] += 1
+        except (UsageError, ValueError) as exc:  # e.g. a run cut off in the middle of a line
+            note = f"(can.log read up to a bad line: {exc})"
     lines = ["| bus | message | frames |", "|---|---|---|"]
     lines += [f"| {channel} | {name} | {n} |" for (channel, name), n in sorted(counts.items(), key=str)]
     return lines + ([note] if note else [])
