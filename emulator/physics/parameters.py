@@ -59,6 +59,7 @@ __all__ = [
     "VehicleParams",
     "SensorParams",
     "PlantParams",
+    "PER_MOTOR_SENSOR_KEYS",
     "DivergenceBounds",
     "plant_params_from_tables",
     "STEERING_WHEEL_TO_MOTOR_RATIO",
@@ -75,7 +76,9 @@ class MotorParams:
     R: float = 0.958  #: stator phase resistance, ohm (paper)
     Ld: float = 3.95e-4  #: d-axis inductance, H (chosen = Lq: surface PM, the paper uses Kt*i and id = 0)
     Lq: float = 3.95e-4  #: q-axis inductance, H (paper)
-    psi_f: float = 0.125  #: PM flux linkage, Wb (chosen: Kt = 1.5 p psi_f = 0.75 N m/A, see module doc)
+    psi_f: float = 0.125  #: PM flux linkage, Wb (chosen: Kt = 1.5 p psi_f = 0.75 N m/A, see module doc;
+    #: a Kt tolerance between the motors is [motor1] psi_f / [motor2] psi_f: `sbw-hil paper`'s seeds draw
+    #: +-3 % on each, chosen as a matched pair from one production lot)
     pole_pairs: int = 4  #: pole pairs (chosen: common for EPS/SBW motors, 53 Hz electrical at 84 rad/s)
     J: float = 1.0e-3  #: rotor inertia, kg m^2 (chosen: order of catalogue servo PMSMs of 20-30 N m peak)
     B: float = 1.0e-3  #: rotor viscous damping, N m s/rad (chosen: 0.08 N m at 84 rad/s, ~1 % of load)
@@ -145,6 +148,11 @@ class MechanicsParams:
     c_m1: float = 0.2  #: gear damping of motor 1 at the motor shaft, N m s/rad (chosen: zeta ~ 0.2 of the
     #: anti-phase mode sqrt(K/J) = 447 rad/s; the paper's eq. 7 has none, set 0 to drop it)
     c_m2: float = 0.2  #: gear damping of motor 2, N m s/rad
+    backlash_m1_rad: float = 0.0  #: total backlash of motor 1's reduction gear at the motor shaft, rad
+    #: (default 0: eq. 7 has none. A real figure: 10-20 arcmin at the gear output of a standard worm or
+    #: planetary stage, e.g. 0.2-0.4 deg, times G = 16 at the motor shaft: 0.05-0.1 rad; inside it the
+    #: teeth do not touch, no spring and no damper)
+    backlash_m2_rad: float = 0.0  #: total backlash of motor 2's gear at the motor shaft, rad
     M_r: float = 2.0  #: rack mass, kg (chosen: typical 1.5-3 kg)
     B_r: float = 300.0  #: rack viscous damping, N s/m (chosen)
     F_r: float = 200.0  #: rack Coulomb friction, N (chosen: typical 100-400 N)
@@ -208,7 +216,20 @@ class VehicleParams:
 
 @dataclass(frozen=True)
 class SensorParams:
-    """What the ECUs and the supervisor get. Defaults are ideal (noise-free, no quantisation)."""
+    """What the ECUs and the supervisor get. Defaults are ideal (noise-free, no quantisation).
+
+    ``[sensors]`` holds the values both motors share; its sub-tables ``[sensors.motor1]`` and
+    ``[sensors.motor2]`` override any of :data:`PER_MOTOR_SENSOR_KEYS` for one motor only (each motor has its
+    own shunts, amplifiers and encoder on a real dual-motor rack). Real figures for an asymmetry study
+    (the defaults stay ideal so that a scenario without the keys is unchanged):
+
+    * ``current_gain``: 1 + gain error of shunt and amplifier. A 1 % shunt (e.g. Vishay WSLP2726,
+      +-1 %) behind a current-sense amplifier with +-0.2 % gain error (TI INA240 datasheet) gives up to
+      about +-1.2 % per phase, uncalibrated; an end-of-line calibration brings it to about +-0.2 %.
+    * ``current_offset_a``: zero-current offset. The INA240's input offset of +-25 uV max across a
+      0.5 mOhm shunt is +-50 mA (chosen shunt value: 0.5 mOhm keeps the loss at 40 A under 1 W); an ECU
+      measures and subtracts it with the gates off at start-up, so what remains is a fraction of that.
+    """
 
     current_shunts: int = 3  #: 2 (ia, ib measured, ic = -ia - ib) or 3
     current_offset_a: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: per-shunt offset, A
@@ -224,7 +245,10 @@ class SensorParams:
         if self.current_shunts not in (2, 3):
             raise ValueError(f"sensors.current_shunts must be 2 or 3, got {self.current_shunts!r}")
         for name in ("current_offset_a", "current_gain"):
-            value = tuple(float(v) for v in getattr(self, name))
+            try:
+                value = tuple(float(v) for v in getattr(self, name))
+            except (TypeError, ValueError):
+                value = ()
             if len(value) != 3 or not all(math.isfinite(v) for v in value):
                 raise ValueError(f"sensors.{name} must be three finite numbers, got {getattr(self, name)!r}")
             object.__setattr__(self, name, value)
@@ -238,6 +262,18 @@ class SensorParams:
             _require_finite_nonneg(f"sensors.{name}", getattr(self, name))
         if int(self.encoder_counts_per_rev) != self.encoder_counts_per_rev or self.encoder_counts_per_rev < 0:
             raise ValueError("sensors.encoder_counts_per_rev must be a non-negative integer")
+
+
+#: the sensor keys one motor can override in ``[sensors.motor1]`` / ``[sensors.motor2]``
+PER_MOTOR_SENSOR_KEYS = (
+    "current_shunts",
+    "current_offset_a",
+    "current_gain",
+    "current_noise_a",
+    "current_lsb_a",
+    "encoder_counts_per_rev",
+    "speed_noise_rad_s",
+)
 
 
 @dataclass(frozen=True)
@@ -274,6 +310,10 @@ class PlantParams:
     mechanics: MechanicsParams = field(default_factory=MechanicsParams)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     sensors: SensorParams = field(default_factory=SensorParams)
+    #: motor 1's / motor 2's sensors: ``sensors`` with the overrides of ``[sensors.motor1]`` /
+    #: ``[sensors.motor2]`` (None = exactly ``sensors``)
+    sensors1: SensorParams | None = None
+    sensors2: SensorParams | None = None
     substep_s: float = 50e-6  #: fixed integration substep, s (one PWM period at 20 kHz)
     model: str = "averaged"
     bounds: DivergenceBounds = field(default_factory=DivergenceBounds)  #: where a run counts as diverged
@@ -282,6 +322,13 @@ class PlantParams:
         _require_positive("plant.substep_s", self.substep_s)
         if self.model not in ("averaged", "switching"):
             raise ValueError(f"plant.model must be 'averaged' or 'switching', got {self.model!r}")
+
+    def motor_sensors(self, index: int) -> SensorParams:
+        """The sensors of motor 1 or 2 (the shared ``sensors`` unless that motor overrides them)."""
+        own = self.sensors1 if index == 1 else self.sensors2 if index == 2 else None
+        if index not in (1, 2):
+            raise ValueError(f"motor must be 1 or 2, got {index!r}")
+        return own if own is not None else self.sensors
 
     def motor(self, index: int) -> MotorParams:
         """Motor 1 or 2."""
@@ -316,8 +363,22 @@ def plant_params_from_tables(tables: Mapping[str, Mapping[str, Any]]) -> PlantPa
         if name not in allowed_tables:
             raise ValueError(f"unknown parameter table {name!r}; allowed: {', '.join(allowed_tables)}")
     built: dict[str, Any] = {}
+    shared_sensors = dict(tables.get("sensors", {}))
+    per_motor = {m: shared_sensors.pop(m, None) for m in ("motor1", "motor2")}
     for name, cls in _TABLES.items():
-        built[name] = _build(cls, name, tables.get(name, {}))
+        built[name] = _build(cls, name, shared_sensors if name == "sensors" else tables.get(name, {}))
+    for index, (m, overrides) in enumerate(per_motor.items(), start=1):
+        if overrides is None:
+            continue
+        if not isinstance(overrides, Mapping):
+            raise ValueError(f"[sensors.{m}] must be a table of sensor keys")
+        for key in overrides:
+            if key not in PER_MOTOR_SENSOR_KEYS:
+                raise ValueError(
+                    f"unknown key {key!r} in [sensors.{m}]; allowed: {', '.join(PER_MOTOR_SENSOR_KEYS)}"
+                )
+        own = _build(SensorParams, f"sensors.{m}", {**shared_sensors, **overrides})
+        built[f"sensors{index}"] = own
     plant_table = dict(tables.get("plant", {}))
     for key in plant_table:
         if key not in _PLANT_KEYS:
@@ -340,7 +401,7 @@ def _build(cls: type, table: str, values: Mapping[str, Any]):
     try:
         return cls(**kwargs)
     except ValueError as exc:  # the dataclass names its keys "motor.R": say which motor
-        prefix = "motor." if cls is MotorParams else f"{table}."
+        prefix = "motor." if cls is MotorParams else f"{table.split('.')[0]}."
         text = str(exc)
         raise ValueError(f"{table}.{text[len(prefix) :]}" if text.startswith(prefix) else text) from None
 
