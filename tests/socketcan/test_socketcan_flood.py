@@ -1,8 +1,10 @@
 """Lockstep on vcan0 under a 10 k frames/s flood of random extended-ID frames (`cangen -e -g 0.1 ...`).
 
 Every node but the recorder has kernel acceptance filters (python-can `can_filters`), so the flood never
-reaches a node's Python code: the bench starts and finishes, its trace equals the unflooded `--bus
-virtual` trace byte for byte, and the recorder's can.log holds the foreign frames (counted in nodes.json).
+reaches a node's Python code: the bench starts and finishes, its trace equals the unflooded trace byte for
+byte (compared with the folder's shared offline run of the same demo, which equals the `--bus virtual`
+lockstep trace byte for byte: tests/bench), and the recorder's can.log holds the foreign frames (counted in
+nodes.json).
 """
 
 from __future__ import annotations
