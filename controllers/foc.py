@@ -77,6 +77,9 @@ class FocConfig:
     stsmc_discretisation: str = "explicit"
     pi_anti_windup: bool = True  #: PI only: back-calculation anti-windup (False = the paper-like PI)
     pi_bandwidth_rad_s: float | None = None  #: PI only: closed-loop bandwidth, rad/s (None = common target)
+    #: stsmc / sade-stsmc only: the super-twisting gains instead of the kind's own (None = the kind's)
+    stsmc_gamma: float | None = None  #: A^0.5/s
+    stsmc_beta: float | None = None  #: A/s^2
 
 
 class FocOutput(NamedTuple):
@@ -100,6 +103,9 @@ class FocCurrentControl:
     ) -> None:
         self.config = config
 
+        pairs = (("gamma", config.stsmc_gamma), ("beta", config.stsmc_beta))
+        gains = {name: value for name, value in pairs if value is not None}
+
         def mk(axis):
             return make_current_loop(
                 config.kind,
@@ -109,6 +115,7 @@ class FocCurrentControl:
                 stsmc_discretisation=config.stsmc_discretisation,
                 pi_anti_windup=config.pi_anti_windup,
                 pi_bandwidth_rad_s=config.pi_bandwidth_rad_s,
+                **gains,
             )
 
         self.d_loop = d_loop if d_loop is not None else mk("d")

@@ -272,6 +272,7 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
         raise UsageError(f"ecu.leg_test_current_a must be >= 0, got {tables['ecu'].leg_test_current_a!r}")
     tables["ecu"] = _resolve_current_loop(tables["ecu"], data["tick_s"])
     _check_pi_bandwidth(tables["ecu"])
+    _check_stsmc_gains(tables["ecu"])
     check_enum("load_semantics", data["load_semantics"], LOAD_SEMANTICS)
     data.update({name: asdict(table) for name, table in tables.items()})
     data["load"] = _validate_load(raw.get("load"))
@@ -309,6 +310,14 @@ def _check_pi_bandwidth(ecu: EcuConfig) -> None:
             f"ecu.pi_bandwidth_hz = {hz:g} must be 0 (the common target) or in (0, {highest:.6g}] Hz at "
             f"ecu.current_loop_hz = {ecu.current_loop_hz:g}"
         )
+
+
+def _check_stsmc_gains(ecu: EcuConfig) -> None:
+    """`ecu.stsmc_gamma` / `ecu.stsmc_beta`: 0 (the kind's own gains) or positive and finite."""
+    for name in ("stsmc_gamma", "stsmc_beta"):
+        value = getattr(ecu, name)
+        if not (value == 0.0 or (math.isfinite(value) and value > 0.0)):
+            raise UsageError(f"ecu.{name} = {value!r} must be 0 (the law's own gain) or a positive number")
 
 
 def _check_duration(duration_s: float, limit_s: float) -> None:

@@ -85,6 +85,10 @@ class EcuConfig:
     pi_anti_windup: bool = True
     #: PI only: closed-loop current bandwidth, Hz (0 = the common target current_loop_hz / 20 of every law)
     pi_bandwidth_hz: float = 0.0
+    #: stsmc / sade-stsmc only: the super-twisting gains gamma (A^0.5/s) and beta (A/s^2) of both axes;
+    #: 0 = the kind's own (stsmc: the stability floor; sade-stsmc: the stored SADE-tuned gains)
+    stsmc_gamma: float = 0.0
+    stsmc_beta: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,12 @@
-"""`sbw-hil tune SCENARIO.toml [--out FILE]`: SADE tuning of the STSMC gains (gamma, beta) for the
-scenario's tick and STSMC discretisation, scipy DE on the same budget for comparison, a convergence figure,
-and the tuned entry written to FILE (default: controllers/data/sade_stsmc_gains.json, the file the
-``sade-stsmc`` current loop of every scenario reads; only the entry for this tick and discretisation
-changes)."""
+"""`sbw-hil tune SCENARIO.toml [SCENARIO.toml ...]`: SADE tuning of the STSMC gains (gamma, beta).
+
+Default: on closed-loop fault runs of the offline bench (`emulator.paper.closed_loop_tuning`: each
+candidate runs every scenario for every tuning seed; scipy DE on the same budget; held-out seeds; Tables 4/5
+cells of STSMC vs SADE-STSMC), written to DIR/tune.json and DIR/tune.md; the gains file is not touched (the
+summary line says how to use the gains: `--set ecu.stsmc_gamma=... --set ecu.stsmc_beta=...`).
+`--open-loop`: the reduced objective of `controllers.tuning` (one scenario: its tick, discretisation and
+link), whose entry goes to FILE (default: controllers/data/sade_stsmc_gains.json, the file the
+``sade-stsmc`` current loop reads; only the entry for this tick and discretisation changes)."""
 
 from __future__ import annotations
 
@@ -16,42 +20,135 @@ from emulator.errors import UsageError
 
 def add_arguments(parser) -> None:
     parser.add_argument(
-        "scenario",
+        "scenarios",
         metavar="SCENARIO.toml",
-        help="scenario file (tick_s, [ecu] stsmc_discretisation, [inverter] vdc)",
+        nargs="+",
+        help="closed loop: the fault scenarios every candidate runs (e.g. the paper's e3 and e4); "
+        "--open-loop: one scenario (tick_s, [ecu] stsmc_discretisation, [inverter] vdc)",
     )
     add_overrides_argument(parser)
     parser.add_argument(
-        "--out", metavar="FILE", help="gains file to update (default: the one sade-stsmc reads)"
+        "--open-loop", action="store_true", help="tune on the reduced current-loop model instead (fast)"
+    )
+    parser.add_argument(
+        "--out", metavar="FILE", help="--open-loop: gains file to update (default: the one sade-stsmc reads)"
     )
     parser.add_argument(
         "--report-dir",
         metavar="DIR",
-        help="where tune.json, tune.md and convergence.png go (default runs/tune-<scenario name>)",
+        help="where tune.json and tune.md go (default runs/tune-<first scenario's name>)",
     )
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--pop", type=int, default=30)
-    parser.add_argument("--generations", type=int, default=50)
+    parser.add_argument("--seed", type=int, default=0, help="the tuners' random seed")
+    parser.add_argument("--pop", type=int, help="population (default 30 open loop, 8 closed loop)")
+    parser.add_argument("--generations", type=int, help="generations (default 50 open loop, 9 closed loop)")
+    parser.add_argument(
+        "--seeds", type=int, default=3, metavar="N", help="closed loop: tuning seeds 1..N (default 3)"
+    )
+    parser.add_argument(
+        "--held-out-seeds",
+        type=int,
+        default=5,
+        metavar="N",
+        help="closed loop: held-out seeds 101..100+N for the comparison and the tables (default 5)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="closed loop: length of each tuning run, s (default 1.0; the tables use the scenarios' own)",
+    )
+    parser.add_argument("--jobs", type=int, default=2, metavar="N", help="closed loop: worker processes")
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
 
-def run(args) -> int:
-    from controllers.current_loops.sade_gains import GAINS_FILE
-    from emulator.paper.tuning import convergence_figure, run_tuning, tuning_lines, write_gains
-
-    if args.pop < 5 or args.generations < 1:
-        raise UsageError("--pop must be >= 5 and --generations >= 1")
-    scen = load_scenario(args.scenario, args.overrides)
-    out = Path(args.out) if args.out else GAINS_FILE
-    report_dir = Path(args.report_dir) if args.report_dir else Path("runs") / f"tune-{scen.name}"
+def _report_dir(args, name: str) -> Path:
+    report_dir = Path(args.report_dir) if args.report_dir else Path("runs") / f"tune-{name}"
     try:
         report_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UsageError(f"cannot create {report_dir}: {exc.strerror}") from None
+    return report_dir
+
+
+def run(args) -> int:
+    if args.open_loop:
+        return _run_open_loop(args)
+    return _run_closed_loop(args)
+
+
+def _run_closed_loop(args) -> int:
+    from emulator.paper.closed_loop_tuning import ClosedLoopSetup, closed_loop_lines, run_closed_loop_tuning
+
+    pop = 8 if args.pop is None else args.pop
+    generations = 9 if args.generations is None else args.generations
+    if pop < 5 or generations < 1:
+        raise UsageError("--pop must be >= 5 and --generations >= 1")
+    if args.seeds < 1 or args.held_out_seeds < 2 or args.jobs < 1 or not args.duration > 0:
+        raise UsageError("--seeds and --jobs must be >= 1, --held-out-seeds >= 2, --duration > 0")
+    first = None
+    for path in args.scenarios:  # every scenario loads (one clear line, exit 2, before any run)
+        scen = load_scenario(path, [*args.overrides, 'controller="sade-stsmc"'])
+        if not any(f.is_gate_fault for f in scen.faults):
+            raise UsageError(f"{path}: no gate_open fault: closed-loop tuning judges the post-fault response")
+        first = first or scen
+    assert first is not None
+    report_dir = _report_dir(args, first.name)
+    setup = ClosedLoopSetup(
+        scenarios=tuple(str(p) for p in args.scenarios),
+        seeds=tuple(range(1, args.seeds + 1)),
+        held_out_seeds=tuple(range(101, 101 + args.held_out_seeds)),
+        duration_s=args.duration,
+        overrides=tuple(args.overrides),
+    )
+    per = len(setup.scenarios)
+    total = per * (2 * pop * (generations + 1) * len(setup.seeds) + 6 * len(setup.held_out_seeds))
+    bar = None
+    if not args.quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="run", desc="SADE, scipy DE, held out", leave=False)
+    try:
+        record = run_closed_loop_tuning(
+            setup,
+            pop=pop,
+            generations=generations,
+            seed=args.seed,
+            jobs=args.jobs,
+            progress=bar.update if bar is not None else None,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    (report_dir / "tune.json").write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+    (report_dir / "tune.md").write_text("\n".join(closed_loop_lines(record)) + "\n", encoding="utf-8")
+    if not args.quiet:
+        g = record["sade"]["gains"]
+        print(
+            f"gamma = {g['gamma']:.1f}, beta = {g['beta']:.6g} (J = {record['sade']['J']:.5f}, held out "
+            f"{record['sade']['J_held_out']:.5f}); use: --set ecu.stsmc_gamma={g['gamma']!r} "
+            f"--set ecu.stsmc_beta={g['beta']!r}; report: {report_dir / 'tune.md'}"
+        )
+    return 0
+
+
+def _run_open_loop(args) -> int:
+    from controllers.current_loops.sade_gains import GAINS_FILE
+    from emulator.paper.tuning import convergence_figure, run_tuning, tuning_lines, write_gains
+
+    pop = 30 if args.pop is None else args.pop
+    generations = 50 if args.generations is None else args.generations
+    if pop < 5 or generations < 1:
+        raise UsageError("--pop must be >= 5 and --generations >= 1")
+    if len(args.scenarios) != 1:
+        raise UsageError("--open-loop takes one scenario")
+    scen = load_scenario(args.scenarios[0], args.overrides)
+    out = Path(args.out) if args.out else GAINS_FILE
+    report_dir = _report_dir(args, scen.name)
     record = run_tuning(
         scen.data,
-        pop=args.pop,
-        generations=args.generations,
+        pop=pop,
+        generations=generations,
         seed=args.seed,
         progress=not args.quiet and sys.stderr.isatty(),
     )

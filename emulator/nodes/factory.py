@@ -41,6 +41,8 @@ def build_ecu(index: int, scenario: Scenario, proto: Protocol):
             stsmc_discretisation=scenario.ecu.stsmc_discretisation,
             pi_anti_windup=scenario.ecu.pi_anti_windup,
             pi_bandwidth_rad_s=2.0 * math.pi * scenario.ecu.pi_bandwidth_hz or None,
+            stsmc_gamma=scenario.ecu.stsmc_gamma or None,  # 0: the kind's own gains
+            stsmc_beta=scenario.ecu.stsmc_beta or None,
         )
     )
     coupling_config = CouplingConfig(kind=scenario.coupling, tick_s=scenario.tick_s)

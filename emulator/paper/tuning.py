@@ -122,7 +122,12 @@ def run_tuning(
         "effort_max_v_s": float(np.max(scores.effort[finite])),
         "unstable_points": int(np.sum(~finite)),
     }
+    sade_rec["gains"] = {"gamma": sade_rec["gamma"], "beta": sade_rec["beta"]}
+    de["gains"] = {"gamma": de["x"][0], "beta": de["x"][1]}
+    de["J"] = de["fun"]
     return {
+        "objective": "open-loop current-loop model (controllers/tuning.py)",
+        "bounds": {"gamma": [bounds.gamma_min, bounds.gamma_max], "beta": [bounds.beta_min, bounds.beta_max]},
         "scenario": data["name"],
         "tick_s": tick_s,
         "discretisation": disc,
@@ -138,6 +143,7 @@ def write_gains(record: dict[str, Any], path: Path) -> None:
     """Insert (or replace) the tuned entry for (ts, discretisation) in a gains file of the
     controllers/data/sade_stsmc_gains.json format; the other entries stay."""
     entry = dict(record["sade"])
+    entry.pop("gains", None)  # the gains file keeps its flat gamma / beta
     entry["scenario"] = record["offline_scenario"]
     doc: dict[str, Any] = {"gains": []}
     if path.exists():

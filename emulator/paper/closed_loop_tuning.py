@@ -1,0 +1,380 @@
+"""`sbw-hil tune` on closed-loop fault runs: SADE and scipy DE over the super-twisting gains of the
+``sade-stsmc`` current law, each candidate judged by offline bench runs of the paper's fault experiments.
+
+A candidate (gamma A^0.5/s, beta A/s^2) runs every given scenario (e3 and e4 by default) for every tuning
+seed (`emulator.campaign.seeding`: current noise, quantisation, +-3 % motor spread) on the offline bench
+(the same nodes, frames and tick order as lockstep), with ``controller = "sade-stsmc"`` and the gains set
+through ``[ecu] stsmc_gamma`` / ``stsmc_beta``. Its cost is the mean over those runs of
+
+    J = int |iq* - iq| dt  +  w_effort * int |v_fb| dt  +  w_surge * surge  +  w_chatter * chatter
+
+summed over both motors where a term has one per motor, from the run's trace.csv and its metrics:
+* ``int |iq* - iq| dt`` (A s): the q-current tracking error the paper's eq. 29 weighs with a = 1;
+* effort (V s): ``v_fb = vq - (R iq + w_e (Ld id + psi_f))`` with the ECU's nominal motor: the part of the q
+  voltage beyond the resistive and back-EMF terms (the super-twisting term and alpha e, times L), so the
+  back-EMF feed-forward that every law spends alike is not counted (it was 59 % of the open-loop J);
+* surge (A): the fault event's ``surge_irms`` of the normal motor plus the positive part of the faulty one's;
+* chatter (A): the fault event's ``chatter_a`` (the normal motor's iq about its 11-row moving mean over the
+  run's last 0.5 s).
+SaDE's learning period is a third of the generations (it updates its strategy probabilities three times
+within the run). The box is :func:`controllers.current_loops.stsmc.st_gain_bounds` with the disturbance
+bound scaled to this bench's link (5 % of the SVPWM linear range vdc / sqrt 3, at 150 rad/s electrical),
+not the 48 V one of the open-loop objective.
+The report gives the optimum and where it lies in the box, J of SADE, scipy DE, the stsmc kind's own gains
+and the open-loop SADE gains on held-out seeds, and Tables 4 and 5 cells of STSMC vs SADE-STSMC with the
+tuned gains over the held-out seeds (differ = means apart by more than 2 sigma of the larger seed spread).
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+GAIN_NAMES = ("gamma", "beta")
+#: the disturbance bound of the box: this share of the SVPWM linear range, at this electrical rate
+DISTURBANCE_SHARE = 0.05
+DISTURBANCE_RATE_RAD_S = 150.0
+#: a gain is "inside" its box when at least this share of the range from either end
+INSIDE_MARGIN = 0.01
+
+
+@dataclass(frozen=True)
+class Weights:
+    """The cost weights: effort per V s, surge per A, chatter per A (the error term has weight 1 per A s)."""
+
+    effort: float = 0.1
+    surge: float = 0.01
+    chatter: float = 0.1
+
+
+@dataclass(frozen=True)
+class ClosedLoopSetup:
+    """What a candidate runs: scenario files, tuning seeds, held-out seeds, run length (s), overrides."""
+
+    scenarios: tuple[str, ...]
+    seeds: tuple[int, ...] = (1, 2, 3)
+    held_out_seeds: tuple[int, ...] = (11, 12, 13, 14, 15)
+    duration_s: float = 1.0
+    overrides: tuple[str, ...] = ()
+    weights: Weights = field(default_factory=Weights)
+
+
+@dataclass(frozen=True)
+class RunJob:
+    scenario: str
+    overrides: tuple[str, ...]
+    seed: int
+    gamma: float
+    beta: float
+    duration_s: float | None  #: None: the scenario's own duration
+    weights: Weights
+
+
+def bench_gain_bounds(vdc_v: float, l_h: float):
+    """The (gamma, beta) box for a link of ``vdc_v``: st_gain_bounds with the disturbance bound scaled."""
+    from controllers.current_loops.stsmc import DisturbanceBound, st_gain_bounds
+
+    bound = DisturbanceBound(
+        amplitude_v=DISTURBANCE_SHARE * vdc_v / math.sqrt(3.0), rate_rad_s=DISTURBANCE_RATE_RAD_S
+    )
+    return st_gain_bounds(l_h, bound)
+
+
+def _load(job: RunJob):
+    from emulator import scenario
+    from emulator.campaign.seeding import seed_overrides
+
+    sets = [*job.overrides, 'controller="sade-stsmc"', f"ecu.stsmc_gamma={job.gamma!r}"]
+    sets.append(f"ecu.stsmc_beta={job.beta!r}")
+    if job.duration_s is not None:
+        sets.append(f"duration_s={job.duration_s!r}")
+    base = scenario.load(Path(job.scenario), sets)
+    return scenario.load(Path(job.scenario), sets + seed_overrides(job.seed, base.data))
+
+
+def run_cost(job: RunJob) -> dict[str, Any]:
+    """One offline run of a candidate: its cost terms, J, and the Table 4/5 cells of its fault event."""
+    from emulator import metrics
+    from emulator.physics.parameters import MotorParams
+    from emulator.runner.offline import OfflineBench
+
+    scen = _load(job)
+    with tempfile.TemporaryDirectory(prefix="sbw-tune-") as tmp:
+        bench = OfflineBench(scen, Path(tmp))
+        bench.run()
+        trace = metrics.read_trace(Path(tmp) / "trace.csv")
+    computed = metrics.compute(trace, scen.data)
+    nominal = MotorParams()
+    dt = scen.tick_s
+    error = effort = 0.0
+    for m in (1, 2):
+        iq, id_ = trace[f"m{m}_iq"], trace[f"m{m}_id"]
+        omega_e = trace[f"m{m}_omega_m"] * nominal.pole_pairs
+        v_fb = trace[f"m{m}_vq"] - (nominal.R * iq + omega_e * (nominal.Ld * id_ + nominal.psi_f))
+        error += float(np.sum(np.abs(trace[f"m{m}_iq_ref"] - iq)) * dt)
+        effort += float(np.sum(np.abs(v_fb)) * dt)
+    faults = [ev for ev in computed["events"] if ev["kind"] == "fault" and "normal" in ev]
+    surge = chatter = 0.0
+    cells: dict[str, float | None] = {}
+    if faults:
+        ev = faults[0]
+        surge = (ev["normal"]["surge_irms"] or 0.0) + max(0.0, ev["faulty"]["surge_irms"] or 0.0)
+        chatter = ev["normal"]["chatter_a"] or 0.0
+        for role in ("normal", "faulty"):
+            cells[f"{role}_settling_s"] = ev[role]["settling_time"]
+            cells[f"{role}_peak_a"] = ev[role]["peak_irms"]
+    w = job.weights
+    j = error + w.effort * effort + w.surge * surge + w.chatter * chatter
+    return {
+        "scenario": scen.name,
+        "seed": job.seed,
+        "error_a_s": error,
+        "effort_v_s": effort,
+        "surge_a": surge,
+        "chatter_a": chatter,
+        "J": j if math.isfinite(j) else math.inf,
+        "complete": bench.plant.end_reason is None,
+        "cells": cells,
+    }
+
+
+class CandidateEvaluator:
+    """f((N, 2) gains) -> N costs, every (candidate, scenario, seed) run in a process pool."""
+
+    def __init__(self, setup: ClosedLoopSetup, pool: ProcessPoolExecutor, progress=None) -> None:
+        self.setup = setup
+        self.pool = pool
+        self.progress = progress
+        self.evaluations: list[dict[str, Any]] = []  #: every candidate's gains and J, in order
+
+    def jobs(self, gamma: float, beta: float, seeds: Sequence[int], duration_s: float | None) -> list[RunJob]:
+        s = self.setup
+        return [
+            RunJob(path, s.overrides, seed, gamma, beta, duration_s, s.weights)
+            for path in s.scenarios
+            for seed in seeds
+        ]
+
+    def runs(self, gains: np.ndarray, seeds: Sequence[int], duration_s: float | None) -> list[list[dict]]:
+        """Every run of every candidate (rows of ``gains``), grouped per candidate."""
+        per = len(self.setup.scenarios) * len(seeds)
+        jobs = [job for g, b in gains for job in self.jobs(float(g), float(b), seeds, duration_s)]
+        results = []
+        for result in self.pool.map(run_cost, jobs):
+            results.append(result)
+            if self.progress is not None:
+                self.progress(1)
+        return [results[i * per : (i + 1) * per] for i in range(len(gains))]
+
+    def __call__(self, gains: np.ndarray) -> np.ndarray:
+        gains = np.atleast_2d(np.asarray(gains, dtype=float))
+        costs = []
+        for (g, b), runs in zip(gains, self.runs(gains, self.setup.seeds, self.setup.duration_s)):
+            j = float(np.mean([r["J"] for r in runs])) if all(r["complete"] for r in runs) else math.inf
+            costs.append(j)
+            self.evaluations.append({"gamma": float(g), "beta": float(b), "J": j})
+        return np.array(costs)
+
+
+def position_in_box(value: float, lo: float, hi: float) -> float:
+    """Where ``value`` lies in [lo, hi]: 0 at lo, 1 at hi."""
+    return (value - lo) / (hi - lo)
+
+
+def held_out(evaluator: CandidateEvaluator, named: dict[str, tuple[float, float]]) -> dict[str, Any]:
+    """J of each named gain pair on the held-out seeds (tuning run length), mean and seed spread."""
+    seeds = evaluator.setup.held_out_seeds
+    names = list(named)
+    runs = evaluator.runs(np.array([named[n] for n in names]), seeds, evaluator.setup.duration_s)
+    out = {}
+    for name, rs in zip(names, runs):
+        js = [r["J"] for r in rs]
+        out[name] = {"J": float(np.mean(js)), "J_std": float(np.std(js)), "runs": len(js)}
+    return out
+
+
+def table_cells(evaluator: CandidateEvaluator, tuned: tuple[float, float], floor: tuple[float, float]):
+    """Tables 4/5 cells (full-length runs, held-out seeds) of STSMC (its own gains) and SADE-STSMC (tuned)."""
+    seeds = evaluator.setup.held_out_seeds
+    runs = evaluator.runs(np.array([floor, tuned]), seeds, None)
+    rows = []
+    for scen_index in range(len(evaluator.setup.scenarios)):
+        span = slice(scen_index * len(seeds), (scen_index + 1) * len(seeds))
+        stsmc, sade = runs[0][span], runs[1][span]
+        for cell in ("normal_settling_s", "normal_peak_a", "faulty_settling_s", "faulty_peak_a"):
+            a = [r["cells"].get(cell) for r in stsmc]
+            b = [r["cells"].get(cell) for r in sade]
+            row: dict[str, Any] = {"scenario": stsmc[0]["scenario"], "cell": cell}
+            if any(v is None for v in a + b):
+                row.update(stsmc=None, sade_stsmc=None, differs=None)
+            else:
+                ma, sa, mb, sb = float(np.mean(a)), float(np.std(a)), float(np.mean(b)), float(np.std(b))
+                row.update(
+                    stsmc=[ma, sa], sade_stsmc=[mb, sb], differs=bool(abs(ma - mb) > 2.0 * max(sa, sb))
+                )
+            rows.append(row)
+    return rows
+
+
+def run_closed_loop_tuning(
+    setup: ClosedLoopSetup,
+    *,
+    pop: int,
+    generations: int,
+    seed: int,
+    jobs: int,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """SADE, then scipy DE on the same budget, then the held-out comparison and the table cells."""
+    import multiprocessing
+
+    from controllers.current_loops.sade_gains import load_sade_gains
+    from controllers.current_loops.stsmc import st_gain_bounds
+    from controllers.sade import sade
+    from emulator import scenario
+    from emulator.paper.tuning import nominal_q_axis, scipy_de
+
+    first = scenario.load(Path(setup.scenarios[0]), list(setup.overrides))
+    bounds = bench_gain_bounds(first.plant.inverter.vdc, nominal_q_axis().l_h)
+    box = bounds.as_list()
+    learning_period = max(1, generations // 3)
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork")) as pool:
+        evaluator = CandidateEvaluator(setup, pool, progress)
+        t_sade = time.perf_counter()
+        res = sade(
+            evaluator, box, pop=pop, generations=generations, seed=seed, learning_period=learning_period
+        )
+        sade_wall = time.perf_counter() - t_sade
+        sade_evals = list(evaluator.evaluations)
+        evaluator.evaluations.clear()
+        de = scipy_de(evaluator, box, pop=pop, generations=generations, seed=seed)
+        kind_default = st_gain_bounds(nominal_q_axis().l_h)  # what the stsmc kind runs (its 48 V bound)
+        floor = (kind_default.gamma_min, kind_default.beta_min)
+        open_loop = load_sade_gains(first.io_s, first.ecu.stsmc_discretisation)
+        named = {
+            "sade": (float(res.x[0]), float(res.x[1])),
+            "scipy_de": (float(de["x"][0]), float(de["x"][1])),
+            "untuned": floor,
+            "open_loop_sade": (float(open_loop["gamma"]), float(open_loop["beta"])),
+        }
+        held = held_out(evaluator, named)
+        cells = table_cells(evaluator, named["sade"], floor)
+    lo_hi = {"gamma": (bounds.gamma_min, bounds.gamma_max), "beta": (bounds.beta_min, bounds.beta_max)}
+    positions = {n: position_in_box(named["sade"][i], *lo_hi[n]) for i, n in enumerate(GAIN_NAMES)}
+
+    def entry(name: str, j: float, **extra) -> dict[str, Any]:
+        gains = dict(zip(GAIN_NAMES, named[name]))
+        return {
+            "gains": gains,
+            "J": j,
+            "J_held_out": held[name]["J"],
+            "J_held_out_std": held[name]["J_std"],
+            **extra,
+        }
+
+    return {
+        "objective": "closed-loop offline bench runs (emulator/paper/closed_loop_tuning.py)",
+        "scenarios": list(setup.scenarios),
+        "overrides": list(setup.overrides),
+        "current_loop_hz": 1.0 / first.io_s,
+        "tick_s": first.tick_s,
+        "seeds": list(setup.seeds),
+        "held_out_seeds": list(setup.held_out_seeds),
+        "duration_s": setup.duration_s,
+        "weights": asdict(setup.weights),
+        "disturbance_bound": {
+            "share_of_linear_range": DISTURBANCE_SHARE,
+            "rate_rad_s": DISTURBANCE_RATE_RAD_S,
+        },
+        "bounds": {name: list(lo_hi[name]) for name in GAIN_NAMES},
+        "budget_evaluations": pop * (generations + 1),
+        "pop": pop,
+        "generations": generations,
+        "learning_period": learning_period,
+        "sade": entry(
+            "sade",
+            float(res.fun),
+            history=res.history,
+            nfev=res.nfev,
+            wall_s=sade_wall,
+            evaluations=sade_evals,
+            position_in_box=positions,
+            inside_bounds=all(INSIDE_MARGIN <= p <= 1.0 - INSIDE_MARGIN for p in positions.values()),
+        ),
+        "scipy_de": entry(
+            "scipy_de", float(de["fun"]), history=de["history"], nfev=de["nfev"], wall_s=de["wall_s"]
+        ),
+        "untuned": entry(
+            "untuned",
+            held["untuned"]["J"],
+            note="the stsmc kind's own gains (the floor of its 2 V bound); J = held out",
+        ),
+        "open_loop_sade": entry(
+            "open_loop_sade",
+            held["open_loop_sade"]["J"],
+            note="the gains the open-loop objective stored (the sade-stsmc default); J = held out",
+        ),
+        "tables": cells,
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def closed_loop_lines(record: dict[str, Any]) -> list[str]:
+    """tune.md for a closed-loop record."""
+    s = record["sade"]
+    w = record["weights"]
+    b = record["bounds"]
+    lines = [
+        "# SADE tuning of the STSMC gains on closed-loop fault runs",
+        "",
+        f"Scenarios {', '.join(record['scenarios'])} (overrides: {', '.join(record['overrides']) or 'none'}), "
+        f"{record['duration_s']:g} s each, current loop {record['current_loop_hz']:g} Hz, tuning seeds "
+        f"{record['seeds']}, held-out seeds {record['held_out_seeds']}; J = int|iq* - iq| dt + "
+        f"{w['effort']:g} int|v_fb| dt + {w['surge']:g} surge + {w['chatter']:g} chatter (both motors). "
+        f"Budget {record['budget_evaluations']} candidates per tuner (pop {record['pop']}, "
+        f"{record['generations']} generations, SaDE learning period {record['learning_period']}); "
+        f"{record['wall_s']:.0f} s wall.",
+        "",
+        f"Box (disturbance bound {100 * record['disturbance_bound']['share_of_linear_range']:g} % of vdc/sqrt 3 at "
+        f"{record['disturbance_bound']['rate_rad_s']:g} rad/s): gamma {b['gamma'][0]:.1f}..{b['gamma'][1]:.1f} "
+        f"A^0.5/s, beta {b['beta'][0]:.4g}..{b['beta'][1]:.4g} A/s^2. SADE optimum at "
+        f"{100 * s['position_in_box']['gamma']:.1f} % (gamma) and {100 * s['position_in_box']['beta']:.1f} % (beta) "
+        f"of the box: {'inside' if s['inside_bounds'] else 'NOT inside'} (>= 1 % from either end).",
+        "",
+        "| gains | gamma | beta | J (tuning seeds) | J held out (mean +- std) |",
+        "|---|---|---|---|---|",
+    ]
+    for name in ("sade", "scipy_de", "untuned", "open_loop_sade"):
+        e = record[name]
+        j = f"{e['J']:.5f}" if name in ("sade", "scipy_de") else "(not tuned)"
+        lines.append(
+            f"| {name} | {e['gains']['gamma']:.1f} | {e['gains']['beta']:.5g} | {j} | "
+            f"{e['J_held_out']:.5f} +- {e['J_held_out_std']:.5f} |"
+        )
+    lines += [
+        "",
+        "Tables 4/5 cells over the held-out seeds (full-length runs), STSMC (its own gains) vs SADE-STSMC (tuned "
+        "gains); differs = means apart by more than 2 sigma of the larger seed spread:",
+        "",
+        "| scenario | cell | STSMC | SADE-STSMC | differs |",
+        "|---|---|---|---|---|",
+    ]
+    for row in record["tables"]:
+        if row["stsmc"] is None:
+            lines.append(f"| {row['scenario']} | {row['cell']} | n/a | n/a | n/a |")
+            continue
+        (ma, sa), (mb, sb) = row["stsmc"], row["sade_stsmc"]
+        lines.append(
+            f"| {row['scenario']} | {row['cell']} | {ma:.4g} +- {sa:.2g} | {mb:.4g} +- {sb:.2g} | "
+            f"{'yes' if row['differs'] else 'no'} |"
+        )
+    return lines
