@@ -14,6 +14,6 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "report": ("report", "(re)compute metrics, figures and report.md for a run directory"),
     "paper": ("paper", "run the paper's four experiments (Tables 2-5) and write one report"),
     "campaign": ("campaign", "run a grid of scenario variants x seeds on Dask, resumable, one results table"),
-    "tune": ("tune", "SADE tuning of the STSMC gains on the offline simulator"),
+    "tune": ("tune", "SADE tuning of the STSMC gains on closed-loop fault runs (or --open-loop)"),
     "dbc": ("dbc", "print the message schedule and the bus load it makes"),
 }

@@ -7,5 +7,6 @@
 - :mod:`claims`        the paper's percentage claims recomputed from our numbers, with verdicts;
 - :mod:`figures`       Figures 6-9 in the paper's style (matplotlib, imported lazily);
 - :mod:`report`        the one report.md;
-- :mod:`tuning`        `sbw-hil tune`: SADE vs scipy DE on the STSMC gain objective.
+- :mod:`tuning`        `sbw-hil tune --open-loop`: SADE vs scipy DE on the reduced STSMC gain objective.
+- :mod:`closed_loop_tuning` `sbw-hil tune`: the same tuners on closed-loop fault runs of the offline bench.
 """
