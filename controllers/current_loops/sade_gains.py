@@ -15,6 +15,8 @@ def load_sade_gains(tick_s: float, discretisation: str, path: Path = GAINS_FILE)
         e for e in json.loads(Path(path).read_text())["gains"] if e["discretisation"] == discretisation
     ]
     if not entries:
-        raise ValueError(f"no SADE-tuned gains for the {discretisation} STSMC in {path}; run `sbw-hil tune --open-loop`")
+        raise ValueError(
+            f"no SADE-tuned gains for the {discretisation} STSMC in {path}; run `sbw-hil tune --open-loop`"
+        )
     best = min(entries, key=lambda e: abs(math.log(e["tick_s"] / tick_s)))
     return {"gamma": best["gamma"], "beta": best["beta"]}

@@ -19,6 +19,7 @@ from emulator.campaign.spec import Campaign, PlannedRun, expand
 from emulator.campaign.store import RunStore
 from emulator.campaign.task import RunTask, one_line
 from emulator.errors import UsageError
+from emulator.runner.interrupt import SignalStop
 
 CAMPAIGN_COPY = "campaign.toml"
 OUR_FILES = ("runs", "results.csv", "results.parquet", CAMPAIGN_COPY)
@@ -42,15 +43,6 @@ class CampaignSummary:
             f"({self.failed} failed) on {len(set(self.workers))} worker(s) in {self.wall_s:.1f} s; "
             f"results: {self.out_dir / 'results.csv'}"
         )
-
-
-class Interrupted(Exception):
-    """SIGTERM (or another signal the command turns into an exit): stop, keep what is finished."""
-
-    def __init__(self, signal_name: str, exit_status: int) -> None:
-        super().__init__(signal_name)
-        self.signal_name = signal_name
-        self.exit_status = exit_status
 
 
 def prepare_out_dir(out_dir: Path, force: bool) -> None:
@@ -152,7 +144,7 @@ def run_campaign(
         if todo:
             with dask_client(scheduler, workers, connect_timeout_s) as client:
                 _execute(client, campaign, todo, store, table, summary, keep_on_worker, bar, on_record)
-    except (KeyboardInterrupt, Interrupted):
+    except (KeyboardInterrupt, SignalStop):  # SIGTERM / SIGINT (emulator.runner.interrupt): keep what is done
         summary.interrupted = True
         raise
     finally:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import signal
 import sys
 from pathlib import Path
 
@@ -48,32 +47,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
 
 
-class _SignalExit:
-    """SIGTERM (and SIGINT) while the campaign runs end it like Ctrl-C: finished rows stay."""
-
-    def __init__(self) -> None:
-        self.previous: dict = {}
-
-    def __enter__(self) -> _SignalExit:
-        from emulator.campaign.driver import Interrupted
-
-        def on_signal(signum, _frame):
-            name = signal.Signals(signum).name
-            raise Interrupted(name, 128 + signum)
-
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            self.previous[sig] = signal.signal(sig, on_signal)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for sig, handler in self.previous.items():
-            signal.signal(sig, handler)
-
-
 def run(args) -> int:
     from emulator.campaign import spec
-    from emulator.campaign.driver import Interrupted, run_campaign
+    from emulator.campaign.driver import run_campaign
     from emulator.runner import busspec
+    from emulator.runner.interrupt import SignalStop, catch_signals
 
     if args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
@@ -84,7 +62,7 @@ def run(args) -> int:
         busspec.parse(campaign.bus)  # a bad SPEC: one line, exit 2
     out = Path(args.out) if args.out else Path("runs") / f"campaign-{campaign.name}"
     try:
-        with _SignalExit():
+        with catch_signals(raise_stop=True):  # SIGTERM and Ctrl-C end it alike: finished rows stay
             summary = run_campaign(
                 campaign,
                 out,
@@ -95,7 +73,7 @@ def run(args) -> int:
                 keep_on_worker=args.keep_on_worker,
                 connect_timeout_s=args.connect_timeout,
             )
-    except Interrupted as exc:
+    except SignalStop as exc:
         sys.stderr.write(
             f"sbw-hil: campaign stopped by {exc.signal_name}; finished runs are in {out}/results.csv; "
             "the same command resumes it\n"

@@ -36,10 +36,22 @@ class Interrupted(Exception):
     """Raised inside a runner's wait when the run was interrupted; the runner catches it itself."""
 
 
+class SignalStop(Exception):
+    """Raised by the handler of ``catch_signals(raise_stop=True)``: a command blocked in a library's wait
+    (a Dask campaign) stops there at once; what it finished stays. ``exit_status`` = 128 + the signal."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        self.signal_name = signal.Signals(signum).name
+        self.exit_status = 128 + signum
+        super().__init__(self.signal_name)
+
+
 @contextlib.contextmanager
-def catch_signals() -> Iterator[Interrupt]:
-    """SIGINT/SIGTERM set the yielded Interrupt instead of killing the process; the previous handlers come
-    back afterwards. Outside the main thread (where Python cannot install handlers) nothing is caught."""
+def catch_signals(raise_stop: bool = False) -> Iterator[Interrupt]:
+    """SIGINT/SIGTERM set the yielded Interrupt instead of killing the process (and, with ``raise_stop``,
+    raise :class:`SignalStop` where the main thread is); the previous handlers come back afterwards.
+    Outside the main thread (where Python cannot install handlers) nothing is caught."""
     interrupt = Interrupt()
     if threading.current_thread() is not threading.main_thread():
         yield interrupt
@@ -48,6 +60,8 @@ def catch_signals() -> Iterator[Interrupt]:
 
     def handler(signum, _frame) -> None:
         interrupt.set(signum)
+        if raise_stop:
+            raise SignalStop(signum)
 
     for sig in HANDLED_SIGNALS:
         signal.signal(sig, handler)
