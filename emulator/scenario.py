@@ -113,20 +113,16 @@ def parse_value(text: str) -> Any:
 
 
 def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """``raw`` with every ``KEY=VALUE`` applied in order (the dotted keys of :mod:`emulator.scenario_keys`:
+    tables, and 0-based indices into ``[[faults]]`` / ``[[load]]``); ``raw`` itself is not changed."""
+    from emulator.scenario_keys import set_key
+
     data = copy.deepcopy(raw)
     for item in overrides:
         if "=" not in item:
             raise UsageError(f"--set expects KEY=VALUE, got {item!r}")
         key, value = item.split("=", 1)
-        parts = key.strip().split(".")
-        if not all(parts):
-            raise UsageError(f"--set: bad key {key!r}")
-        node = data
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise UsageError(f"--set: {key!r}: {part!r} is not a table")
-        node[parts[-1]] = parse_value(value.strip())
+        data = set_key(data, key.strip(), parse_value(value.strip()), what="--set")
     return data
 
 

@@ -11,7 +11,7 @@ A campaign file holds
 - ``seeds``: a list of ints (default: the base scenario's seed); every grid point runs once per seed;
 - ``seed_spread`` (default false): when true a seed also draws the sensor noise and the motor parameter
   spread of :mod:`emulator.campaign.seeding` (what ``sbw-hil paper`` does), not only the noise sequence;
-- ``[set]``: dotted keys (see :mod:`emulator.campaign.keys`) fixed for every run of the campaign;
+- ``[set]``: dotted keys (see :mod:`emulator.scenario_keys`) fixed for every run of the campaign;
 - ``[grid]``: dotted keys, each with a list of values; the runs are the Cartesian product of the lists
   with the seeds. TOML's own dotted keys work unquoted (``motor1.R = [...]``, ``faults.0.t = [...]``);
 - ``[[part]]`` (optional): several bases or grids in one campaign (the paper's set): each part may give
@@ -28,9 +28,9 @@ from typing import Any
 
 from emulator import scenario as scenario_mod
 from emulator.campaign.identity import run_id_of
-from emulator.campaign.keys import set_key
 from emulator.errors import UsageError
 from emulator.scenario import tomllib  # tomllib, or tomli on Python 3.10
+from emulator.scenario_keys import set_key
 
 REPO = Path(__file__).resolve().parents[2]
 MODES = ("offline", "lockstep")

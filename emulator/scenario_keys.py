@@ -1,4 +1,5 @@
-"""Dotted scenario keys for campaign grids: one path syntax for tables, arrays of tables and top-level keys.
+"""Dotted scenario keys: one path syntax for tables, arrays of tables and top-level keys, used by `--set
+KEY=VALUE` (`emulator.scenario.apply_overrides`) and by campaign grids and `[set]` tables.
 
 A key is parts joined by ``.``; each part names a table key, or, when the value there is an array (the
 ``[[faults]]`` and ``[[load]]`` arrays), is a 0-based index into it:
@@ -8,7 +9,7 @@ A key is parts joined by ``.``; each part names a table key, or, when the value 
 - ``faults.0.switch``       key ``switch`` of the first ``[[faults]]`` entry (in file order);
 - ``load.1.torque_nm``      key ``torque_nm`` of the second ``[[load]]`` entry.
 
-An index must name an existing entry (a grid cannot invent a fault: put it into the base scenario); a
+An index must name an existing entry (a grid or `--set` cannot invent a fault: put it into the scenario); a
 negative index counts from the end (``faults.-1.t``). Setting ``switch`` of a gate fault replaces a
 ``switches`` list the entry may hold, so that the entry names exactly the switch the grid gives.
 """
@@ -21,40 +22,40 @@ from typing import Any
 from emulator.errors import UsageError
 
 
-def _index(key: str, part: str, array: list) -> int:
+def _index(label: str, part: str, array: list) -> int:
     try:
         i = int(part)
     except ValueError:
         raise UsageError(
-            f"grid key {key!r}: {part!r} must be an index into an array of {len(array)} "
-            "entries (e.g. faults.0.t)"
+            f"{label}: {part!r} must be an index into an array of {len(array)} entries (e.g. faults.0.t)"
         ) from None
     if not -len(array) <= i < len(array):
-        raise UsageError(f"grid key {key!r}: index {i} is outside the base scenario's {len(array)} entries")
+        raise UsageError(f"{label}: index {i} is outside the scenario's {len(array)} entries")
     return i
 
 
-def set_key(raw: dict[str, Any], key: str, value: Any) -> dict[str, Any]:
-    """A copy of ``raw`` with the dotted ``key`` set to ``value``."""
+def set_key(raw: dict[str, Any], key: str, value: Any, what: str = "grid key") -> dict[str, Any]:
+    """A copy of ``raw`` with the dotted ``key`` set to ``value``; errors name it as ``what`` (e.g. "--set")."""
     parts = key.split(".")
+    label = f"{what} {key!r}"
     if not all(p.strip() for p in parts):
-        raise UsageError(f"grid key {key!r}: empty part")
+        raise UsageError(f"{label}: empty part")
     data = copy.deepcopy(raw)
     node: Any = data
     for depth, part in enumerate(parts[:-1]):
         if isinstance(node, list):
-            node = node[_index(key, part, node)]
+            node = node[_index(label, part, node)]
         else:
             nxt = node.setdefault(part, {})
             if not isinstance(nxt, (dict, list)):
                 where = ".".join(parts[: depth + 1])
-                raise UsageError(f"grid key {key!r}: {where!r} is a value, not a table or an array")
+                raise UsageError(f"{label}: {where!r} is a value, not a table or an array")
             node = nxt
         if not isinstance(node, (dict, list)):
-            raise UsageError(f"grid key {key!r}: {part!r} does not hold a table")
+            raise UsageError(f"{label}: {part!r} does not hold a table")
     last = parts[-1]
     if isinstance(node, list):
-        node[_index(key, last, node)] = value
+        node[_index(label, last, node)] = value
         return data
     node[last] = value
     if last == "switch":
