@@ -204,7 +204,7 @@ def run(args) -> int:
         raise UsageError("--as is for `sbw-hil node replay` only")
     if args.name not in ("recorder", "replay") and args.logs:
         raise UsageError("--log is for the recorder (extra logs) and replay (the log to replay) only")
-    replay_logic = _replay_logic(args) if args.name == "replay" else None
+    replay_logic = _replay_logic(args, scen.io_per_tick) if args.name == "replay" else None
     logs = log_paths(args, out) if args.name == "recorder" else []
     out.mkdir(parents=True, exist_ok=True)
     stop = threading.Event()
@@ -250,7 +250,7 @@ def run(args) -> int:
     return 1 if stats.get("handler_errors") else 0
 
 
-def _replay_logic(args):
+def _replay_logic(args, io_per_tick: int):
     """The replay node's logic from --log and --as (read before the bus opens: a bad log is one line)."""
     from emulator.nodes.replay import REPLAYABLE, ReplayLogic
     from emulator.protocol import Protocol
@@ -259,7 +259,7 @@ def _replay_logic(args):
         raise UsageError(f"node replay needs --as NODE ({', '.join(REPLAYABLE)})")
     if len(args.logs) != 1:
         raise UsageError("node replay needs exactly one --log FILE (the recorded log)")
-    return ReplayLogic(Protocol.load(), args.replay_as, args.logs[0])
+    return ReplayLogic(Protocol.load(), args.replay_as, args.logs[0], io_per_tick)
 
 
 def _run_recorder(

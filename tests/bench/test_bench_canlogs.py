@@ -3,6 +3,7 @@ made with python-can and cantools."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import can
@@ -142,6 +143,35 @@ def test_replaying_the_recorded_supervisor_reproduces_the_trace_byte_for_byte(de
     assert (run.run_dir / "trace.csv").read_bytes() == (demo_with_logs / "trace.csv").read_bytes()
     ecu1 = run.node("ecu1")["e2e"]["SUP_MotorCmd"]
     assert ecu1["OK"] >= 998 and ecu1["WRONGCRC"] == ecu1["REPEATED"] == 0  # counters as recorded
+
+
+@pytest.mark.bench
+def test_replaying_a_recorded_ecu_on_the_two_rate_bench_reproduces_the_trace(tmp_path, sbw_bench):
+    """An ECU at a 20 kHz current loop: its duty frames go out per io period, on the sense frame they
+    answer, its status and heartbeat per CAN tick; the offline run's can.log replayed in place of ecu1
+    gives offline's trace.csv byte for byte."""
+    e3 = str(REPO / "scenarios" / "paper" / "e3_fault_early.toml")
+    sets = ["controller=pi", "duration_s=0.04", "ecu.current_loop_hz=20000"]
+    reference = tmp_path / "offline"
+    argv = ["offline", e3, "--out", str(reference), "--no-figures", "--quiet"]
+    assert main(argv + [item for s in sets for item in ("--set", s)]) == 0
+    bench = sbw_bench(e3, set=sets, external=["ecu1"]).start()
+    argv = ["node", "replay", "--log", str(reference / "can.log"), "--as", "ecu1", "--scenario", e3]
+    argv += [item for s in sets for item in ("--set", s)]
+    argv += [
+        "--bus",
+        str(bench.bus_spec),
+        "--out",
+        str(bench.run_dir),
+        "--stats",
+        str(tmp_path / "replay.json"),
+    ]
+    status = main(argv)
+    run = bench.wait()
+    assert status == 0
+    assert (run.run_dir / "trace.csv").read_bytes() == (reference / "trace.csv").read_bytes()
+    stats = json.loads((tmp_path / "replay.json").read_text())
+    assert stats["frames_left"] == 0 and stats["frames_replayed"] >= 800 + 40  # 800 duty frames, 40 status
 
 
 def test_replay_refuses_the_plant_and_a_log_without_the_node(tmp_path, capsys):
