@@ -53,6 +53,8 @@ class RxCounters:
     unknown_id: int = 0
     bad_length: int = 0
     bad_payload: int = 0
+    #: io frames whose tag is implausible (a corrupted Tick on an unprotected line): not used, counted
+    bad_tag: int = 0
     ignored: int = 0
     late_or_missing: dict[str, int] = field(default_factory=dict)
 
@@ -95,6 +97,8 @@ class _RxLayout(NamedTuple):
 ABSENT_AFTER_MISSES = 2
 #: how many ticks late an absent input's frames are used (deterministic return of a silent sender)
 RETURN_DELAY_TICKS = 2
+#: an io frame's tag may lead its sender's last accepted one by at most this many CAN ticks of io periods
+IO_TAG_WINDOW_TICKS = 4
 
 
 class NodeLogic(ABC):
@@ -130,6 +134,7 @@ class NodeLogic(ABC):
         self.io_trigger = next((n for n in sorted(self.io_inputs) if self.inputs.get(n) == 0), None)
         self.last_io_seen = -1
         self._last_io_tag: dict[str, int] = {}
+        self._io_tag_suspect: dict[str, int] = {}  #: the last implausible io tag per input (resync)
         self._senders: dict = {}
 
     # ----------------------------------------------------------------- reception (any thread of the host)
@@ -160,6 +165,9 @@ class NodeLogic(ABC):
             raw = (int.from_bytes(data, "little") >> tick_start) & tick_mask
             tick = raw if tick_bits >= 32 else unwrap_tick(raw, now_tick * tags_per_tick, tick_bits)
             if tags_per_tick > 1:
+                if not self._plausible_io_tag(name, tick, tags_per_tick):
+                    self.rx.bad_tag += 1
+                    return
                 self._last_io_tag[name] = tick
         elif tick_bits and tags_per_tick > 1:
             # an io frame whose CRC fails is due as the sender's next frame (its predecessor's tag + 1):
@@ -303,6 +311,21 @@ class NodeLogic(ABC):
     def on_bench_tick(self, k: int) -> None:
         """PLANT_Tick(k) was seen (the injector times node faults on it)."""
 
+    def _plausible_io_tag(self, name: str, tag: int, per_tick: int) -> bool:
+        """Whether an io frame's tag fits its sender's sequence: after its last accepted tag, at most
+        IO_TAG_WINDOW_TICKS CAN ticks of io periods ahead (frames lost in between are fine) and not
+        before it by a tick. A sense line has no CRC, so one flipped bit in its Tick would otherwise file
+        the frame thousands of io periods ahead, and every later frame behind it would be held (measured:
+        200 held samples, the rest of a 0.03 s run, from one corrupted PLANT_M1_Sense). Two consecutive
+        tags outside the window (a real jump, e.g. after a long gap) are accepted: the sequence resyncs."""
+        last = self._last_io_tag.get(name)
+        if last is None or last - per_tick < tag <= last + IO_TAG_WINDOW_TICKS * per_tick:
+            self._io_tag_suspect.pop(name, None)
+            return True
+        suspect = self._io_tag_suspect.get(name)
+        self._io_tag_suspect[name] = tag
+        return suspect is not None and tag == suspect + 1
+
     # ----------------------------------------------------------------- heartbeat
     @property
     def hello_name(self) -> str | None:
@@ -343,5 +366,6 @@ class NodeLogic(ABC):
             "unknown_id": self.rx.unknown_id,
             "bad_length": self.rx.bad_length,
             "bad_payload": self.rx.bad_payload,
+            "bad_tag": self.rx.bad_tag,
             "late_or_missing": dict(self.rx.late_or_missing),
         }
