@@ -37,6 +37,14 @@ def add_arguments(parser) -> None:
         metavar="ADDRESS",
         help="run on an existing Dask scheduler (tcp://HOST:PORT) instead of a local cluster",
     )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario override for every run, before each case's own (e.g. ecu.current_loop_hz=20000)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -50,10 +58,10 @@ def run(args) -> int:
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     if args.offline:
-        choice = BenchChoice(mode="offline", bus=None, clock="lockstep")
+        choice = BenchChoice(mode="offline", bus=None, clock="lockstep", overrides=tuple(args.overrides))
     else:
         busspec.parse(args.bus)  # a bad SPEC: one line, exit 2
-        choice = BenchChoice(mode="bus", bus=args.bus, clock=args.clock)
+        choice = BenchChoice(mode="bus", bus=args.bus, clock=args.clock, overrides=tuple(args.overrides))
     out = Path(args.out) if args.out else Path("runs") / f"paper-{time.strftime('%Y%m%d-%H%M%S')}"
     path = run_paper(
         out,

@@ -65,6 +65,20 @@ def _extra_table(results, experiment, rows: list[tuple[str, str, str]]) -> list[
     return lines
 
 
+def _rate_text(results: list[dict]) -> str:
+    """The current-loop rate(s) and CAN tick(s) the runs used (from their resolved scenarios)."""
+    rates = sorted({r.get("current_loop_hz") for r in results if r.get("current_loop_hz")})
+    ticks = sorted({r.get("tick_s") for r in results if r.get("tick_s")})
+    if not rates or not ticks:
+        return "current-loop rate not recorded in these results"
+    rate = " and ".join(f"{hz / 1e3:g} kHz" for hz in rates)
+    tick = " and ".join(f"{t * 1e3:g} ms" for t in ticks)
+    single = (
+        " (the single-rate bench: current loop at the CAN rate)" if rates == [1.0 / t for t in ticks] else ""
+    )
+    return f"**current loop {rate}**, CAN tick {tick}{single}"
+
+
 def write(
     out_dir: Path,
     results: list[dict],
@@ -100,9 +114,10 @@ def write(
         "0.02 s, peak mismatch within 0.2 s of the event, steady mismatch = RMS over the last 0.05 s before the "
         "next event (or the run's end), settling into a 5 % band (at least 0.05 A) around the mean of the last "
         "10 % of the run; 'not settled within the run' = outside that band at the end.",
-        "- bench facts behind the numbers: Kt = 0.75 N m/A (psi_f 0.125 Wb, 4 pole pairs), vdc 150 V, every "
-        "current loop designed for the same bandwidth target fs/20 (`controllers/design_targets.py`), 1 kHz "
-        "ECU tick; the STSMC laws of e3/e4 in the paper's explicit form unless marked implicit; e1/e2 use the implicit form (see the scenario files).",
+        "- bench facts behind the numbers: Kt = 0.75 N m/A (psi_f 0.125 Wb, 4 pole pairs), vdc 150 V, "
+        f"{_rate_text(results)}, every current loop designed for the same bandwidth target fs/20 at its "
+        "sample rate fs (`controllers/design_targets.py`); the STSMC laws of e3/e4 in the paper's explicit form "
+        "unless marked implicit; e1/e2 use the implicit form (see the scenario files).",
         "- load transfer: in our bench the external load stays on each motor shaft (it is carried through the "
         "gears and the rack); the supervisor transfers the *current demand* along eq. 10, so the healthy motor "
         "ends up carrying both 10 N m. The paper sets the faulty motor's load to 0 and the healthy one's to 20 N m.",

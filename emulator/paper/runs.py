@@ -34,24 +34,36 @@ from emulator.paper.experiments import EXPERIMENTS, Case
 @dataclass(frozen=True)
 class BenchChoice:
     """How the runs are executed: ``mode`` "bus" or "offline"; ``bus`` a --bus SPEC (None = default);
-    ``clock`` "lockstep" or "realtime"."""
+    ``clock`` "lockstep" or "realtime"; ``overrides``: `--set KEY=VALUE` items applied to every run
+    before its case's own settings (e.g. ``ecu.current_loop_hz=20000``)."""
 
     mode: str = "bus"
     bus: str | None = "virtual"
     clock: str = "lockstep"
+    overrides: tuple[str, ...] = ()
 
     def describe(self) -> str:
         if self.mode == "offline":
-            return "offline (`sbw-hil offline`: the same nodes and tick order, no bus)"
-        return f"bench on bus `{self.bus}`, clock `{self.clock}`"
+            text = "offline (`sbw-hil offline`: the same nodes and tick order, no bus)"
+        else:
+            text = f"bench on bus `{self.bus}`, clock `{self.clock}`"
+        return text + (f", every run with `--set {' '.join(self.overrides)}`" if self.overrides else "")
+
+    def settings(self) -> list[tuple[str, Any]]:
+        """The overrides as dotted campaign settings."""
+        return [_setting(item) for item in self.overrides]
+
+
+def _setting(item: str) -> tuple[str, Any]:
+    if "=" not in item:
+        raise UsageError(f"--set expects KEY=VALUE, got {item!r}")
+    key, value = item.split("=", 1)
+    return key.strip(), scenario_mod.parse_value(value.strip())
 
 
 def case_settings(case: Case, duration_s: float | None = None) -> list[tuple[str, Any]]:
     """The case as dotted campaign settings: its overrides, its faulted switch, the smoke duration."""
-    settings = []
-    for item in case.overrides:
-        key, value = item.split("=", 1)
-        settings.append((key.strip(), scenario_mod.parse_value(value.strip())))
+    settings = [_setting(item) for item in case.overrides]
     if case.switch is not None:
         settings.append(("faults.0.switch", case.switch))  # e3/e4 have one fault: the gate fault
     if duration_s is not None:
@@ -79,7 +91,7 @@ def paper_campaign(
             campaign_spec.Part(
                 name=case.case_id,
                 base=EXPERIMENTS[case.experiment].scenario,
-                fixed=tuple(case_settings(case, duration)),
+                fixed=tuple(choice.settings() + case_settings(case, duration)),
             )
         )
     return campaign_spec.Campaign(
@@ -130,6 +142,8 @@ def summary_of(case: Case, seed: int, record: dict[str, Any], run_dir: Path) -> 
         "seed": seed,
         "out_dir": str(run_dir),
         "bus": bus,
+        "current_loop_hz": float(data["ecu"]["current_loop_hz"]),
+        "tick_s": float(data["tick_s"]),
         "worker": record.get("worker"),
         "wall_s": record.get("wall_s", 0.0),
         "metrics": record["metrics"],

@@ -72,3 +72,22 @@ def test_bad_arguments_exit_2_with_one_line(argv, tmp_path):
     proc = sbw("paper", "--out", str(tmp_path), *argv)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def test_paper_set_overrides_every_run_before_its_case():
+    from emulator.campaign import spec
+    from emulator.errors import UsageError
+    from emulator.paper.report import _rate_text
+    from emulator.paper.runs import BenchChoice, paper_campaign
+
+    choice = BenchChoice(mode="offline", bus=None, overrides=("ecu.current_loop_hz=20000", 'controller="pi"'))
+    runs = spec.expand(paper_campaign(cases(), [1], choice, smoke=True))
+    e3 = [r for r in runs if r.scenario.name == "e3_fault_early"]
+    assert {r.scenario.ecu.current_loop_hz for r in runs} == {20000.0}
+    assert {r.scenario.controller for r in e3} == {"pi", "stsmc", "hinf", "sade-stsmc"}  # the case wins
+    assert "--set ecu.current_loop_hz=20000" in choice.describe()
+    with pytest.raises(UsageError):
+        BenchChoice(overrides=("no-equals-sign",)).settings()
+    two_rate = [{"current_loop_hz": 20000.0, "tick_s": 1e-3}]
+    assert _rate_text(two_rate) == "**current loop 20 kHz**, CAN tick 1 ms"
+    assert "single-rate" in _rate_text([{"current_loop_hz": 1000.0, "tick_s": 1e-3}])
