@@ -93,8 +93,33 @@ def write(
     figure_prefix: str = "",
     tuning_figure: str | None = None,
 ) -> Path:
+    """report.md of a paper run: how it was produced, Tables 2-5, the claims, tuning, figures, runs."""
     exps = {r["case"]["experiment"] for r in results}
-    lines = [
+    lines = _production_lines(results, command, choice_text, seeds, smoke, wall_s)
+    for exp in EXPERIMENTS.values():
+        if exp.key in exps:
+            lines += _experiment_lines(results, exp)
+    lines += _claims_section(results)
+    if tuning is not None:
+        from emulator.paper.tuning import tuning_lines
+
+        lines += ["## SADE tuning of the STSMC gains vs scipy DE (same budget)", ""]
+        lines += tuning_lines(tuning, (figure_prefix + tuning_figure) if tuning_figure else None) + [""]
+    if figures:
+        lines += ["## Figures (first seed; in the style of the paper's Figures 6-9)", ""]
+        lines += [f"![{name}]({figure_prefix}{name})" for name in figures] + [""]
+    lines += ["## Runs", "", "| run | bus | wall (s) |", "|---|---|---|"]
+    lines += [f"| {r['run_id']} | {r['bus']} | {r['wall_s']:.1f} |" for r in results]
+    path = out_dir / "report.md"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def _production_lines(
+    results: list[dict], command: str, choice_text: str, seeds: list[int], smoke: bool, wall_s: float
+) -> list[str]:
+    """The title and "How this was produced"."""
+    return [
         "# The paper's experiments through the bench",
         "",
         "Liu et al., *Research on Fault-Tolerant Synchronous Control of Dual Motors for Wire-Controlled "
@@ -127,50 +152,52 @@ def write(
         "position (theta_e = 0 there, phase a carries no current); the S1 case below shows what that does.",
         "",
     ]
-    for exp in EXPERIMENTS.values():
-        if exp.key not in exps:
-            continue
-        lines += [f"## Table {exp.table} ({exp.key}): {exp.title}", ""]
-        if exp.kind == "sync":
-            lines += sync_table(results, exp.key)
-            lines += [
-                "",
-                "Signed values: d = irms(motor 1) - irms(motor 2); peak = the d of largest |d| within "
-                "0.2 s of the step; steady = RMS of d.",
+
+
+def _experiment_lines(results: list[dict], exp) -> list[str]:
+    """One experiment's table (Table 2/3 sync, or Table 4/5 fault with its detected and extra tables)."""
+    lines = [f"## Table {exp.table} ({exp.key}): {exp.title}", ""]
+    if exp.kind == "sync":
+        lines += sync_table(results, exp.key)
+        lines += [
+            "",
+            "Signed values: d = irms(motor 1) - irms(motor 2); peak = the d of largest |d| within "
+            "0.2 s of the step; steady = RMS of d.",
+            "",
+        ]
+        return lines
+    lines += fault_table(results, exp.key) + [""]
+    lines += _steering_lost_lines(results, exp.key)
+    if select(results, exp.key, "detected", "pi"):
+        oracle = means(fault_stats(results, exp.key, "main"))
+        lines += [f"### Table {exp.table} with isolation = detected (oracle means in parentheses)", ""]
+        lines += fault_table(results, exp.key, "detected", reference=oracle) + [""]
+        lines += (
+            [
+                "Detection (nodes.json: ecu fault_tick, supervisor fault_tick; latency from the injected "
+                "fault time):",
                 "",
             ]
-        else:
-            lines += fault_table(results, exp.key) + [""]
-            lines += _steering_lost_lines(results, exp.key)
-            if select(results, exp.key, "detected", "pi"):
-                oracle = means(fault_stats(results, exp.key, "main"))
-                lines += [
-                    f"### Table {exp.table} with isolation = detected (oracle means in parentheses)",
-                    "",
-                ]
-                lines += fault_table(results, exp.key, "detected", reference=oracle) + [""]
-                lines += (
-                    [
-                        "Detection (nodes.json: ecu fault_tick, supervisor fault_tick; latency from the injected "
-                        "fault time):",
-                        "",
-                    ]
-                    + detection_table(results, exp.key)
-                    + [""]
-                )
-                lines += _flattery_lines(results, exp.key) + [""]
-            extra_rows = [
-                ("SADE-STSMC, S3 (main case)", "main", "sade-stsmc"),
-                ("SADE-STSMC, S1 instead of S3", "switch", "sade-stsmc"),
-                ("STSMC, explicit (main case)", "main", "stsmc"),
-                ("STSMC, implicit", "implicit", "stsmc"),
-                ("SADE-STSMC, implicit", "implicit", "sade-stsmc"),
-                ("PI", "main", "pi"),
-                ("H-inf", "main", "hinf"),
-            ]
-            lines += [f"### {exp.key}: faulted switch and STSMC discretisation (oracle isolation)", ""]
-            lines += _extra_table(results, exp.key, extra_rows) + [""]
-    lines += [
+            + detection_table(results, exp.key)
+            + [""]
+        )
+        lines += _flattery_lines(results, exp.key) + [""]
+    extra_rows = [
+        ("SADE-STSMC, S3 (main case)", "main", "sade-stsmc"),
+        ("SADE-STSMC, S1 instead of S3", "switch", "sade-stsmc"),
+        ("STSMC, explicit (main case)", "main", "stsmc"),
+        ("STSMC, implicit", "implicit", "stsmc"),
+        ("SADE-STSMC, implicit", "implicit", "sade-stsmc"),
+        ("PI", "main", "pi"),
+        ("H-inf", "main", "hinf"),
+    ]
+    lines += [f"### {exp.key}: faulted switch and STSMC discretisation (oracle isolation)", ""]
+    return lines + _extra_table(results, exp.key, extra_rows) + [""]
+
+
+def _claims_section(results: list[dict]) -> list[str]:
+    """The paper's claims recomputed from our numbers, and their summary."""
+    lines = [
         "## Claims of the paper, recomputed from our numbers",
         "",
         "Reduction = (|baseline| - |proposed|) / |baseline|, from the paper's table values and from our means. "
@@ -182,19 +209,7 @@ def write(
     lines += claim_lines(claims, REASONS)
     lines += ["### Summary", "", "| claim | verdict |", "|---|---|"]
     lines += [f"| {c.key}: {c.text} | {c.verdict} |" for c in claims] + [""]
-    if tuning is not None:
-        from emulator.paper.tuning import tuning_lines
-
-        lines += ["## SADE tuning of the STSMC gains vs scipy DE (same budget)", ""]
-        lines += tuning_lines(tuning, (figure_prefix + tuning_figure) if tuning_figure else None) + [""]
-    if figures:
-        lines += ["## Figures (first seed; in the style of the paper's Figures 6-9)", ""]
-        lines += [f"![{name}]({figure_prefix}{name})" for name in figures] + [""]
-    lines += ["## Runs", "", "| run | bus | wall (s) |", "|---|---|---|"]
-    lines += [f"| {r['run_id']} | {r['bus']} | {r['wall_s']:.1f} |" for r in results]
-    path = out_dir / "report.md"
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
+    return lines
 
 
 #: a final motor-angle error above this means the rack was not held: the steering was lost, deg
