@@ -78,7 +78,8 @@ def run(args) -> int:
 
 
 def _run_closed_loop(args) -> int:
-    from emulator.paper.closed_loop_tuning import ClosedLoopSetup, closed_loop_lines, run_closed_loop_tuning
+    from emulator.paper.closed_loop_report import closed_loop_lines
+    from emulator.paper.closed_loop_tuning import ClosedLoopSetup, run_closed_loop_tuning
 
     pop = 8 if args.pop is None else args.pop
     generations = 9 if args.generations is None else args.generations

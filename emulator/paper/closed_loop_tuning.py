@@ -28,7 +28,6 @@ tuned gains over the held-out seeds (differ = means apart by more than 2 sigma o
 from __future__ import annotations
 
 import math
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -38,21 +37,14 @@ from typing import Any
 
 import numpy as np
 
+from emulator.paper.closed_loop_cost import RunJob, Weights, run_cost
+
 GAIN_NAMES = ("gamma", "beta")
 #: the disturbance bound of the box: this share of the SVPWM linear range, at this electrical rate
 DISTURBANCE_SHARE = 0.05
 DISTURBANCE_RATE_RAD_S = 150.0
 #: a gain is "inside" its box when at least this share of the range from either end
 INSIDE_MARGIN = 0.01
-
-
-@dataclass(frozen=True)
-class Weights:
-    """The cost weights: effort per V s, surge per A, chatter per A (the error term has weight 1 per A s)."""
-
-    effort: float = 0.1
-    surge: float = 0.01
-    chatter: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -67,17 +59,6 @@ class ClosedLoopSetup:
     weights: Weights = field(default_factory=Weights)
 
 
-@dataclass(frozen=True)
-class RunJob:
-    scenario: str
-    overrides: tuple[str, ...]
-    seed: int
-    gamma: float
-    beta: float
-    duration_s: float | None  #: None: the scenario's own duration
-    weights: Weights
-
-
 def bench_gain_bounds(vdc_v: float, l_h: float):
     """The (gamma, beta) box for a link of ``vdc_v``: st_gain_bounds with the disturbance bound scaled."""
     from controllers.current_loops.stsmc import DisturbanceBound, st_gain_bounds
@@ -86,64 +67,6 @@ def bench_gain_bounds(vdc_v: float, l_h: float):
         amplitude_v=DISTURBANCE_SHARE * vdc_v / math.sqrt(3.0), rate_rad_s=DISTURBANCE_RATE_RAD_S
     )
     return st_gain_bounds(l_h, bound)
-
-
-def _load(job: RunJob):
-    from emulator import scenario
-    from emulator.campaign.seeding import seed_overrides
-
-    sets = [*job.overrides, 'controller="sade-stsmc"', f"ecu.stsmc_gamma={job.gamma!r}"]
-    sets.append(f"ecu.stsmc_beta={job.beta!r}")
-    if job.duration_s is not None:
-        sets.append(f"duration_s={job.duration_s!r}")
-    base = scenario.load(Path(job.scenario), sets)
-    return scenario.load(Path(job.scenario), sets + seed_overrides(job.seed, base.data))
-
-
-def run_cost(job: RunJob) -> dict[str, Any]:
-    """One offline run of a candidate: its cost terms, J, and the Table 4/5 cells of its fault event."""
-    from emulator import metrics
-    from emulator.physics.parameters import MotorParams
-    from emulator.runner.offline import OfflineBench
-
-    scen = _load(job)
-    with tempfile.TemporaryDirectory(prefix="sbw-tune-") as tmp:
-        bench = OfflineBench(scen, Path(tmp))
-        bench.run()
-        trace = metrics.read_trace(Path(tmp) / "trace.csv")
-    computed = metrics.compute(trace, scen.data)
-    nominal = MotorParams()
-    dt = scen.tick_s
-    error = effort = 0.0
-    for m in (1, 2):
-        iq, id_ = trace[f"m{m}_iq"], trace[f"m{m}_id"]
-        omega_e = trace[f"m{m}_omega_m"] * nominal.pole_pairs
-        v_fb = trace[f"m{m}_vq"] - (nominal.R * iq + omega_e * (nominal.Ld * id_ + nominal.psi_f))
-        error += float(np.sum(np.abs(trace[f"m{m}_iq_ref"] - iq)) * dt)
-        effort += float(np.sum(np.abs(v_fb)) * dt)
-    faults = [ev for ev in computed["events"] if ev["kind"] == "fault" and "normal" in ev]
-    surge = chatter = 0.0
-    cells: dict[str, float | None] = {}
-    if faults:
-        ev = faults[0]
-        surge = (ev["normal"]["surge_irms"] or 0.0) + max(0.0, ev["faulty"]["surge_irms"] or 0.0)
-        chatter = ev["normal"]["chatter_a"] or 0.0
-        for role in ("normal", "faulty"):
-            cells[f"{role}_settling_s"] = ev[role]["settling_time"]
-            cells[f"{role}_peak_a"] = ev[role]["peak_irms"]
-    w = job.weights
-    j = error + w.effort * effort + w.surge * surge + w.chatter * chatter
-    return {
-        "scenario": scen.name,
-        "seed": job.seed,
-        "error_a_s": error,
-        "effort_v_s": effort,
-        "surge_a": surge,
-        "chatter_a": chatter,
-        "J": j if math.isfinite(j) else math.inf,
-        "complete": bench.plant.end_reason is None,
-        "cells": cells,
-    }
 
 
 class CandidateEvaluator:
@@ -236,40 +159,39 @@ def run_closed_loop_tuning(
     """SADE, then scipy DE on the same budget, then the held-out comparison and the table cells."""
     import multiprocessing
 
-    from controllers.current_loops.sade_gains import load_sade_gains
-    from controllers.current_loops.stsmc import st_gain_bounds
-    from controllers.sade import sade
     from emulator import scenario
-    from emulator.paper.tuning import nominal_q_axis, scipy_de
+    from emulator.paper.tuning import nominal_q_axis
 
     first = scenario.load(Path(setup.scenarios[0]), list(setup.overrides))
     bounds = bench_gain_bounds(first.plant.inverter.vdc, nominal_q_axis().l_h)
-    box = bounds.as_list()
     learning_period = max(1, generations // 3)
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork")) as pool:
         evaluator = CandidateEvaluator(setup, pool, progress)
-        t_sade = time.perf_counter()
-        res = sade(
-            evaluator, box, pop=pop, generations=generations, seed=seed, learning_period=learning_period
+        res, sade_wall, sade_evals, de = _tuners(
+            evaluator, bounds.as_list(), pop, generations, seed, learning_period
         )
-        sade_wall = time.perf_counter() - t_sade
-        sade_evals = list(evaluator.evaluations)
-        evaluator.evaluations.clear()
-        de = scipy_de(evaluator, box, pop=pop, generations=generations, seed=seed)
-        kind_default = st_gain_bounds(nominal_q_axis().l_h)  # what the stsmc kind runs (its 48 V bound)
-        floor = (kind_default.gamma_min, kind_default.beta_min)
-        open_loop = load_sade_gains(first.io_s, first.ecu.stsmc_discretisation)
         named = {
             "sade": (float(res.x[0]), float(res.x[1])),
             "scipy_de": (float(de["x"][0]), float(de["x"][1])),
-            "untuned": floor,
-            "open_loop_sade": (float(open_loop["gamma"]), float(open_loop["beta"])),
+            **_reference_gains(first),
         }
         held = held_out(evaluator, named)
-        cells = table_cells(evaluator, named["sade"], floor)
-    lo_hi = {"gamma": (bounds.gamma_min, bounds.gamma_max), "beta": (bounds.beta_min, bounds.beta_max)}
-    positions = {n: position_in_box(named["sade"][i], *lo_hi[n]) for i, n in enumerate(GAIN_NAMES)}
+        cells = table_cells(evaluator, named["sade"], named["untuned"])
+    record = _setup_record(setup, first, pop, generations, learning_period)
+    record["bounds"] = {
+        "gamma": [bounds.gamma_min, bounds.gamma_max],
+        "beta": [bounds.beta_min, bounds.beta_max],
+    }
+    record.update(_tuner_entries(record["bounds"], named, held, res, sade_wall, sade_evals, de))
+    record["tables"] = cells
+    record["wall_s"] = time.perf_counter() - t0
+    return record
+
+
+def _tuner_entries(bounds, named, held, res, sade_wall: float, sade_evals: list, de: dict) -> dict[str, Any]:
+    """The "sade", "scipy_de", "untuned" and "open_loop_sade" objects of tune.json."""
+    positions = {n: position_in_box(named["sade"][i], *bounds[n]) for i, n in enumerate(GAIN_NAMES)}
 
     def entry(name: str, j: float, **extra) -> dict[str, Any]:
         gains = dict(zip(GAIN_NAMES, named[name]))
@@ -281,6 +203,58 @@ def run_closed_loop_tuning(
             **extra,
         }
 
+    inside = all(INSIDE_MARGIN <= p <= 1.0 - INSIDE_MARGIN for p in positions.values())
+    own = "the stsmc kind's own gains (the floor of its 2 V bound); J = held out"
+    stored = "the gains the open-loop objective stored (the sade-stsmc default); J = held out"
+    return {
+        "sade": entry(
+            "sade",
+            float(res.fun),
+            history=res.history,
+            nfev=res.nfev,
+            wall_s=sade_wall,
+            evaluations=sade_evals,
+            position_in_box=positions,
+            inside_bounds=inside,
+        ),
+        "scipy_de": entry(
+            "scipy_de", float(de["fun"]), history=de["history"], nfev=de["nfev"], wall_s=de["wall_s"]
+        ),
+        "untuned": entry("untuned", held["untuned"]["J"], note=own),
+        "open_loop_sade": entry("open_loop_sade", held["open_loop_sade"]["J"], note=stored),
+    }
+
+
+def _tuners(evaluator: CandidateEvaluator, box, pop: int, generations: int, seed: int, learning_period: int):
+    """(SADE result, its wall time s, its evaluations, scipy DE record) on the same budget."""
+    from controllers.sade import sade
+    from emulator.paper.tuning import scipy_de
+
+    t_sade = time.perf_counter()
+    res = sade(evaluator, box, pop=pop, generations=generations, seed=seed, learning_period=learning_period)
+    sade_wall = time.perf_counter() - t_sade
+    sade_evals = list(evaluator.evaluations)
+    evaluator.evaluations.clear()
+    return res, sade_wall, sade_evals, scipy_de(evaluator, box, pop=pop, generations=generations, seed=seed)
+
+
+def _reference_gains(first) -> dict[str, tuple[float, float]]:
+    """The gains the bench runs without tuning: the stsmc kind's (the floor of its own 2 V bound) and the
+    open-loop SADE gains the sade-stsmc kind reads from the gains file."""
+    from controllers.current_loops.sade_gains import load_sade_gains
+    from controllers.current_loops.stsmc import st_gain_bounds
+    from emulator.paper.tuning import nominal_q_axis
+
+    kind_default = st_gain_bounds(nominal_q_axis().l_h)
+    open_loop = load_sade_gains(first.io_s, first.ecu.stsmc_discretisation)
+    return {
+        "untuned": (kind_default.gamma_min, kind_default.beta_min),
+        "open_loop_sade": (float(open_loop["gamma"]), float(open_loop["beta"])),
+    }
+
+
+def _setup_record(setup: ClosedLoopSetup, first, pop: int, generations: int, learning_period: int) -> dict:
+    """The part of tune.json that says what was run (scenarios, seeds, weights, budget)."""
     return {
         "objective": "closed-loop offline bench runs (emulator/paper/closed_loop_tuning.py)",
         "scenarios": list(setup.scenarios),
@@ -295,86 +269,8 @@ def run_closed_loop_tuning(
             "share_of_linear_range": DISTURBANCE_SHARE,
             "rate_rad_s": DISTURBANCE_RATE_RAD_S,
         },
-        "bounds": {name: list(lo_hi[name]) for name in GAIN_NAMES},
         "budget_evaluations": pop * (generations + 1),
         "pop": pop,
         "generations": generations,
         "learning_period": learning_period,
-        "sade": entry(
-            "sade",
-            float(res.fun),
-            history=res.history,
-            nfev=res.nfev,
-            wall_s=sade_wall,
-            evaluations=sade_evals,
-            position_in_box=positions,
-            inside_bounds=all(INSIDE_MARGIN <= p <= 1.0 - INSIDE_MARGIN for p in positions.values()),
-        ),
-        "scipy_de": entry(
-            "scipy_de", float(de["fun"]), history=de["history"], nfev=de["nfev"], wall_s=de["wall_s"]
-        ),
-        "untuned": entry(
-            "untuned",
-            held["untuned"]["J"],
-            note="the stsmc kind's own gains (the floor of its 2 V bound); J = held out",
-        ),
-        "open_loop_sade": entry(
-            "open_loop_sade",
-            held["open_loop_sade"]["J"],
-            note="the gains the open-loop objective stored (the sade-stsmc default); J = held out",
-        ),
-        "tables": cells,
-        "wall_s": time.perf_counter() - t0,
     }
-
-
-def closed_loop_lines(record: dict[str, Any]) -> list[str]:
-    """tune.md for a closed-loop record."""
-    s = record["sade"]
-    w = record["weights"]
-    b = record["bounds"]
-    lines = [
-        "# SADE tuning of the STSMC gains on closed-loop fault runs",
-        "",
-        f"Scenarios {', '.join(record['scenarios'])} (overrides: {', '.join(record['overrides']) or 'none'}), "
-        f"{record['duration_s']:g} s each, current loop {record['current_loop_hz']:g} Hz, tuning seeds "
-        f"{record['seeds']}, held-out seeds {record['held_out_seeds']}; J = int|iq* - iq| dt + "
-        f"{w['effort']:g} int|v_fb| dt + {w['surge']:g} surge + {w['chatter']:g} chatter (both motors). "
-        f"Budget {record['budget_evaluations']} candidates per tuner (pop {record['pop']}, "
-        f"{record['generations']} generations, SaDE learning period {record['learning_period']}); "
-        f"{record['wall_s']:.0f} s wall.",
-        "",
-        f"Box (disturbance bound {100 * record['disturbance_bound']['share_of_linear_range']:g} % of vdc/sqrt 3 at "
-        f"{record['disturbance_bound']['rate_rad_s']:g} rad/s): gamma {b['gamma'][0]:.1f}..{b['gamma'][1]:.1f} "
-        f"A^0.5/s, beta {b['beta'][0]:.4g}..{b['beta'][1]:.4g} A/s^2. SADE optimum at "
-        f"{100 * s['position_in_box']['gamma']:.1f} % (gamma) and {100 * s['position_in_box']['beta']:.1f} % (beta) "
-        f"of the box: {'inside' if s['inside_bounds'] else 'NOT inside'} (>= 1 % from either end).",
-        "",
-        "| gains | gamma | beta | J (tuning seeds) | J held out (mean +- std) |",
-        "|---|---|---|---|---|",
-    ]
-    for name in ("sade", "scipy_de", "untuned", "open_loop_sade"):
-        e = record[name]
-        j = f"{e['J']:.5f}" if name in ("sade", "scipy_de") else "(not tuned)"
-        lines.append(
-            f"| {name} | {e['gains']['gamma']:.1f} | {e['gains']['beta']:.5g} | {j} | "
-            f"{e['J_held_out']:.5f} +- {e['J_held_out_std']:.5f} |"
-        )
-    lines += [
-        "",
-        "Tables 4/5 cells over the held-out seeds (full-length runs), STSMC (its own gains) vs SADE-STSMC (tuned "
-        "gains); differs = means apart by more than 2 sigma of the larger seed spread:",
-        "",
-        "| scenario | cell | STSMC | SADE-STSMC | differs |",
-        "|---|---|---|---|---|",
-    ]
-    for row in record["tables"]:
-        if row["stsmc"] is None:
-            lines.append(f"| {row['scenario']} | {row['cell']} | n/a | n/a | n/a |")
-            continue
-        (ma, sa), (mb, sb) = row["stsmc"], row["sade_stsmc"]
-        lines.append(
-            f"| {row['scenario']} | {row['cell']} | {ma:.4g} +- {sa:.2g} | {mb:.4g} +- {sb:.2g} | "
-            f"{'yes' if row['differs'] else 'no'} |"
-        )
-    return lines
