@@ -17,18 +17,30 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 
-#: docs/results/ figures that another script writes (scripts/make_sweep_results.py): kept
-KEEP_FIGURES = ("fault_time_sweep.png",)
-SWEEP_BEGIN, SWEEP_END = "<!-- fault-time-sweep:begin -->", "<!-- fault-time-sweep:end -->"
+#: the figures the paper report writes into docs/results/ (replaced); every other file there belongs to
+#: another script (the fault-time sweep, the loop-rate study, the detection campaigns) and is kept
+PAPER_FIGURES = (
+    "figure6_e1.png",
+    "figure7_e2.png",
+    "figure8_e3.png",
+    "figure9_e4.png",
+    "tuning_convergence.png",
+)
+#: the paper report's last section; what follows it in results.md (the diagnosis campaign, the fault-time
+#: sweep, the loop-rate study, the asymmetry and surge tables ...) comes from other scripts and is kept
+PAPER_LAST_SECTION = "\n## Runs\n"
 
 
-def keep_sweep_section(path: Path, old_text: str) -> None:
-    """Append the fault-time sweep's section of the previous results.md (make_sweep_results.py's) again."""
-    if SWEEP_BEGIN in old_text and SWEEP_END in old_text:
-        section = old_text[old_text.index(SWEEP_BEGIN) : old_text.index(SWEEP_END) + len(SWEEP_END)]
-        path.write_text(
-            path.read_text(encoding="utf-8").rstrip("\n") + "\n\n" + section + "\n", encoding="utf-8"
-        )
+def keep_appendix(path: Path, old_text: str) -> None:
+    """Append the sections of the previous results.md that follow the paper report's runs table."""
+    start = old_text.find(PAPER_LAST_SECTION)
+    if start < 0:
+        return
+    after = old_text.find("\n## ", start + len(PAPER_LAST_SECTION))
+    if after < 0:
+        return
+    appendix = old_text[after + 1 :]
+    path.write_text(path.read_text(encoding="utf-8").rstrip("\n") + "\n\n" + appendix, encoding="utf-8")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,9 +59,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     docs = REPO / "docs"
     saved_text = (docs / "results.md").read_text(encoding="utf-8") if (docs / "results.md").exists() else ""
-    for old in (docs / "results").glob("*.png"):
-        if old.name not in KEEP_FIGURES:
-            old.unlink()
+    for name in PAPER_FIGURES:
+        (docs / "results" / name).unlink(missing_ok=True)
     command = "python scripts/make_results.py " + " ".join(
         map(shlex.quote, argv if argv is not None else sys.argv[1:])
     )
@@ -62,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         path = write_outputs(Path(args.work), docs, "results/", command)
         (docs / "report.md").replace(docs / "results.md")
-        keep_sweep_section(docs / "results.md", saved_text)
+        keep_appendix(docs / "results.md", saved_text)
         print(f"rewrote {docs / 'results.md'} from {args.work}/results.json")
         return 0
     path = run_paper(
@@ -76,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         command=command.strip(),
     )
     (docs / "report.md").replace(docs / "results.md")
-    keep_sweep_section(docs / "results.md", saved_text)
+    keep_appendix(docs / "results.md", saved_text)
     print(f"wrote {docs / 'results.md'} and {docs / 'results'}/*.png (from {path.parent})")
     return 0
 
