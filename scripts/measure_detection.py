@@ -138,7 +138,9 @@ def fault_entries(target: str, t: float) -> str:
 def make_jobs(args) -> list[Job]:
     common = ['isolation="detected"', "ecu.detector=true", f"tick_s={args.tick_s!r}", *args.set]
     jobs: list[Job] = []
-    targets = list(args.switches or SWITCHES) + ([f"leg_{p}" for p in LEGS] if args.legs else [])
+    targets = list(SWITCHES if args.switches is None else args.switches) + (
+        [f"leg_{p}" for p in LEGS] if args.legs else []
+    )
     for law in LAWS:
         for cond, (path, t_fault, duration) in CONDITIONS.items():
             if args.conditions and cond not in args.conditions:
@@ -352,7 +354,9 @@ def main(argv: list[str] | None = None) -> int:
         "--tick-s", type=float, default=1e-3, help="bench tick = current-loop sample period, s"
     )
     parser.add_argument("--no-legs", dest="legs", action="store_false", help="leave out the open legs")
-    parser.add_argument("--switches", nargs="*", choices=SWITCHES, help="only these switches")
+    parser.add_argument(
+        "--switches", nargs="*", choices=SWITCHES, help="only these switches (none given: the open legs only)"
+    )
     parser.add_argument(
         "--set",
         action="append",
