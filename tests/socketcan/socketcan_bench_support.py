@@ -26,11 +26,12 @@ DEMO_TICKS = 250
 CANFD_FDF = 0x04
 
 
-def sbw(*args: str, timeout_s: float = RUN_TIMEOUT_S) -> subprocess.CompletedProcess:
+def sbw(*args: str, timeout_s: float = RUN_TIMEOUT_S, env: dict | None = None) -> subprocess.CompletedProcess:
+    """`sbw-hil ARGS` as a child process (environment `env`, default CHILD_ENV), output captured."""
     return subprocess.run(
         [sys.executable, "-m", "emulator", *args],
         cwd=REPO,
-        env=CHILD_ENV,
+        env=CHILD_ENV if env is None else env,
         capture_output=True,
         text=True,
         timeout=timeout_s,

@@ -11,10 +11,9 @@ from __future__ import annotations
 
 import shutil
 import subprocess
-import sys
 
 import pytest
-from socketcan_bench_support import CHILD_ENV, REPO, RUN_TIMEOUT_S, RunDir
+from socketcan_bench_support import CHILD_ENV, RUN_TIMEOUT_S, RunDir, sbw
 from socketcan_bench_support import DEMO_TICKS as TICKS  # the length of the shared offline reference
 
 # the lockstep wait's wall-time safety timeout, for both runs: under TCG with the flood's sender and the
@@ -27,17 +26,6 @@ FLOOD = ["cangen", "-e", "-g", "0.1", "-I", "r", "-L", "r", "-D", "r", "-i"]
 FLOODED_ENV = dict(CHILD_ENV, SBW_HIL_READY_TIMEOUT_S="900")
 
 
-def _sbw_flooded(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "emulator", *args],
-        cwd=REPO,
-        env=FLOODED_ENV,
-        capture_output=True,
-        text=True,
-        timeout=2 * RUN_TIMEOUT_S,
-    )
-
-
 @pytest.fixture(scope="module")
 def flooded_and_virtual(vcan_channel, demo_offline, tmp_path_factory):
     if shutil.which("cangen") is None:
@@ -47,7 +35,7 @@ def flooded_and_virtual(vcan_channel, demo_offline, tmp_path_factory):
         [*FLOOD[:1], vcan_channel, *FLOOD[1:]], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
     )
     try:
-        flooded = _sbw_flooded(
+        flooded = sbw(
             "run",
             "scenarios/demo.toml",
             "--bus",
@@ -57,6 +45,8 @@ def flooded_and_virtual(vcan_channel, demo_offline, tmp_path_factory):
             "--no-figures",
             "--quiet",
             *OVERRIDES,
+            env=FLOODED_ENV,
+            timeout_s=2 * RUN_TIMEOUT_S,
         )
     finally:
         flood.terminate()
