@@ -91,7 +91,10 @@ class EcuConfig:
 class BenchConfig:
     """`[bench]`: how the bench runs the nodes."""
 
-    lockstep_timeout_s: float = 0.5  #: wall time a lockstep node waits for a frame before holding it
+    #: lockstep: wall time a node waits for a frame the scenario says will come before it gives up, holds
+    #: the input and reports the run not reproducible (an unscheduled absence: a crashed node, a lost frame
+    #: no fault scheduled); frames a fault removes are never waited for
+    lockstep_timeout_s: float = 10.0
     max_duration_s: float = 3600.0  #: the longest duration_s accepted, s (a typo such as 1e9 is refused)
 
 

@@ -286,6 +286,7 @@ def _run_recorder(
 def _run_plant(args, scen: Scenario, proto, open_bus, out: Path, stop: threading.Event) -> dict:
     from emulator.nodes.factory import build_logic
     from emulator.runner.clock import PlantHost
+    from emulator.runner.fault_schedule import FaultSchedule
     from emulator.runner.host import plant_receive_ids
     from emulator.runner.records import host_stats, write_lateness
 
@@ -305,6 +306,7 @@ def _run_plant(args, scen: Scenario, proto, open_bus, out: Path, stop: threading
         expected_hellos=hellos,
         stop_event=stop,
         progress_out=sys.stdout if args.announce_ready else None,
+        schedule=FaultSchedule.from_scenario(proto, scen),
     )
     hygiene = _realtime_hygiene(args, scen.clock == "realtime", REALTIME_PRIORITY_PLANT)
     _announce(args)
@@ -318,12 +320,14 @@ def _run_node(args, scen: Scenario, spec, proto, open_bus, stop: threading.Event
     """An ECU, the supervisor or the injector (with its segment gateway for frame faults), or the replay
     of a recorded one (`replay_logic`)."""
     from emulator.nodes.factory import build_logic
+    from emulator.runner.fault_schedule import FaultSchedule
     from emulator.runner.host import NodeHost, node_receive_ids
     from emulator.runner.processes import ProcessNodeControl
     from emulator.runner.realtime import paused_gc
     from emulator.runner.records import host_stats
 
-    control = ProcessNodeControl(_parse_pids(args.pid)) if args.name == "injector" else None
+    realtime = scen.clock == "realtime"
+    control = ProcessNodeControl(_parse_pids(args.pid), realtime) if args.name == "injector" else None
     if args.gateway and args.name != "injector":
         raise UsageError("--gateway is for the injector only")
     gateway = (
@@ -338,10 +342,11 @@ def _run_node(args, scen: Scenario, spec, proto, open_bus, stop: threading.Event
     host = NodeHost(
         logic,
         open_bus(node_receive_ids(logic)),
-        realtime=scen.clock == "realtime",
+        realtime=realtime,
         lockstep_timeout_s=scen.bench.lockstep_timeout_s,
         stop_event=stop,
         hello_name=hello,
+        schedule=FaultSchedule.from_scenario(proto, scen),
     )
     stats: dict = _realtime_hygiene(args, scen.clock == "realtime", REALTIME_PRIORITY_NODE)
     if gateway is not None:
@@ -350,6 +355,10 @@ def _run_node(args, scen: Scenario, spec, proto, open_bus, stop: threading.Event
     try:
         with paused_gc():
             host.run()
+        if (
+            host.killed
+        ):  # lockstep: its own node_kill, before running the kill tick; a real kill, as realtime's
+            os.kill(os.getpid(), signal.SIGKILL)
     finally:
         if gateway is not None:
             stats["gateway"] = gateway.stop()

@@ -37,6 +37,9 @@ class Pending(NamedTuple):
     data: bytes
     #: the P01 CRC was checked once, on arrival (True for unprotected messages)
     crc_ok: bool
+    #: a frame that arrived in place of the one tagged `tick` but is not it: its CRC failed (no trustworthy
+    #: tag) or it repeats its predecessor's tag (a stale repeat); it is due as that frame, never "present"
+    stand_in: bool = False
 
 
 @dataclass
@@ -130,6 +133,9 @@ class NodeLogic(ABC):
         self.io_trigger = next((n for n in sorted(self.io_inputs) if self.inputs.get(n) == 0), None)
         self.last_io_seen = -1
         self._last_io_tag: dict[str, int] = {}
+        #: CAN-cycle inputs: the tag of each one's newest frame (a stand-in's is its predecessor's + 1)
+        self._last_tag: dict[str, int] = {}
+        self._last_data: dict[str, bytes] = {}
         self._senders: dict = {}
 
     # ----------------------------------------------------------------- reception (any thread of the host)
@@ -156,11 +162,26 @@ class NodeLogic(ABC):
             return
         crc_ok = True if data_id is None else p01_crc_ok(data, data_id)
         tick = None
-        if tick_bits and crc_ok:  # a frame whose CRC fails carries no trustworthy tick: deliver it at once
+        stand_in = False
+        if tick_bits and crc_ok:
             raw = (int.from_bytes(data, "little") >> tick_start) & tick_mask
             tick = raw if tick_bits >= 32 else unwrap_tick(raw, now_tick * tags_per_tick, tick_bits)
             if tags_per_tick > 1:
                 self._last_io_tag[name] = tick
+            else:
+                last = self._last_tag.get(name)
+                if last is not None and tick <= last and data == self._last_data.get(name):
+                    tick = last + 1  # its predecessor's bytes again (frame_repeat): a stand-in for the next
+                    stand_in = True
+                self._last_tag[name] = tick
+                self._last_data[name] = data
+        elif tick_bits and tags_per_tick == 1:
+            # a CAN-cycle frame whose CRC fails carries no trustworthy tag: it stands in for the sender's next
+            # frame (its predecessor's tag + 1), so the tick that takes it does not depend on when it arrived
+            # (the sender's frames arrive in order); lockstep waits for it where the fault schedule says so
+            tick = self._last_tag.get(name, -1) + 1
+            self._last_tag[name] = tick
+            stand_in = True
         elif tick_bits and tags_per_tick > 1:
             # an io frame whose CRC fails is due as the sender's next frame (its predecessor's tag + 1):
             # io frames are pipelined (the next one may arrive before its receiver's io period), so "at once"
@@ -174,7 +195,7 @@ class NodeLogic(ABC):
                 self.last_tick_seen = tick
             elif name == self.io_trigger and tick > self.last_io_seen:
                 self.last_io_seen = tick
-        self.pending[name].append(Pending(tick, data, crc_ok))
+        self.pending[name].append(Pending(tick, data, crc_ok, stand_in))
         # an absent input becomes present again in take(), at a tick fixed by the frame's own tag, never
         # here: when a frame *arrives* depends on scheduling, and lockstep must not
 
@@ -214,7 +235,7 @@ class NodeLogic(ABC):
         io period index and `period_s` the io period."""
         now_s = k * (self.tick_s if period_s is None else period_s)
         newest = None
-        for _, data, crc_ok in self.take(name, k, realtime):
+        for _, data, crc_ok, _ in self.take(name, k, realtime):
             try:
                 result = receiver.receive(data, now_s, crc_ok)
             except ProtocolError:
@@ -247,9 +268,18 @@ class NodeLogic(ABC):
             due = k + offset
             if due < 0:
                 continue
-            if not any(p.tick is not None and p.tick >= due for p in self.pending[name]):
+            if not any(p.tick is not None and p.tick >= due and not p.stand_in for p in self.pending[name]):
                 missing.append(name)
         return missing
+
+    def has_stand_in(self, name: str, due: int) -> bool:
+        """Lockstep: whether the frame that stands in for `name`'s frame tagged `due` (or a later one) has
+        arrived (`Pending.stand_in`)."""
+        return any(p.stand_in and p.tick is not None and p.tick >= due for p in self.pending[name])
+
+    def has_frame(self, name: str, tag: int) -> bool:
+        """Lockstep: whether `name`'s own frame tagged `tag` (e.g. a delayed one) is waiting to be taken."""
+        return any(p.tick == tag and not p.stand_in for p in self.pending[name])
 
     def missing_io_inputs(self, j: int) -> list[str]:
         """Io inputs io period j still waits for in lockstep (two-rate bench): the frame tagged j + offset

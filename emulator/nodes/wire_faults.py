@@ -111,6 +111,29 @@ class WireFaults:
             return rule.hits == 0
         return t <= rule.t_end + 1e-12
 
+    def tags_per_tick(self, name: str) -> int:
+        """Tags per CAN tick of message `name`: an io frame's tag counts io periods (docs/design.md, "Two
+        rates"), a CAN frame's counts ticks."""
+        return self.io_per_tick if self.proto.segment(name) == "io" else 1
+
+    def tag_time_s(self, name: str, tag: int) -> float:
+        """Bench time (s) of a frame of `name` tagged `tag`: the time the rules' windows are matched on."""
+        return tag * self.tick_s / self.tags_per_tick(name)
+
+    def acting_rule(self, frame_id: int, t: float, has_previous: bool = True) -> FrameRule | None:
+        """The rule that acts on the next frame of `frame_id` at bench time `t` (s), counted as a hit, or
+        None (forwarded unchanged). The one evaluation of the rules: `apply` acts on what it returns, and
+        the lockstep fault schedule (`emulator.runner.fault_schedule`) replays it on the frames a scenario
+        will send. A repeat with no previous frame to repeat is passed over (the next active rule acts)."""
+        for rule in self._by_id.get(frame_id, ()):
+            if not self._active(rule, t):
+                continue
+            rule.hits += 1
+            if rule.kind == "frame_repeat" and not has_previous:
+                continue
+            return rule
+        return None
+
     def apply(self, frame_id: int, data: bytes, now_tick: int) -> list[tuple[bytes, int]]:
         """Frames to forward for one frame in transit: [(payload, release tick)], [] when dropped."""
         rules = self._by_id.get(frame_id)
@@ -120,35 +143,36 @@ class WireFaults:
             self.counters.forwarded += 1
             return [(data, now_tick)]
         name = rules[0].message
-        # an io frame's tag counts io periods (docs/design.md, "Two rates"); a CAN frame's counts ticks
-        per_tick = self.io_per_tick if self.proto.segment(name) == "io" else 1
+        per_tick = self.tags_per_tick(name)
         try:
             tick = self.proto.peek_tick(name, data, reference_tick=now_tick * per_tick)
         except ProtocolError:
             tick = None
-        t = tick * self.tick_s / per_tick if tick is not None else now_tick * self.tick_s
-        for rule in rules:
-            if not self._active(rule, t):
-                continue
-            rule.hits += 1
-            if rule.kind == "frame_drop":
-                self.counters.dropped += 1
-                return []
-            if rule.kind == "frame_corrupt":
-                self.counters.corrupted += 1
-                return [(self._corrupt(data), now_tick)]
-            if rule.kind == "frame_wrong_value":
-                self.counters.wrong_value += 1
-                return [(self.proto.with_signal(name, data, rule.signal, rule.value), now_tick)]
-            if rule.kind == "frame_repeat" and previous is not None:
-                self.counters.repeated += 1
-                self._last[frame_id] = previous
-                return [(previous, now_tick)]
-            if rule.kind == "frame_delay":
-                self.counters.delayed += 1
-                return [(data, now_tick + max(1, rule.delay_ticks))]
-        self.counters.forwarded += 1
-        return [(data, now_tick)]
+        t = self.tag_time_s(name, tick) if tick is not None else now_tick * self.tick_s
+        rule = self.acting_rule(frame_id, t, has_previous=previous is not None)
+        if rule is None:
+            self.counters.forwarded += 1
+            return [(data, now_tick)]
+        if rule.kind == "frame_drop":
+            self.counters.dropped += 1
+            return []
+        if rule.kind == "frame_corrupt":
+            self.counters.corrupted += 1
+            return [(self._corrupt(data), now_tick)]
+        if rule.kind == "frame_wrong_value":
+            self.counters.wrong_value += 1
+            return [(self.proto.with_signal(name, data, rule.signal, rule.value), now_tick)]
+        if rule.kind == "frame_repeat" and previous is not None:  # (acting_rule saw to the previous frame)
+            self.counters.repeated += 1
+            self._last[frame_id] = previous
+            return [(previous, now_tick)]
+        self.counters.delayed += 1  # frame_delay
+        return [(data, now_tick + self.release_delay_ticks(rule))]
+
+    @staticmethod
+    def release_delay_ticks(rule: FrameRule) -> int:
+        """CAN ticks a `frame_delay` rule holds a frame (at least one)."""
+        return max(1, rule.delay_ticks)
 
     def _corrupt(self, data: bytes) -> bytes:
         buf = bytearray(data)

@@ -1,8 +1,10 @@
 """The bench clock: host of the plant node, in lockstep or realtime.
 
 - lockstep: before publishing tick k the plant waits for the node frames of tick k-1 (duty, status,
-  command), with a wall-time timeout after which the missing frames are held and counted. The same
-  scenario and seed give the same trace on any bus.
+  command) that the scenario's fault schedule says will come, as long as it takes; one the schedule
+  removes is not waited for (and, as offline, not counted). A wall-time timeout only detects an absence
+  nobody scheduled (the frames are then held and counted, and so is the event). The same scenario and
+  seed give the same trace on any bus.
 - realtime: tick k is published at the absolute monotonic deadline t0 + k * tick_s, never waiting for
   anyone; what arrived is used (zero-order hold). Per-tick lateness (publish time - deadline), deadline
   misses (lateness >= one tick) and command age are recorded.
@@ -24,6 +26,7 @@ import numpy as np
 
 from emulator.errors import UsageError
 from emulator.protocol.bench import BENCH_RUNNING, BENCH_STOPPING, BENCH_WAITING, bench_tick_signals
+from emulator.runner.fault_schedule import FaultSchedule
 from emulator.runner.host import HostStats, NodeHost
 
 if TYPE_CHECKING:
@@ -115,6 +118,7 @@ class PlantHost(NodeHost):
         handshake_timeout_s: float = 120.0,
         stop_event: threading.Event | None = None,
         progress_out=None,
+        schedule: FaultSchedule | None = None,
     ) -> None:
         """`progress_out`: a text stream that gets a line `tick K` (ticks done) about every 0.2 s of wall
         time, for a parent process's progress bar."""
@@ -125,6 +129,8 @@ class PlantHost(NodeHost):
             lockstep_timeout_s=lockstep_timeout_s,
             stop_event=stop_event,
             hello_name=None,
+            schedule=schedule,
+            late_tick_offset=1,
         )
         self.n_ticks = n_ticks
         self.tick_s = tick_s
@@ -134,6 +140,8 @@ class PlantHost(NodeHost):
         self.io_s = tick_s / self.io_per_tick
         self._t0 = 0.0
         self.stats = ClockStats(realtime=realtime, tick_s=tick_s)
+        if not realtime:
+            self.stats.extra["lockstep_unscheduled_timeouts"] = 0
         if self.io_per_tick > 1:
             self.stats.current_loop_hz = self.io_per_tick / tick_s
         self._hello_ids = {self.proto.frame_id(name): name for name in expected_hellos}
@@ -247,22 +255,22 @@ class PlantHost(NodeHost):
             if logic.end_reason is not None:
                 return
 
-    def _await_inputs(self, missing_of: Callable[[int], list[str]], index: int) -> None:
-        """Lockstep: receive until `missing_of(index)` (a tick's or an io period's missing inputs) is
-        empty, or note the missing inputs after the timeout."""
+    def _await_inputs(self, missing_of: Callable[[int], list[str]], index: int, k: int | None = None) -> None:
+        """Lockstep: receive until none of `missing_of(index)` (a tick's or an io period's missing inputs)
+        and, at tick `k`, none of the delayed frames due then is still coming (`still_coming`: the fault
+        schedule); what it removes is not noted, as offline does not. After the timeout (an unscheduled
+        absence) the missing inputs are noted and the event counted."""
         missing = missing_of(index)
-        if not missing:
+        if not missing and k not in self._late:
             return
         started = time.monotonic()
         recv = self.bus.recv
-        while True:
+        while self.still_coming(missing, index, k):
+            if time.monotonic() - started >= self.lockstep_timeout_s:
+                self.note_unscheduled_timeout(missing)
+                return
             self._dispatch(recv(timeout=0.01))
             missing = missing_of(index)
-            if not missing:
-                return
-            if time.monotonic() - started >= self.lockstep_timeout_s:
-                self.logic.note_timeout(missing)
-                return
 
     def _note_io_lateness(self, lateness_s: float) -> None:
         self.stats.io_lateness_us.append(lateness_s * 1e6)
@@ -274,7 +282,7 @@ class PlantHost(NodeHost):
             if self._ended():
                 break
             self._k = k
-            self._await_inputs(self.logic.missing_inputs, k)
+            self._await_inputs(self.logic.missing_inputs, k, k)
             self._tick(k)
 
     def _await_deadline(self, deadline: float) -> float:

@@ -3,8 +3,12 @@
 One thread per node and no python-can `Notifier`: the host's own loop calls `bus.recv()`, hands every
 frame to the logic (which counts and ignores bad traffic), and runs tick k when the clock rule allows:
 
-- lockstep: when the logic has every input of tick k (tagged frames, docs/design.md), or after waiting
-  `lockstep_timeout_s` of wall time for the missing ones (they are then held and counted);
+- lockstep: when the logic has every input of tick k (tagged frames, docs/design.md) that the scenario's
+  fault schedule (`emulator.runner.fault_schedule`) says will come, waiting for each as long as it takes;
+  an input the schedule removes (a dropped or delayed frame, a dead or frozen sender) is noted at once and
+  not waited for, and the node's own kill / freeze acts at its own tick k, as offline. The wall-clock
+  `lockstep_timeout_s` only detects an absence nobody scheduled (a crashed node): the input is then held
+  and counted, and so is the event (`lockstep_unscheduled_timeouts`: such a run is not reproducible);
 - realtime: at once, on the newest trigger frame, with whatever inputs arrived (zero-order hold).
 
 An exception inside the logic is caught, counted and its first traceback kept for nodes.json; the node
@@ -21,6 +25,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from emulator.nodes.base import NodeLogic, Outgoing
+from emulator.runner.fault_schedule import Arrival, FaultSchedule, NodeFaultPlan
 from emulator.protocol import Protocol, ProtocolError
 from emulator.protocol.bench import (
     BENCH_RUNNING,
@@ -83,7 +88,12 @@ class NodeHost:
         stop_event: threading.Event | None = None,
         hello_name: str | None = None,
         poll_s: float = 0.01,
+        schedule: FaultSchedule | None = None,
+        late_tick_offset: int = 0,
     ) -> None:
+        """`schedule`: the scenario's fault schedule (lockstep); None waits for every missing input until
+        the timeout. `late_tick_offset`: the tick, after a delayed frame's release tick, at which this
+        host's logic uses it (1 for the plant, see `FaultSchedule.late_frames`)."""
         self.logic = logic
         self.bus = bus
         self.proto: Protocol = logic.proto
@@ -99,6 +109,22 @@ class NodeHost:
         self._tick_decoder = BenchTickDecoder(self.proto)
         self._last_handshake_hello = -1e9
         self._wait_started: float | None = None
+        self.schedule = None if realtime else schedule
+        self.plan = (
+            self.schedule.nodes.get(logic.name, NodeFaultPlan())
+            if self.schedule is not None
+            else NodeFaultPlan()
+        )
+        #: tick -> [(message, tag)]: delayed frames this logic uses at that tick (lockstep waits for them)
+        self._late: dict[int, list[tuple[str, int]]] = (
+            self.schedule.late_frames(
+                [n for n, offset in logic.inputs.items() if offset is not None], late_tick_offset
+            )
+            if self.schedule is not None
+            else {}
+        )
+        if not realtime:
+            self.stats.extra["lockstep_unscheduled_timeouts"] = 0
 
     # ------------------------------------------------------------------ node faults (threads)
     def kill(self) -> None:
@@ -179,18 +205,53 @@ class NodeHost:
             time.sleep(min(remaining, 0.05))
         return not self.stop_event.is_set() and self.bench_state != BENCH_STOPPING and not self.killed
 
-    def _waited_for(self, missing: list[str]) -> bool:
-        """Lockstep: whether the step may run: nothing `missing`, or the wait for it (started at the first
-        call that found it missing) has reached `lockstep_timeout_s` of wall time (then it is counted)."""
-        if missing:
+    def still_coming(self, missing: list[str], index: int, k: int | None = None) -> list[str]:
+        """Lockstep: of the inputs `missing` at `index` (a tick, or an io period for io inputs), those the
+        fault schedule says will still come (a stand-in counts once it has arrived), plus, at tick `k`, the
+        delayed frames due then that have not arrived yet. Without a schedule: all of `missing`."""
+        if self.schedule is None:
+            return missing
+        logic = self.logic
+        waiting = []
+        for name in missing:
+            due = index + (logic.inputs[name] or 0)
+            fate = self.schedule.arrival(name, due)
+            if fate is Arrival.COMES or (fate is Arrival.STAND_IN and not logic.has_stand_in(name, due)):
+                waiting.append(name)
+        if k is not None and k in self._late:
+            waiting += [name for name, tag in self._late[k] if not logic.has_frame(name, tag)]
+        return waiting
+
+    def note_unscheduled_timeout(self, missing: list[str]) -> None:
+        """A lockstep wait ran into the wall-clock timeout for an absence no fault scheduled: hold and count
+        the inputs (`NodeLogic.note_timeout`) and the event."""
+        self.logic.note_timeout(missing)
+        self.stats.extra["lockstep_unscheduled_timeouts"] += 1
+
+    def _waited_for(self, missing: list[str], k: int) -> bool:
+        """Lockstep: whether tick k may run: nothing `missing` is still coming (what the fault schedule
+        removes is noted at once, as offline), or the wait for it (started at the first call that found it
+        missing) has reached `lockstep_timeout_s` of wall time (an unscheduled absence, counted)."""
+        waiting = self.still_coming(missing, k, k) if missing or k in self._late else missing
+        if waiting:
             now = time.monotonic()
             if self._wait_started is None:
                 self._wait_started = now
             if now - self._wait_started < self.lockstep_timeout_s:
                 return False
+            self.note_unscheduled_timeout(missing)
+        elif missing:
             self.logic.note_timeout(missing)
         self._wait_started = None
         return True
+
+    def _killed_by_schedule(self, k: int) -> bool:
+        """Lockstep: the node's own node_kill at tick k: it stops before running it (`killed`)."""
+        if self.plan.killed_at(k):
+            self.killed = True
+            self.stats.extra["killed_at_tick"] = k
+            return True
+        return False
 
     def run(self) -> HostStats:
         self.stats.start_wall = time.time()
@@ -214,7 +275,12 @@ class NodeHost:
                 continue
             if self.realtime:
                 k = logic.last_tick_seen
-            elif not self._waited_for(logic.missing_inputs(k)):
+            elif self._killed_by_schedule(k):
+                break
+            elif self.plan.frozen_at(k):  # a frozen node runs nothing (it still receives): as offline
+                k += 1
+                continue
+            elif not self._waited_for(logic.missing_inputs(k), k):
                 continue
             outgoing = self._guard(logic.step, k, self.realtime)
             if outgoing:
@@ -243,8 +309,15 @@ class NodeHost:
                     skipped += target - j
                     j = target
                 k, sub = divmod(j, n_io)
-                if sub == 0 and not self.realtime and not self._waited_for(logic.missing_inputs(k)):
-                    break  # receive more, then look again
+                if sub == 0 and not self.realtime:
+                    if self._killed_by_schedule(k):
+                        break
+                    if self.plan.frozen_at(k):  # none of the tick's io periods run (offline's order)
+                        j += n_io
+                        skipped += n_io
+                        continue
+                    if not self._waited_for(logic.missing_inputs(k), k):
+                        break  # receive more, then look again
                 outgoing = self._guard(logic.io_step, j, self.realtime)
                 if outgoing:
                     self.send(outgoing)

@@ -31,6 +31,7 @@ from emulator.nodes.held_frames import HeldFrames
 from emulator.nodes.wire_faults import WireFaults
 from emulator.protocol.bench import BENCH_RUNNING, BENCH_STOPPING, bench_tick_signals
 from emulator.protocol.candump import format_line
+from emulator.runner.fault_schedule import freeze_ticks
 from emulator.runner.interrupt import Interrupt
 from emulator.runner.progress import Progress
 from emulator.scenario import Scenario
@@ -52,7 +53,7 @@ class OfflineNodeControl:
         self.killed.add(node)
 
     def freeze(self, node: str, duration_s: float) -> None:
-        self.frozen_until_tick[node] = self.tick + max(1, int(round(duration_s / self.tick_s)))
+        self.frozen_until_tick[node] = self.tick + freeze_ticks(duration_s, self.tick_s)
 
 
 class OfflineBench:
@@ -192,10 +193,12 @@ class OfflineBench:
             if (interrupt is not None and interrupt.is_set()) or self.plant.end_reason is not None:
                 break
             self.control.tick = k
-            self._release_held(k)
             frames = self.plant.publish(k)
             state = BENCH_RUNNING if k < n else BENCH_STOPPING
             self._send([self.plant.encode("PLANT_Tick", bench_tick_signals(k, state))] + frames, k)
+            # delayed frames are released after PLANT_Tick(k), as the gateway releases them when it sees
+            # that frame: the nodes use them in tick k, the plant (tick k already published) in tick k + 1
+            self._release_held(k)
             if k >= n:
                 break
             for logic in (self.plant, self.injector, *self._live_nodes()):

@@ -41,21 +41,27 @@ LATENESS_FILE = "tick_lateness_us.csv"
 
 
 class ProcessNodeControl:
-    """Node faults for processes (a `NodeControl`): SIGKILL, or SIGSTOP and SIGCONT after the freeze."""
+    """Node faults for processes (a `NodeControl`): realtime: SIGKILL, or SIGSTOP and SIGCONT after the
+    freeze, when the injector asks. Lockstep: the victim acts at its own tick from the fault schedule (it
+    SIGKILLs itself before running its kill tick: `sbw-hil node`), so a signal from here, landing at
+    whatever tick the victim has reached, would make the run depend on the wall clock: a kill is only
+    recorded and a freeze is nothing."""
 
-    def __init__(self, pids: dict[str, int]) -> None:
+    def __init__(self, pids: dict[str, int], realtime: bool = True) -> None:
         self.pids = pids
         self.killed: set[str] = set()
+        self.realtime = realtime
 
     def kill(self, node: str) -> None:
         pid = self.pids.get(node)
         if pid:
-            _signal_quietly(pid, signal.SIGKILL)
+            if self.realtime:
+                _signal_quietly(pid, signal.SIGKILL)
             self.killed.add(node)
 
     def freeze(self, node: str, duration_s: float) -> None:
         pid = self.pids.get(node)
-        if not pid or not _signal_quietly(pid, signal.SIGSTOP):
+        if not self.realtime or not pid or not _signal_quietly(pid, signal.SIGSTOP):
             return
         timer = threading.Timer(duration_s, lambda: _signal_quietly(pid, signal.SIGCONT))
         timer.daemon = True

@@ -11,6 +11,7 @@ from emulator.errors import UsageError
 from emulator.protocol.bench import HELLO_OF
 from emulator.runner.buslayout import BusLayout
 from emulator.runner.busspec import BusSpec
+from emulator.runner.fault_schedule import FaultSchedule
 from emulator.runner.interrupt import Interrupt
 from emulator.runner.progress import Progress
 from emulator.runner.records import NodeRecord, host_stats
@@ -19,21 +20,25 @@ from emulator.scenario import Scenario
 
 
 class ThreadNodeControl:
-    """Node faults for threads (a `NodeControl`): a killed host stops at once, a frozen host sleeps."""
+    """Node faults for threads (a `NodeControl`): realtime: a killed host stops at once, a frozen host
+    sleeps, when the injector asks. Lockstep: the victim's own host acts at its own tick from the fault
+    schedule (`NodeHost`), so here a kill is only recorded and a freeze is nothing."""
 
-    def __init__(self) -> None:
+    def __init__(self, realtime: bool = True) -> None:
         self.hosts: dict = {}
         self.killed: set[str] = set()
+        self.realtime = realtime
 
     def kill(self, node: str) -> None:
         host = self.hosts.get(node)
         if host is not None:
-            host.kill()
+            if self.realtime:
+                host.kill()
             self.killed.add(node)
 
     def freeze(self, node: str, duration_s: float) -> None:
         host = self.hosts.get(node)
-        if host is not None:
+        if host is not None and self.realtime:
             host.freeze(duration_s)
 
 
@@ -90,7 +95,8 @@ class _ThreadBench:
         self.logs = logs
         self.proto = Protocol.load()  # immutable lookups and codecs; E2E state lives in senders/receivers
         self.segments = segment_nodes(scenario, two_buses=layout.io is not None)
-        self.control = ThreadNodeControl()
+        self.control = ThreadNodeControl(realtime)
+        self.schedule = FaultSchedule.from_scenario(self.proto, scenario)
         self.stop = threading.Event()
         self._records: dict[str, NodeRecord] = {}
         self._buses: list = []
@@ -124,6 +130,7 @@ class _ThreadBench:
             tick_s=scenario.tick_s,
             expected_hellos=hellos,
             stop_event=self.stop,
+            schedule=self.schedule,
         )
         self._records["plant"] = NodeRecord("plant", os.getpid(), str(plant_spec))
 
@@ -162,6 +169,7 @@ class _ThreadBench:
                 lockstep_timeout_s=self.scenario.bench.lockstep_timeout_s,
                 stop_event=self.stop,
                 hello_name=HELLO_OF[name],
+                schedule=self.schedule,
             )
             self._records[name] = NodeRecord(name, os.getpid(), str(spec))
         return hosts
