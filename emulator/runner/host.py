@@ -25,7 +25,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from emulator.nodes.base import NodeLogic, Outgoing
-from emulator.runner.fault_schedule import Arrival, FaultSchedule, NodeFaultPlan
 from emulator.protocol import Protocol, ProtocolError
 from emulator.protocol.bench import (
     BENCH_RUNNING,
@@ -33,6 +32,7 @@ from emulator.protocol.bench import (
     BENCH_WAITING,
     BenchTickDecoder,
 )
+from emulator.runner.fault_schedule import Arrival, FaultSchedule, NodeFaultPlan
 
 #: a node answers the plant's handshake pings with its hello at most this often (s): 100 ms, the
 #: heartbeat's GenMsgCycleTime, minus a margin for the ping period's jitter
