@@ -109,6 +109,7 @@ class NodeHost:
         self._tick_decoder = BenchTickDecoder(self.proto)
         self._last_handshake_hello = -1e9
         self._wait_started: float | None = None
+        self._newest_bench_tick = -1  # the newest PLANT_Tick (running) seen
         self.schedule = None if realtime else schedule
         self.plan = (
             self.schedule.nodes.get(logic.name, NodeFaultPlan())
@@ -175,6 +176,7 @@ class NodeHost:
             self.send(outgoing)
         elif state == BENCH_RUNNING:
             self.bench_state = BENCH_RUNNING
+            self._newest_bench_tick = max(self._newest_bench_tick, bench_tick.tick)
             self._guard(self.logic.on_bench_tick, bench_tick.tick)
             self.send(self._guard(self.logic.heartbeat, bench_tick.tick, self.hello_name) or [])
         elif state == BENCH_STOPPING:
@@ -245,6 +247,14 @@ class NodeHost:
         self._wait_started = None
         return True
 
+    def _trigger_absent(self, name: str | None, tag: int, k: int | None) -> bool:
+        """Lockstep: the trigger frame tagged `tag` will not come (the schedule), so its tick / io period
+        runs without it, as offline; at tick `k`'s start only once PLANT_Tick(k) has been seen (the node's
+        heartbeat and node faults of tick k go with that frame)."""
+        if self.schedule is None or name is None or (k is not None and self._newest_bench_tick < k):
+            return False
+        return self.schedule.arrival(name, tag) is Arrival.ABSENT
+
     def _killed_by_schedule(self, k: int) -> bool:
         """Lockstep: the node's own node_kill at tick k: it stops before running it (`killed`)."""
         if self.plan.killed_at(k):
@@ -271,7 +281,9 @@ class NodeHost:
         logic = self.logic
         while self._running():
             self._dispatch_frame(self.bus.recv(timeout=self.poll_s), k)
-            if logic.trigger is None or logic.last_tick_seen < k:
+            if logic.trigger is None or (
+                logic.last_tick_seen < k and not self._trigger_absent(logic.trigger, k, k)
+            ):
                 continue
             if self.realtime:
                 k = logic.last_tick_seen
@@ -302,7 +314,9 @@ class NodeHost:
         recv = self.bus.recv
         while self._running():
             self._dispatch_frame(recv(timeout=self.poll_s), j // n_io)
-            while logic.last_io_seen >= j:
+            while logic.last_io_seen >= j or self._trigger_absent(
+                logic.io_trigger, j, None if j % n_io else j // n_io
+            ):
                 if self.realtime:  # the newest io period, but never past a tick's first one (its status)
                     boundary = -(-j // n_io) * n_io
                     target = boundary if boundary <= logic.last_io_seen else logic.last_io_seen
