@@ -89,6 +89,30 @@ def from_nodes(records: list[dict], n_ticks: int) -> RunOutcome:
     return RunOutcome.done()
 
 
+def unscheduled_timeouts(records: list[dict]) -> dict[str, int]:
+    """Per node, the lockstep waits that ended on the wall-clock timeout (`lockstep_unscheduled_timeouts`
+    in nodes.json): an absence no fault scheduled, after which the run depends on timing. {} when none."""
+    out = {}
+    for rec in records:
+        count = rec.get("lockstep_unscheduled_timeouts")
+        if isinstance(count, int) and count > 0:
+            out[str(rec.get("name"))] = count
+    return out
+
+
+def reproducibility_note(records: list[dict]) -> str | None:
+    """One line when the lockstep run is not reproducible (an unscheduled timeout happened), else None."""
+    counts = unscheduled_timeouts(records)
+    if not counts:
+        return None
+    where = ", ".join(f"{name} {n}" for name, n in sorted(counts.items()))
+    return (
+        f"NOT REPRODUCIBLE: {sum(counts.values())} lockstep wait(s) ended on the wall-clock timeout "
+        f"({where}): a frame no fault scheduled did not come (a crashed or stalled node?); this run may "
+        "differ from a rerun and from `sbw-hil offline`"
+    )
+
+
 def _first_line(text: str | None) -> str:
     lines = [ln.strip() for ln in (text or "").strip().splitlines() if ln.strip()]
     return lines[-1] if lines else "?"

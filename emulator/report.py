@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from emulator import metrics
-from emulator.outcome import RunOutcome, file_problems
+from emulator.outcome import RunOutcome, file_problems, reproducibility_note, unscheduled_timeouts
 from emulator.run_dir import load_trace, read_json, read_scenario, recorded_outcome
 
 MODE_NAMES = {0: "dual", 1: "single-ECU1", 2: "single-ECU2", 3: "safe stop"}
@@ -221,7 +221,14 @@ def write_report(
     (run_dir / "metrics.json").write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
     nodes = read_json(run_dir / "nodes.json")
     nodes = [n for n in nodes if isinstance(n, dict) and "name" in n] if isinstance(nodes, list) else []
+    unscheduled = unscheduled_timeouts(nodes)
+    if unscheduled:  # an addition to metrics.json: which nodes' lockstep waits timed out
+        result["lockstep_unscheduled_timeouts"] = unscheduled
+        (run_dir / "metrics.json").write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
     lines = _header_lines(scenario, rows, outcome)
+    note = reproducibility_note(nodes)
+    if note:
+        lines = [note, "", *lines]
     if problems:
         lines += ["", "## Missing or partial files", ""] + [f"- {p}" for p in problems]
     made: list[str] = []

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from emulator.commands._common import (
@@ -16,7 +17,7 @@ from emulator.commands._common import (
     warn_events_after_end,
 )
 from emulator.errors import UsageError
-from emulator.outcome import RunOutcome
+from emulator.outcome import RunOutcome, reproducibility_note
 
 
 def add_arguments(parser) -> None:
@@ -70,6 +71,9 @@ def run(args) -> int:
             for record in records:
                 if record["name"] == "plant":
                     record["io_link"] = {**record.get("io_link", {}), **io_rate.as_dict()}
+        note = reproducibility_note(records)
+        if note:
+            print(f"sbw-hil: warning: {note}", file=sys.stderr)
         return finish_run(
             out, records, outcome_of(records, scen, interrupt), figures=not args.no_figures, quiet=args.quiet
         )

@@ -166,8 +166,11 @@ class WireFaults:
             self.counters.repeated += 1
             self._last[frame_id] = previous
             return [(previous, now_tick)]
-        self.counters.delayed += 1  # frame_delay
-        return [(data, now_tick + self.release_delay_ticks(rule))]
+        # frame_delay: held from its own tag's tick, not from when it reached the gateway (which, under
+        # lockstep, may already have seen a later PLANT_Tick: nobody waits for a frame that is delayed)
+        self.counters.delayed += 1
+        sent_tick = tick // per_tick if tick is not None else now_tick
+        return [(data, sent_tick + self.release_delay_ticks(rule))]
 
     @staticmethod
     def release_delay_ticks(rule: FrameRule) -> int:

@@ -24,20 +24,25 @@ def frame_loss(runs_dir):
     )
 
 
-def test_ecu_kill_enters_single_mode_within_10_ticks_of_the_timeout(ecu_kill):
+def test_ecu_kill_enters_single_mode_at_offlines_tick(ecu_kill, runs_dir):
     assert ecu_kill.returncode == 0, ecu_kill.stderr  # killed on purpose: not a failure
     nodes = ecu_kill.nodes()
     assert nodes["ecu2"]["killed_on_purpose"] is True
     assert all(n["exit_status"] == 0 for name, n in nodes.items() if name != "ecu2")
     kill_tick = 400
     timeout = 10  # supervisor.status_timeout_ticks
-    # the last status ECU2 sent is tick kill_tick - 1 (or kill_tick, depending on where the kill landed)
+    # ECU2 stops before its tick 400 (its last status is tagged 399), from the fault schedule, not when a
+    # wall-clock signal lands: the supervisor's status timeout runs out at 400 + 10 and it switches one tick
+    # later, exactly as offline
+    assert nodes["ecu2"]["killed_at_tick"] == kill_tick
     changes = nodes["supervisor"]["mode_changes"]
-    assert len(changes) == 1 and changes[0]["mode"] == 1
-    # + 3 ticks on a quiet machine; under load (a clean-clone CI run with the VM group beside it) the mode
-    # change came at 416: the kill lands by wall clock and a lockstep wait that times out shifts it (the
-    # known wall-clock dependence of lockstep, bench.lockstep_timeout_s); still bounded, still one change
-    assert kill_tick + timeout <= changes[0]["tick"] <= kill_tick + timeout + 10
+    offline = run_cli(runs_dir / "ecu_kill_offline", "offline", "scenarios/faults/ecu_kill.toml")
+    assert offline.returncode == 0, offline.stderr
+    assert (
+        changes
+        == offline.nodes()["supervisor"]["mode_changes"]
+        == [{"tick": kill_tick + timeout + 1, "mode": 1}]
+    )
     assert nodes["supervisor"]["e2e"]["ECU2_Status"]["TIMEOUT"] == 1
     tr = ecu_kill.trace()
     after = slice(changes[0]["tick"] + 50, None)

@@ -182,7 +182,8 @@ def test_io_frame_faults_in_lockstep_equal_offline(tmp_path):
 
 
 def _faulted_lockstep(out, channel: str, fault: str, timeout_s: float) -> dict:
-    """0.05 s of e3 at 20 kHz in lockstep on `virtual:CHANNEL` with one fault table entry; nodes.json."""
+    """0.05 s of e3 at 20 kHz in lockstep on `virtual:CHANNEL` with one fault table entry; nodes.json.
+    `timeout_s`: the wall-clock timeout, short: a scheduled fault must never wait for it."""
     sets = (
         "controller=pi",
         "duration_s=0.05",
@@ -198,7 +199,8 @@ def test_a_duty_gap_on_the_bus_trips_the_watchdog_in_physical_time_without_a_han
     nodes = _faulted_lockstep(tmp_path, "two-rate-gap", gap, 0.25)
     plant = nodes["plant"]
     assert plant["watchdog_trips"] == {"1": 0, "2": 1}
-    assert plant["late_or_missing"] == {"ECU2_Duty": 2}  # waited twice, then not waited for (absent)
+    # the schedule says which duty frames the gateway drops: never waited for, never a timeout
+    assert plant["late_or_missing"] == {} and plant["lockstep_unscheduled_timeouts"] == 0
     assert nodes["gateway"]["dropped"] == 101  # [0.03 s, 0.035 s] inclusive of 20 kHz duty frames
     assert plant["io_link"]["io_periods"] == 1000
     trace = read_trace(tmp_path / "trace.csv")
@@ -212,21 +214,21 @@ def test_a_killed_ecu_does_not_stall_the_two_rate_bench(tmp_path):
     assert nodes["ecu2"]["killed_on_purpose"] is True
     plant = nodes["plant"]
     assert plant["watchdog_trips"] == {"1": 0, "2": 1}
-    assert plant["late_or_missing"]["ECU2_Duty"] == 2  # then absent: not waited for any more
+    assert plant["late_or_missing"] == {} and plant["lockstep_unscheduled_timeouts"] == 0  # scheduled
     assert plant["io_link"]["io_periods"] == 1000
     assert nodes["ecu1"]["io_periods_run"] == 1000
+    assert nodes["ecu2"]["killed_at_tick"] == 20 and nodes["ecu2"]["io_periods_run"] == 20 * 20
 
 
-def test_a_frozen_ecu_costs_two_timeouts_then_returns_late_by_two_can_ticks(tmp_path):
+def test_a_frozen_ecu_skips_its_ticks_from_the_schedule_without_a_timeout(tmp_path):
     freeze = '{t = 0.02, kind = "node_freeze", node = "ecu2", duration_s = 0.6}'
     nodes = _faulted_lockstep(tmp_path, "two-rate-freeze", freeze, 0.1)
     plant = nodes["plant"]
-    assert plant["late_or_missing"] == {"ECU2_Duty": 2}  # 2 x 0.2 s, then absent until its frames return
+    assert plant["late_or_missing"] == {} and plant["lockstep_unscheduled_timeouts"] == 0
     assert plant["io_link"]["io_periods"] == 1000
-    # every sense frame reached the thawed ECU, which ran every io period; its duty frames counted again
-    # RETURN_DELAY_TICKS = 2 CAN ticks (40 io periods) late, then were waited for again
-    assert nodes["ecu2"]["io_periods_run"] == 1000 and nodes["ecu2"]["sensor_holds"] == 0
-    assert plant["e2e"]["ECU2_Duty"]["NONEWDATA"] >= 40
+    # frozen from tick 20 past the run's end: ECU2 ran the 20 ticks before (20 io periods each), then none
+    assert nodes["ecu2"]["io_periods_run"] == 20 * 20
+    assert nodes["ecu1"]["io_periods_run"] == 1000 and nodes["ecu1"]["lockstep_unscheduled_timeouts"] == 0
 
 
 def test_the_sbw_bench_fixture_runs_a_two_rate_scenario(sbw_bench):
