@@ -113,20 +113,16 @@ def parse_value(text: str) -> Any:
 
 
 def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """``raw`` with every ``KEY=VALUE`` applied in order (the dotted keys of :mod:`emulator.scenario_keys`:
+    tables, and 0-based indices into ``[[faults]]`` / ``[[load]]``); ``raw`` itself is not changed."""
+    from emulator.scenario_keys import set_key
+
     data = copy.deepcopy(raw)
     for item in overrides:
         if "=" not in item:
             raise UsageError(f"--set expects KEY=VALUE, got {item!r}")
         key, value = item.split("=", 1)
-        parts = key.strip().split(".")
-        if not all(parts):
-            raise UsageError(f"--set: bad key {key!r}")
-        node = data
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise UsageError(f"--set: {key!r}: {part!r} is not a table")
-        node[parts[-1]] = parse_value(value.strip())
+        data = set_key(data, key.strip(), parse_value(value.strip()), what="--set")
     return data
 
 
@@ -272,6 +268,7 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
         raise UsageError(f"ecu.leg_test_current_a must be >= 0, got {tables['ecu'].leg_test_current_a!r}")
     tables["ecu"] = _resolve_current_loop(tables["ecu"], data["tick_s"])
     _check_pi_bandwidth(tables["ecu"])
+    _check_stsmc_gains(tables["ecu"])
     check_enum("load_semantics", data["load_semantics"], LOAD_SEMANTICS)
     data.update({name: asdict(table) for name, table in tables.items()})
     data["load"] = _validate_load(raw.get("load"))
@@ -309,6 +306,14 @@ def _check_pi_bandwidth(ecu: EcuConfig) -> None:
             f"ecu.pi_bandwidth_hz = {hz:g} must be 0 (the common target) or in (0, {highest:.6g}] Hz at "
             f"ecu.current_loop_hz = {ecu.current_loop_hz:g}"
         )
+
+
+def _check_stsmc_gains(ecu: EcuConfig) -> None:
+    """`ecu.stsmc_gamma` / `ecu.stsmc_beta`: 0 (the kind's own gains) or positive and finite."""
+    for name in ("stsmc_gamma", "stsmc_beta"):
+        value = getattr(ecu, name)
+        if not (value == 0.0 or (math.isfinite(value) and value > 0.0)):
+            raise UsageError(f"ecu.{name} = {value!r} must be 0 (the law's own gain) or a positive number")
 
 
 def _check_duration(duration_s: float, limit_s: float) -> None:
