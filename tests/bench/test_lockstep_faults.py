@@ -10,6 +10,9 @@ payloads, (b) never have run into the wall-clock timeout (`lockstep_unscheduled_
 from __future__ import annotations
 
 import json
+import shutil
+import subprocess
+import sys
 
 import pytest
 
@@ -138,3 +141,39 @@ def test_the_schedule_knows_which_frames_a_scenario_removes():
         Arrival.ABSENT,
         Arrival.COMES,
     ]
+
+
+def _netns_available() -> bool:
+    if shutil.which("unshare") is None:
+        return False
+    probe = subprocess.run([str(REPO / "scripts/netns-run"), "--", "true"], capture_output=True)
+    return probe.returncode == 0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _netns_available(), reason="no private network namespace for udp_multicast (root)")
+@pytest.mark.parametrize("case", ["ecu_kill", "ecu_freeze", "sup_frame_faults"])
+def test_lockstep_on_processes_with_modelled_faults_equals_offline(tmp_path, case):
+    """Every node its own OS process (udp_multicast inside a private network namespace): the killed ECU
+    SIGKILLs itself before its kill tick, the frozen one skips its ticks, the frame faults go through the
+    injector process's gateway; the run equals offline's."""
+    scenario, faults = SINGLE_RATE[case]
+    sets = ["--set", "duration_s=0.22", "--set", faults]
+    _run("offline", tmp_path / "off", scenario, "duration_s=0.22", faults)
+    lock = tmp_path / "lock"
+    proc = subprocess.run(
+        [str(REPO / "scripts/netns-run"), "--", sys.executable, "-m", "emulator", "run", scenario]
+        + ["--bus", "udp_multicast:239.74.163.3", "--out", str(lock), "--no-figures", "--quiet"]
+        + ["--set", GENEROUS_TIMEOUT, *sets],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert (lock / "trace.csv").read_bytes() == (tmp_path / "off" / "trace.csv").read_bytes()
+    assert _per_id(lock) == _per_id(tmp_path / "off")
+    nodes = _nodes(lock)
+    assert all(n.get("lockstep_unscheduled_timeouts", 0) == 0 for n in nodes.values())
+    if case == "ecu_kill":
+        assert nodes["ecu2"]["killed_on_purpose"] is True and nodes["ecu2"]["exit_status"] == -9
