@@ -5,8 +5,9 @@ Why the injector's gateway and not kernel cangw rules: the rules are time window
 cangw rule is static; adding/removing it when the injector sees PLANT_Tick(k) races with the very frame
 it must hit (the supervisor sends SUP_MotorCmd(k) in parallel), so the counts would not be exact. The
 gateway decides by the tick each frame carries, with the same WireFaults object the offline runner uses.
-The ECUs' E2E counters must show exactly the injected faults, and equal the offline run's (except
-NONEWDATA, which counts receive cycles and so depends on how long a lockstep wait lasted).
+The ECUs' E2E counters must show exactly the injected faults and equal the offline run's, and the whole
+run must equal offline's byte for byte: lockstep knows from the scenario which frames the gateway drops
+or delays and never waits for them (emulator.runner.fault_schedule).
 """
 
 from __future__ import annotations
@@ -76,8 +77,16 @@ def test_ecu_e2e_counters_show_exactly_the_injected_faults(faults_on_vcan):
         assert e2e["LOST_FRAMES"] == DROPPED  # the alive counter skipped exactly the dropped frames
         assert e2e["TIMEOUT"] == 0  # 5 ticks < the ECUs' 10-tick command timeout
         assert e2e["REPEATED"] == 0
-        expected = {k: v for k, v in off[ecu]["e2e"]["SUP_MotorCmd"].items() if k != "NONEWDATA"}
-        assert {k: v for k, v in e2e.items() if k != "NONEWDATA"} == expected
+        assert e2e == off[ecu]["e2e"]["SUP_MotorCmd"]
+
+
+def test_lockstep_on_vcan_with_frame_faults_equals_offline_byte_for_byte(faults_on_vcan):
+    run, offline, _, _ = faults_on_vcan
+    assert (run.path / "trace.csv").read_bytes() == (offline.path / "trace.csv").read_bytes()
+    nodes = run.nodes()
+    for name in ("plant", "ecu1", "ecu2", "supervisor"):
+        assert nodes[name]["lockstep_unscheduled_timeouts"] == 0, name  # no wall-clock wait decided
+        assert nodes[name]["late_or_missing"] == offline.nodes()[name]["late_or_missing"], name
 
 
 def test_dropped_and_corrupted_frames_are_on_the_segment_not_on_the_bus(faults_on_vcan):
