@@ -28,3 +28,14 @@ def sbw(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:
     finally:
         os.chdir(previous)
     return subprocess.CompletedProcess(list(args), returncode, out.getvalue(), err.getvalue())
+
+
+def netns_available() -> bool:
+    """Whether `scripts/netns-run` can make a private network namespace here (root, unshare): where
+    udp_multicast may run (every node its own process) without traffic leaving the machine."""
+    import shutil
+
+    if shutil.which("unshare") is None:
+        return False
+    probe = subprocess.run([str(REPO / "scripts/netns-run"), "--", "true"], capture_output=True)
+    return probe.returncode == 0

@@ -10,7 +10,6 @@ payloads, (b) never have run into the wall-clock timeout (`lockstep_unscheduled_
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 
@@ -21,6 +20,7 @@ from emulator.runner.fault_schedule import Arrival, FaultSchedule
 from emulator.scenario import load as load_scenario
 from tests.bench.conftest import REPO
 from tests.bench.test_two_rates import E3, _per_id
+from tests.cli import netns_available
 
 KILL_SCENARIO = str(REPO / "scenarios" / "faults" / "ecu_kill.toml")
 LOSS_SCENARIO = str(REPO / "scenarios" / "faults" / "frame_loss.toml")
@@ -143,15 +143,8 @@ def test_the_schedule_knows_which_frames_a_scenario_removes():
     ]
 
 
-def _netns_available() -> bool:
-    if shutil.which("unshare") is None:
-        return False
-    probe = subprocess.run([str(REPO / "scripts/netns-run"), "--", "true"], capture_output=True)
-    return probe.returncode == 0
-
-
 @pytest.mark.slow
-@pytest.mark.skipif(not _netns_available(), reason="no private network namespace for udp_multicast (root)")
+@pytest.mark.skipif(not netns_available(), reason="no private network namespace for udp_multicast (root)")
 @pytest.mark.parametrize("case", ["ecu_kill", "ecu_freeze", "sup_frame_faults"])
 def test_lockstep_on_processes_with_modelled_faults_equals_offline(tmp_path, case):
     """Every node its own OS process (udp_multicast inside a private network namespace): the killed ECU

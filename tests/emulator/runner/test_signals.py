@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -14,6 +13,8 @@ import time
 from pathlib import Path
 
 import pytest
+
+from tests.cli import netns_available
 
 REPO = Path(__file__).resolve().parents[3]
 DEMO = str(REPO / "scenarios/demo.toml")
@@ -74,15 +75,8 @@ def test_signal_offline(tmp_path, sig, status):
     _interrupt_and_check(proc, out, sig, status)
 
 
-def _netns_available() -> bool:
-    if shutil.which("unshare") is None:
-        return False
-    probe = subprocess.run([str(REPO / "scripts/netns-run"), "--", "true"], capture_output=True)
-    return probe.returncode == 0
-
-
 @pytest.mark.slow
-@pytest.mark.skipif(not _netns_available(), reason="no private network namespace for udp_multicast (root)")
+@pytest.mark.skipif(not netns_available(), reason="no private network namespace for udp_multicast (root)")
 def test_sigterm_on_processes_leaves_no_orphan(tmp_path):
     """Every node its own process (udp_multicast in a private network namespace): the parent forwards the
     stop to each node's process group; each closes its files and writes its counters."""
