@@ -47,10 +47,14 @@ TWO_RATE = {
 }
 
 
-def _run(command: str, out, scenario: str, *sets: str, bus: str | None = None) -> None:
+def _run(
+    command: str, out, scenario: str, *sets: str, bus: str | None = None, clock: str | None = None
+) -> None:
     args = [command, scenario, "--out", str(out), "--no-figures", "--quiet"]
     if bus is not None:
         args += ["--bus", bus]
+    if clock is not None:
+        args += ["--clock", clock]
     for item in sets:
         args += ["--set", item]
     assert main(args) == 0
@@ -170,3 +174,23 @@ def test_lockstep_on_processes_with_modelled_faults_equals_offline(tmp_path, cas
     assert all(n.get("lockstep_unscheduled_timeouts", 0) == 0 for n in nodes.values())
     if case == "ecu_kill":
         assert nodes["ecu2"]["killed_on_purpose"] is True and nodes["ecu2"]["exit_status"] == -9
+
+
+@pytest.mark.slow
+def test_realtime_keeps_the_real_kill_when_the_injector_sees_its_tick(tmp_path):
+    """Realtime has no fault schedule: the injector stops the victim's thread when it sees PLANT_Tick(150)
+    by wall clock (the ECU ran about 150 ticks, not a scheduled number), no lockstep counters appear."""
+    _run(
+        "run",
+        tmp_path / "rt",
+        KILL_SCENARIO,
+        "duration_s=0.3",
+        'faults=[{t=0.15,kind="node_kill",node="ecu2"}]',
+        bus="virtual:lockdet-realtime-kill",
+        clock="realtime",
+    )
+    nodes = _nodes(tmp_path / "rt")
+    assert nodes["injector"]["node_faults_executed"] == [{"tick": 150, "kind": "node_kill", "node": "ecu2"}]
+    assert nodes["ecu2"]["killed_on_purpose"] is True and "killed_at_tick" not in nodes["ecu2"]
+    assert 0 < nodes["ecu2"]["ticks_run"] < 160 and nodes["ecu1"]["ticks_run"] > nodes["ecu2"]["ticks_run"]
+    assert all("lockstep_unscheduled_timeouts" not in n for n in nodes.values())
