@@ -38,3 +38,22 @@ def test_signals_give_130_and_143_and_say_at_which_tick():
     assert interrupted(signal.SIGINT, 12) == RunOutcome(False, "interrupted by SIGINT at tick 12", 130)
     assert interrupted(signal.SIGTERM, None) == RunOutcome(False, "interrupted by SIGTERM before tick 0", 143)
     assert RunOutcome.incomplete("two\nlines").as_json() == {"complete": False, "reason": "two lines"}
+
+
+def test_an_unscheduled_lockstep_timeout_makes_the_run_not_reproducible():
+    from emulator.outcome import reproducibility_note, unscheduled_timeouts
+
+    clean = [PLANT, {"name": "ecu1", "lockstep_unscheduled_timeouts": 0}]
+    assert unscheduled_timeouts(clean) == {} and reproducibility_note(clean) is None
+    timed_out = [
+        {**PLANT, "lockstep_unscheduled_timeouts": 2},
+        {"name": "ecu1", "lockstep_unscheduled_timeouts": 1},
+    ]
+    assert unscheduled_timeouts(timed_out) == {"plant": 2, "ecu1": 1}
+    note = reproducibility_note(timed_out)
+    assert (
+        note is not None
+        and note.startswith("NOT REPRODUCIBLE: 3 lockstep wait(s)")
+        and "ecu1 1, plant 2" in note
+    )
+    assert from_nodes(timed_out, 100) == RunOutcome.done()  # still complete: every tick ran
