@@ -65,6 +65,20 @@ def _extra_table(results, experiment, rows: list[tuple[str, str, str]]) -> list[
     return lines
 
 
+def _rate_text(results: list[dict]) -> str:
+    """The current-loop rate(s) and CAN tick(s) the runs used (from their resolved scenarios)."""
+    rates = sorted({r.get("current_loop_hz") for r in results if r.get("current_loop_hz")})
+    ticks = sorted({r.get("tick_s") for r in results if r.get("tick_s")})
+    if not rates or not ticks:
+        return "current-loop rate not recorded in these results"
+    rate = " and ".join(f"{hz / 1e3:g} kHz" for hz in rates)
+    tick = " and ".join(f"{t * 1e3:g} ms" for t in ticks)
+    single = (
+        " (the single-rate bench: current loop at the CAN rate)" if rates == [1.0 / t for t in ticks] else ""
+    )
+    return f"**current loop {rate}**, CAN tick {tick}{single}"
+
+
 def write(
     out_dir: Path,
     results: list[dict],
@@ -79,8 +93,33 @@ def write(
     figure_prefix: str = "",
     tuning_figure: str | None = None,
 ) -> Path:
+    """report.md of a paper run: how it was produced, Tables 2-5, the claims, tuning, figures, runs."""
     exps = {r["case"]["experiment"] for r in results}
-    lines = [
+    lines = _production_lines(results, command, choice_text, seeds, smoke, wall_s)
+    for exp in EXPERIMENTS.values():
+        if exp.key in exps:
+            lines += _experiment_lines(results, exp)
+    lines += _claims_section(results)
+    if tuning is not None:
+        from emulator.paper.tuning import tuning_lines
+
+        lines += ["## SADE tuning of the STSMC gains vs scipy DE (same budget)", ""]
+        lines += tuning_lines(tuning, (figure_prefix + tuning_figure) if tuning_figure else None) + [""]
+    if figures:
+        lines += ["## Figures (first seed; in the style of the paper's Figures 6-9)", ""]
+        lines += [f"![{name}]({figure_prefix}{name})" for name in figures] + [""]
+    lines += ["## Runs", "", "| run | bus | wall (s) |", "|---|---|---|"]
+    lines += [f"| {r['run_id']} | {r['bus']} | {r['wall_s']:.1f} |" for r in results]
+    path = out_dir / "report.md"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def _production_lines(
+    results: list[dict], command: str, choice_text: str, seeds: list[int], smoke: bool, wall_s: float
+) -> list[str]:
+    """The title and "How this was produced"."""
+    return [
         "# The paper's experiments through the bench",
         "",
         "Liu et al., *Research on Fault-Tolerant Synchronous Control of Dual Motors for Wire-Controlled "
@@ -100,9 +139,10 @@ def write(
         "0.02 s, peak mismatch within 0.2 s of the event, steady mismatch = RMS over the last 0.05 s before the "
         "next event (or the run's end), settling into a 5 % band (at least 0.05 A) around the mean of the last "
         "10 % of the run; 'not settled within the run' = outside that band at the end.",
-        "- bench facts behind the numbers: Kt = 0.75 N m/A (psi_f 0.125 Wb, 4 pole pairs), vdc 150 V, every "
-        "current loop designed for the same bandwidth target fs/20 (`controllers/design_targets.py`), 1 kHz "
-        "ECU tick; the STSMC laws of e3/e4 in the paper's explicit form unless marked implicit; e1/e2 use the implicit form (see the scenario files).",
+        "- bench facts behind the numbers: Kt = 0.75 N m/A (psi_f 0.125 Wb, 4 pole pairs), vdc 150 V, "
+        f"{_rate_text(results)}, every current loop designed for the same bandwidth target fs/20 at its "
+        "sample rate fs (`controllers/design_targets.py`); the STSMC laws of e3/e4 in the paper's explicit form "
+        "unless marked implicit; e1/e2 use the implicit form (see the scenario files).",
         "- load transfer: in our bench the external load stays on each motor shaft (it is carried through the "
         "gears and the rack); the supervisor transfers the *current demand* along eq. 10, so the healthy motor "
         "ends up carrying both 10 N m. The paper sets the faulty motor's load to 0 and the healthy one's to 20 N m.",
@@ -112,50 +152,52 @@ def write(
         "position (theta_e = 0 there, phase a carries no current); the S1 case below shows what that does.",
         "",
     ]
-    for exp in EXPERIMENTS.values():
-        if exp.key not in exps:
-            continue
-        lines += [f"## Table {exp.table} ({exp.key}): {exp.title}", ""]
-        if exp.kind == "sync":
-            lines += sync_table(results, exp.key)
-            lines += [
-                "",
-                "Signed values: d = irms(motor 1) - irms(motor 2); peak = the d of largest |d| within "
-                "0.2 s of the step; steady = RMS of d.",
+
+
+def _experiment_lines(results: list[dict], exp) -> list[str]:
+    """One experiment's table (Table 2/3 sync, or Table 4/5 fault with its detected and extra tables)."""
+    lines = [f"## Table {exp.table} ({exp.key}): {exp.title}", ""]
+    if exp.kind == "sync":
+        lines += sync_table(results, exp.key)
+        lines += [
+            "",
+            "Signed values: d = irms(motor 1) - irms(motor 2); peak = the d of largest |d| within "
+            "0.2 s of the step; steady = RMS of d.",
+            "",
+        ]
+        return lines
+    lines += fault_table(results, exp.key) + [""]
+    lines += _steering_lost_lines(results, exp.key)
+    if select(results, exp.key, "detected", "pi"):
+        oracle = means(fault_stats(results, exp.key, "main"))
+        lines += [f"### Table {exp.table} with isolation = detected (oracle means in parentheses)", ""]
+        lines += fault_table(results, exp.key, "detected", reference=oracle) + [""]
+        lines += (
+            [
+                "Detection (nodes.json: ecu fault_tick, supervisor fault_tick; latency from the injected "
+                "fault time):",
                 "",
             ]
-        else:
-            lines += fault_table(results, exp.key) + [""]
-            lines += _steering_lost_lines(results, exp.key)
-            if select(results, exp.key, "detected", "pi"):
-                oracle = means(fault_stats(results, exp.key, "main"))
-                lines += [
-                    f"### Table {exp.table} with isolation = detected (oracle means in parentheses)",
-                    "",
-                ]
-                lines += fault_table(results, exp.key, "detected", reference=oracle) + [""]
-                lines += (
-                    [
-                        "Detection (nodes.json: ecu fault_tick, supervisor fault_tick; latency from the injected "
-                        "fault time):",
-                        "",
-                    ]
-                    + detection_table(results, exp.key)
-                    + [""]
-                )
-                lines += _flattery_lines(results, exp.key) + [""]
-            extra_rows = [
-                ("SADE-STSMC, S3 (main case)", "main", "sade-stsmc"),
-                ("SADE-STSMC, S1 instead of S3", "switch", "sade-stsmc"),
-                ("STSMC, explicit (main case)", "main", "stsmc"),
-                ("STSMC, implicit", "implicit", "stsmc"),
-                ("SADE-STSMC, implicit", "implicit", "sade-stsmc"),
-                ("PI", "main", "pi"),
-                ("H-inf", "main", "hinf"),
-            ]
-            lines += [f"### {exp.key}: faulted switch and STSMC discretisation (oracle isolation)", ""]
-            lines += _extra_table(results, exp.key, extra_rows) + [""]
-    lines += [
+            + detection_table(results, exp.key)
+            + [""]
+        )
+        lines += _flattery_lines(results, exp.key) + [""]
+    extra_rows = [
+        ("SADE-STSMC, S3 (main case)", "main", "sade-stsmc"),
+        ("SADE-STSMC, S1 instead of S3", "switch", "sade-stsmc"),
+        ("STSMC, explicit (main case)", "main", "stsmc"),
+        ("STSMC, implicit", "implicit", "stsmc"),
+        ("SADE-STSMC, implicit", "implicit", "sade-stsmc"),
+        ("PI", "main", "pi"),
+        ("H-inf", "main", "hinf"),
+    ]
+    lines += [f"### {exp.key}: faulted switch and STSMC discretisation (oracle isolation)", ""]
+    return lines + _extra_table(results, exp.key, extra_rows) + [""]
+
+
+def _claims_section(results: list[dict]) -> list[str]:
+    """The paper's claims recomputed from our numbers, and their summary."""
+    lines = [
         "## Claims of the paper, recomputed from our numbers",
         "",
         "Reduction = (|baseline| - |proposed|) / |baseline|, from the paper's table values and from our means. "
@@ -167,19 +209,7 @@ def write(
     lines += claim_lines(claims, REASONS)
     lines += ["### Summary", "", "| claim | verdict |", "|---|---|"]
     lines += [f"| {c.key}: {c.text} | {c.verdict} |" for c in claims] + [""]
-    if tuning is not None:
-        from emulator.paper.tuning import tuning_lines
-
-        lines += ["## SADE tuning of the STSMC gains vs scipy DE (same budget)", ""]
-        lines += tuning_lines(tuning, (figure_prefix + tuning_figure) if tuning_figure else None) + [""]
-    if figures:
-        lines += ["## Figures (first seed; in the style of the paper's Figures 6-9)", ""]
-        lines += [f"![{name}]({figure_prefix}{name})" for name in figures] + [""]
-    lines += ["## Runs", "", "| run | bus | wall (s) |", "|---|---|---|"]
-    lines += [f"| {r['run_id']} | {r['bus']} | {r['wall_s']:.1f} |" for r in results]
-    path = out_dir / "report.md"
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
+    return lines
 
 
 #: a final motor-angle error above this means the rack was not held: the steering was lost, deg
