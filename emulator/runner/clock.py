@@ -266,6 +266,8 @@ class PlantHost(NodeHost):
         started = time.monotonic()
         recv = self.bus.recv
         while self.still_coming(missing, index, k):
+            if self.stop_event.is_set():  # the bench is stopping (a signal, a failed node): wait no more
+                return
             if time.monotonic() - started >= self.lockstep_timeout_s:
                 self.note_unscheduled_timeout(missing)
                 return
