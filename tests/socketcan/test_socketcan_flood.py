@@ -16,9 +16,9 @@ import pytest
 from socketcan_bench_support import CHILD_ENV, RUN_TIMEOUT_S, RunDir, sbw
 from socketcan_bench_support import DEMO_TICKS as TICKS  # the length of the shared offline reference
 
-# the lockstep wait's wall-time safety timeout, for both runs: under TCG with the flood's sender and the
-# recorder busy, a node can be descheduled for longer than the default 0.5 s, and a timeout (a held frame)
-# is the one thing that may change a lockstep trace; it never fires in a healthy run
+# the lockstep wait's wall-time failure detector, pinned at 10 s (the default, stated on purpose): under TCG
+# with the flood's sender and the recorder busy a node can be descheduled for seconds, and such a timeout
+# (an unscheduled absence, a held frame) is the one thing that may change a lockstep trace
 OVERRIDES = ["--set", f"duration_s={TICKS / 1000}", "--set", "bench.lockstep_timeout_s=10"]
 FLOOD = ["cangen", "-e", "-g", "0.1", "-I", "r", "-L", "r", "-D", "r", "-i"]
 # node start-up under the flood in the TCG VM (imports over 9p, two vCPUs shared with cangen and the
