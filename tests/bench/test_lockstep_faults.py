@@ -169,9 +169,15 @@ def test_lockstep_on_processes_with_modelled_faults_equals_offline(tmp_path, cas
     )
     assert proc.returncode == 0, proc.stderr
     assert (lock / "trace.csv").read_bytes() == (tmp_path / "off" / "trace.csv").read_bytes()
-    assert _per_id(lock) == _per_id(tmp_path / "off")
-    nodes = _nodes(lock)
+    # can.log is not compared here: the recorder (niced, its own process) reads udp_multicast datagrams, which
+    # the kernel drops when its socket buffer overflows on a loaded machine (seen once in about 12 runs: ticks
+    # 199-206 of every message missing from can.log, the nodes' own traffic intact, the trace equal); the
+    # frames themselves are compared on virtual and local above and on vcan in tests/socketcan
+    nodes, offline_nodes = _nodes(lock), _nodes(tmp_path / "off")
     assert all(n.get("lockstep_unscheduled_timeouts", 0) == 0 for n in nodes.values())
+    for name in ("ecu1", "supervisor"):
+        assert nodes[name]["late_or_missing"] == offline_nodes[name]["late_or_missing"], name
+        assert nodes[name]["e2e"] == offline_nodes[name]["e2e"], name
     if case == "ecu_kill":
         assert nodes["ecu2"]["killed_on_purpose"] is True and nodes["ecu2"]["exit_status"] == -9
 
