@@ -347,6 +347,7 @@ def _run_node(args, scen: Scenario, spec, proto, open_bus, stop: threading.Event
         stop_event=stop,
         hello_name=hello,
         schedule=FaultSchedule.from_scenario(proto, scen),
+        node_name=logic.name if replay_logic is not None else args.name,
     )
     stats: dict = _realtime_hygiene(args, scen.clock == "realtime", REALTIME_PRIORITY_NODE)
     if gateway is not None:

@@ -90,10 +90,13 @@ class NodeHost:
         poll_s: float = 0.01,
         schedule: FaultSchedule | None = None,
         late_tick_offset: int = 0,
+        node_name: str | None = None,
     ) -> None:
         """`schedule`: the scenario's fault schedule (lockstep); None waits for every missing input until
         the timeout. `late_tick_offset`: the tick, after a delayed frame's release tick, at which this
-        host's logic uses it (1 for the plant, see `FaultSchedule.late_frames`)."""
+        host's logic uses it (1 for the plant, see `FaultSchedule.late_frames`). `node_name`: the bench node
+        this host runs, whose node faults it executes (default: the logic's name; a user's own logic
+        standing in for a node may have another)."""
         self.logic = logic
         self.bus = bus
         self.proto: Protocol = logic.proto
@@ -112,7 +115,7 @@ class NodeHost:
         self._newest_bench_tick = -1  # the newest PLANT_Tick (running) seen
         self.schedule = None if realtime else schedule
         self.plan = (
-            self.schedule.nodes.get(logic.name, NodeFaultPlan())
+            self.schedule.nodes.get(node_name or logic.name, NodeFaultPlan())
             if self.schedule is not None
             else NodeFaultPlan()
         )

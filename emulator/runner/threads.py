@@ -170,6 +170,7 @@ class _ThreadBench:
                 stop_event=self.stop,
                 hello_name=HELLO_OF[name],
                 schedule=self.schedule,
+                node_name=name,
             )
             self._records[name] = NodeRecord(name, os.getpid(), str(spec))
         return hosts
