@@ -88,6 +88,7 @@ _TWO_PI = 2.0 * math.pi
 _SQRT3_2 = 0.5 * math.sqrt(3.0)
 _INV_SQRT3 = 1.0 / math.sqrt(3.0)
 _AXES = tuple(cmath.exp(2j * math.pi * x / 3.0) for x in range(3))  # phase a, b, c axes in alpha-beta
+_AXES_CONJUGATE = tuple(axis.conjugate() for axis in _AXES)
 
 
 class FaultCode(IntEnum):
@@ -212,6 +213,8 @@ class OpenSwitchDetector:
         steady = (1.0 - self._a) / (1.0 - self._a * (1.0 - self._gain)) / self._r
         self._inverter_error_a = steady * self.config.inverter_voltage_error_v
         self._min_predicted_a = self.config.min_current_a + self._inverter_error_a
+        #: longest averaging window in samples
+        self._window_max_len = max(1, int(self.config.average_max_window_s / self.sample_period_s))
         self.reset()
 
     def reset(self) -> None:
@@ -286,8 +289,11 @@ class OpenSwitchDetector:
         """One current sample: the sampled phase currents (A), electrical angle (rad) and speed (rad/s),
         the DC link (V), the duties (0..1, legs a b c) the ECU commands at this sample and whether its
         gates are on; ``fresh`` False = a held (repeated) sample. Returns the latched fault code."""
-        values = (ia_a, ib_a, ic_a, theta_e_rad, omega_e_rad_s, vdc_v, duties[0], duties[1], duties[2])
-        if not all(math.isfinite(v) for v in values):
+        # one sum instead of nine checks (this runs per io sample): a NaN or an infinity makes it non-finite;
+        # finite inputs (currents, angles, volts, duties: |x| < 1e6) cannot overflow it
+        if not math.isfinite(
+            ia_a + ib_a + ic_a + theta_e_rad + omega_e_rad_s + vdc_v + duties[0] + duties[1] + duties[2]
+        ):
             raise ValueError("detector inputs must be finite")
         h = self.sample_period_s
         # the command that acted over the interval that ended at this sample
@@ -312,7 +318,7 @@ class OpenSwitchDetector:
             residual = i_meas - pred
             self.predicted, self.residual = pred, residual
             self._estimate = pred + self._gain * residual
-            self._blocked_update((ia_a, ib_a, ic_a), abs(i_meas), pred, residual)
+            self._blocked_update(ia_a, ib_a, ic_a, i_meas, pred, residual)
             self._average_update(residual, pred, theta_e_rad)
         else:
             self._estimate = i_meas if (fresh and gates_on) else None
@@ -326,34 +332,45 @@ class OpenSwitchDetector:
 
     # ------------------------------------------------------------------ method 1: blocked phase
     def _blocked_update(
-        self, measured: tuple[float, float, float], mag_meas: float, pred: complex, residual: complex
+        self, ia_a: float, ib_a: float, ic_a: float, i_meas: complex, pred: complex, residual: complex
     ) -> None:
+        """Evidence of each switch: a phase measured near zero while the model predicts a current through
+        that phase's switch. The expensive parts (the off-axis test, the predicted phase currents, the
+        limits) are computed only for a phase measured near zero (a few samples per zero crossing): the
+        same values and decisions as computing them always, at a third of the cost per sample."""
         c = self.config
-        h = self.sample_period_s
         evidence = self._evidence
-        predicted = _phases(pred)
-        exp_limit = max(self._min_predicted_a, c.predicted_fraction * abs(pred))
-        zero_limit = c.zero_band_a + c.zero_fraction * mag_meas
-        off_axis_limit = c.zero_band_a + c.off_axis_fraction * abs(residual)
-        for phase in range(3):
-            axis = _AXES[phase]
-            along = (residual * axis.conjugate()).real
-            single = abs(residual - along * axis) <= off_axis_limit  # the residual lies on this phase's axis
-            near_zero = single and -zero_limit <= measured[phase] <= zero_limit
+        zero_limit = c.zero_band_a + c.zero_fraction * abs(i_meas)
+        decay = c.decay_ratio * self.sample_period_s
+        predicted = None
+        for phase, measured in ((0, ia_a), (1, ib_a), (2, ic_a)):
+            if -zero_limit <= measured <= zero_limit:
+                axis = _AXES[phase]
+                along = (residual * _AXES_CONJUGATE[phase]).real
+                off_axis_limit = c.zero_band_a + c.off_axis_fraction * abs(residual)
+                near_zero = abs(residual - along * axis) <= off_axis_limit  # on this phase's axis
+            else:
+                near_zero = False
+            if not near_zero:
+                for switch in (2 * phase, 2 * phase + 1):
+                    if evidence[switch] != 0.0:  # max(0.0, 0.0 - x) is 0.0 again: nothing to do
+                        evidence[switch] = max(0.0, evidence[switch] - decay)
+                continue
+            if predicted is None:
+                predicted = _phases(pred)
             p = predicted[phase]
             # the leg test puts the current on its phase itself: no share of the vector asked there
             tested = self._test_left_s is not None and self._test_switch in (2 * phase, 2 * phase + 1)
-            limit = self._min_predicted_a if tested else exp_limit
-            for switch, blocked in (
-                (2 * phase, near_zero and p >= limit),
-                (2 * phase + 1, near_zero and p <= -limit),
-            ):
+            limit = (
+                self._min_predicted_a if tested else max(self._min_predicted_a, c.predicted_fraction * abs(pred))
+            )
+            for switch, blocked in ((2 * phase, p >= limit), (2 * phase + 1, p <= -limit)):
                 if blocked:
-                    evidence[switch] += h
+                    evidence[switch] += self.sample_period_s
                     if evidence[switch] >= c.confirm_s:
                         self._confirm(switch, "model-residual")
                 else:
-                    evidence[switch] = max(0.0, evidence[switch] - c.decay_ratio * h)
+                    evidence[switch] = max(0.0, evidence[switch] - decay)
 
     # ------------------------------------------------------------------ method 2: average over a revolution
     def _average_update(self, residual: complex, pred: complex, theta_e: float) -> None:
@@ -366,23 +383,33 @@ class OpenSwitchDetector:
             self._clear_window()
         self._window_direction = step
         weight = abs(step)
-        r = _phases(residual)
-        entry = (weight, r[0] * weight, r[1] * weight, r[2] * weight, abs(pred) * weight)
+        r_a, r_b, r_c = _phases(residual)
+        entry = (weight, r_a * weight, r_b * weight, r_c * weight, abs(pred) * weight)
         sums = self._window_sums
-        for j in range(5):
-            sums[j] += entry[j]
+        sums[0] += entry[0]
+        sums[1] += entry[1]
+        sums[2] += entry[2]
+        sums[3] += entry[3]
+        sums[4] += entry[4]
         window = self._window
         window.append(entry)
-        max_len = max(1, int(c.average_max_window_s / self.sample_period_s))
+        max_len = self._window_max_len
         while len(window) > max_len or (len(window) > 1 and sums[0] - window[0][0] >= _TWO_PI):
             old = window.popleft()
-            for j in range(5):
-                sums[j] -= old[j]
+            sums[0] -= old[0]
+            sums[1] -= old[1]
+            sums[2] -= old[2]
+            sums[3] -= old[3]
+            sums[4] -= old[4]
         if sums[0] < _TWO_PI or sums[4] < c.average_min_current_a * sums[0]:
             self._average_verdict(None)
             return
-        eps = [sums[1 + p] / sums[4] for p in range(3)]
-        worst = max(range(3), key=lambda p: abs(eps[p]))
+        eps = (sums[1] / sums[4], sums[2] / sums[4], sums[3] / sums[4])
+        worst = 0  # the first phase of the largest |eps| (what max(range(3), key=...) gives)
+        if abs(eps[1]) > abs(eps[worst]):
+            worst = 1
+        if abs(eps[2]) > abs(eps[worst]):
+            worst = 2
         # the mean residual must be a part of the current and more than the inverter's error can make
         if abs(eps[worst]) < c.average_threshold or abs(sums[1 + worst]) < self._inverter_error_a * sums[0]:
             self._average_verdict(None)
