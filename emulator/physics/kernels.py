@@ -652,3 +652,85 @@ def advance(
     for i in range(N_VEH):
         ok = ok and math.isfinite(veh[i])
     return ok
+
+
+@jit
+def step_held(
+    d1a,
+    d1b,
+    d1c,
+    mask1,
+    d2a,
+    d2b,
+    d2c,
+    mask2,
+    ext1,
+    ext2,
+    n_sub,
+    h,
+    switching,
+    t0,
+    elec,
+    mech,
+    veh,
+    motor,
+    inv,
+    masks,
+    duties,
+    ext,
+    Ad,
+    Bd,
+    mechp,
+    vehp,
+    acc,
+    edges,
+    work,
+    trip,
+    saved_elec,
+    saved_mech,
+    saved_veh,
+):
+    """One plant step with its inputs given as numbers: load the duties (2, 3), the open masks and the
+    external torques into their arrays, keep a copy of the states (``saved_*``: the caller restores them
+    when the step diverged), then :func:`advance`. A gate driver whose trip latched (``trip[m, T_TRIPPED]``) gets
+    every gate open. One call instead of a dozen numpy item writes and three array copies per step (the
+    plant steps once per io period on the two-rate bench)."""
+    duties[0, 0] = d1a
+    duties[0, 1] = d1b
+    duties[0, 2] = d1c
+    duties[1, 0] = d2a
+    duties[1, 1] = d2b
+    duties[1, 2] = d2c
+    masks[0] = mask1 if trip[0, T_TRIPPED] == 0.0 else mask1 | ALL_GATES_MASK
+    masks[1] = mask2 if trip[1, T_TRIPPED] == 0.0 else mask2 | ALL_GATES_MASK
+    ext[0] = ext1
+    ext[1] = ext2
+    for i in range(2):
+        for j in range(2):
+            saved_elec[i, j] = elec[i, j]
+    for i in range(mech.shape[0]):
+        saved_mech[i] = mech[i]
+    for i in range(veh.shape[0]):
+        saved_veh[i] = veh[i]
+    return advance(
+        n_sub,
+        h,
+        switching,
+        t0,
+        elec,
+        mech,
+        veh,
+        motor,
+        inv,
+        masks,
+        duties,
+        ext,
+        Ad,
+        Bd,
+        mechp,
+        vehp,
+        acc,
+        edges,
+        work,
+        trip,
+    )

@@ -208,15 +208,12 @@ class Plant:
         """
         if not (type(dt_s) is float and 0.0 < dt_s < math.inf):
             _check_number("dt_s", dt_s, "a finite positive number of seconds", positive=True)
-        self._load_duties(0, "duties1", duties1)
-        self._load_duties(1, "duties2", duties2)
+        d1a, d1b, d1c = self._checked_duties("duties1", duties1)
+        d2a, d2b, d2c = self._checked_duties("duties2", duties2)
         for name, value in (("ext_torque1_nm", ext_torque1_nm), ("ext_torque2_nm", ext_torque2_nm)):
             if not (type(value) is float and -math.inf < value < math.inf):
                 _check_number(name, value, "a finite number (N m)")
-        self._ext[0] = ext_torque1_nm
-        self._ext[1] = ext_torque2_nm
-        self._masks[0] = self._forced_open[0] | (0 if gate_enable1 and not self._trip[0, 1] else ALL_GATES)
-        self._masks[1] = self._forced_open[1] | (0 if gate_enable2 and not self._trip[1, 1] else ALL_GATES)
+        forced = self._forced_open
         if dt_s == self._last_dt:
             n_sub, h, (Ad, Bd) = self._last_split
         else:
@@ -225,10 +222,18 @@ class Plant:
             Ad, Bd = self._discretisation(h)
             self._last_dt, self._last_split = dt_s, (n_sub, h, (Ad, Bd))
         saved_elec, saved_mech, saved_veh = self._saved
-        saved_elec[:] = self._elec
-        saved_mech[:] = self._mech
-        saved_veh[:] = self._veh
-        ok = self._k.advance(
+        # inputs, state copy and integration in one kernel call (`step_held`)
+        ok = self._k.step_held(
+            d1a,
+            d1b,
+            d1c,
+            forced[0] | (0 if gate_enable1 else ALL_GATES),
+            d2a,
+            d2b,
+            d2c,
+            forced[1] | (0 if gate_enable2 else ALL_GATES),
+            float(ext_torque1_nm),
+            float(ext_torque2_nm),
             n_sub,
             h,
             self._switching,
@@ -249,6 +254,9 @@ class Plant:
             self._edges,
             self._work,
             self._trip,
+            saved_elec,
+            saved_mech,
+            saved_veh,
         )
         diverged = None if ok else self._non_finite()
         if diverged is None:
@@ -479,7 +487,8 @@ class Plant:
             raise ValueError(f"motor must be 1 or 2, got {motor!r}")
         return motor - 1
 
-    def _load_duties(self, row: int, name: str, duties: Sequence[float]) -> None:
+    def _checked_duties(self, name: str, duties: Sequence[float]) -> tuple[float, float, float]:
+        """Three duties as Python floats in [0, 1], or the precise ValueError (`_diagnose_duties`)."""
         try:
             d0, d1, d2 = duties
             fast = (
@@ -495,9 +504,7 @@ class Plant:
         if not fast:
             self._diagnose_duties(name, duties)
             d0, d1, d2 = (float(d) for d in duties)
-        self._duties[row, 0] = d0
-        self._duties[row, 1] = d1
-        self._duties[row, 2] = d2
+        return d0, d1, d2
 
     @staticmethod
     def _diagnose_duties(name: str, duties: Sequence[float]) -> None:
