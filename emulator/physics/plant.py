@@ -27,6 +27,19 @@ ALL_GATES = 0x3F
 _MAX_PWM_PERIODS_PER_SUBSTEP = 16  # switch-level edge buffer: 12 edges per period, 256 slots
 
 
+_HALF_SQRT3 = 0.5 * math.sqrt(3.0)
+
+
+def _phase_currents(theta_e: float, i_d: float, i_q: float) -> tuple[float, float, float]:
+    """(ia, ib, ic), A, of the dq currents (A) at the electrical angle theta_e (rad): inverse Park and
+    Clarke, amplitude-invariant."""
+    c, s = math.cos(theta_e), math.sin(theta_e)
+    alpha = c * i_d - s * i_q
+    beta = s * i_d + c * i_q
+    half, root = 0.5 * alpha, _HALF_SQRT3 * beta
+    return alpha, -half + root, -half - root
+
+
 def _check_number(name: str, value, what: str, positive: bool = False) -> None:
     """Raise ValueError unless value is a finite (positive) real number (ints and numpy floats allowed)."""
     ok = (
@@ -125,6 +138,7 @@ class Plant:
         self._duties = np.zeros((2, 3))
         self._masks = np.zeros(2, dtype=np.int64)
         self._forced_open = [0, 0]
+        self._pole_pairs = (params.motor1.pole_pairs, params.motor2.pole_pairs)
         self._ext = np.zeros(2)
         self._t = 0.0
         self._last_dt = -1.0
@@ -323,14 +337,8 @@ class Plant:
     def phase_currents(self, motor: int) -> tuple[float, float, float]:
         """True (ia, ib, ic) of motor 1|2 (inverse Park, amplitude-invariant), A."""
         i = self._motor_index(motor)
-        # Python floats, not numpy scalars: the same IEEE operations at a tenth of the cost (per io sample)
-        theta_e = self.params.motor(motor).pole_pairs * float(self._mech[2 * i])
-        c, s = math.cos(theta_e), math.sin(theta_e)
         i_d, i_q = self._elec[i].tolist()
-        alpha = c * i_d - s * i_q
-        beta = s * i_d + c * i_q
-        half, root = 0.5 * alpha, 0.5 * math.sqrt(3.0) * beta
-        return float(alpha), float(-half + root), float(-half - root)
+        return _phase_currents(self._pole_pairs[i] * float(self._mech[2 * i]), i_d, i_q)
 
     def motor_angle(self, motor: int) -> float:
         """Mechanical angle theta_m of motor 1|2, rad (unwrapped)."""
@@ -399,11 +407,10 @@ class Plant:
     def sense(self, motor: int) -> MotorSample:
         """Sensor sample of motor 1|2 at the present state (shunts, encoder, speed)."""
         i = self._motor_index(motor)
-        ia, ib, ic = self.phase_currents(motor)
-        theta_m, omega_m = (
-            float(self._mech[2 * i]),
-            float(self._mech[2 * i + 1]),
-        )  # floats: see phase_currents
+        # Python floats, not numpy scalars: the same IEEE operations at a tenth of the cost (per io sample)
+        theta_m, omega_m = self._mech[2 * i : 2 * i + 2].tolist()
+        i_d, i_q = self._elec[i].tolist()
+        ia, ib, ic = _phase_currents(self._pole_pairs[i] * theta_m, i_d, i_q)
         sample = self._sensors[i].sample(ia, ib, ic, theta_m, omega_m)
         self._last_sample[i] = sample
         return sample

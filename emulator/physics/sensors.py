@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -16,9 +17,9 @@ from emulator.physics.parameters import SensorParams
 TWO_PI = 2.0 * math.pi
 
 
-@dataclass(frozen=True, slots=True)
-class MotorSample:
-    """One motor's sensor sample (SI)."""
+class MotorSample(NamedTuple):
+    """One motor's sensor sample (SI). A tuple: one is made per motor and io period (20 kHz), and a frozen
+    dataclass's `__init__` cost twice as much."""
 
     ia: float  #: phase currents, A (ic = -ia - ib with two shunts)
     ib: float
@@ -40,8 +41,9 @@ class VehicleSample:
     heading_rad: float  #: yaw angle, rad
 
 
-def _quantise(value: float, lsb: float) -> float:
-    return round(value / lsb) * lsb if lsb > 0.0 else value
+#: motor sensor samples whose noise one `standard_normal` call draws (the same values in the same order as
+#: one call per sample: a Generator's normals are a plain sequence of its stream): 0.9 us per sample less
+NOISE_BLOCK_SAMPLES = 1024
 
 
 class MotorSensors:
@@ -52,27 +54,46 @@ class MotorSensors:
         self._pole_pairs = pole_pairs
         self._rng = rng
         self._angle_lsb = TWO_PI / params.encoder_counts_per_rev if params.encoder_counts_per_rev else 0.0
+        self._noisy = bool(params.current_noise_a or params.speed_noise_rad_s)
+        self._noise: list[float] = []  # drawn, not yet used: 4 per sample (shunts a b c, speed)
+        self._noise_at = 0
+
+    def _next_noise(self) -> tuple[float, float, float, float]:
+        at = self._noise_at
+        if at == len(self._noise):
+            # .tolist(): Python floats, so that a noisy sample is a float in frames and the trace
+            self._noise = self._rng.standard_normal(4 * NOISE_BLOCK_SAMPLES).tolist()
+            at = 0
+        self._noise_at = at + 4
+        noise = self._noise
+        return noise[at], noise[at + 1], noise[at + 2], noise[at + 3]
 
     def sample(self, ia: float, ib: float, ic: float, theta_m: float, omega_m: float) -> MotorSample:
         p = self._p
-        # .tolist(): Python floats, so that a noisy sample is a float in frames and the trace (not np.float64)
-        noise = self._rng.standard_normal(4).tolist() if (p.current_noise_a or p.speed_noise_rad_s) else None
-        measured = []
-        for k, true in enumerate((ia, ib, ic)):
-            value = p.current_gain[k] * true + p.current_offset_a[k]
-            if noise is not None:
-                value += p.current_noise_a * noise[k]
-            measured.append(_quantise(value, p.current_lsb_a))
+        gain, offset, lsb = p.current_gain, p.current_offset_a, p.current_lsb_a
+        a = gain[0] * ia + offset[0]
+        b = gain[1] * ib + offset[1]
+        c = gain[2] * ic + offset[2]
+        if self._noisy:
+            na, nb, nc, ns = self._next_noise()
+            sigma = p.current_noise_a
+            a += sigma * na
+            b += sigma * nb
+            c += sigma * nc
+            speed = omega_m + p.speed_noise_rad_s * ns
+        else:
+            speed = omega_m + 0.0
+        if lsb > 0.0:
+            a = round(a / lsb) * lsb
+            b = round(b / lsb) * lsb
+            c = round(c / lsb) * lsb
         if p.current_shunts == 2:
-            measured[2] = -measured[0] - measured[1]
+            c = -a - b
         if self._angle_lsb:
             theta_q = math.floor(theta_m / self._angle_lsb) * self._angle_lsb
         else:
             theta_q = theta_m
-        speed = omega_m + (p.speed_noise_rad_s * noise[3] if noise is not None else 0.0)
-        return MotorSample(
-            measured[0], measured[1], measured[2], (self._pole_pairs * theta_q) % TWO_PI, speed, theta_q
-        )
+        return MotorSample(a, b, c, (self._pole_pairs * theta_q) % TWO_PI, speed, theta_q)
 
 
 class VehicleSensors:
