@@ -113,6 +113,7 @@ class PlantLogic(NodeLogic):
         )
         self.trace = TraceWriter(trace_path, extra)
         self._sense_names = {m: f"PLANT_M{m}_Sense" for m in (1, 2)}
+        self._duty_names = {m: f"ECU{m}_Duty" for m in (1, 2)}
         bits = {proto.spec(name).tick_bits for name in self._sense_names.values()}
         if len(bits) != 1 or not 0 < next(iter(bits)) < 32:
             raise ValueError(f"PLANT_Mx_Sense: expected one narrow Tick width, the DBC says {sorted(bits)}")
@@ -123,7 +124,7 @@ class PlantLogic(NodeLogic):
     # ------------------------------------------------------------------ inputs of tick k-1
     def _consume_duty(self, m: int, tag: int, realtime: bool, period_s: float | None = None) -> None:
         """The duty frame of motor m due at `tag` (a CAN tick, or an io period on the two-rate bench)."""
-        fresh = self.consume(f"ECU{m}_Duty", self.duty_rx[m], tag, realtime, period_s)
+        fresh = self.consume(self._duty_names[m], self.duty_rx[m], tag, realtime, period_s)
         if fresh is not None:
             self.duties[m] = (float(fresh["DutyA"]), float(fresh["DutyB"]), float(fresh["DutyC"]))
             self.gate_enable[m] = bool(int(fresh["GateEnable"]))

@@ -43,6 +43,7 @@ class Sender:
         self.e2e = e2e
         self.counter = first_counter % COUNTER_MODULUS  # counter of the next frame
         self.frames_sent = 0
+        self._encode_saturating = codec._encode_saturating
 
     @property
     def message_name(self) -> str:
@@ -61,7 +62,10 @@ class Sender:
                 "are set by the sender, do not pass them"
             )
         if saturate:
-            data = self.codec.encode_saturating(signals)  # CRC and counter left 0
+            try:  # the codec's generated function directly (per frame); its wrapper names a bad signal set
+                data = self._encode_saturating(signals)  # CRC and counter left 0
+            except (KeyError, TypeError):
+                data = self.codec.encode_saturating(signals)  # raises SignalSetError / SignalRangeError
         elif e2e is None:
             data = self.codec.encode(signals)
         else:
@@ -115,6 +119,10 @@ class Receiver:
         self._first_call_s: float | None = None
         self._frames_since_poll = 0
         self._timeout_reported = False
+        #: the codec's generated decode and range test, called directly per frame (`receive`)
+        self._length = codec.length
+        self._decode = codec._decode
+        self._in_range = codec._in_range
 
     @property
     def message_name(self) -> str:
@@ -134,16 +142,18 @@ class Receiver:
         if self._first_call_s is None:  # `_touch`, inlined: this runs per frame
             self._first_call_s = now_s
         values: dict | None
-        values = self.codec.decode(data)  # FrameLengthError propagates: the frame is not this message
+        if len(data) != self._length:
+            self.codec.decode(data)  # raises FrameLengthError: the frame is not this message
+        values = self._decode(int.from_bytes(data, "little"))  # `codec.decode`, inlined: per frame
         self._frames_since_poll += 1
         checker = self.checker
         status = checker.check(data, crc_ok) if checker is not None else P01Status.OK
         usable = status is P01Status.OK or status is P01Status.OKSOMELOST or status is P01Status.INITIAL
         if status is P01Status.WRONGCRC:
             values = None
-        elif usable:
+        elif usable and not self._in_range(values):
             try:
-                self.codec.check_range(values)
+                self.codec.check_range(values)  # names the value (raises)
             except SignalRangeError:
                 self.counts.out_of_range += 1
                 usable, values = False, None
@@ -167,13 +177,14 @@ class Receiver:
 
     def poll(self, now_s: float) -> E2EState:
         """End of a receive cycle: NONEWDATA if no frame came since the last poll, then the timeout."""
-        self._touch(now_s)
+        if self._first_call_s is None:  # `_touch`, inlined: this runs per receive cycle
+            self._first_call_s = now_s
         if self._frames_since_poll == 0:
             status = self.checker.no_new_data() if self.checker else P01Status.NONEWDATA
             self.counts.by_status[status._value_] += 1
             self.machine.update(status)
         self._frames_since_poll = 0
-        if self.timed_out(now_s) and not self._timeout_reported:
+        if not self._timeout_reported and self.timed_out(now_s):
             self._timeout_reported = True
             self.counts.timeouts += 1
             self.machine.force_invalid()

@@ -98,11 +98,10 @@ class OfflineBench:
         return consumers
 
     def _deliver(self, frame_id: int, data: bytes, is_fd: bool, k: int, stamp_s: float | None = None) -> None:
-        if frame_id in self._victims:
-            results = self.wire.apply(frame_id, data, k)
-        else:
-            results = [(data, k)]
-        for payload, release in results:
+        if frame_id not in self._victims:  # the common case (4 frames per io period): no list, no loop
+            self._put(frame_id, data, is_fd, k, stamp_s)
+            return
+        for payload, release in self.wire.apply(frame_id, data, k):
             if release > k:
                 self._held.hold(release, (frame_id, payload, is_fd))
             else:
@@ -113,9 +112,12 @@ class OfflineBench:
         if self._log is not None:
             stamp = k * self.scenario.tick_s if stamp_s is None else stamp_s
             self._log.write(self._log_line(frame_id, data, is_fd, stamp))
+        consumers = self._consumers.get(frame_id)
+        if consumers is None:
+            consumers = self._consumers_of(frame_id)
         killed = self.control.killed
-        for name, logic in self._consumers_of(frame_id):
-            if name not in killed:
+        for name, logic in consumers:
+            if not killed or name not in killed:
                 logic.receive(frame_id, data, k)
 
     def _log_line(self, frame_id: int, data: bytes, is_fd: bool, stamp_s: float) -> str:
