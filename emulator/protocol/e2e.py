@@ -181,6 +181,15 @@ class E2EStateMachine:
         self.ok_count = self.error_count = 0
 
     def update(self, status: P01Status) -> E2EState:
+        window = self._window
+        if (
+            self.state is E2EState.VALID
+            and self.ok_count == window.maxlen
+            and (status is P01Status.OK or status is P01Status.OKSOMELOST)
+        ):
+            # the steady state, once per frame: a window of good marks only and one more good one leave
+            # the window, the counts and VALID as they are (what `_add` and the rules below would do)
+            return self.state
         c = self.config
         if self.state is E2EState.NODATA:
             if status is P01Status.WRONGCRC or status is P01Status.NONEWDATA:
