@@ -199,14 +199,26 @@ def _encode_source(
                 f"        if v not in _ch{i}: raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})"
             )
             lines.append(f"        v = _ch{i}[v]")
+        clip = (
+            f"v = _float(_lo{i} if v < _lo{i} else _hi{i} if v > _hi{i} else v) "
+            "if -_inf < v < _inf else 0.0  # false for NaN and +-inf"
+        )
+        check = [
+            f"if not (_lo{i} <= v <= _hi{i}):  # also false for NaN",
+            f"    raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})",
+        ]
         if saturate:
-            lines.append("    if _isinstance(v, _float):")
-            lines.append(
-                f"        v = _float(_lo{i} if v < _lo{i} else _hi{i} if v > _hi{i} else v) "
-                "if -_inf < v < _inf else 0.0  # false for NaN and +-inf"
-            )
-        lines.append(f"    if not (_lo{i} <= v <= _hi{i}):  # also false for NaN")
-        lines.append(f"        raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})")
+            # a plain float in range (nearly every value) passes one test; the same result as clipping it
+            lines.append("    if v.__class__ is _float:")
+            lines.append(f"        if not (_lo{i} <= v <= _hi{i}):")
+            lines.append(f"            {clip}")
+            lines.extend(f"            {line}" for line in check)
+            lines.append("    else:")
+            lines.append("        if _isinstance(v, _float):")
+            lines.append(f"            {clip}")
+            lines.extend(f"        {line}" for line in check)
+        else:
+            lines.extend(f"    {line}" for line in check)
         if s.is_identity:
             lines.append("    r = _round(v)")
         elif s.offset == 0:
