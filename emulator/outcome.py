@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import io
 import signal
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -107,17 +108,19 @@ def last_line_complete(path: Path) -> bool:
         return False
 
 
-def can_log_problems(path: Path, max_lines: int = 2_000_000) -> list[str]:
+def can_log_problems(path: Path, max_lines: int = 2_000_000, strict_scan: Callable | None = None) -> list[str]:
     """What is wrong with a can.log: missing, a cut last line, lines that are no candump -L frame
-    (python-can's `CanutilsLogReader` reads each line; it skips comments and blank lines, so they count too)."""
+    (python-can's `CanutilsLogReader` reads each line; it skips comments and blank lines, so they count too).
+    `strict_scan`: `count_strict_candump` or a caller's cached one (the report reads the same file)."""
     if not path.is_file():
         return ["can.log is missing"]
-    from emulator.nodes.canlog import count_strict_candump
+    if strict_scan is None:
+        from emulator.nodes.canlog import count_strict_candump as strict_scan
 
     problems = []
     if not last_line_complete(path):
         problems.append("can.log's last line is cut (no newline)")
-    elif count_strict_candump(path) is not None:  # every line one frame: python-can's verdict, known
+    elif strict_scan(path) is not None:  # every line one frame: python-can's verdict, known
         return problems
     from can.io.canutils import CanutilsLogReader
 
@@ -160,8 +163,11 @@ def nodes_json_problems(path: Path) -> list[str]:
     return []
 
 
-def file_problems(run_dir: Path, n_ticks: int, trace_rows: int | None, trace_cut: bool) -> list[str]:
-    """Every file of a run directory a complete run has, checked; one short phrase per problem."""
+def file_problems(
+    run_dir: Path, n_ticks: int, trace_rows: int | None, trace_cut: bool, strict_scan: Callable | None = None
+) -> list[str]:
+    """Every file of a run directory a complete run has, checked; one short phrase per problem
+    (`strict_scan`: see `can_log_problems`)."""
     problems = []
     if trace_rows is None:
         problems.append("trace.csv is missing or unreadable")
@@ -171,5 +177,5 @@ def file_problems(run_dir: Path, n_ticks: int, trace_rows: int | None, trace_cut
         if trace_rows < n_ticks:
             problems.append(f"trace.csv has {trace_rows} of {n_ticks} rows")
     problems += nodes_json_problems(run_dir / "nodes.json")
-    problems += can_log_problems(run_dir / "can.log")
+    problems += can_log_problems(run_dir / "can.log", strict_scan=strict_scan)
     return problems

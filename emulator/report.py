@@ -5,6 +5,7 @@ matplotlib is imported here only (lazily), never by a node.
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 from typing import Any
@@ -159,12 +160,13 @@ def _io_link_line(link: dict) -> str:
     )
 
 
-def _bus_lines(run_dir: Path) -> list[str]:
-    """Frames per message and bus in can.log (read with python-can's can.LogReader)."""
+def _bus_lines(run_dir: Path, strict_scan) -> list[str]:
+    """Frames per message and bus in can.log (read with python-can's can.LogReader); `strict_scan`: the
+    report's cached `count_strict_candump`."""
     from collections import Counter
 
     from emulator.errors import UsageError
-    from emulator.nodes.canlog import count_strict_candump, read_log
+    from emulator.nodes.canlog import read_log
     from emulator.protocol import Protocol
 
     path = run_dir / "can.log"
@@ -177,7 +179,7 @@ def _bus_lines(run_dir: Path) -> list[str]:
 
     counts: Counter = Counter()
     note = ""
-    strict = count_strict_candump(path)  # what python-can would read, without its per-line cost
+    strict = strict_scan(path)  # what python-can would read, without its per-line cost
     if strict is not None:
         for (channel, frame_id), n in strict.items():
             counts[(channel, message(frame_id))] += n
@@ -206,7 +208,12 @@ def write_report(
     n_ticks = int(round(scenario["duration_s"] / scenario["tick_s"]))
     trace, cut, trace_problem = load_trace(run_dir)
     rows = None if trace is None else len(trace["t"])
-    problems = file_problems(run_dir, n_ticks, rows, cut)
+    from emulator.nodes.canlog import count_strict_candump
+
+    # can.log read once for the file check and the report's frame table (1.3 us a line, 86,000 lines per
+    # simulated second at a 20 kHz current loop): cached for this report only
+    strict_scan = functools.cache(count_strict_candump)
+    problems = file_problems(run_dir, n_ticks, rows, cut, strict_scan=strict_scan)
     if trace_problem and trace_problem not in problems:
         problems.insert(0, trace_problem)
     outcome = outcome or recorded_outcome(run_dir)
@@ -241,7 +248,7 @@ def write_report(
             "Events after the end of the run (no metrics): " + ", ".join(result["events_after_end"]),
         ]
     lines += ["", "## Nodes", ""] + _node_lines(nodes)
-    lines += ["", "## Frames on the bus (can.log)", ""] + _bus_lines(run_dir) + ["", "## Figures", ""]
+    lines += ["", "## Frames on the bus (can.log)", ""] + _bus_lines(run_dir, strict_scan) + ["", "## Figures", ""]
     lines += [f"![{name}]({name})" for name in made]
     (run_dir / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     return result
