@@ -362,7 +362,9 @@ class OpenSwitchDetector:
             # the leg test puts the current on its phase itself: no share of the vector asked there
             tested = self._test_left_s is not None and self._test_switch in (2 * phase, 2 * phase + 1)
             limit = (
-                self._min_predicted_a if tested else max(self._min_predicted_a, c.predicted_fraction * abs(pred))
+                self._min_predicted_a
+                if tested
+                else max(self._min_predicted_a, c.predicted_fraction * abs(pred))
             )
             for switch, blocked in ((2 * phase, p >= limit), (2 * phase + 1, p <= -limit)):
                 if blocked:

@@ -108,7 +108,9 @@ def last_line_complete(path: Path) -> bool:
         return False
 
 
-def can_log_problems(path: Path, max_lines: int = 2_000_000, strict_scan: Callable | None = None) -> list[str]:
+def can_log_problems(
+    path: Path, max_lines: int = 2_000_000, strict_scan: Callable | None = None
+) -> list[str]:
     """What is wrong with a can.log: missing, a cut last line, lines that are no candump -L frame
     (python-can's `CanutilsLogReader` reads each line; it skips comments and blank lines, so they count too).
     `strict_scan`: `count_strict_candump` or a caller's cached one (the report reads the same file)."""

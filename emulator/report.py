@@ -248,7 +248,9 @@ def write_report(
             "Events after the end of the run (no metrics): " + ", ".join(result["events_after_end"]),
         ]
     lines += ["", "## Nodes", ""] + _node_lines(nodes)
-    lines += ["", "## Frames on the bus (can.log)", ""] + _bus_lines(run_dir, strict_scan) + ["", "## Figures", ""]
+    lines += (
+        ["", "## Frames on the bus (can.log)", ""] + _bus_lines(run_dir, strict_scan) + ["", "## Figures", ""]
+    )
     lines += [f"![{name}]({name})" for name in made]
     (run_dir / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     return result

@@ -33,7 +33,12 @@ def _one_draw_per_sample(params, rng, ia, ib, ic, theta_m, omega_m):
         measured[2] = -measured[0] - measured[1]
     lsb = 2.0 * np.pi / params.encoder_counts_per_rev
     theta_q = np.floor(theta_m / lsb) * lsb
-    return (*measured, float((4 * theta_q) % (2.0 * np.pi)), omega_m + params.speed_noise_rad_s * noise[3], theta_q)
+    return (
+        *measured,
+        float((4 * theta_q) % (2.0 * np.pi)),
+        omega_m + params.speed_noise_rad_s * noise[3],
+        theta_q,
+    )
 
 
 def test_block_drawn_noise_equals_one_draw_per_sample(monkeypatch):
