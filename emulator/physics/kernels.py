@@ -581,6 +581,19 @@ def overcurrent_check(m, h, elec, mech, motor, inv, masks, trip):
 
 @jit
 def advance(
+    d1a,
+    d1b,
+    d1c,
+    mask1,
+    d2a,
+    d2b,
+    d2c,
+    mask2,
+    ext1,
+    ext2,
+    saved_elec,
+    saved_mech,
+    saved_veh,
     n_sub,
     h,
     switching,
@@ -604,11 +617,35 @@ def advance(
 ):
     """Integrate the whole plant over ``n_sub`` substeps of ``h`` seconds from time ``t0``.
 
-    Inputs held: ``duties`` (2, 3), effective open masks ``masks`` (2,), external load torques ``ext`` (2,)
-    (N m, positive opposes positive rotation). ``acc`` (2, N_ACC) receives the averages over the call.
-    ``trip`` (2, N_TRIP) is the gate drivers' overcurrent state, checked after every substep
+    Inputs held, given as numbers and loaded here into their arrays: the duties ``d1a .. d2c`` (into
+    ``duties`` (2, 3)), the open masks ``mask1``, ``mask2`` (into ``masks`` (2,); a gate driver whose trip
+    latched, ``trip[m, T_TRIPPED]``, gets every gate open), the external load torques ``ext1``, ``ext2`` (into
+    ``ext`` (2,); N m, positive opposes positive rotation). The states are copied into ``saved_*`` first
+    (the caller restores them when the step diverged). ``acc`` (2, N_ACC) receives the averages over the
+    call. ``trip`` (2, N_TRIP) is the gate drivers' overcurrent state, checked after every substep
     (:func:`overcurrent_check`). Returns True when every state is finite afterwards.
+
+    Why the numbers and the copy are here: one call instead of a dozen numpy item writes and three array
+    copies per step (the plant steps once per io period on the two-rate bench): 14.7 -> 10.7 us per io
+    period of the plant's step at 20 kHz, measured with scripts/bench_io_period.py.
     """
+    duties[0, 0] = d1a
+    duties[0, 1] = d1b
+    duties[0, 2] = d1c
+    duties[1, 0] = d2a
+    duties[1, 1] = d2b
+    duties[1, 2] = d2c
+    masks[0] = mask1 if trip[0, T_TRIPPED] == 0.0 else mask1 | ALL_GATES_MASK
+    masks[1] = mask2 if trip[1, T_TRIPPED] == 0.0 else mask2 | ALL_GATES_MASK
+    ext[0] = ext1
+    ext[1] = ext2
+    for i in range(2):
+        for j in range(2):
+            saved_elec[i, j] = elec[i, j]
+    for i in range(mech.shape[0]):
+        saved_mech[i] = mech[i]
+    for i in range(veh.shape[0]):
+        saved_veh[i] = veh[i]
     for m in range(2):
         for k in range(acc.shape[1]):
             acc[m, k] = 0.0
@@ -652,85 +689,3 @@ def advance(
     for i in range(N_VEH):
         ok = ok and math.isfinite(veh[i])
     return ok
-
-
-@jit
-def step_held(
-    d1a,
-    d1b,
-    d1c,
-    mask1,
-    d2a,
-    d2b,
-    d2c,
-    mask2,
-    ext1,
-    ext2,
-    n_sub,
-    h,
-    switching,
-    t0,
-    elec,
-    mech,
-    veh,
-    motor,
-    inv,
-    masks,
-    duties,
-    ext,
-    Ad,
-    Bd,
-    mechp,
-    vehp,
-    acc,
-    edges,
-    work,
-    trip,
-    saved_elec,
-    saved_mech,
-    saved_veh,
-):
-    """One plant step with its inputs given as numbers: load the duties (2, 3), the open masks and the
-    external torques into their arrays, keep a copy of the states (``saved_*``: the caller restores them
-    when the step diverged), then :func:`advance`. A gate driver whose trip latched (``trip[m, T_TRIPPED]``) gets
-    every gate open. One call instead of a dozen numpy item writes and three array copies per step (the
-    plant steps once per io period on the two-rate bench)."""
-    duties[0, 0] = d1a
-    duties[0, 1] = d1b
-    duties[0, 2] = d1c
-    duties[1, 0] = d2a
-    duties[1, 1] = d2b
-    duties[1, 2] = d2c
-    masks[0] = mask1 if trip[0, T_TRIPPED] == 0.0 else mask1 | ALL_GATES_MASK
-    masks[1] = mask2 if trip[1, T_TRIPPED] == 0.0 else mask2 | ALL_GATES_MASK
-    ext[0] = ext1
-    ext[1] = ext2
-    for i in range(2):
-        for j in range(2):
-            saved_elec[i, j] = elec[i, j]
-    for i in range(mech.shape[0]):
-        saved_mech[i] = mech[i]
-    for i in range(veh.shape[0]):
-        saved_veh[i] = veh[i]
-    return advance(
-        n_sub,
-        h,
-        switching,
-        t0,
-        elec,
-        mech,
-        veh,
-        motor,
-        inv,
-        masks,
-        duties,
-        ext,
-        Ad,
-        Bd,
-        mechp,
-        vehp,
-        acc,
-        edges,
-        work,
-        trip,
-    )

@@ -236,8 +236,8 @@ class Plant:
             Ad, Bd = self._discretisation(h)
             self._last_dt, self._last_split = dt_s, (n_sub, h, (Ad, Bd))
         saved_elec, saved_mech, saved_veh = self._saved
-        # inputs, state copy and integration in one kernel call (`step_held`)
-        ok = self._k.step_held(
+        # inputs, state copy and integration in one kernel call
+        ok = self._k.advance(
             d1a,
             d1b,
             d1c,
@@ -248,6 +248,9 @@ class Plant:
             forced[1] | (0 if gate_enable2 else ALL_GATES),
             float(ext_torque1_nm),
             float(ext_torque2_nm),
+            saved_elec,
+            saved_mech,
+            saved_veh,
             n_sub,
             h,
             self._switching,
@@ -268,9 +271,6 @@ class Plant:
             self._edges,
             self._work,
             self._trip,
-            saved_elec,
-            saved_mech,
-            saved_veh,
         )
         diverged = None if ok else self._non_finite()
         if diverged is None:
