@@ -2,15 +2,17 @@
 """Wall time per io period of the offline two-rate bench, broken down by part (one in-process run).
 
     .venv/bin/python scripts/bench_io_period.py [--scenario scenarios/paper/e3_fault_early.toml]
-        [--controller pi] [--current-loop-hz 20000] [--duration-s 1.0]
+        [--controller pi] [--current-loop-hz 20000] [--duration-s 1.0] [--clock cpu|wall]
 
-Each part is timed by a `time.perf_counter` wrapper around its method on the live objects of one
-`sbw-hil offline` run (the wrappers add about 0.2 us per call; parts marked with two spaces are inside
+Each part is timed by a wrapper around its method on the live objects of one `sbw-hil offline` run:
+`--clock cpu` (default) the thread's CPU time (`time.thread_time`: on a shared, loaded machine what the part
+costs, not how long it waited for a core; the clock read adds about 1 us per call), `--clock wall`
+`time.perf_counter` (about 0.2 us per call; a quiet machine only). Parts marked with two spaces are inside
 the unmarked one above them in the io period: the ECU's io step holds the sensor read, the FOC, the
 detector and the duty frame; the plant's io advance holds the duty reads and the physics step; the
 runner's send holds the can.log line and every receiver's `receive`). Figures are microseconds per io
-period (both motors / both ECUs); TOTAL is the runner's whole io loop. Wall time: run it on a quiet
-machine, and quote a median of several runs.
+period (both motors / both ECUs); TOTAL is the runner's whole io loop, with the wrappers inside it.
+Quote a median of several runs.
 """
 
 from __future__ import annotations
@@ -26,9 +28,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 
-def _timed(totals: collections.Counter, obj, method: str, key: str) -> None:
+def _timed(totals: collections.Counter, obj, method: str, key: str, clock) -> None:
     inner = getattr(obj, method)
-    clock = time.perf_counter
 
     def wrapper(*args, **kwargs):
         t0 = clock()
@@ -46,7 +47,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--controller", default="pi")
     parser.add_argument("--current-loop-hz", type=float, default=20000.0)
     parser.add_argument("--duration-s", type=float, default=1.0)
+    parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu")
     args = parser.parse_args(argv)
+    clock = time.thread_time if args.clock == "cpu" else time.perf_counter
 
     from emulator.cli import main as cli_main
     from emulator.runner.offline import OfflineBench
@@ -56,26 +59,26 @@ def main(argv: list[str] | None = None) -> None:
 
     def instrumented_run(bench: OfflineBench, *run_args):
         plant = bench.plant
-        _timed(totals, bench, "_run_io_periods", "TOTAL io loop")
-        _timed(totals, bench, "_send", "runner send (can.log, receive)")
-        _timed(totals, plant, "io_sample", "plant io sample (sense + encode)")
-        _timed(totals, plant.plant, "sense", "  physics sense")
-        _timed(totals, plant, "io_advance", "plant io advance")
-        _timed(totals, plant, "_consume_duty", "  duty frame read (E2E, decode)")
-        _timed(totals, plant.plant, "step", "  physics step")
+        _timed(totals, bench, "_run_io_periods", "TOTAL io loop", clock)
+        _timed(totals, bench, "_send", "runner send (can.log, receive)", clock)
+        _timed(totals, plant, "io_sample", "plant io sample (sense + encode)", clock)
+        _timed(totals, plant.plant, "sense", "  physics sense", clock)
+        _timed(totals, plant, "io_advance", "plant io advance", clock)
+        _timed(totals, plant, "_consume_duty", "  duty frame read (E2E, decode)", clock)
+        _timed(totals, plant.plant, "step", "  physics step", clock)
         for name in ("ecu1", "ecu2"):
             ecu = bench.nodes[name]
-            _timed(totals, ecu, "io_step", "ECU io step")
-            _timed(totals, ecu, "_read_sensor", "  sense frame read (decode)")
-            _timed(totals, ecu.foc, "step", "  FOC + current law + SVPWM")
+            _timed(totals, ecu, "io_step", "ECU io step", clock)
+            _timed(totals, ecu, "_read_sensor", "  sense frame read (decode)", clock)
+            _timed(totals, ecu.foc, "step", "  FOC + current law + SVPWM", clock)
             if ecu.detector is not None:
-                _timed(totals, ecu.detector, "step", "  open-switch detector")
-            _timed(totals, ecu, "_duty_frame", "  duty frame (encode, E2E)")
+                _timed(totals, ecu.detector, "step", "  open-switch detector", clock)
+            _timed(totals, ecu, "_duty_frame", "  duty frame (encode, E2E)", clock)
         return original_run(bench, *run_args)
 
     OfflineBench._run = instrumented_run  # type: ignore[method-assign]
     with tempfile.TemporaryDirectory() as out:
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         cli_main(
             [
                 "offline",
@@ -92,7 +95,7 @@ def main(argv: list[str] | None = None) -> None:
                 f"duration_s={args.duration_s}",
             ]
         )
-        wall_s = time.perf_counter() - t0
+        wall_s, cpu_s = time.perf_counter() - t0, time.process_time() - cpu0
     n_io = args.duration_s * args.current_loop_hz
     order = [
         "TOTAL io loop",
@@ -110,9 +113,10 @@ def main(argv: list[str] | None = None) -> None:
     ]
     for key in order:
         if key in totals:
-            print(f"{key:36s} {totals[key] * 1e6 / n_io:7.1f} us per io period")
+            print(f"{key:36s} {totals[key] * 1e6 / n_io:7.1f} us {args.clock} per io period")
     print(
-        f"whole run {wall_s:.2f} s wall for {args.duration_s:g} s simulated ({args.current_loop_hz:g} Hz io)"
+        f"whole run {wall_s:.2f} s wall, {cpu_s:.2f} s CPU for {args.duration_s:g} s simulated "
+        f"({args.current_loop_hz:g} Hz io)"
     )
 
 
