@@ -627,7 +627,8 @@ def advance(
 
     Why the numbers and the copy are here: one call instead of a dozen numpy item writes and three array
     copies per step (the plant steps once per io period on the two-rate bench): 14.7 -> 10.7 us per io
-    period of the plant's step at 20 kHz, measured with scripts/bench_io_period.py.
+    period of the plant's step at 20 kHz (e3, PI; in-process wall-clock timers as in
+    scripts/bench_io_period.py --clock wall, one run on the loaded shared machine).
     """
     duties[0, 0] = d1a
     duties[0, 1] = d1b
