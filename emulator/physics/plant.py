@@ -27,6 +27,19 @@ ALL_GATES = 0x3F
 _MAX_PWM_PERIODS_PER_SUBSTEP = 16  # switch-level edge buffer: 12 edges per period, 256 slots
 
 
+_HALF_SQRT3 = 0.5 * math.sqrt(3.0)
+
+
+def _phase_currents(theta_e: float, i_d: float, i_q: float) -> tuple[float, float, float]:
+    """(ia, ib, ic), A, of the dq currents (A) at the electrical angle theta_e (rad): inverse Park and
+    Clarke, amplitude-invariant."""
+    c, s = math.cos(theta_e), math.sin(theta_e)
+    alpha = c * i_d - s * i_q
+    beta = s * i_d + c * i_q
+    half, root = 0.5 * alpha, _HALF_SQRT3 * beta
+    return alpha, -half + root, -half - root
+
+
 def _check_number(name: str, value, what: str, positive: bool = False) -> None:
     """Raise ValueError unless value is a finite (positive) real number (ints and numpy floats allowed)."""
     ok = (
@@ -125,6 +138,7 @@ class Plant:
         self._duties = np.zeros((2, 3))
         self._masks = np.zeros(2, dtype=np.int64)
         self._forced_open = [0, 0]
+        self._pole_pairs = (params.motor1.pole_pairs, params.motor2.pole_pairs)
         self._ext = np.zeros(2)
         self._t = 0.0
         self._last_dt = -1.0
@@ -208,15 +222,12 @@ class Plant:
         """
         if not (type(dt_s) is float and 0.0 < dt_s < math.inf):
             _check_number("dt_s", dt_s, "a finite positive number of seconds", positive=True)
-        self._load_duties(0, "duties1", duties1)
-        self._load_duties(1, "duties2", duties2)
+        d1a, d1b, d1c = self._checked_duties("duties1", duties1)
+        d2a, d2b, d2c = self._checked_duties("duties2", duties2)
         for name, value in (("ext_torque1_nm", ext_torque1_nm), ("ext_torque2_nm", ext_torque2_nm)):
             if not (type(value) is float and -math.inf < value < math.inf):
                 _check_number(name, value, "a finite number (N m)")
-        self._ext[0] = ext_torque1_nm
-        self._ext[1] = ext_torque2_nm
-        self._masks[0] = self._forced_open[0] | (0 if gate_enable1 and not self._trip[0, 1] else ALL_GATES)
-        self._masks[1] = self._forced_open[1] | (0 if gate_enable2 and not self._trip[1, 1] else ALL_GATES)
+        forced = self._forced_open
         if dt_s == self._last_dt:
             n_sub, h, (Ad, Bd) = self._last_split
         else:
@@ -225,10 +236,21 @@ class Plant:
             Ad, Bd = self._discretisation(h)
             self._last_dt, self._last_split = dt_s, (n_sub, h, (Ad, Bd))
         saved_elec, saved_mech, saved_veh = self._saved
-        saved_elec[:] = self._elec
-        saved_mech[:] = self._mech
-        saved_veh[:] = self._veh
+        # inputs, state copy and integration in one kernel call
         ok = self._k.advance(
+            d1a,
+            d1b,
+            d1c,
+            forced[0] | (0 if gate_enable1 else ALL_GATES),
+            d2a,
+            d2b,
+            d2c,
+            forced[1] | (0 if gate_enable2 else ALL_GATES),
+            float(ext_torque1_nm),
+            float(ext_torque2_nm),
+            saved_elec,
+            saved_mech,
+            saved_veh,
             n_sub,
             h,
             self._switching,
@@ -315,14 +337,8 @@ class Plant:
     def phase_currents(self, motor: int) -> tuple[float, float, float]:
         """True (ia, ib, ic) of motor 1|2 (inverse Park, amplitude-invariant), A."""
         i = self._motor_index(motor)
-        # Python floats, not numpy scalars: the same IEEE operations at a tenth of the cost (per io sample)
-        theta_e = self.params.motor(motor).pole_pairs * float(self._mech[2 * i])
-        c, s = math.cos(theta_e), math.sin(theta_e)
         i_d, i_q = self._elec[i].tolist()
-        alpha = c * i_d - s * i_q
-        beta = s * i_d + c * i_q
-        half, root = 0.5 * alpha, 0.5 * math.sqrt(3.0) * beta
-        return float(alpha), float(-half + root), float(-half - root)
+        return _phase_currents(self._pole_pairs[i] * float(self._mech[2 * i]), i_d, i_q)
 
     def motor_angle(self, motor: int) -> float:
         """Mechanical angle theta_m of motor 1|2, rad (unwrapped)."""
@@ -391,11 +407,10 @@ class Plant:
     def sense(self, motor: int) -> MotorSample:
         """Sensor sample of motor 1|2 at the present state (shunts, encoder, speed)."""
         i = self._motor_index(motor)
-        ia, ib, ic = self.phase_currents(motor)
-        theta_m, omega_m = (
-            float(self._mech[2 * i]),
-            float(self._mech[2 * i + 1]),
-        )  # floats: see phase_currents
+        # Python floats, not numpy scalars: the same IEEE operations at a tenth of the cost (per io sample)
+        theta_m, omega_m = self._mech[2 * i : 2 * i + 2].tolist()
+        i_d, i_q = self._elec[i].tolist()
+        ia, ib, ic = _phase_currents(self._pole_pairs[i] * theta_m, i_d, i_q)
         sample = self._sensors[i].sample(ia, ib, ic, theta_m, omega_m)
         self._last_sample[i] = sample
         return sample
@@ -479,7 +494,8 @@ class Plant:
             raise ValueError(f"motor must be 1 or 2, got {motor!r}")
         return motor - 1
 
-    def _load_duties(self, row: int, name: str, duties: Sequence[float]) -> None:
+    def _checked_duties(self, name: str, duties: Sequence[float]) -> tuple[float, float, float]:
+        """Three duties as Python floats in [0, 1], or the precise ValueError (`_diagnose_duties`)."""
         try:
             d0, d1, d2 = duties
             fast = (
@@ -495,9 +511,7 @@ class Plant:
         if not fast:
             self._diagnose_duties(name, duties)
             d0, d1, d2 = (float(d) for d in duties)
-        self._duties[row, 0] = d0
-        self._duties[row, 1] = d1
-        self._duties[row, 2] = d2
+        return d0, d1, d2
 
     @staticmethod
     def _diagnose_duties(name: str, duties: Sequence[float]) -> None:
