@@ -243,6 +243,8 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
     if not 5e-5 <= data["tick_s"] <= 2e-3:
         raise UsageError(f"tick_s = {data['tick_s']} is outside 5e-05..0.002 s")
     check_number("seed", data["seed"], integer=True)
+    if data["seed"] < 0:  # numpy's generators take a non-negative seed
+        raise UsageError(f"seed must be >= 0, got {data['seed']!r}")
     check_enum("controller", data["controller"], CONTROLLERS)
     check_enum("coupling", data["coupling"], COUPLINGS)
     check_enum("isolation", data["isolation"], ISOLATIONS)

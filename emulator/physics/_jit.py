@@ -29,7 +29,11 @@ def kernel_decorator(module_name: str):
     except ImportError:  # numba is an optional speed-up; the pure-Python kernels are the same code
         return _identity
     _numba_target_without_scipy()
-    return numba.njit(cache=True, nogil=True)
+    # error_model "numpy": a float division by zero gives inf / nan as in the pure-Python reference (numpy
+    # floats), which the plant's finiteness check then reports as a divergence, one line; numba's default
+    # ("python") raises ZeroDivisionError instead, an internal error (a scenario with R = 1e-250 ohm makes
+    # the dq step matrix singular at standstill). Finite results are bit-for-bit the same.
+    return numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
 def _numba_target_without_scipy() -> None:

@@ -8,7 +8,7 @@ import re
 from pathlib import Path
 
 import tomli_w
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
 from emulator import cli
@@ -142,6 +142,8 @@ set_values = st.one_of(
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
 @given(key=set_keys, value=set_values)
+@example(key="seed", value="-1")  # found by this test: numpy's generator refused it (an internal error)
+@example(key="motor1.R", value="9.9e-251")  # found by this test: a singular dq step at standstill
 def test_random_set_values(key, value, tmp_path, capsys):
     out = tmp_path / f"run{next(_counter)}"
     _check(
