@@ -31,7 +31,7 @@ from emulator.errors import UsageError
 from emulator.nodes.base import NodeLogic, Outgoing
 from emulator.nodes.canlog import read_log
 from emulator.protocol import Protocol, ProtocolError, p01_crc_ok
-from emulator.protocol.bench import BENCH_RUNNING, DBC_NODE_OF, HELLO_OF, BenchTickDecoder
+from emulator.protocol.bench import BENCH_RUNNING, DBC_NODE_OF, HELLO_OF, IO_RATE_MESSAGES, BenchTickDecoder
 
 #: nodes a replay can stand in for (the plant is the clock; the recorder sends nothing)
 REPLAYABLE = tuple(HELLO_OF)
@@ -68,7 +68,7 @@ def recorded_frames(
             continue
         out = Outgoing(name, frame.frame_id, frame.data, proto.is_fd(name))
         tick = now
-        per_tag = io_per_tick if io_per_tick > 1 and proto.segment(name) == "io" else 1
+        per_tag = io_per_tick if io_per_tick > 1 and name in IO_RATE_MESSAGES else 1
         try:
             tagged = proto.peek_tick(name, frame.data, reference_tick=(now or 0) * per_tag)
         except ProtocolError:

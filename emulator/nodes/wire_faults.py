@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from emulator.protocol import Protocol, ProtocolError
+from emulator.protocol.bench import IO_RATE_MESSAGES
 from emulator.scenario import Scenario
 
 
@@ -112,9 +113,9 @@ class WireFaults:
         return t <= rule.t_end + 1e-12
 
     def tags_per_tick(self, name: str) -> int:
-        """Tags per CAN tick of message `name`: an io frame's tag counts io periods (docs/design.md, "Two
-        rates"), a CAN frame's counts ticks."""
-        return self.io_per_tick if self.proto.segment(name) == "io" else 1
+        """Tags per CAN tick of message `name`: an io-rate frame's tag counts io periods (docs/design.md,
+        "Two rates"), every other frame's counts ticks (PLANT_Vehicle too, though it is on the io segment)."""
+        return self.io_per_tick if name in IO_RATE_MESSAGES else 1
 
     def tag_time_s(self, name: str, tag: int) -> float:
         """Bench time (s) of a frame of `name` tagged `tag`: the time the rules' windows are matched on."""

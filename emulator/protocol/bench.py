@@ -32,6 +32,9 @@ PROTOCOL_VERSION = 1
 
 #: the two motors (and their ECUs), numbered as in the DBC (ECU1_*, PLANT_M1_*)
 MOTORS = (1, 2)
+#: the messages sent once per io period on the two-rate bench, tagged with the io period index (docs/design.md,
+#: "Two rates"); every other message, PLANT_Vehicle on the io segment included, goes once per CAN tick
+IO_RATE_MESSAGES = frozenset({"PLANT_M1_Sense", "PLANT_M2_Sense", "ECU1_Duty", "ECU2_Duty"})
 
 
 def other_motor(motor: int) -> int:

@@ -81,7 +81,7 @@ class FaultSchedule:
     """The fate of every tagged frame the scenario's faults touch (all others: `Arrival.COMES`)."""
 
     nodes: dict[str, NodeFaultPlan]
-    #: message name -> tags per CAN tick (1, or the io periods per tick on the io segment)
+    #: message name -> tags per CAN tick (1, or the io periods per tick for the io-rate messages)
     tags_per_tick: dict[str, int]
     #: message name -> its sender's node name
     sender: dict[str, str]

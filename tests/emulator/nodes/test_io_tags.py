@@ -35,3 +35,21 @@ def test_a_long_sense_gap_resyncs_after_one_frame(tmp_path):
     # 201 io periods dropped (0.02 s .. 0.03 s inclusive), then the first frame after the gap (beyond the
     # window) is held too and the second one resyncs the sequence
     assert ecu1["bad_tag"] == 1 and ecu1["sensor_holds"] == 201 + 1
+
+
+def test_a_frame_fault_on_plant_vehicle_acts_at_its_can_tick_on_the_two_rate_bench(tmp_path):
+    """PLANT_Vehicle is on the io segment but goes once per CAN tick with a CAN-tick tag: a rule at
+    0.02 s removes the frame of tick 20 (it used to be matched in io time: the frame of tick 400)."""
+    import can
+
+    from emulator.protocol import Protocol
+
+    fault = '[{t=0.02, kind="frame_drop", message="PLANT_Vehicle", duration_s=0.0}]'
+    _ecu1(tmp_path, "duration_s=0.04", f"faults={fault}")
+    vehicle_id = Protocol.load().frame_id("PLANT_Vehicle")
+    stamps = [
+        round(msg.timestamp - 1.7e9, 6)
+        for msg in can.LogReader(tmp_path / "can.log")
+        if msg.arbitration_id == vehicle_id
+    ]
+    assert 0.02 not in stamps and 0.019 in stamps and 0.021 in stamps and len(stamps) == 39
