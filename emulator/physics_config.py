@@ -15,9 +15,23 @@ def plant_params(data: dict[str, Any]) -> PlantParams:
     """The PlantParams of a resolved (or raw) scenario dict; bad values raise UsageError."""
     tables = {name: dict(data[name]) for name in (*_TABLES, "plant") if data.get(name)}
     try:
-        return plant_params_from_tables(tables)
+        params = plant_params_from_tables(tables)
+        _check_discretisable(params)
     except (ValueError, TypeError, OverflowError) as exc:
         raise UsageError(" ".join(str(exc).split())) from None
+    return params
+
+
+def _check_discretisable(params: PlantParams) -> None:
+    """The plant's mechanics discretise at its substep (the plant does it per step size when it runs): a
+    parameter set that overflows it (e.g. J = 1e-303 kg m^2) is refused here, when the scenario loads."""
+    from emulator.physics import mechanics
+
+    A, B = mechanics.continuous_matrices(params.motor1, params.motor2, params.mechanics)
+    try:
+        mechanics.discretise(A, B, params.substep_s)
+    except ValueError as exc:
+        raise ValueError(f"[motor1] / [motor2] / [mechanics]: {exc}") from None
 
 
 def resolve_physics_tables(raw: dict[str, Any]) -> tuple[PlantParams, dict[str, Any]]:

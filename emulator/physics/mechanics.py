@@ -77,5 +77,10 @@ def discretise(A: np.ndarray, B: np.ndarray, h: float):
     aug = np.zeros((n + m, n + m))
     aug[:n, :n] = A
     aug[:n, n:] = B
-    ex = expm(aug * h)
+    aug *= h
+    if not np.all(np.isfinite(aug)):  # e.g. a stiffness over an inertia of 1e-303 kg m^2
+        raise ValueError("the mechanics cannot be discretised: a rate in its state matrix is not finite")
+    ex = expm(aug)
+    if not np.all(np.isfinite(ex)):
+        raise ValueError("the mechanics cannot be discretised: its transition matrix overflows")
     return np.ascontiguousarray(ex[:n, :n]), np.ascontiguousarray(ex[:n, n:])

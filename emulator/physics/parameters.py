@@ -299,6 +299,11 @@ class DivergenceBounds:
             _require_positive(f"bounds.{f.name}", getattr(self, f.name))
 
 
+#: the finest integration substep accepted, s (200 substeps per 20 kHz PWM period; the switching model
+#: places the PWM edges exactly anyway)
+MIN_SUBSTEP_S = 2.5e-7
+
+
 @dataclass(frozen=True)
 class PlantParams:
     """Everything the plant needs. ``model`` is "averaged" (PWM-period averaged legs) or "switching"
@@ -320,6 +325,8 @@ class PlantParams:
 
     def __post_init__(self) -> None:
         _require_positive("plant.substep_s", self.substep_s)
+        if self.substep_s < MIN_SUBSTEP_S:  # 1e-31 s gave 1e28 substeps per tick: an integer overflow
+            raise ValueError(f"plant.substep_s must be >= {MIN_SUBSTEP_S:g} s, got {self.substep_s!r}")
         if self.model not in ("averaged", "switching"):
             raise ValueError(f"plant.model must be 'averaged' or 'switching', got {self.model!r}")
 

@@ -144,6 +144,8 @@ set_values = st.one_of(
 @given(key=set_keys, value=set_values)
 @example(key="seed", value="-1")  # found by this test: numpy's generator refused it (an internal error)
 @example(key="motor1.R", value="9.9e-251")  # found by this test: a singular dq step at standstill
+@example(key="motor1.J", value="1E-303")  # found by this test: the mechanics discretisation overflowed
+@example(key="plant.substep_s", value="2.286281208970892e-31")  # found by this test: 1e28 substeps
 def test_random_set_values(key, value, tmp_path, capsys):
     out = tmp_path / f"run{next(_counter)}"
     _check(
