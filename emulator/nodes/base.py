@@ -172,7 +172,9 @@ class NodeLogic(ABC):
             raw = (int.from_bytes(data, "little") >> tick_start) & tick_mask
             tick = raw if tick_bits >= 32 else unwrap_tick(raw, now_tick * tags_per_tick, tick_bits)
             if tags_per_tick > 1:
-                if not self._plausible_io_tag(name, tick, tags_per_tick):
+                # a CRC-protected frame's tag is trustworthy when its CRC passes (a duty frame after a long
+                # gap, e.g. an ECU freeze, is no bad tag); only the unprotected sense line needs the window
+                if data_id is None and not self._plausible_io_tag(name, tick, tags_per_tick):
                     self.rx.bad_tag += 1
                     return
                 self._last_io_tag[name] = tick

@@ -53,7 +53,9 @@ class OfflineNodeControl:
         self.killed.add(node)
 
     def freeze(self, node: str, duration_s: float) -> None:
-        self.frozen_until_tick[node] = self.tick + freeze_ticks(duration_s, self.tick_s)
+        until = self.tick + freeze_ticks(duration_s, self.tick_s)
+        # overlapping freezes: frozen until the later end (the lockstep schedule merges them the same way)
+        self.frozen_until_tick[node] = max(self.frozen_until_tick.get(node, 0), until)
 
 
 class OfflineBench:

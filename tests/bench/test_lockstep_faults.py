@@ -30,6 +30,12 @@ GENEROUS_TIMEOUT = "bench.lockstep_timeout_s=60"
 SINGLE_RATE = {
     "ecu_kill": (KILL_SCENARIO, 'faults=[{t=0.15,kind="node_kill",node="ecu2"}]'),
     "ecu_freeze": (KILL_SCENARIO, 'faults=[{t=0.15,kind="node_freeze",node="ecu2",duration_s=0.03}]'),
+    # a second, shorter freeze inside the first does not shorten it (offline took the last one's end)
+    "ecu_freeze_overlapping": (
+        KILL_SCENARIO,
+        'faults=[{t=0.1,kind="node_freeze",node="ecu2",duration_s=0.05},'
+        '{t=0.11,kind="node_freeze",node="ecu2",duration_s=0.005}]',
+    ),
     "sup_frame_faults": (
         LOSS_SCENARIO,
         "faults=["
@@ -109,6 +115,8 @@ def test_two_rate_lockstep_with_modelled_faults_equals_offline(tmp_path, case):
     if case == "frozen_ecu":  # 6 ticks of 20 io periods not run, the rest run
         assert nodes["ecu2"]["io_periods_run"] == 1000 - 6 * 20
         assert nodes["ecu1"]["io_periods_run"] == 1000
+        # the duty frame after the 6 ms gap carries a valid CRC: its tag is no bad tag
+        assert nodes["plant"]["bad_tag"] == 0
 
 
 def test_the_schedule_knows_which_frames_a_scenario_removes():
