@@ -31,7 +31,10 @@ def add_arguments(parser) -> None:
         "--open-loop", action="store_true", help="tune on the reduced current-loop model instead (fast)"
     )
     parser.add_argument(
-        "--out", metavar="FILE", help="--open-loop: gains file to update (default: the one sade-stsmc reads)"
+        "--out",
+        metavar="FILE",
+        help="gains file to update with the tuned entry (--open-loop default: the one sade-stsmc reads; "
+        "closed loop: none unless given)",
     )
     parser.add_argument(
         "--report-dir",
@@ -90,8 +93,11 @@ def _run_closed_loop(args) -> int:
     first = None
     for path in args.scenarios:  # every scenario loads (one clear line, exit 2, before any run)
         scen = load_scenario(path, [*args.overrides, 'controller="sade-stsmc"'])
-        if not any(f.is_gate_fault for f in scen.faults):
-            raise UsageError(f"{path}: no gate_open fault: closed-loop tuning judges the post-fault response")
+        if not any(f.is_gate_fault and f.t_s < args.duration for f in scen.faults):
+            raise UsageError(
+                f"{path}: no gate_open fault within --duration {args.duration:g} s: closed-loop tuning "
+                "judges the post-fault response"
+            )
         first = first or scen
     assert first is not None
     report_dir = _report_dir(args, first.name)
@@ -121,7 +127,11 @@ def _run_closed_loop(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    (report_dir / "tune.json").write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+    if args.out:  # the tuned gains as an entry of a gains file (the sade-stsmc law reads it from there)
+        _write_closed_loop_gains(record, Path(args.out))
+    # allow_nan=False: valid JSON (a run that ended early is null in the record, never inf)
+    text = json.dumps(record, indent=1, allow_nan=False)
+    (report_dir / "tune.json").write_text(text + "\n", encoding="utf-8")
     (report_dir / "tune.md").write_text("\n".join(closed_loop_lines(record)) + "\n", encoding="utf-8")
     if not args.quiet:
         g = record["sade"]["gains"]
@@ -131,6 +141,22 @@ def _run_closed_loop(args) -> int:
             f"--set ecu.stsmc_beta={g['beta']!r}; report: {report_dir / 'tune.md'}"
         )
     return 0
+
+
+def _write_closed_loop_gains(record: dict, path: Path) -> None:
+    from emulator.paper.tuning import write_gains_entry
+
+    tuned = record["sade"]
+    entry = {
+        "tick_s": 1.0 / record["current_loop_hz"],
+        "discretisation": record["discretisation"],
+        **tuned["gains"],
+        "J": tuned["J"],
+        "objective": record["objective"],
+        "scenarios": record["scenarios"],
+        "bounds": record["bounds"],
+    }
+    write_gains_entry(entry, path)
 
 
 def _run_open_loop(args) -> int:

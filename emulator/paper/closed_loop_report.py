@@ -32,11 +32,13 @@ def closed_loop_lines(record: dict[str, Any]) -> list[str]:
     ]
     for name in ("sade", "scipy_de", "untuned", "open_loop_sade"):
         e = record[name]
-        j = f"{e['J']:.5f}" if name in ("sade", "scipy_de") else "(not tuned)"
-        lines.append(
-            f"| {name} | {e['gains']['gamma']:.1f} | {e['gains']['beta']:.5g} | {j} | "
-            f"{e['J_held_out']:.5f} +- {e['J_held_out_std']:.5f} |"
+        j = _number(e["J"]) if name in ("sade", "scipy_de") else "(not tuned)"
+        held = (
+            f"{e['J_held_out']:.5f} +- {e['J_held_out_std']:.5f}"
+            if e["J_held_out"] is not None
+            else f"n/a ({e['held_out_incomplete_runs']} runs ended early)"
         )
+        lines.append(f"| {name} | {e['gains']['gamma']:.1f} | {e['gains']['beta']:.5g} | {j} | {held} |")
     lines += [
         "",
         "Tables 4/5 cells over the held-out seeds (full-length runs), STSMC (its own gains) vs SADE-STSMC (tuned "
@@ -55,3 +57,7 @@ def closed_loop_lines(record: dict[str, Any]) -> list[str]:
             f"{'yes' if row['differs'] else 'no'} |"
         )
     return lines
+
+
+def _number(value: float | None) -> str:
+    return "n/a (every candidate's runs ended early)" if value is None else f"{value:.5f}"

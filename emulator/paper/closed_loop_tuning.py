@@ -103,7 +103,9 @@ class CandidateEvaluator:
         for (g, b), runs in zip(gains, self.runs(gains, self.setup.seeds, self.setup.duration_s)):
             j = float(np.mean([r["J"] for r in runs])) if all(r["complete"] for r in runs) else math.inf
             costs.append(j)
-            self.evaluations.append({"gamma": float(g), "beta": float(b), "J": j})
+            self.evaluations.append(
+                {"gamma": float(g), "beta": float(b), "J": j if math.isfinite(j) else None}
+            )
         return np.array(costs)
 
 
@@ -119,8 +121,14 @@ def held_out(evaluator: CandidateEvaluator, named: dict[str, tuple[float, float]
     runs = evaluator.runs(np.array([named[n] for n in names]), seeds, evaluator.setup.duration_s)
     out = {}
     for name, rs in zip(names, runs):
-        js = [r["J"] for r in rs]
-        out[name] = {"J": float(np.mean(js)), "J_std": float(np.std(js)), "runs": len(js)}
+        js = [r["J"] if r["complete"] else math.inf for r in rs]  # a run that ended early is no good run
+        finite = all(math.isfinite(j) for j in js)
+        out[name] = {
+            "J": float(np.mean(js)) if finite else None,
+            "J_std": float(np.std(js)) if finite else None,
+            "runs": len(js),
+            "incomplete_runs": sum(not r["complete"] for r in rs),
+        }
     return out
 
 
@@ -133,8 +141,8 @@ def table_cells(evaluator: CandidateEvaluator, tuned: tuple[float, float], floor
         span = slice(scen_index * len(seeds), (scen_index + 1) * len(seeds))
         stsmc, sade = runs[0][span], runs[1][span]
         for cell in ("normal_settling_s", "normal_peak_a", "faulty_settling_s", "faulty_peak_a"):
-            a = [r["cells"].get(cell) for r in stsmc]
-            b = [r["cells"].get(cell) for r in sade]
+            a = [r["cells"].get(cell) if r["complete"] else None for r in stsmc]
+            b = [r["cells"].get(cell) if r["complete"] else None for r in sade]
             row: dict[str, Any] = {"scenario": stsmc[0]["scenario"], "cell": cell}
             if any(v is None for v in a + b):
                 row.update(stsmc=None, sade_stsmc=None, differs=None)
@@ -193,13 +201,14 @@ def _tuner_entries(bounds, named, held, res, sade_wall: float, sade_evals: list,
     """The "sade", "scipy_de", "untuned" and "open_loop_sade" objects of tune.json."""
     positions = {n: position_in_box(named["sade"][i], *bounds[n]) for i, n in enumerate(GAIN_NAMES)}
 
-    def entry(name: str, j: float, **extra) -> dict[str, Any]:
+    def entry(name: str, j: float | None, **extra) -> dict[str, Any]:
         gains = dict(zip(GAIN_NAMES, named[name]))
         return {
             "gains": gains,
-            "J": j,
+            "J": j if j is not None and math.isfinite(j) else None,  # None: every run ended early
             "J_held_out": held[name]["J"],
             "J_held_out_std": held[name]["J_std"],
+            "held_out_incomplete_runs": held[name]["incomplete_runs"],
             **extra,
         }
 
@@ -261,6 +270,7 @@ def _setup_record(setup: ClosedLoopSetup, first, pop: int, generations: int, lea
         "overrides": list(setup.overrides),
         "current_loop_hz": 1.0 / first.io_s,
         "tick_s": first.tick_s,
+        "discretisation": first.ecu.stsmc_discretisation,
         "seeds": list(setup.seeds),
         "held_out_seeds": list(setup.held_out_seeds),
         "duration_s": setup.duration_s,

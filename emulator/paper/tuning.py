@@ -140,11 +140,17 @@ def run_tuning(
 
 
 def write_gains(record: dict[str, Any], path: Path) -> None:
-    """Insert (or replace) the tuned entry for (ts, discretisation) in a gains file of the
-    controllers/data/sade_stsmc_gains.json format; the other entries stay."""
+    """The open-loop record's tuned entry into a gains file (see :func:`write_gains_entry`)."""
     entry = dict(record["sade"])
     entry.pop("gains", None)  # the gains file keeps its flat gamma / beta
     entry["scenario"] = record["offline_scenario"]
+    write_gains_entry(entry, path)
+
+
+def write_gains_entry(entry: dict[str, Any], path: Path) -> None:
+    """Insert (or replace) the entry for (tick_s, discretisation) in a gains file of the
+    controllers/data/sade_stsmc_gains.json format (``gamma``, ``beta`` read by the sade-stsmc law); the
+    other entries stay."""
     doc: dict[str, Any] = {"gains": []}
     if path.exists():
         doc = json.loads(path.read_text(encoding="utf-8"))

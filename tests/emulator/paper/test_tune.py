@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 from controllers.current_loops.sade_gains import GAINS_FILE, load_sade_gains
@@ -72,6 +73,8 @@ def test_closed_loop_tune_writes_the_contract_record(tmp_path, capsys):
             "2",
             "--duration",
             "0.3",
+            "--out",
+            str(tmp_path / "gains.json"),
             "--quiet",
         ]
     )
@@ -83,11 +86,11 @@ def test_closed_loop_tune_writes_the_contract_record(tmp_path, capsys):
         assert set(entry["gains"]) <= set(bounds) and set(entry["gains"]) == {"gamma", "beta"}
         for name, value in entry["gains"].items():
             assert bounds[name][0] <= value <= bounds[name][1]
-        assert entry["J"] > 0 and entry["J"] == entry["J"]  # finite, not NaN
+        assert entry["J"] is not None and math.isfinite(entry["J"]) and entry["J"] > 0
     assert record["sade"]["nfev"] == record["budget_evaluations"] == 5 * 2
     assert len(record["sade"]["evaluations"]) == 10
     # the best of the SADE run is one of the candidates it evaluated
-    assert record["sade"]["J"] == min(e["J"] for e in record["sade"]["evaluations"])
+    assert record["sade"]["J"] == min(e["J"] for e in record["sade"]["evaluations"] if e["J"] is not None)
     inside = all(0.01 <= p <= 0.99 for p in record["sade"]["position_in_box"].values())
     assert record["sade"]["inside_bounds"] == inside
     # the box is derived for this bench's 150 V link, above the 48 V one the stsmc kind's floor comes from
@@ -95,6 +98,8 @@ def test_closed_loop_tune_writes_the_contract_record(tmp_path, capsys):
     cells = {(row["scenario"], row["cell"]) for row in record["tables"]}
     assert ("e3_fault_early", "normal_peak_a") in cells and len(cells) == 4
     assert "SADE-STSMC" in (report / "tune.md").read_text()
+    # --out: the tuned gains as an entry the sade-stsmc law reads (1 kHz, explicit)
+    assert load_sade_gains(1e-3, "explicit", tmp_path / "gains.json") == record["sade"]["gains"]
 
 
 def test_closed_loop_tune_refuses_a_scenario_without_a_gate_fault(tmp_path, capsys):
@@ -103,6 +108,12 @@ def test_closed_loop_tune_refuses_a_scenario_without_a_gate_fault(tmp_path, caps
     status = main(["tune", "scenarios/demo.toml", "--set", "faults=[]", "--report-dir", str(tmp_path)])
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 2 and len(err) == 1 and "no gate_open fault" in err[0]
+    # e3's fault at 0.15 s lies beyond a 0.1 s tuning run: no post-fault response to judge
+    status = main(
+        ["tune", "scenarios/paper/e3_fault_early.toml", "--duration", "0.1", "--report-dir", str(tmp_path)]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1 and "within --duration 0.1 s" in err[0]
 
 
 def test_stsmc_gain_keys_reach_the_law(tmp_path, capsys):
