@@ -46,6 +46,8 @@ def set_key(raw: dict[str, Any], key: str, value: Any, what: str = "grid key") -
         if isinstance(node, list):
             node = node[_index(label, part, node)]
         else:
+            if part not in node and parts[depth + 1].lstrip("-").isdigit():
+                raise UsageError(f"{label}: the scenario has no {part!r} entries to index")
             nxt = node.setdefault(part, {})
             if not isinstance(nxt, (dict, list)):
                 where = ".".join(parts[: depth + 1])

@@ -36,10 +36,12 @@ def keep_appendix(path: Path, old_text: str) -> None:
     start = old_text.find(PAPER_LAST_SECTION)
     if start < 0:
         return
-    after = old_text.find("\n## ", start + len(PAPER_LAST_SECTION))
-    if after < 0:
+    lines = old_text[start + len(PAPER_LAST_SECTION) :].splitlines(keepends=True)
+    # the runs table (and blank lines around it) ends at the first other line: a marker or a heading
+    cut = next((i for i, line in enumerate(lines) if line.strip() and not line.startswith("|")), None)
+    if cut is None:
         return
-    appendix = old_text[after + 1 :]
+    appendix = "".join(lines[cut:])
     path.write_text(path.read_text(encoding="utf-8").rstrip("\n") + "\n\n" + appendix, encoding="utf-8")
 
 

@@ -29,15 +29,13 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, positional: bool = T
     )
 
 
-def add_overrides_argument(parser: argparse.ArgumentParser) -> None:
+def add_overrides_argument(
+    parser: argparse.ArgumentParser,
+    help_text: str = "override a scenario key, dotted for tables (--set motor1.R=0.7185, --set faults.0.t=0.2)",
+) -> None:
     """`--set KEY=VALUE` (repeatable) into `args.overrides`."""
     parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario key, dotted for tables (--set motor1.R=0.7185)",
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=help_text
     )
 
 

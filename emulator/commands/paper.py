@@ -6,6 +6,7 @@ import sys
 import time
 from pathlib import Path
 
+from emulator.commands._common import add_overrides_argument
 from emulator.errors import UsageError
 
 
@@ -37,13 +38,8 @@ def add_arguments(parser) -> None:
         metavar="ADDRESS",
         help="run on an existing Dask scheduler (tcp://HOST:PORT) instead of a local cluster",
     )
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="scenario override for every run, before each case's own (e.g. ecu.current_loop_hz=20000)",
+    add_overrides_argument(
+        parser, "scenario override for every run, before each case's own (e.g. ecu.current_loop_hz=20000)"
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 

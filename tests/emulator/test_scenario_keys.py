@@ -72,3 +72,8 @@ def test_a_bad_set_key_is_one_clear_line(override, message):
         scenario.load(E3, [override])
     text = str(err.value)
     assert message in text and text.startswith("--set") and "\n" not in text
+
+
+def test_set_index_into_a_missing_array_says_so():
+    with pytest.raises(UsageError, match="the scenario has no 'faults' entries to index"):
+        scenario.load("scenarios/realtime_60s.toml", ["faults.0.t=0.1"])
