@@ -183,7 +183,7 @@ class NodeLogic(ABC):
                 if last is not None and tick <= last and data == self._last_data.get(name):
                     tick = last + 1  # its predecessor's bytes again (frame_repeat): a stand-in for the next
                     stand_in = True
-                self._last_tag[name] = tick
+                self._last_tag[name] = tick if last is None else max(last, tick)  # a late (delayed) frame
                 self._last_data[name] = data
         elif tick_bits and tags_per_tick == 1:
             # a CAN-cycle frame whose CRC fails carries no trustworthy tag: it stands in for the sender's next
@@ -285,7 +285,9 @@ class NodeLogic(ABC):
     def has_stand_in(self, name: str, due: int) -> bool:
         """Lockstep: whether the frame that stands in for `name`'s frame tagged `due` (or a later one) has
         arrived (`Pending.stand_in`)."""
-        return any(p.stand_in and p.tick is not None and p.tick >= due for p in self.pending[name])
+        # any stand-in not yet taken: it is filed under the receiver's last tag + 1, which after a dropped
+        # frame is one tick before the tag the schedule expects it at (the receiver cannot see the drop)
+        return any(p.stand_in and p.tick is not None for p in self.pending[name])
 
     def has_frame(self, name: str, tag: int) -> bool:
         """Lockstep: whether `name`'s own frame tagged `tag` (e.g. a delayed one) is waiting to be taken."""

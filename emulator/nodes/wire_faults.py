@@ -138,8 +138,8 @@ class WireFaults:
     def apply(self, frame_id: int, data: bytes, now_tick: int) -> list[tuple[bytes, int]]:
         """Frames to forward for one frame in transit: [(payload, release tick)], [] when dropped."""
         rules = self._by_id.get(frame_id)
-        previous = self._last.get(frame_id)
-        self._last[frame_id] = data
+        previous = self._last.get(frame_id)  # the last frame of this ID the gateway forwarded
+        self._last[frame_id] = data  # what goes on (a drop puts `previous` back; a repeat keeps it)
         if not rules:
             self.counters.forwarded += 1
             return [(data, now_tick)]
@@ -156,13 +156,19 @@ class WireFaults:
             return [(data, now_tick)]
         if rule.kind == "frame_drop":
             self.counters.dropped += 1
+            if previous is None:
+                del self._last[frame_id]
+            else:
+                self._last[frame_id] = previous  # a repeat after a drop repeats what was on the wire
             return []
         if rule.kind == "frame_corrupt":
             self.counters.corrupted += 1
-            return [(self._corrupt(data), now_tick)]
+            corrupted = self._last[frame_id] = self._corrupt(data)
+            return [(corrupted, now_tick)]
         if rule.kind == "frame_wrong_value":
             self.counters.wrong_value += 1
-            return [(self.proto.with_signal(name, data, rule.signal, rule.value), now_tick)]
+            changed = self._last[frame_id] = self.proto.with_signal(name, data, rule.signal, rule.value)
+            return [(changed, now_tick)]
         if rule.kind == "frame_repeat" and previous is not None:  # (acting_rule saw to the previous frame)
             self.counters.repeated += 1
             self._last[frame_id] = previous

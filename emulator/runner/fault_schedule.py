@@ -114,7 +114,7 @@ class FaultSchedule:
             if not plan.runs(tag // per_tick):
                 continue
             rule = wire.acting_rule(frame_id, wire.tag_time_s(name, tag), has_previous=sent_one)
-            sent_one = True
+            sent_one = sent_one or rule is None or rule.kind != "frame_drop"  # the gateway forwarded one
             if rule is None or rule.kind == "frame_wrong_value":
                 continue  # forwarded (a wrong value still carries a valid CRC and its own tag)
             if rule.kind in ("frame_corrupt", "frame_repeat") and per_tick == 1:

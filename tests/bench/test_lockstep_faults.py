@@ -30,6 +30,18 @@ GENEROUS_TIMEOUT = "bench.lockstep_timeout_s=60"
 SINGLE_RATE = {
     "ecu_kill": (KILL_SCENARIO, 'faults=[{t=0.15,kind="node_kill",node="ecu2"}]'),
     "ecu_freeze": (KILL_SCENARIO, 'faults=[{t=0.15,kind="node_freeze",node="ecu2",duration_s=0.03}]'),
+    # a stand-in right after a dropped frame: the receiver files it one tick early (it cannot see the drop),
+    # and a repeat after a drop repeats what the gateway last forwarded, not the dropped frame
+    "drop_then_corrupt": (
+        LOSS_SCENARIO,
+        'faults=[{t=0.12,kind="frame_drop",message="SUP_MotorCmd",duration_s=0.003},'
+        '{t=0.1235,kind="frame_corrupt",message="SUP_MotorCmd",duration_s=0.0}]',
+    ),
+    "drop_then_repeat": (
+        LOSS_SCENARIO,
+        'faults=[{t=0.12,kind="frame_drop",message="SUP_MotorCmd",duration_s=0.0},'
+        '{t=0.121,kind="frame_repeat",message="SUP_MotorCmd",duration_s=0.0}]',
+    ),
     # a second, shorter freeze inside the first does not shorten it (offline took the last one's end)
     "ecu_freeze_overlapping": (
         KILL_SCENARIO,
