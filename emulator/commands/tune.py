@@ -82,32 +82,12 @@ def run(args) -> int:
 
 def _run_closed_loop(args) -> int:
     from emulator.paper.closed_loop_report import closed_loop_lines
-    from emulator.paper.closed_loop_tuning import ClosedLoopSetup, run_closed_loop_tuning
+    from emulator.paper.closed_loop_tuning import run_closed_loop_tuning
 
     pop = 8 if args.pop is None else args.pop
     generations = 9 if args.generations is None else args.generations
-    if pop < 5 or generations < 1:
-        raise UsageError("--pop must be >= 5 and --generations >= 1")
-    if args.seeds < 1 or args.held_out_seeds < 2 or args.jobs < 1 or not args.duration > 0:
-        raise UsageError("--seeds and --jobs must be >= 1, --held-out-seeds >= 2, --duration > 0")
-    first = None
-    for path in args.scenarios:  # every scenario loads (one clear line, exit 2, before any run)
-        scen = load_scenario(path, [*args.overrides, 'controller="sade-stsmc"'])
-        if not any(f.is_gate_fault and f.t_s < args.duration for f in scen.faults):
-            raise UsageError(
-                f"{path}: no gate_open fault within --duration {args.duration:g} s: closed-loop tuning "
-                "judges the post-fault response"
-            )
-        first = first or scen
-    assert first is not None
+    setup, first = _closed_loop_setup(args, pop, generations)
     report_dir = _report_dir(args, first.name)
-    setup = ClosedLoopSetup(
-        scenarios=tuple(str(p) for p in args.scenarios),
-        seeds=tuple(range(1, args.seeds + 1)),
-        held_out_seeds=tuple(range(101, 101 + args.held_out_seeds)),
-        duration_s=args.duration,
-        overrides=tuple(args.overrides),
-    )
     per = len(setup.scenarios)
     total = per * (2 * pop * (generations + 1) * len(setup.seeds) + 6 * len(setup.held_out_seeds))
     bar = None
@@ -134,13 +114,43 @@ def _run_closed_loop(args) -> int:
     (report_dir / "tune.json").write_text(text + "\n", encoding="utf-8")
     (report_dir / "tune.md").write_text("\n".join(closed_loop_lines(record)) + "\n", encoding="utf-8")
     if not args.quiet:
-        g = record["sade"]["gains"]
+        g, j, held = record["sade"]["gains"], record["sade"]["J"], record["sade"]["J_held_out"]
         print(
-            f"gamma = {g['gamma']:.1f}, beta = {g['beta']:.6g} (J = {record['sade']['J']:.5f}, held out "
-            f"{record['sade']['J_held_out']:.5f}); use: --set ecu.stsmc_gamma={g['gamma']!r} "
-            f"--set ecu.stsmc_beta={g['beta']!r}; report: {report_dir / 'tune.md'}"
+            f"gamma = {g['gamma']:.1f}, beta = {g['beta']:.6g} (J = {_fmt(j)}, held out {_fmt(held)}); use: "
+            f"--set ecu.stsmc_gamma={g['gamma']!r} --set ecu.stsmc_beta={g['beta']!r}; "
+            f"report: {report_dir / 'tune.md'}"
         )
     return 0
+
+
+def _fmt(value: float | None) -> str:
+    return "n/a (runs ended early)" if value is None else f"{value:.5f}"
+
+
+def _closed_loop_setup(args, pop: int, generations: int):
+    """The checked closed-loop setup and the first scenario (every scenario loads first: one clear line,
+    exit 2, before any run)."""
+    from emulator.paper.closed_loop_tuning import ClosedLoopSetup
+
+    if pop < 5 or generations < 1:
+        raise UsageError("--pop must be >= 5 and --generations >= 1")
+    if args.seeds < 1 or args.held_out_seeds < 2 or args.jobs < 1 or not args.duration > 0:
+        raise UsageError("--seeds and --jobs must be >= 1, --held-out-seeds >= 2, --duration > 0")
+    scenarios = [load_scenario(path, [*args.overrides, 'controller="sade-stsmc"']) for path in args.scenarios]
+    for path, scen in zip(args.scenarios, scenarios):
+        if not any(f.is_gate_fault and f.t_s < args.duration for f in scen.faults):
+            raise UsageError(
+                f"{path}: no gate_open fault within --duration {args.duration:g} s: closed-loop tuning "
+                "judges the post-fault response"
+            )
+    setup = ClosedLoopSetup(
+        scenarios=tuple(str(p) for p in args.scenarios),
+        seeds=tuple(range(1, args.seeds + 1)),
+        held_out_seeds=tuple(range(101, 101 + args.held_out_seeds)),
+        duration_s=args.duration,
+        overrides=tuple(args.overrides),
+    )
+    return setup, scenarios[0]
 
 
 def _write_closed_loop_gains(record: dict, path: Path) -> None:

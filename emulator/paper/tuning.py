@@ -107,21 +107,7 @@ def run_tuning(
         bar.close()
     de_scores = evaluate_gains(np.array([de["x"]]), plant, tick_s, discretisation=disc, scenario=offline)
     de.update(iae_a_s=float(de_scores.iae[0]), effort_v_s=float(de_scores.effort[0]))
-    g = np.linspace(bounds.gamma_min, bounds.gamma_max, FLATNESS_GRID)
-    b = np.linspace(bounds.beta_min, bounds.beta_max, FLATNESS_GRID)
-    grid = np.array([(x, y) for x in g for y in b])
-    scores = evaluate_gains(grid, plant, tick_s, discretisation=disc, scenario=offline)
-    finite = np.isfinite(scores.j)
-    flat = {
-        "grid": FLATNESS_GRID,
-        "J_min": float(np.min(scores.j[finite])),
-        "J_max": float(np.max(scores.j[finite])),
-        "iae_min_a_s": float(np.min(scores.iae[finite])),
-        "iae_max_a_s": float(np.max(scores.iae[finite])),
-        "effort_min_v_s": float(np.min(scores.effort[finite])),
-        "effort_max_v_s": float(np.max(scores.effort[finite])),
-        "unstable_points": int(np.sum(~finite)),
-    }
+    flat = flatness(plant, tick_s, disc, offline, bounds)
     sade_rec["gains"] = {"gamma": sade_rec["gamma"], "beta": sade_rec["beta"]}
     de["gains"] = {"gamma": de["x"][0], "beta": de["x"][1]}
     de["J"] = de["fun"]
@@ -136,6 +122,27 @@ def run_tuning(
         "sade": sade_rec,
         "scipy_de": de,
         "flatness": flat,
+    }
+
+
+def flatness(plant, tick_s: float, disc: str, offline, bounds) -> dict[str, Any]:
+    """J, int|e| and int|u| over a FLATNESS_GRID x FLATNESS_GRID grid of the whole stability box."""
+    from controllers.tuning import evaluate_gains
+
+    g = np.linspace(bounds.gamma_min, bounds.gamma_max, FLATNESS_GRID)
+    b = np.linspace(bounds.beta_min, bounds.beta_max, FLATNESS_GRID)
+    grid = np.array([(x, y) for x in g for y in b])
+    scores = evaluate_gains(grid, plant, tick_s, discretisation=disc, scenario=offline)
+    finite = np.isfinite(scores.j)
+    return {
+        "grid": FLATNESS_GRID,
+        "J_min": float(np.min(scores.j[finite])),
+        "J_max": float(np.max(scores.j[finite])),
+        "iae_min_a_s": float(np.min(scores.iae[finite])),
+        "iae_max_a_s": float(np.max(scores.iae[finite])),
+        "effort_min_v_s": float(np.min(scores.effort[finite])),
+        "effort_max_v_s": float(np.max(scores.effort[finite])),
+        "unstable_points": int(np.sum(~finite)),
     }
 
 
