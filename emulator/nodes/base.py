@@ -282,11 +282,11 @@ class NodeLogic(ABC):
                 missing.append(name)
         return missing
 
-    def has_stand_in(self, name: str, due: int) -> bool:
-        """Lockstep: whether the frame that stands in for `name`'s frame tagged `due` (or a later one) has
-        arrived (`Pending.stand_in`)."""
-        # any stand-in not yet taken: it is filed under the receiver's last tag + 1, which after a dropped
-        # frame is one tick before the tag the schedule expects it at (the receiver cannot see the drop)
+    def has_stand_in(self, name: str) -> bool:
+        """Lockstep: whether a frame standing in for one of `name`'s (`Pending.stand_in`) has arrived and is
+        not yet taken. Any such frame counts: it is filed under the receiver's last tag + 1, which after a
+        dropped frame is one tick before the tag the schedule expects it at (the receiver cannot see the
+        drop), and stand-ins are taken at their tick, so at most one is pending when a host waits."""
         return any(p.stand_in and p.tick is not None for p in self.pending[name])
 
     def has_frame(self, name: str, tag: int) -> bool:

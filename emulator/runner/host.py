@@ -221,7 +221,7 @@ class NodeHost:
         for name in missing:
             due = index + (logic.inputs[name] or 0)
             fate = self.schedule.arrival(name, due)
-            if fate is Arrival.COMES or (fate is Arrival.STAND_IN and not logic.has_stand_in(name, due)):
+            if fate is Arrival.COMES or (fate is Arrival.STAND_IN and not logic.has_stand_in(name)):
                 waiting.append(name)
         if k is not None and k in self._late:
             waiting += [name for name, tag in self._late[k] if not logic.has_frame(name, tag)]
