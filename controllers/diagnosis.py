@@ -27,8 +27,21 @@ that is what this detector compares with the measurement.
      the current the inverter's unmodelled voltage error (``inverter_voltage_error_v``: dead time) can
      make through the observer (below it a dead-time zone looks like a floating phase),
    - and the measured phase current stays near zero:
-     ``|i_x,meas| <= zero_band_a + zero_fraction |i_meas|``.
-   A healthy drive meets these together only with a model error of about half the current vector
+     ``|i_x,meas| <= zero_band_a + zero_fraction |i_meas|`` (the phase *floats*);
+   or, the *clamped* form of the same fault, the residual lies on phase x's axis and the phase carries
+   at least that limit less than predicted, ``-r_x >= max(min_current_a + i_err, predicted_fraction
+   |i_pred|)`` for the upper switch (``+r_x`` for the lower), while its measured current does not flow
+   the other way (``i_x,meas >= -(zero_band_a + zero_fraction |i_meas|)``). An open upper switch does
+   not always float its phase: when the back-EMF and the other two legs drive positive current into
+   the phase, the lower switch's diode carries it and the leg sits on the negative rail instead of at
+   ``d_x vdc`` (the lower switch the same with the upper diode and the positive rail). The phase then
+   carries current, but less than the model, which assumes the commanded leg voltage, predicts. This is
+   what a load step against a holding drive does: the rack back-drives the rotor (in the bench's hold
+   condition the 20 N m step at 0.5 s turns it at up to -300 rad/s electrical), and the
+   floating-only test, blind while the diode conducted (6-25 A measured against 59-75 A predicted in
+   phase a, PI, S1, seed 2, 20 kHz), first confirmed the fault 55 ms later when the position loop
+   turned the rotor back across a floating interval; the clamped form confirms it in 4-5 ms.
+   A healthy drive meets either form only with a model error of about half the current vector
    pointing along one phase axis;
    parameter errors (the +-3 % spread, a 0.75 mismatch of R and L) scale the residual with the current
    itself, so a phase near zero is predicted near zero too. Blocked with a positive predicted current
@@ -334,24 +347,30 @@ class OpenSwitchDetector:
     def _blocked_update(
         self, ia_a: float, ib_a: float, ic_a: float, i_meas: complex, pred: complex, residual: complex
     ) -> None:
-        """Evidence of each switch: a phase measured near zero while the model predicts a current through
-        that phase's switch. The expensive parts (the off-axis test, the predicted phase currents, the
-        limits) are computed only for a phase measured near zero (a few samples per zero crossing): the
-        same values and decisions as computing them always, at a third of the cost per sample."""
+        """Evidence of each switch: a phase measured near zero (floating) or carrying much less than
+        predicted (clamped on the partner diode) while the model predicts a current through that phase's
+        switch. The expensive parts (the off-axis test, the predicted phase currents, the limits) are
+        computed only for a phase measured near zero (a few samples per zero crossing) or when the
+        residual is at least the smallest blocked current (rare in a healthy drive): the same values and
+        decisions as computing them always, at a fraction of the cost per sample."""
         c = self.config
         evidence = self._evidence
         zero_limit = c.zero_band_a + c.zero_fraction * abs(i_meas)
         decay = c.decay_ratio * self.sample_period_s
         predicted = None
+        residual_a = abs(residual)
+        # a clamped leg (the diode conducts) needs a residual of at least the smallest blocked current
+        clamp_possible = residual_a >= self._min_predicted_a
         for phase, measured in ((0, ia_a), (1, ib_a), (2, ic_a)):
-            if -zero_limit <= measured <= zero_limit:
+            near_zero = -zero_limit <= measured <= zero_limit
+            if near_zero or clamp_possible:
                 axis = _AXES[phase]
-                along = (residual * _AXES_CONJUGATE[phase]).real
-                off_axis_limit = c.zero_band_a + c.off_axis_fraction * abs(residual)
-                near_zero = abs(residual - along * axis) <= off_axis_limit  # on this phase's axis
+                along = (residual * _AXES_CONJUGATE[phase]).real  # the residual's phase-x current, A
+                off_axis_limit = c.zero_band_a + c.off_axis_fraction * residual_a
+                on_axis = abs(residual - along * axis) <= off_axis_limit
             else:
-                near_zero = False
-            if not near_zero:
+                on_axis = False
+            if not on_axis:
                 for switch in (2 * phase, 2 * phase + 1):
                     if evidence[switch] != 0.0:  # max(0.0, 0.0 - x) is 0.0 again: nothing to do
                         evidence[switch] = max(0.0, evidence[switch] - decay)
@@ -366,7 +385,12 @@ class OpenSwitchDetector:
                 if tested
                 else max(self._min_predicted_a, c.predicted_fraction * abs(pred))
             )
-            for switch, blocked in ((2 * phase, p >= limit), (2 * phase + 1, p <= -limit)):
+            # floating: the phase measured near zero while the model asks for current of one sign;
+            # clamped: the phase conducts through the open switch's partner diode (its leg sits on the
+            # other rail) and carries at least ``limit`` less than the model asks, along its own axis
+            upper = (near_zero and p >= limit) or (measured >= -zero_limit and -along >= limit)
+            lower = (near_zero and p <= -limit) or (measured <= zero_limit and along >= limit)
+            for switch, blocked in ((2 * phase, upper), (2 * phase + 1, lower)):
                 if blocked:
                     evidence[switch] += self.sample_period_s
                     if evidence[switch] >= c.confirm_s:
