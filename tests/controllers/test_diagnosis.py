@@ -9,6 +9,7 @@ FOC computes the duties at sample k from the sample of k, the inverter applies t
 """
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -259,7 +260,7 @@ def _busy_reference(seed, duration_s):
 
 
 @pytest.mark.parametrize("law", ["pi", "sade-stsmc"])
-@pytest.mark.parametrize("omega_e", [0.0, 40.0, 300.0, -600.0])
+@pytest.mark.parametrize("omega_e", [0.0, 40.0, 300.0, -600.0, -1000.0])
 @pytest.mark.parametrize(
     "scales",
     [(1.03, 0.97, 1.03), (0.97, 1.03, 0.97), (0.75, 0.75, 1.0)],
@@ -280,8 +281,11 @@ def test_no_false_alarm_on_load_steps_spread_and_mismatch(law, omega_e, scales):
     assert h.run(1.5, iq_ref_of=_busy_reference(int(abs(omega_e)), 1.5)) == FaultCode.NONE
 
 
-def test_no_false_alarm_at_20_khz_on_load_steps():
-    h = Harness(5e-5, omega_e=300.0, r_scale=0.75, l_scale=0.75, seed=3)
+@pytest.mark.parametrize("omega_e", [300.0, -1000.0])
+def test_no_false_alarm_at_20_khz_on_load_steps(omega_e):
+    # -1000 rad/s: the back-EMF is above what the DC link opposes, the law saturates and the residual is
+    # large, the region where the clamped form of the blocked-phase test looks
+    h = Harness(5e-5, omega_e=omega_e, r_scale=0.75, l_scale=0.75, seed=3)
     assert h.run(0.4, iq_ref_of=_busy_reference(5, 0.4)) == FaultCode.NONE
 
 
@@ -347,3 +351,55 @@ def test_dead_time_aware_detector_still_names_the_switch():
     )
     assert h.run(0.1) == FaultCode.OPEN_S4
     assert h.first_code_s <= 0.07
+
+
+@pytest.mark.parametrize("switch", [0, 5], ids=["S1", "S6"])
+def test_phase_clamped_on_the_partner_diode_is_blocked_too(switch):
+    # at -1000 rad/s the back-EMF (125 V peak) exceeds what 150 V of DC link can oppose (87 V): the
+    # faulted phase conducts through the open switch's partner diode instead of floating, with its leg
+    # on the other rail. It carries current, but much less than the commanded leg voltage makes in the
+    # model: the clamped form of the blocked-phase test names the switch within 5 ms; the floating form
+    # alone waited for the average over a revolution (9-10 ms)
+    h = Harness(
+        1e-3,
+        omega_e=-1000.0,
+        theta0=1.0,
+        open_switches=(switch,),
+        fault_s=0.05,
+        r_scale=1.03,
+        l_scale=0.97,
+        psi_scale=0.97,
+        seed=1,
+    )
+    assert h.run(0.1, iq_ref_of=lambda t: 20.0) == switch_code(switch // 2, switch % 2 == 0)
+    assert h.detector.detected_by == "model-residual"
+    assert h.first_code_s <= 0.05 + 5e-3, h.first_code_s
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", ["pi", "hinf"])
+def test_open_switch_found_while_the_load_step_back_drives_a_holding_drive(law):
+    """The bench's hold condition (e1 with the seed-2 spread and noise, 20 kHz current loop): S1 opens at
+    0.4 s while phase a carries no current (latent); the 20 N m step at 0.5 s back-drives the rotor, the
+    law asks phase a for positive current from 0.502 s, and its lower diode carries part of it. The
+    clamped form names S1 within 10 ms of that; the floating form alone waited until the position loop
+    turned the rotor back across a floating interval (0.557 s)."""
+    from emulator import scenario
+    from emulator.campaign.seeding import seed_overrides
+    from emulator.runner.offline import OfflineBench
+
+    path = Path(__file__).resolve().parents[2] / "scenarios/paper/e1_angle_step.toml"
+    over = [
+        'isolation="detected"',
+        "ecu.detector=true",
+        "ecu.current_loop_hz=20000",
+        f'controller="{law}"',
+        "duration_s=0.515",
+        "faults=[{t=0.4,kind='gate_open',motor=1,switches=['S1']}]",
+    ]
+    scen = scenario.load(path, over + seed_overrides(2, scenario.load(path, over).data))
+    bench = OfflineBench(scen, None)
+    bench.run()
+    ecu1, ecu2 = bench.nodes["ecu1"], bench.nodes["ecu2"]
+    assert ecu1.fault_code == FaultCode.OPEN_S1 and ecu2.fault_code == FaultCode.NONE
+    assert 0.502 <= ecu1.fault_tick * scen.tick_s <= 0.512, ecu1.fault_tick
