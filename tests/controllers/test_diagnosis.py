@@ -360,17 +360,8 @@ def test_phase_clamped_on_the_partner_diode_is_blocked_too(switch):
     # on the other rail. It carries current, but much less than the commanded leg voltage makes in the
     # model: the clamped form of the blocked-phase test names the switch within 5 ms; the floating form
     # alone waited for the average over a revolution (9-10 ms)
-    h = Harness(
-        1e-3,
-        omega_e=-1000.0,
-        theta0=1.0,
-        open_switches=(switch,),
-        fault_s=0.05,
-        r_scale=1.03,
-        l_scale=0.97,
-        psi_scale=0.97,
-        seed=1,
-    )
+    spread = {"r_scale": 1.03, "l_scale": 0.97, "psi_scale": 0.97}
+    h = Harness(1e-3, omega_e=-1000.0, theta0=1.0, open_switches=(switch,), fault_s=0.05, seed=1, **spread)
     assert h.run(0.1, iq_ref_of=lambda t: 20.0) == switch_code(switch // 2, switch % 2 == 0)
     assert h.detector.detected_by == "model-residual"
     assert h.first_code_s <= 0.05 + 5e-3, h.first_code_s
