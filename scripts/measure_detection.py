@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import subprocess
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -264,6 +265,21 @@ def analyse(results: list[Result], tick_s: float) -> dict:
     return {"faulty": faulty, "healthy": healthy}
 
 
+def source_commit() -> str | None:
+    """The commit the runs came from (``git describe --always --dirty`` of this checkout), None outside git."""
+    try:
+        done = subprocess.run(
+            ["git", "-C", str(REPO), "describe", "--always", "--dirty"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return done.stdout.strip() or None
+
+
 def _fmt_ms(values: list[float]) -> str:
     if not values:
         return "-"
@@ -401,6 +417,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"\r{i + 1}/{len(jobs)} runs", end="", file=sys.stderr)
     wall = time.perf_counter() - t0
     data = analyse(results, args.tick_s)
+    data["commit"] = source_commit()
     data["command"] = "python scripts/measure_detection.py " + " ".join(
         argv if argv is not None else sys.argv[1:]
     )
