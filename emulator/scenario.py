@@ -62,7 +62,7 @@ class Scenario:
     name: str
     description: str
     duration_s: float  #: run length, s
-    tick_s: float  #: the bench tick (CAN cycle and current-loop period), s
+    tick_s: float  #: the bench tick (the CAN cycle; the current loop runs at `ecu.current_loop_hz`), s
     seed: int
     controller: str
     coupling: str
@@ -210,12 +210,15 @@ def _load_step(entry: dict[str, Any]) -> LoadStep:
 MAX_IO_PER_TICK = 200
 
 
-def _resolve_current_loop(ecu: EcuConfig, tick_s: float) -> EcuConfig:
+def _resolve_current_loop(ecu: EcuConfig, tick_s: float, pwm_hz: float) -> EcuConfig:
     """`ecu.current_loop_hz` checked (a whole multiple of 1/tick_s, at most MAX_IO_PER_TICK of them) and
-    resolved (0 -> 1/tick_s)."""
+    resolved: 0 (the default) -> the PWM rate `pwm_hz`, as a real motor ECU samples its shunts and updates
+    its duties once per PWM period; where the PWM rate is not a whole multiple of the CAN rate, the nearest
+    one (at least the CAN rate, at most MAX_IO_PER_TICK io periods per tick; scenario.toml shows it)."""
     hz = ecu.current_loop_hz
     if hz == 0.0:
-        return replace(ecu, current_loop_hz=1.0 / tick_s)
+        per_tick_default = min(max(round(pwm_hz * tick_s), 1), MAX_IO_PER_TICK)
+        return replace(ecu, current_loop_hz=per_tick_default / tick_s)
     per_tick = hz * tick_s
     if hz < 0 or round(per_tick) < 1 or abs(per_tick - round(per_tick)) > 1e-6 * per_tick:
         raise UsageError(
@@ -268,7 +271,7 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
     check_number("ecu.leg_test_current_a", tables["ecu"].leg_test_current_a)
     if tables["ecu"].leg_test_current_a < 0:
         raise UsageError(f"ecu.leg_test_current_a must be >= 0, got {tables['ecu'].leg_test_current_a!r}")
-    tables["ecu"] = _resolve_current_loop(tables["ecu"], data["tick_s"])
+    tables["ecu"] = _resolve_current_loop(tables["ecu"], data["tick_s"], plant.inverter.pwm_hz)
     _check_pi_bandwidth(tables["ecu"])
     _check_stsmc_gains(tables["ecu"])
     check_enum("load_semantics", data["load_semantics"], LOAD_SEMANTICS)

@@ -78,7 +78,8 @@ class EcuConfig:
     leg_test_current_a: float = 0.0
     stsmc_discretisation: str = "explicit"  #: "explicit" (the paper's sat(s/phi) form) or "implicit"
     #: rate of the plant I/O (sense in, duties out) and of the current law, Hz; a whole multiple of the CAN
-    #: rate 1/tick_s; 0 = the CAN rate (the single-rate bench), resolved to 1/tick_s when loaded
+    #: rate 1/tick_s (1/tick_s = the single-rate bench); 0 = the default, the PWM rate `inverter.pwm_hz`
+    #: (resolved when loaded)
     current_loop_hz: float = 0.0
     #: PI only: back-calculation anti-windup against the inverter's voltage limit (false = the textbook PI
     #: without it, the paper-like baseline)

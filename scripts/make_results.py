@@ -1,9 +1,12 @@
 """Regenerate docs/results.md and its figures (docs/results/*.png) with one command:
 
-    .venv/bin/python scripts/make_results.py [--seeds 5] [--work runs/paper-results]
+    .venv/bin/python scripts/make_results.py [--seeds 5] [--work runs/paper-results] [--bench offline|lockstep]
+        [--sensitivity-hz 1000] [--from-results]
 
-It runs `sbw-hil paper` in full (every scenario x variant, lockstep bench on the virtual bus, N seeds) into
-the work directory (run directories, results.json; not committed) and writes the report to docs/.
+It runs `sbw-hil paper` in full (every scenario x variant, N seeds, at the scenarios' default current-loop
+rate) into the work directory (run directories, results.json; not committed) and writes the report to
+docs/; then the same runs again with only `ecu.current_loop_hz` set to `--sensitivity-hz` (into
+WORK-<HZ>hz; 0 = none) for the sensitivity table of the claims' verdicts.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -26,6 +30,8 @@ PAPER_FIGURES = (
     "figure9_e4.png",
     "tuning_convergence.png",
 )
+#: the heading the sensitivity table goes before (right after the claims' summary)
+SENSITIVITY_BEFORE = "\n## SADE tuning of the STSMC gains"
 #: the paper report's last section; what follows it in results.md (the diagnosis campaign, the fault-time
 #: sweep, the loop-rate study, the asymmetry and surge tables ...) comes from other scripts and is kept
 PAPER_LAST_SECTION = "\n## Runs\n"
@@ -45,6 +51,22 @@ def keep_appendix(path: Path, old_text: str) -> None:
     path.write_text(path.read_text(encoding="utf-8").rstrip("\n") + "\n\n" + appendix, encoding="utf-8")
 
 
+def insert_sensitivity(path: Path, work_dirs: list[Path]) -> None:
+    """The claims' verdicts of every work directory's results.json (the default rate first), as a table
+    right after the claims' summary of `path`."""
+    import json
+
+    from emulator.paper.sensitivity import sensitivity_lines
+
+    result_sets = [json.loads((d / "results.json").read_text(encoding="utf-8"))["results"] for d in work_dirs]
+    text = path.read_text(encoding="utf-8")
+    at = text.find(SENSITIVITY_BEFORE)
+    at = len(text) if at < 0 else at + 1
+    path.write_text(
+        text[:at] + "\n".join(sensitivity_lines(result_sets)) + "\n" + text[at:], encoding="utf-8"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     from emulator.paper.pipeline import run_paper
     from emulator.paper.runs import BenchChoice
@@ -57,6 +79,18 @@ def main(argv: list[str] | None = None) -> int:
         "--from-results",
         action="store_true",
         help="rewrite the report from WORK/results.json without running the bench again",
+    )
+    parser.add_argument(
+        "--bench",
+        choices=("offline", "lockstep"),
+        default="offline",
+        help="offline (default: `sbw-hil offline`, byte-equal to lockstep by test) or lockstep on the virtual bus",
+    )
+    parser.add_argument(
+        "--sensitivity-hz",
+        type=float,
+        default=1000.0,
+        help="also run everything at this current-loop rate for the sensitivity table (0 = no table)",
     )
     args = parser.parse_args(argv)
     docs = REPO / "docs"
@@ -75,12 +109,30 @@ def main(argv: list[str] | None = None) -> int:
         )
         path = write_outputs(Path(args.work), docs, "results/", command)
         (docs / "report.md").replace(docs / "results.md")
+        if args.sensitivity_hz:
+            insert_sensitivity(docs / "results.md", [Path(args.work), sensitivity_dir(args)])
         keep_appendix(docs / "results.md", saved_text)
         print(f"rewrote {docs / 'results.md'} from {args.work}/results.json")
         return 0
+    # offline by default: at the 20 kHz default rate lockstep on the virtual bus runs about 0.1x real time
+    # (scripts/bench_bench.py --two-rate-only), offline about 0.3x, with the same bytes (tests/bench)
+    choice = (
+        BenchChoice(mode="offline", bus=None, clock="lockstep")
+        if args.bench == "offline"
+        else BenchChoice(mode="bus", bus="virtual", clock="lockstep")
+    )
+    if args.sensitivity_hz:
+        run_paper(
+            sensitivity_dir(args),
+            replace(choice, overrides=(f"ecu.current_loop_hz={args.sensitivity_hz:g}",)),
+            n_seeds=args.seeds,
+            jobs=args.jobs,
+            progress=sys.stderr.isatty(),
+            command=command.strip(),
+        )
     path = run_paper(
         Path(args.work),
-        BenchChoice(mode="bus", bus="virtual", clock="lockstep"),
+        choice,
         n_seeds=args.seeds,
         jobs=args.jobs,
         progress=sys.stderr.isatty(),
@@ -89,9 +141,17 @@ def main(argv: list[str] | None = None) -> int:
         command=command.strip(),
     )
     (docs / "report.md").replace(docs / "results.md")
+    if args.sensitivity_hz:
+        insert_sensitivity(docs / "results.md", [Path(args.work), sensitivity_dir(args)])
     keep_appendix(docs / "results.md", saved_text)
     print(f"wrote {docs / 'results.md'} and {docs / 'results'}/*.png (from {path.parent})")
     return 0
+
+
+def sensitivity_dir(args: argparse.Namespace) -> Path:
+    """Where the sensitivity runs go: WORK-<HZ>hz beside the work directory."""
+    work = Path(args.work)
+    return work.with_name(f"{work.name}-{args.sensitivity_hz:g}hz")
 
 
 if __name__ == "__main__":

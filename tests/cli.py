@@ -11,6 +11,11 @@ import subprocess
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+#: `--set` of the single-rate bench (current loop at the 1 kHz CAN rate of every scenario here) for tests
+#: that are not about the current-loop rate: the default, the 20 kHz PWM rate, runs about 10x slower, and
+#: tests/bench (demo, two rates, lockstep faults) and the SocketCAN two-rate test cover it
+SINGLE_RATE_SETTING = "ecu.current_loop_hz=1000"
+SINGLE_RATE = ("--set", SINGLE_RATE_SETTING)
 
 
 def sbw(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess:

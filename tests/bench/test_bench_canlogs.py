@@ -13,6 +13,7 @@ import pytest
 from emulator.cli import main
 from emulator.nodes.canlog import read_log
 from emulator.protocol import Protocol, e2e_bus, e2e_modifier
+from tests.cli import SINGLE_RATE, SINGLE_RATE_SETTING
 
 REPO = Path(__file__).resolve().parents[2]
 DEMO = str(REPO / "scenarios" / "demo.toml")
@@ -25,7 +26,8 @@ def _frames(path: Path) -> list[tuple[int, bytes, bool, bool]]:
 
 @pytest.fixture(scope="module")
 def demo_with_logs(tmp_path_factory) -> Path:
-    """The demo (1 s) on python-can's virtual bus with every extra log format."""
+    """The demo (1 s) on python-can's virtual bus with every extra log format (single-rate: these tests are
+    about the log formats and the replay, and the 20 kHz default writes 20x the io frames)."""
     out = tmp_path_factory.mktemp("canlogs") / "demo"
     args = [
         "run",
@@ -44,6 +46,7 @@ def demo_with_logs(tmp_path_factory) -> Path:
         str(out / "demo.mf4"),
         "--log",
         "copy.log",
+        *SINGLE_RATE,
     ]
     assert main(args) == 0
     return out
@@ -119,7 +122,7 @@ def test_a_log_format_that_loses_can_fd_is_refused_with_one_line(tmp_path, capsy
 
 @pytest.mark.bench
 def test_replaying_the_recorded_supervisor_reproduces_the_trace_byte_for_byte(demo_with_logs, sbw_bench):
-    bench = sbw_bench(DEMO, external=["supervisor"]).start()
+    bench = sbw_bench(DEMO, set=[SINGLE_RATE_SETTING], external=["supervisor"]).start()
     status = main(
         [
             "node",
@@ -194,8 +197,10 @@ def test_replay_refuses_the_plant_and_a_log_without_the_node(tmp_path, capsys):
 DEMAND_A = 4.0
 #: the stand-ins send on wall time (python-can's cyclic thread), so the bench runs in realtime; the ECUs
 #: hold a command for 200 ticks, because a realtime plant that fell behind on a loaded machine catches up
-#: several ticks at once, faster than any wall-time sender
+#: several ticks at once, faster than any wall-time sender; single-rate, so that the realtime plant keeps
+#: up on a loaded 2-core machine (the stand-ins talk CAN at the CAN rate either way)
 STAND_IN_SET = [
+    SINGLE_RATE_SETTING,
     "duration_s=0.4",
     "faults=[]",
     "clock=realtime",

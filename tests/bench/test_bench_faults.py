@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from tests.bench.conftest import REPO, run_cli
+from tests.cli import SINGLE_RATE_SETTING
 
 
 @pytest.fixture(scope="module")
@@ -76,10 +77,11 @@ def test_frame_loss_is_counted_held_then_degraded(frame_loss):
 
 def test_flood_of_bad_frames_changes_nothing(sbw_bench):
     """10,000 frames/s of unknown IDs, wrong lengths and random payloads from the plant's handshake until
-    the plant says it stops: lockstep completes, the recorder logs every flood frame."""
+    the plant says it stops: lockstep completes, the recorder logs every flood frame (single-rate: the
+    flood is on the CAN side; the io frames' own faults are tests/bench/test_two_rates.py's)."""
     import can
 
-    bench = sbw_bench(REPO / "scenarios/demo.toml", set=["duration_s=2.0"])
+    bench = sbw_bench(REPO / "scenarios/demo.toml", set=["duration_s=2.0", SINGLE_RATE_SETTING])
     flooder = bench.open_bus()
     tick_id = bench.protocol.frame_id("PLANT_Tick")
     tick_codec = bench.protocol.codec("PLANT_Tick")
@@ -166,7 +168,9 @@ def test_a_handler_exception_is_reported_not_silent(sbw_bench):
     def buggy(scenario, proto, control):
         return BuggyEcu(build_logic("ecu2", scenario, proto, control=control))
 
-    result = sbw_bench(REPO / "scenarios/demo.toml", set=["duration_s=0.2"], logic={"ecu2": buggy}).run()
+    # single-rate: the wrapper raises in `step`, the ECU's tick on the single-rate bench
+    demo = REPO / "scenarios/demo.toml"
+    result = sbw_bench(demo, set=["duration_s=0.2", SINGLE_RATE_SETTING], logic={"ecu2": buggy}).run()
     ecu2 = result.node("ecu2")
     assert ecu2["handler_errors"] == 1
     assert "ZeroDivisionError" in ecu2["first_error"]

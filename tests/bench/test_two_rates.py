@@ -85,7 +85,7 @@ def test_two_rate_offline_is_deterministic(e3_20khz, tmp_path):
 
 
 def test_a_faster_current_loop_tracks_its_reference_more_closely(e3_20khz, tmp_path):
-    assert offline(tmp_path, E3, "controller=pi", "duration_s=0.08") == 0
+    assert offline(tmp_path, E3, "controller=pi", "duration_s=0.08", "ecu.current_loop_hz=1000") == 0
     slow, fast = read_trace(tmp_path / "trace.csv"), read_trace(e3_20khz / "trace.csv")
 
     def tracking_error(tr):
@@ -244,6 +244,35 @@ def test_a_current_loop_rate_that_is_not_a_whole_multiple_of_the_can_rate_is_ref
     assert offline(tmp_path / "r", DEMO, f"ecu.current_loop_hz={hz}") == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "current_loop_hz" in err[0]
+
+
+@pytest.mark.parametrize(
+    ("tables", "expected_hz"),
+    [
+        ({}, 20000.0),  # the PWM rate of [inverter] pwm_hz's default
+        ({"inverter": {"pwm_hz": 10000.0}}, 10000.0),
+        ({"inverter": {"pwm_hz": 16500.0}}, 16000.0),  # the nearest whole multiple of the 1 kHz CAN rate
+        ({"inverter": {"pwm_hz": 300.0}}, 1000.0),  # never below the CAN rate
+        ({"tick_s": 5e-5}, 20000.0),  # a 20 kHz CAN tick: one io period per tick
+        ({"tick_s": 0.002, "inverter": {"pwm_hz": 150000.0}}, 100000.0),  # capped at 200 io periods per tick
+        ({"ecu": {"current_loop_hz": 1000.0}}, 1000.0),  # the single-rate bench, asked for
+    ],
+)
+def test_the_current_loop_runs_at_the_pwm_rate_by_default(tables, expected_hz):
+    from emulator import scenario as scenario_mod
+
+    loaded = scenario_mod.validate({"name": "t", **tables})
+    assert loaded.ecu.current_loop_hz == expected_hz
+    assert loaded.data["ecu"]["current_loop_hz"] == expected_hz  # scenario.toml shows the resolved rate
+
+
+def test_e3_at_the_default_rate_logs_one_duty_frame_per_pwm_period(tmp_path):
+    """Issue acceptance: `sbw-hil offline e3 --set controller=pi` with no rate given: duration x 20 kHz
+    ECU1_Duty frames in can.log (here 0.02 s)."""
+    assert offline(tmp_path, E3, "controller=pi", "duration_s=0.02") == 0
+    proto = Protocol.load()
+    n_duty = sum(1 for _, i, _ in _frames(tmp_path) if i == proto.frame_id("ECU1_Duty"))
+    assert n_duty == pytest.approx(0.02 * 20000, rel=0.01)
 
 
 @pytest.mark.parametrize(

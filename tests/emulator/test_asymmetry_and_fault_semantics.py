@@ -76,7 +76,9 @@ def test_load_semantics_and_pi_keys_are_validated(capsys):
     with pytest.raises(UsageError, match="load_semantics = 'ours' is not allowed"):
         _validate(load_semantics="ours")
     with pytest.raises(UsageError, match=r"ecu.pi_bandwidth_hz = 500 must be 0 .* \(0, 110.3"):
-        _validate(ecu={"pi_bandwidth_hz": 500.0})
+        _validate(ecu={"pi_bandwidth_hz": 500.0, "current_loop_hz": 1000.0})
+    with pytest.raises(UsageError, match=r"ecu.pi_bandwidth_hz = 3000 must be 0 .* \(0, 2206.3"):
+        _validate(ecu={"pi_bandwidth_hz": 3000.0})  # at the default 20 kHz loop
     with pytest.raises(UsageError, match="ecu.pi_anti_windup must be true or false"):
         _validate(ecu={"pi_anti_windup": "no"})
     assert cli.main(["offline", E3, "--set", "load_semantics=1"]) == 2

@@ -186,12 +186,12 @@ def demo_offline(tmp_path_factory):
     """`sbw-hil offline` of scenarios/demo.toml for DEMO_TICKS: the reference whose trace.csv the demo runs
     on vcan0 must equal byte for byte (lockstep == offline on every bus). Made once for the folder: in the
     TCG VM every process start costs a minute or more."""
-    from socketcan_bench_support import DEMO_TICKS, RunDir, sbw
+    from socketcan_bench_support import DEMO_TICKS, SINGLE_RATE, RunDir, sbw
 
     out = tmp_path_factory.mktemp("demo-offline") / "offline"
     done = sbw(
         "offline", "scenarios/demo.toml", "--out", str(out), "--no-figures", "--quiet",
-        "--set", f"duration_s={DEMO_TICKS / 1000}",
+        "--set", f"duration_s={DEMO_TICKS / 1000}", *SINGLE_RATE,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     return RunDir(out)

@@ -23,6 +23,10 @@ RUN_TIMEOUT_S = 600.0
 #: the demo runs of this folder that compare with the shared offline reference (conftest `demo_offline`):
 #: past the 0.1 s load step; the late gate fault (0.4 s) is the virtual-bus tests' job
 DEMO_TICKS = 250
+#: the single-rate bench (current loop at the 1 kHz CAN rate): what these tests check is the SocketCAN
+#: transport, and in the TCG VM (pure-Python kernels) the 20 kHz default would cost 10-20x the time;
+#: test_socketcan_two_rates.py runs the two-rate bench on vcan0
+SINGLE_RATE = ("--set", "ecu.current_loop_hz=1000")
 CANFD_FDF = 0x04
 
 

@@ -13,9 +13,9 @@ from __future__ import annotations
 import os
 
 import pytest
-from socketcan_bench_support import DEMO_TICKS, RunDir, cantools_decode, frame_of, sbw
+from socketcan_bench_support import DEMO_TICKS, SINGLE_RATE, RunDir, cantools_decode, frame_of, sbw
 
-OVERRIDES = ["--set", f"duration_s={DEMO_TICKS / 1000}"]
+OVERRIDES = ["--set", f"duration_s={DEMO_TICKS / 1000}", *SINGLE_RATE]
 
 
 @pytest.fixture(scope="module")

@@ -13,14 +13,14 @@ or delays and never waits for them (emulator.runner.fault_schedule).
 from __future__ import annotations
 
 import pytest
-from socketcan_bench_support import RunDir, cantools_decode, frame_of, sbw
+from socketcan_bench_support import SINGLE_RATE, RunDir, cantools_decode, frame_of, sbw
 
 FAULTS = (
     "faults=[{t=0.05,kind='frame_drop',message='SUP_MotorCmd',duration_s=0.004},"
     "{t=0.08,kind='frame_delay',message='SUP_MotorCmd',duration_s=0.002,delay_ticks=2},"
     "{t=0.11,kind='frame_corrupt',message='SUP_MotorCmd',duration_s=0.004}]"
 )
-OVERRIDES = ["--set", "duration_s=0.15", "--set", FAULTS]
+OVERRIDES = ["--set", "duration_s=0.15", "--set", FAULTS, *SINGLE_RATE]
 DROPPED, DELAYED, CORRUPTED = 5, 3, 5  # ticks 50-54, 80-82, 110-114 (windows include both ends)
 
 

@@ -13,13 +13,13 @@ import shutil
 import subprocess
 
 import pytest
-from socketcan_bench_support import CHILD_ENV, RUN_TIMEOUT_S, RunDir, sbw
+from socketcan_bench_support import CHILD_ENV, RUN_TIMEOUT_S, SINGLE_RATE, RunDir, sbw
 from socketcan_bench_support import DEMO_TICKS as TICKS  # the length of the shared offline reference
 
 # the lockstep wait's wall-time failure detector, pinned at 10 s (the default, stated on purpose): under TCG
 # with the flood's sender and the recorder busy a node can be descheduled for seconds, and such a timeout
 # (an unscheduled absence, a held frame) is the one thing that may change a lockstep trace
-OVERRIDES = ["--set", f"duration_s={TICKS / 1000}", "--set", "bench.lockstep_timeout_s=10"]
+OVERRIDES = ["--set", f"duration_s={TICKS / 1000}", "--set", "bench.lockstep_timeout_s=10", *SINGLE_RATE]
 FLOOD = ["cangen", "-e", "-g", "0.1", "-I", "r", "-L", "r", "-D", "r", "-i"]
 # node start-up under the flood in the TCG VM (imports over 9p, two vCPUs shared with cangen and the
 # recorder) took longer than the runner's default 180 s on a loaded host

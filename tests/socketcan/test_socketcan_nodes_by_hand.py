@@ -7,7 +7,7 @@ injector, each started on its own and reporting `ready`, then the plant, which w
 
 from __future__ import annotations
 
-from socketcan_bench_support import REPO, RunDir, start_node
+from socketcan_bench_support import REPO, SINGLE_RATE, RunDir, start_node
 
 TICKS = 100
 SCENARIO = REPO / "scenarios" / "demo.toml"
@@ -21,7 +21,7 @@ def _ready(proc) -> None:
 
 def _run_by_hand(vcan: str, out, nodes: list[str]) -> RunDir:
     (out / "nodes").mkdir(parents=True, exist_ok=True)
-    common = ("--set", f"duration_s={TICKS / 1000}")
+    common = ("--set", f"duration_s={TICKS / 1000}", *SINGLE_RATE)
     procs = {}
     try:
         procs["recorder"] = start_node("recorder", SCENARIO, f"socketcan:{vcan}", out, *common)

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import pytest
 from socketcan_bench_support import DEMO_TICKS as TICKS  # the length of the shared offline reference
-from socketcan_bench_support import RunDir, frame_of, sbw
+from socketcan_bench_support import SINGLE_RATE, RunDir, frame_of, sbw
 
 # the TCG VM on a loaded host can stall a process for seconds; a lockstep wait that ran into its wall-clock
 # timeout (an unscheduled absence) would make the trace depart from offline's: this test is about the
 # buses, so the timeout is pinned at 10 s (the default, stated here on purpose)
-SLOW_VM = ["--set", "bench.lockstep_timeout_s=10"]
+SLOW_VM = ["--set", "bench.lockstep_timeout_s=10", *SINGLE_RATE]
 OVERRIDES = ["--set", f"duration_s={TICKS / 1000}", *SLOW_VM]
 FAULTS = "faults=[{t=0.05,kind='frame_drop',message='SUP_MotorCmd',duration_s=0.004}]"
 

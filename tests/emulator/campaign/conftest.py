@@ -1,4 +1,6 @@
-"""Small campaign files for the campaign tests (short runs of the paper's early-fault scenario)."""
+"""Small campaign files for the campaign tests (short runs of the paper's early-fault scenario, on the
+single-rate bench: the campaign machinery does not depend on the current-loop rate, and the 20 kHz default
+runs about 10x slower)."""
 
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ def write_campaign(
 ) -> Path:
     path.write_text(
         f'base = "scenarios/paper/e3_fault_early.toml"\nseeds = {seeds}\n{extra}\n'
-        f"[set]\nduration_s = {duration_s}\n\n[grid]\n{grid}\n",
+        f'[set]\nduration_s = {duration_s}\n"ecu.current_loop_hz" = 1000\n\n[grid]\n{grid}\n',
         encoding="utf-8",
     )
     return path

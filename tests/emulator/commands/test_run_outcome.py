@@ -11,6 +11,7 @@ import pytest
 
 from emulator import cli
 from emulator.metrics import read_trace
+from tests.cli import SINGLE_RATE
 
 REPO = Path(__file__).resolve().parents[3]
 DEMO = str(REPO / "scenarios/demo.toml")
@@ -47,7 +48,8 @@ def test_divergence_offline_is_an_incomplete_run_naming_tick_and_quantity(tmp_pa
     out = tmp_path / "r"
     assert cli.main(["offline", DEMO, "--out", str(out), *SHORT, *_load(1e300)]) == 1
     line = _one_line(capsys.readouterr().err)
-    assert "plant diverged at tick 10" in line and "not finite" in line
+    # at the 20 kHz default: the first io period of tick 10 (200) already leaves the bounds
+    assert "plant diverged at tick 10 (io period 200)" in line and ("not finite" in line or "beyond" in line)
     metrics, report, nodes = _outcome(out)
     assert metrics["complete"] is False and "tick 10" in metrics["reason"] and "\n" not in metrics["reason"]
     assert report.splitlines()[0].startswith("INCOMPLETE: plant diverged at tick 10")
@@ -67,9 +69,13 @@ def test_divergence_on_the_bus_ends_the_run_with_the_same_reason(tmp_path, capsy
 
 def test_an_overload_trips_the_gate_drivers_and_the_supervisor_stops_safely(tmp_path, capsys):
     """60 N m per motor, twice the motors' 30 N m peak: the currents pass 80 A, both gate drivers trip,
-    both ECUs report overcurrent, the supervisor goes to safe stop; the run itself completes."""
+    both ECUs report overcurrent, the supervisor goes to safe stop; the run itself completes. Single-rate:
+    a current loop at the 1 kHz CAN rate overshoots past the 80 A trip; the 20 kHz default holds the
+    phase currents below it (79.4 A peak in 0.05 s), so the same overload trips nothing there and the load
+    back-drives the rack instead."""
     out = tmp_path / "r"
-    assert cli.main(["run", DEMO, "--bus", "virtual", "--out", str(out), *SHORT, *_load(60)]) == 0
+    args = ["run", DEMO, "--bus", "virtual", "--out", str(out), *SHORT, *_load(60), *SINGLE_RATE]
+    assert cli.main(args) == 0
     metrics, report, nodes = _outcome(out)
     by = {n["name"]: n for n in nodes}
     trips = by["plant"]["overcurrent_trips"]
@@ -88,9 +94,11 @@ def test_an_absurd_load_ends_protected_and_incomplete_not_346_km_away(tmp_path, 
     out = tmp_path / "r"
     assert cli.main(["offline", DEMO, "--out", str(out), *SHORT, *_load(1e9)]) == 1
     line = _one_line(capsys.readouterr().err)
-    assert "plant diverged at tick 10: m1_omega_m" in line and "beyond +-1000" in line
+    assert "plant diverged at tick 10 (io period 200): m1_omega_m" in line and "beyond +-1000" in line
     metrics, report, nodes = _outcome(out)
-    assert "tripped on overcurrent at tick 10" in report
+    # at the 20 kHz default the first io period under the load already leaves the speed bound, before any
+    # phase current reaches the 80 A trip (at a 1 kHz loop the same step also tripped the drivers)
+    assert report.startswith("INCOMPLETE: plant diverged at tick 10") and metrics["complete"] is False
     trace = read_trace(out / "trace.csv")
     assert np.abs(trace["rack_x"]).max() < 0.25
 

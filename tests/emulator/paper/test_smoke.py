@@ -16,6 +16,7 @@ try:
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
+from tests.cli import SINGLE_RATE
 from tests.emulator.paper.independent_metrics import read_columns, recompute
 
 REPO = Path(__file__).resolve().parents[3]
@@ -26,7 +27,8 @@ pytestmark = pytest.mark.slow
 def smoke(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper-smoke")
     proc = subprocess.run(
-        [sys.executable, "-m", "emulator", "paper", "--smoke", "--out", str(out), "--quiet"],
+        # single-rate: the report's form does not depend on the loop rate (test_parts checks the rate line)
+        [sys.executable, "-m", "emulator", "paper", "--smoke", "--out", str(out), "--quiet", *SINGLE_RATE],
         cwd=REPO,
         capture_output=True,
         text=True,
@@ -138,3 +140,19 @@ def test_runs_went_through_the_bench_with_the_seed_noise(smoke):
     assert s1 and all(r["detection"]["switches"] == ["S1"] for r in s1)
     main = [r for r in results if r["case"]["group"] == "main" and r["detection"]]
     assert main and all(r["detection"]["switches"] == ["S3"] for r in main)
+
+
+def test_the_sensitivity_table_puts_each_claims_verdict_per_rate_side_by_side(smoke):
+    from emulator.paper.claims import build_claims
+    from emulator.paper.sensitivity import sensitivity_lines
+
+    results = json.loads((smoke / "results.json").read_text())["results"]
+    faster = [{**r, "current_loop_hz": 20000.0} for r in results]
+    lines = sensitivity_lines([faster, results])
+    assert lines[0].startswith("## Sensitivity") and "| claim | 20 kHz | 1 kHz |" in lines
+    claims = build_claims(results)
+    rows = [ln for ln in lines if ln.startswith("| ") and not ln.startswith("| claim")]
+    assert [row.split(" | ")[0].strip("| ") for row in rows] == [c.key for c in claims]
+    for row, claim in zip(rows, claims):
+        cells = [cell.strip() for cell in row.strip("|").split("|")[1:]]
+        assert cells[0] == cells[1] and cells[0].startswith(claim.verdict)

@@ -8,7 +8,7 @@ import math
 from pathlib import Path
 
 from controllers.current_loops.sade_gains import GAINS_FILE, load_sade_gains
-from tests.cli import sbw
+from tests.cli import SINGLE_RATE, sbw
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -76,6 +76,7 @@ def test_closed_loop_tune_writes_the_contract_record(tmp_path, capsys):
             "--out",
             str(tmp_path / "gains.json"),
             "--quiet",
+            *SINGLE_RATE,  # the record's form does not depend on the rate; 1 kHz is 10x faster
         ]
     )
     assert status == 0, capsys.readouterr().err

@@ -14,11 +14,12 @@ from pathlib import Path
 
 import pytest
 
-from tests.cli import netns_available
+from tests.cli import SINGLE_RATE, netns_available
 
 REPO = Path(__file__).resolve().parents[3]
 DEMO = str(REPO / "scenarios/demo.toml")
-LONG = ["--set", "duration_s=60", "--no-figures"]
+#: single-rate: the signal path does not depend on the loop rate, and a run slower than 10 s prints progress
+LONG = ["--set", "duration_s=60", "--no-figures", *SINGLE_RATE]
 
 
 def _start(args: list[str], prefix: list[str] | None = None) -> subprocess.Popen:
