@@ -20,7 +20,7 @@ from emulator.runner.fault_schedule import Arrival, FaultSchedule
 from emulator.scenario import load as load_scenario
 from tests.bench.conftest import REPO
 from tests.bench.test_two_rates import E3, _per_id
-from tests.cli import netns_available
+from tests.cli import SINGLE_RATE_SETTING, netns_available
 
 KILL_SCENARIO = str(REPO / "scenarios" / "faults" / "ecu_kill.toml")
 LOSS_SCENARIO = str(REPO / "scenarios" / "faults" / "frame_loss.toml")
@@ -104,7 +104,7 @@ def _assert_lockstep_equals_offline(tmp_path, scenario: str, bus: str, *sets: st
 def test_single_rate_lockstep_with_modelled_faults_equals_offline(tmp_path, case, bus):
     scenario, faults = SINGLE_RATE[case]
     nodes = _assert_lockstep_equals_offline(
-        tmp_path, scenario, f"{bus}:lockdet-{case}", "duration_s=0.22", faults
+        tmp_path, scenario, f"{bus}:lockdet-{case}", "duration_s=0.22", faults, SINGLE_RATE_SETTING
     )
     if case == "ecu_kill":
         assert nodes["ecu2"]["killed_on_purpose"] is True
@@ -175,8 +175,8 @@ def test_lockstep_on_processes_with_modelled_faults_equals_offline(tmp_path, cas
     SIGKILLs itself before its kill tick, the frozen one skips its ticks, the frame faults go through the
     injector process's gateway; the run equals offline's."""
     scenario, faults = SINGLE_RATE[case]
-    sets = ["--set", "duration_s=0.22", "--set", faults]
-    _run("offline", tmp_path / "off", scenario, "duration_s=0.22", faults)
+    sets = ["--set", "duration_s=0.22", "--set", faults, "--set", SINGLE_RATE_SETTING]
+    _run("offline", tmp_path / "off", scenario, "duration_s=0.22", faults, SINGLE_RATE_SETTING)
     lock = tmp_path / "lock"
     proc = subprocess.run(
         [str(REPO / "scripts/netns-run"), "--", sys.executable, "-m", "emulator", "run", scenario]
@@ -212,6 +212,7 @@ def test_realtime_keeps_the_real_kill_when_the_injector_sees_its_tick(tmp_path):
         KILL_SCENARIO,
         "duration_s=0.3",
         'faults=[{t=0.15,kind="node_kill",node="ecu2"}]',
+        SINGLE_RATE_SETTING,  # kill semantics, not the realtime io link (tests/bench/test_two_rates.py)
         bus="virtual:lockdet-realtime-kill",
         clock="realtime",
     )
