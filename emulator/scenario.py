@@ -273,7 +273,7 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
         raise UsageError(f"ecu.leg_test_current_a must be >= 0, got {tables['ecu'].leg_test_current_a!r}")
     tables["ecu"] = _resolve_current_loop(tables["ecu"], data["tick_s"], plant.inverter.pwm_hz)
     _check_pi_bandwidth(tables["ecu"])
-    _check_stsmc_gains(tables["ecu"])
+    _check_stsmc_gains(tables["ecu"], data["controller"])
     check_enum("load_semantics", data["load_semantics"], LOAD_SEMANTICS)
     data.update({name: asdict(table) for name, table in tables.items()})
     data["load"] = _validate_load(raw.get("load"))
@@ -313,12 +313,18 @@ def _check_pi_bandwidth(ecu: EcuConfig) -> None:
         )
 
 
-def _check_stsmc_gains(ecu: EcuConfig) -> None:
-    """`ecu.stsmc_gamma` / `ecu.stsmc_beta`: 0 (the kind's own gains) or positive and finite."""
+def _check_stsmc_gains(ecu: EcuConfig, controller: str) -> None:
+    """`ecu.stsmc_gamma` / `ecu.stsmc_beta`: 0 (the kind's own gains) or positive and finite, and only for
+    a super-twisting law (a gain the PI or H-inf law would silently ignore is refused)."""
     for name in ("stsmc_gamma", "stsmc_beta"):
         value = getattr(ecu, name)
         if not (value == 0.0 or (math.isfinite(value) and value > 0.0)):
             raise UsageError(f"ecu.{name} = {value!r} must be 0 (the law's own gain) or a positive number")
+        if value and controller not in ("stsmc", "sade-stsmc"):
+            raise UsageError(
+                f"ecu.{name} = {value!r} sets a super-twisting gain, but controller = {controller!r} has none "
+                "(stsmc and sade-stsmc do)"
+            )
 
 
 def _check_duration(duration_s: float, limit_s: float) -> None:

@@ -145,6 +145,11 @@ def test_stsmc_gain_keys_reach_the_law(tmp_path, capsys):
         main(["offline", "scenarios/demo.toml", "--set", "ecu.stsmc_beta=-1", "--out", str(tmp_path / "x")])
         == 2
     )
+    capsys.readouterr()
+    pi_with_gains = ["--set", "controller=pi", "--set", "ecu.stsmc_gamma=9000", "--out", str(tmp_path / "y")]
+    assert main(["offline", "scenarios/demo.toml", *pi_with_gains]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "controller = 'pi' has none" in err[0]
 
 
 def test_tune_bad_scenario_exits_2(tmp_path):
