@@ -331,20 +331,18 @@ def summary(data: dict) -> str:
     return "\n".join(lines)
 
 
-def paper_tables(work: Path, n_seeds: int, jobs: int) -> str:
+def paper_tables(work: Path, n_seeds: int, jobs: int, overrides: list[str]) -> str:
     """Tables 4 and 5 (e3, e4) with isolation = detected beside the paper's oracle isolation, through the
-    paper pipeline's own runs and tables (offline bench, the same seeds), as markdown."""
+    paper pipeline's own runs and tables (offline bench, the same seeds, ``overrides`` on every run), as
+    markdown."""
     from emulator.paper import report, tables
     from emulator.paper.experiments import EXPERIMENTS, cases
-    from emulator.paper.runs import BenchChoice, RunSpec, run_all
+    from emulator.paper.runs import BenchChoice, run_all
 
     chosen = [c for c in cases(("main", "detected")) if EXPERIMENTS[c.experiment].kind == "fault"]
-    specs = [
-        RunSpec(c, s, str(work / "runs" / c.case_id / f"seed{s}"))
-        for c in chosen
-        for s in range(1, n_seeds + 1)
-    ]
-    results = run_all(specs, BenchChoice(mode="offline"), jobs=jobs)
+    choice = BenchChoice(mode="offline", overrides=tuple(overrides))
+    work.mkdir(parents=True, exist_ok=True)
+    results = run_all(work, chosen, list(range(1, n_seeds + 1)), choice, workers=jobs)
     (work / "results.json").write_text(json.dumps({"results": results}, indent=1) + "\n", encoding="utf-8")
     lines = []
     for key in ("e3", "e4"):
@@ -404,7 +402,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.paper_tables:
         t0 = time.perf_counter()
-        text = paper_tables(args.paper_tables, args.seeds, args.jobs)
+        text = paper_tables(args.paper_tables, args.seeds, args.jobs, args.set)
         print(f"{text}\n({time.perf_counter() - t0:.0f} s wall, {args.jobs} processes)")
         return 0
     jobs = make_jobs(args)
