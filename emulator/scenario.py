@@ -217,7 +217,7 @@ def _resolve_current_loop(ecu: EcuConfig, tick_s: float, pwm_hz: float) -> EcuCo
     one (at least the CAN rate, at most MAX_IO_PER_TICK io periods per tick; scenario.toml shows it)."""
     hz = ecu.current_loop_hz
     if hz == 0.0:
-        per_tick_default = min(max(round(pwm_hz * tick_s), 1), MAX_IO_PER_TICK)
+        per_tick_default = min(max(math.floor(pwm_hz * tick_s + 0.5), 1), MAX_IO_PER_TICK)  # halves up
         return replace(ecu, current_loop_hz=per_tick_default / tick_s)
     per_tick = hz * tick_s
     if hz < 0 or round(per_tick) < 1 or abs(per_tick - round(per_tick)) > 1e-6 * per_tick:

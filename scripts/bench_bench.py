@@ -6,8 +6,9 @@
 
 1. offline: simulated seconds per wall second of `sbw-hil offline` as a whole process (start-up included),
    and in steady state: (10 s - 0.01 s) of simulated time over (wall of the 10 s run - wall of the 0.01 s
-   run), with the wall of the 0.01 s run (the start-up); targets >= 20x and <= 0.8 s;
-   `--current-loop-hz 20000` runs the two-rate bench (`ecu.current_loop_hz`; target >= 1x, goal 5x),
+   run), with the wall of the 0.01 s run (the start-up); targets >= 20x and <= 0.8 s on the single-rate
+   bench (`--current-loop-hz 1000`, the default here; parts 1-3 use it); `--current-loop-hz 20000` runs
+   the two-rate bench (the scenarios' own default) (`ecu.current_loop_hz`; target >= 1x, goal 5x),
    `--long-s 2` a 2 s long run instead of 10 s, `--offline-only` stops after the offline figures;
    then the start-up of each node process (`sbw-hil node NAME --announce-ready`: process start to
    `ready`, imports, DBC, logic and the open bus included; target <= 0.8 s);
@@ -118,7 +119,11 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--profile", action="store_true")
     parser.add_argument(
-        "--current-loop-hz", type=float, help="offline runs on the two-rate bench at this rate"
+        "--current-loop-hz",
+        type=float,
+        default=1000.0,
+        help="current loop of the offline and single-rate lockstep parts (default 1000: the single-rate "
+        "bench, what the >= 20x and ticks/s targets are for; 20000 = the default two-rate bench, target >= 1x)",
     )
     parser.add_argument("--long-s", type=float, default=10.0, help="simulated s of the long offline run")
     parser.add_argument("--offline-only", action="store_true", help="only the offline figures")
@@ -135,8 +140,9 @@ def main() -> int:
         print(json.dumps({"two_rate_local_sim_s_per_wall_s": two_rate_speed(args)}))
         return 0
 
-    overrides = () if args.current_loop_hz is None else (f"ecu.current_loop_hz={args.current_loop_hz:g}",)
-    label = "" if not overrides else f" [{overrides[0]}]"
+    overrides = (f"ecu.current_loop_hz={args.current_loop_hz:g}",)
+    single_rate = args.current_loop_hz == 1000.0
+    label = f" [{overrides[0]}]"
     speed, wall = offline_speed(args.scenario, args.repeats, overrides)
     print(
         f"offline{label} (whole process): {speed:.2f} simulated s per wall s ({wall:.2f} s wall, "
@@ -150,7 +156,7 @@ def main() -> int:
     steady = (long_s - 0.01) / (long - short)
     print(
         f"offline{label} steady state: {steady:.2f} simulated s per wall s (({long_s:g} - 0.01) s / "
-        f"({long:.2f} - {short:.2f}) s wall; target >= {1 if overrides else 20}); 0.01 s scenario "
+        f"({long:.2f} - {short:.2f}) s wall; target >= {20 if single_rate else 1}); 0.01 s scenario "
         f"{short:.2f} s wall (target <= 0.8 s); medians of {args.repeats}"
     )
     if args.offline_only:
@@ -166,7 +172,10 @@ def main() -> int:
 
     results = {}
     for interface in ("virtual", "local"):
-        runs = [lockstep_run(args.scenario, f"bench-bench-{i}", interface) for i in range(args.repeats)]
+        runs = [
+            lockstep_run(args.scenario, f"bench-bench-{i}", interface, list(overrides))
+            for i in range(args.repeats)
+        ]
         scen = runs[0][0]
         n = scen.n_ticks
         loop = statistics.median(r[1]["plant"]["loop_wall_s"] for r in runs)
@@ -186,7 +195,7 @@ def main() -> int:
 
         prof = cProfile.Profile()
         prof.enable()
-        lockstep_run(args.scenario, "bench-bench-profile")
+        lockstep_run(args.scenario, "bench-bench-profile", overrides=list(overrides))
         prof.disable()
         pstats.Stats(prof).sort_stats("tottime").print_stats(25)
     print(

@@ -24,6 +24,15 @@ def git_commit() -> str:
     return head + (" (+uncommitted changes)" if dirty.strip() else "")
 
 
+def resolved_current_loop_hz(scenario: Path, asked_hz: float) -> float:
+    """The current-loop rate the runs of ``scenario`` use: ``asked_hz``, or (0) the scenario's own, resolved
+    as the bench resolves it (the PWM rate by default): the rate a section is labelled with."""
+    from emulator import scenario as scenario_mod
+
+    overrides = [f"ecu.current_loop_hz={asked_hz:g}"] if asked_hz else []
+    return scenario_mod.load(scenario, overrides).ecu.current_loop_hz
+
+
 def run_campaign(
     campaign: dict[str, Any], out_dir: Path, workers: int, *, allow_failed: bool = False
 ) -> list[dict[str, str]]:

@@ -37,6 +37,7 @@ from campaign_tables import (
     mean_sd,
     number,
     publish,
+    resolved_current_loop_hz,
     run_campaign,
 )
 
@@ -139,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         "fitted_eps_pct": best["eps_pct"],
         "grid_pct": grid,
         "objective_scan": [{"eps_pct": s["eps_pct"], "objective": s["objective"]} for s in scan],
-        "current_loop_hz": args.current_loop_hz or 1000.0,
+        "current_loop_hz": resolved_current_loop_hz(SCENARIO, args.current_loop_hz),
         "seeds": seeds,
         "table": table,
         "wall_s": time.monotonic() - started,

@@ -94,6 +94,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     docs = REPO / "docs"
+    needed = [Path(args.work)] + ([sensitivity_dir(args)] if args.sensitivity_hz else [])
+    missing = [str(d / "results.json") for d in needed if not (d / "results.json").exists()]
+    if args.from_results and missing:  # before anything in docs/ is touched
+        print(
+            f"make_results: error: {missing[0]} does not exist (run without --from-results)", file=sys.stderr
+        )
+        return 2
     saved_text = (docs / "results.md").read_text(encoding="utf-8") if (docs / "results.md").exists() else ""
     for name in PAPER_FIGURES:
         (docs / "results" / name).unlink(missing_ok=True)

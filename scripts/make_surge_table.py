@@ -30,7 +30,17 @@ import sys
 import time
 from pathlib import Path
 
-from campaign_tables import REPO, command_line, fmt, git_commit, markers, number, publish, run_campaign
+from campaign_tables import (
+    REPO,
+    command_line,
+    fmt,
+    git_commit,
+    markers,
+    number,
+    publish,
+    resolved_current_loop_hz,
+    run_campaign,
+)
 
 SECTION = "fault-semantics-surge"  #: docs/results.md holds one section per current-loop rate
 EXPERIMENTS = {"e3": "e3_fault_early.toml", "e4": "e4_fault_late.toml"}
@@ -137,7 +147,10 @@ def main(argv: list[str] | None = None) -> int:
     rows = run_campaign(
         campaign(seeds, args.current_loop_hz, args.duration_s, laws), out_dir, args.workers, allow_failed=True
     )
-    result = {"current_loop_hz": args.current_loop_hz or 1000.0, "seeds": seeds, "duration_s": args.duration_s,
+    hz = resolved_current_loop_hz(
+        REPO / "scenarios" / "paper" / next(iter(EXPERIMENTS.values())), args.current_loop_hz
+    )
+    result = {"current_loop_hz": hz, "seeds": seeds, "duration_s": args.duration_s,
               "cells": collect(rows, out_dir, laws), "wall_s": time.monotonic() - started, "commit": commit}  # fmt: skip
     text = section(result, command_line(__file__, argv))
     publish(result, args.out / "surge.json", text, None if args.no_doc else SECTION)

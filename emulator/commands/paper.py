@@ -39,7 +39,8 @@ def add_arguments(parser) -> None:
         help="run on an existing Dask scheduler (tcp://HOST:PORT) instead of a local cluster",
     )
     add_overrides_argument(
-        parser, "scenario override for every run, before each case's own (e.g. ecu.current_loop_hz=20000)"
+        parser,
+        "scenario override for every run, before each case's own (e.g. ecu.current_loop_hz=1000, the single-rate bench)",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 

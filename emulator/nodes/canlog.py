@@ -41,14 +41,19 @@ FLUSH_PERIOD_S = 0.1
 DEFERRED_FORMATS = (".mf4",)
 #: wall time per frame to allow for writing a deferred log at the end (s): 176 us measured, with margin
 DEFERRED_S_PER_FRAME = 400e-6
-#: frames per bench tick on the bus (the 1 kHz schedule: 10 messages per tick, heartbeats aside)
+#: frames per bench tick on the bus of the CAN cycle (10 messages per tick, heartbeats aside)
 FRAMES_PER_TICK = 10
+#: io frames per io period on the two-rate bench (each motor's sense frame and its ECU's duty frame)
+IO_FRAMES_PER_IO_PERIOD = 4
 
 
-def closing_time_s(paths, n_ticks: int) -> float:
-    """How long closing these logs may take after a run of `n_ticks` (the deferred ones are written then)."""
+def closing_time_s(paths, n_ticks: int, io_per_tick: int = 1) -> float:
+    """How long closing these logs may take after a run of `n_ticks` with `io_per_tick` io periods per tick
+    (the deferred ones are written then): the CAN cycle's frames plus, on the two-rate bench, the io frames
+    of the io periods after each tick's first (that one's sense and duty frames are among the 10)."""
     deferred = sum(1 for p in paths if Path(p).suffix.lower() in DEFERRED_FORMATS)
-    return deferred * n_ticks * FRAMES_PER_TICK * DEFERRED_S_PER_FRAME
+    per_tick = FRAMES_PER_TICK + IO_FRAMES_PER_IO_PERIOD * (io_per_tick - 1)
+    return deferred * n_ticks * per_tick * DEFERRED_S_PER_FRAME
 
 
 def skip_mf4_support(logs) -> None:

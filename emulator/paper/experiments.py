@@ -9,7 +9,7 @@ Groups of cases:
 - ``detected``: e3/e4 with ``isolation = detected`` (the ECU's own open-switch detector);
 - ``switch``: e3/e4 with S1 faulted instead of the scenario's S3 (the latent-fault check), SADE-STSMC;
 - ``implicit``: e3/e4 STSMC and SADE-STSMC with the implicit (Brogliato et al.) discretisation, since
-  the paper's explicit form chatters at our 1 kHz loop rate.
+  the paper's explicit form chatters at a 1 kHz loop rate (the sensitivity column).
 """
 
 from __future__ import annotations

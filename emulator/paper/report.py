@@ -141,8 +141,8 @@ def _production_lines(
         "10 % of the run; 'not settled within the run' = outside that band at the end.",
         "- bench facts behind the numbers: Kt = 0.75 N m/A (psi_f 0.125 Wb, 4 pole pairs), vdc 150 V, "
         f"{_rate_text(results)}, every current loop designed for the same bandwidth target fs/20 at its "
-        "sample rate fs (`controllers/design_targets.py`); the STSMC laws of e3/e4 in the paper's explicit form "
-        "unless marked implicit; e1/e2 use the implicit form (see the scenario files).",
+        "sample rate fs (`controllers/design_targets.py`); the STSMC laws in the paper's explicit form unless "
+        "marked implicit.",
         "- load transfer: in our bench the external load stays on each motor shaft (it is carried through the "
         "gears and the rack); the supervisor transfers the *current demand* along eq. 10, so the healthy motor "
         "ends up carrying both 10 N m. The paper sets the faulty motor's load to 0 and the healthy one's to 20 N m.",

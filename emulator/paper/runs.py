@@ -35,7 +35,7 @@ from emulator.paper.experiments import EXPERIMENTS, Case
 class BenchChoice:
     """How the runs are executed: ``mode`` "bus" or "offline"; ``bus`` a --bus SPEC (None = default);
     ``clock`` "lockstep" or "realtime"; ``overrides``: `--set KEY=VALUE` items applied to every run
-    before its case's own settings (e.g. ``ecu.current_loop_hz=20000``)."""
+    before its case's own settings (e.g. ``ecu.current_loop_hz=1000``, the single-rate bench)."""
 
     mode: str = "bus"
     bus: str | None = "virtual"

@@ -25,20 +25,27 @@ def _cell(claim: Claim) -> str:
 def sensitivity_lines(result_sets: list[list[dict]]) -> list[str]:
     """A markdown section: one row per claim, one column per result set (its rate), the verdict and
     `won/compared` (comparisons better beyond the seed spread / comparisons); the first set is the
-    default rate."""
+    default rate. Each set must hold one rate, and no two sets the same one."""
     labels = [rate_label(results) for results in result_sets]
+    if any(" + " in label for label in labels) or len(set(labels)) != len(labels):
+        raise ValueError(f"each result set needs a current-loop rate of its own, got {labels}")
     claims_by_set = [build_claims(results) for results in result_sets]
     keys = [c.key for c in claims_by_set[0]]
+    single = [label for label, results in zip(labels, result_sets) if _single_rate(results)]
     lines = [
-        "## Sensitivity: the claims at the default current-loop rate and at 1 kHz",
+        f"## Sensitivity: the claims at {' and at '.join(labels)} current loop",
         "",
         f"Every case and seed run again with only `ecu.current_loop_hz` changed ({', '.join(labels)}); "
-        "the verdicts as in the claims above, with (comparisons better beyond the seed spread / comparisons). "
-        "A verdict that changes with the rate is a property of the loop rate, not of the law.",
-        "",
-        "| claim | " + " | ".join(labels) + " |",
-        "|---|" + "---|" * len(labels),
+        "the verdicts as in the claims above, with (comparisons better beyond the seed spread / comparisons).",
     ]
+    if single:
+        lines.append(
+            f"At {', '.join(single)} the bench is the single-rate one (current loop at the CAN rate), whose "
+            "supervisor also measures the motor angle from the rack position rather than the motor encoder: "
+            "a verdict that changes between the columns changes with both, not with the sample rate alone "
+            "(the sample rate alone: docs/results.md, 'Current-loop rate')."
+        )
+    lines += ["", "| claim | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
     for key in keys:
         cells = []
         for claims in claims_by_set:
@@ -46,3 +53,10 @@ def sensitivity_lines(result_sets: list[list[dict]]) -> list[str]:
             cells.append(_cell(claim) if claim is not None else "not run")
         lines.append(f"| {key} | " + " | ".join(cells) + " |")
     return lines + [""]
+
+
+def _single_rate(results: list[dict]) -> bool:
+    return all(
+        r.get("current_loop_hz") and r.get("tick_s") and r["current_loop_hz"] * r["tick_s"] < 1.5
+        for r in results
+    )

@@ -2,7 +2,8 @@
 budget for comparison, the flatness of J over the stability box, and the tuned gains written where the
 ``sade-stsmc`` kind reads them.
 
-The scenario gives the sample time (``tick_s``), the STSMC discretisation (``[ecu] stsmc_discretisation``)
+The scenario gives the sample time (the current loop's period ``1 / [ecu] current_loop_hz``; the record's
+``tick_s``), the STSMC discretisation (``[ecu] stsmc_discretisation``)
 and the DC link (``[inverter] vdc``: the offline model's voltage limit is vdc / sqrt(3), the SVPWM linear
 range); the plant is the ECU's nominal motor (the physics defaults), as in the bench.
 """
@@ -80,7 +81,7 @@ def run_tuning(
     from controllers.current_loops.stsmc import st_gain_bounds
     from controllers.tuning import OfflineScenario, evaluate_gains, objective, tune
 
-    tick_s = float(data["tick_s"])
+    tick_s = 1.0 / float(data["ecu"]["current_loop_hz"])  # the law's sample period (CAN tick if single-rate)
     disc = data["ecu"]["stsmc_discretisation"]
     plant = nominal_q_axis()
     offline = replace(OfflineScenario(), v_limit_v=float(data["inverter"]["vdc"]) / math.sqrt(3.0))

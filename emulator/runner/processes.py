@@ -168,7 +168,7 @@ def run_processes(
         _wait_plant(procs["plant"], ticks_done, scenario, progress, interrupt)
         for name in PARALLEL_NODES:
             _stop_after_the_plant(procs[name])
-        _stop_after_the_plant(procs["recorder"], closing_time_s(logs, scenario.n_ticks))
+        _stop_after_the_plant(procs["recorder"], closing_time_s(logs, scenario.n_ticks, scenario.io_per_tick))
     except Interrupted:
         _terminate_all(procs)
     finally:

@@ -251,7 +251,8 @@ def test_a_current_loop_rate_that_is_not_a_whole_multiple_of_the_can_rate_is_ref
     [
         ({}, 20000.0),  # the PWM rate of [inverter] pwm_hz's default
         ({"inverter": {"pwm_hz": 10000.0}}, 10000.0),
-        ({"inverter": {"pwm_hz": 16500.0}}, 16000.0),  # the nearest whole multiple of the 1 kHz CAN rate
+        ({"inverter": {"pwm_hz": 16500.0}}, 17000.0),  # the nearest whole multiple of the 1 kHz CAN rate
+        ({"inverter": {"pwm_hz": 17400.0}}, 17000.0),
         ({"inverter": {"pwm_hz": 300.0}}, 1000.0),  # never below the CAN rate
         ({"tick_s": 5e-5}, 20000.0),  # a 20 kHz CAN tick: one io period per tick
         ({"tick_s": 0.002, "inverter": {"pwm_hz": 150000.0}}, 100000.0),  # capped at 200 io periods per tick

@@ -43,7 +43,7 @@ def test_tune_writes_gains_the_loop_reads(tmp_path):
     assert all(x >= y for x, y in zip(record["sade"]["history"], record["sade"]["history"][1:]))
     after = json.loads(gains.read_text())["gains"]
     assert len(after) == len(before)
-    read = load_sade_gains(1e-3, "explicit", gains)
+    read = load_sade_gains(5e-5, "explicit", gains)  # the 20 kHz default loop's entry
     assert read == {"gamma": record["sade"]["gamma"], "beta": record["sade"]["beta"]}
     untouched = [e for e in after if e["discretisation"] == "implicit"]
     assert untouched == [e for e in before if e["discretisation"] == "implicit"]
