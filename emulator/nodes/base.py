@@ -329,13 +329,31 @@ class NodeLogic(ABC):
         values are clipped to their DBC range first (non-finite -> 0.0), as `signals.clip_all` does."""
         entry = self._senders.get(name)
         if entry is None:
-            entry = self._senders[name] = (
-                self.proto.sender(name),
-                self.proto.frame_id(name),
-                self.proto.is_fd(name),
-            )
+            entry = self._sender_entry(name)
         sender, frame_id, is_fd = entry
         return Outgoing(name, frame_id, sender.encode(signals, saturate=saturate), is_fd)
+
+    def encode_record(self, name: str, values: tuple) -> Outgoing:
+        """`encode(name, ..., saturate=True)` from the message's values in its record codec's field order
+        (`record_fields(name)`): the io-rate frames' path, no dict per frame."""
+        entry = self._senders.get(name)
+        if entry is None:
+            entry = self._sender_entry(name)
+        return Outgoing(name, entry[1], entry[0].encode_record(values), entry[2])
+
+    def record_fields(self, name: str) -> tuple[str, ...]:
+        """The order of the values `encode_record(name, ...)` takes (the DBC's, E2E fields left out)."""
+        return self.proto.record_codec(name).fields
+
+    def _sender_entry(self, name: str) -> tuple:
+        """This node's one sender of `name` (one alive counter, whichever encode is used), its frame ID and
+        whether it is an FD frame."""
+        entry = self._senders[name] = (
+            self.proto.sender(name, record=True),
+            self.proto.frame_id(name),
+            self.proto.is_fd(name),
+        )
+        return entry
 
     # ----------------------------------------------------------------- bench hooks (hosts call these)
     def on_handshake(self) -> list[Outgoing]:

@@ -51,6 +51,8 @@ class EcuState(IntEnum):
 
 
 COUPLING_CODES = {"none": 0, "pid": 1, "fuzzy-pid": 2}
+#: the values of ECUx_Duty the ECU sends, in the DBC's order (checked when the ECU is built)
+DUTY_FIELDS = ("GateEnable", "Tick", "DutyA", "DutyB", "DutyC")
 #: ECUx_Status.FaultCode values this module sets itself (the DBC value table names them)
 FAULT_OVERCURRENT = 11
 FAULT_SUPERVISOR_LOST = 13
@@ -87,7 +89,11 @@ class EcuLogic(NodeLogic):
         self.detector = detector
         self.cmd_rx = proto.receiver("SUP_MotorCmd", self.command_timeout * self.tick_s)
         self.peer_rx = proto.receiver(self.peer_name, self.peer_timeout * self.tick_s)
-        self.sense_rx = proto.receiver(self.sense_name, self.command_timeout * self.tick_s)
+        #: the sense frame decodes into its record (a named tuple: `sample.Ia`), the duty frame encodes from
+        #: a tuple in DUTY_FIELDS order: the io-rate path, no dict per frame
+        self.sense_rx = proto.receiver(self.sense_name, self.command_timeout * self.tick_s, record=True)
+        if self.record_fields(self.duty_name) != DUTY_FIELDS:
+            raise ValueError(f"{self.duty_name}: expected the signals {DUTY_FIELDS} in this order in the DBC")
         self.sample = None
         self.sample_fresh = False
         self.cmd = None
@@ -132,11 +138,11 @@ class EcuLogic(NodeLogic):
             return self._outputs(k, (0.5, 0.5, 0.5), False, 0.0, 0.0, 0.0)
 
         s = self.sample
-        ia, ib, ic = float(s["Ia"]), float(s["Ib"]), float(s["Ic"])
-        theta_e = float(s["ThetaE"])
-        omega_e = float(s["OmegaM"]) * self.pole_pairs
+        ia, ib, ic = float(s.Ia), float(s.Ib), float(s.Ic)
+        theta_e = float(s.ThetaE)
+        omega_e = float(s.OmegaM) * self.pole_pairs
 
-        if int(s.get("DriverFault", 0)) and self.fault_code != FAULT_OVERCURRENT:
+        if int(s.DriverFault) and self.fault_code != FAULT_OVERCURRENT:
             self.fault_code, self.fault_tick = FAULT_OVERCURRENT, k
         gates_on, iq_demand, coupling_on = self._decide()
         id_meas, iq_meas = park(*clarke(ia, ib, ic), theta_e)
@@ -146,9 +152,10 @@ class EcuLogic(NodeLogic):
         return self._outputs(k, duties, gates_on, iq_meas, id_meas, iq_ref)
 
     def _current_loop(
-        self, k: int, s: dict, ia, ib, ic, theta_e, omega_e, iq_ref: float, gates_on: bool
+        self, k: int, s, ia, ib, ic, theta_e, omega_e, iq_ref: float, gates_on: bool
     ) -> tuple[float, float, float]:
-        """FOC + the current law on one sample (gates off: reset, mid duties), then the detector on it."""
+        """FOC + the current law on sample `s` (the sense record; gates off: reset, mid duties), then the
+        detector on it."""
         if gates_on:
             id_ref = self.detector.id_reference_a(theta_e) if self.detector is not None else 0.0  # leg test
             out = self.foc.step(ia, ib, ic, theta_e, omega_e, iq_ref, id_ref)
@@ -156,7 +163,7 @@ class EcuLogic(NodeLogic):
         else:
             self.foc.reset()
             duties = (0.5, 0.5, 0.5)
-        self._diagnose(k, ia, ib, ic, theta_e, omega_e, float(s["Vdc"]), duties, gates_on)
+        self._diagnose(k, ia, ib, ic, theta_e, omega_e, float(s.Vdc), duties, gates_on)
         return duties
 
     def _diagnose(self, k: int, ia, ib, ic, theta_e, omega_e, vdc, duties, gates_on) -> None:
@@ -179,9 +186,9 @@ class EcuLogic(NodeLogic):
         out: list[Outgoing] = []
         s = self.sample
         if s is not None:
-            ia, ib, ic = float(s["Ia"]), float(s["Ib"]), float(s["Ic"])
-            theta_e = float(s["ThetaE"])
-            omega_e = float(s["OmegaM"]) * self.pole_pairs
+            ia, ib, ic = float(s.Ia), float(s.Ib), float(s.Ic)
+            theta_e = float(s.ThetaE)
+            omega_e = float(s.OmegaM) * self.pole_pairs
         if sub == 0:
             self._read_network(k, realtime)
             iq_meas = id_meas = 0.0
@@ -243,24 +250,16 @@ class EcuLogic(NodeLogic):
 
     def _duty_frame(self, tag: int, duties, gates_on: bool) -> Outgoing:
         """ECUx_Duty tagged `tag` (the CAN tick on the single-rate bench, else the io period index)."""
-        duty_name = self.duty_name
-        return self.encode(
-            duty_name,
-            {
-                "Tick": tag & self._duty_tick_mask
-                if self._duty_tick_mask
-                else tick_field(self.proto, duty_name, tag),
-                "DutyA": duties[0],
-                "DutyB": duties[1],
-                "DutyC": duties[2],
-                "GateEnable": int(gates_on),
-            },
-            saturate=True,
+        tick = (
+            tag & self._duty_tick_mask
+            if self._duty_tick_mask
+            else tick_field(self.proto, self.duty_name, tag)
         )
+        return self.encode_record(self.duty_name, (int(gates_on), tick, duties[0], duties[1], duties[2]))
 
     def _status_frame(self, k: int, iq: float, id_: float, iq_ref: float) -> Outgoing:
         status_name = f"ECU{self.index}_Status"
-        sample = self.sample or {}
+        sample = self.sample
         reported = self.fault_code or (
             FAULT_SUPERVISOR_LOST if self.cmd is not None and self.cmd_age > self.command_timeout else 0
         )
@@ -271,8 +270,8 @@ class EcuLogic(NodeLogic):
                 "IqMeas": iq,
                 "IdMeas": id_,
                 "IqRef": iq_ref,
-                "OmegaM": float(sample.get("OmegaM", 0.0)),
-                "ThetaM": float(sample.get("ThetaM", 0.0)),
+                "OmegaM": float(sample.OmegaM) if sample is not None else 0.0,
+                "ThetaM": float(sample.ThetaM) if sample is not None else 0.0,
                 "FaultCode": reported,
                 "State": self.state,
                 "Controller": self.controller_code,

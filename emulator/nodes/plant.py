@@ -40,6 +40,8 @@ from emulator.protocol import Protocol, unwrap_tick
 from emulator.scenario import Scenario
 
 WATCHDOG_TICKS = 3
+#: the values of PLANT_Mx_Sense the plant sends, in the DBC's order (checked when the plant is built)
+SENSE_FIELDS = ("Tick", "Ia", "Ib", "Ic", "ThetaE", "OmegaM", "ThetaM", "Vdc", "DriverFault")
 
 
 class PlantLogic(NodeLogic):
@@ -84,7 +86,11 @@ class PlantLogic(NodeLogic):
         self.n_ticks = scenario.n_ticks
         self.ratio = scenario.steering.ratio
         self.vdc = scenario.plant.inverter.vdc
-        self.duty_rx = {m: proto.receiver(f"ECU{m}_Duty", WATCHDOG_TICKS * self.tick_s) for m in (1, 2)}
+        #: duty frames decode into their records (named tuples), sense frames encode from tuples in
+        #: SENSE_FIELDS order: the io-rate path, no dict per frame
+        self.duty_rx = {
+            m: proto.receiver(f"ECU{m}_Duty", WATCHDOG_TICKS * self.tick_s, record=True) for m in (1, 2)
+        }
         self.status_rx = {m: proto.receiver(f"ECU{m}_Status", WATCHDOG_TICKS * self.tick_s) for m in (1, 2)}
         self.cmd_rx = proto.receiver("SUP_MotorCmd", WATCHDOG_TICKS * self.tick_s)
         self.duties = {1: (0.5, 0.5, 0.5), 2: (0.5, 0.5, 0.5)}
@@ -113,6 +119,9 @@ class PlantLogic(NodeLogic):
         )
         self.trace = TraceWriter(trace_path, extra)
         self._sense_names = {m: f"PLANT_M{m}_Sense" for m in (1, 2)}
+        for name in self._sense_names.values():
+            if self.record_fields(name) != SENSE_FIELDS:
+                raise ValueError(f"{name}: expected the signals {SENSE_FIELDS} in this order in the DBC")
         self._duty_names = {m: f"ECU{m}_Duty" for m in (1, 2)}
         bits = {proto.spec(name).tick_bits for name in self._sense_names.values()}
         if len(bits) != 1 or not 0 < next(iter(bits)) < 32:
@@ -126,10 +135,10 @@ class PlantLogic(NodeLogic):
         """The duty frame of motor m due at `tag` (a CAN tick, or an io period on the two-rate bench)."""
         fresh = self.consume(self._duty_names[m], self.duty_rx[m], tag, realtime, period_s)
         if fresh is not None:
-            self.duties[m] = (float(fresh["DutyA"]), float(fresh["DutyB"]), float(fresh["DutyC"]))
-            self.gate_enable[m] = bool(int(fresh["GateEnable"]))
+            self.duties[m] = (float(fresh.DutyA), float(fresh.DutyB), float(fresh.DutyC))
+            self.gate_enable[m] = bool(int(fresh.GateEnable))
             self.duty_age[m] = 0
-            self.duty_tick[m] = unwrap_tick(int(fresh["Tick"]), tag, 16)
+            self.duty_tick[m] = unwrap_tick(int(fresh.Tick), tag, 16)
         else:
             self.duty_age[m] += 1
             if self.duty_age[m] == self.watchdog_periods:
@@ -217,23 +226,9 @@ class PlantLogic(NodeLogic):
         out = []
         tick = tag & self._sense_tick_mask
         for m, s in samples.items():
-            out.append(
-                self.encode(
-                    self._sense_names[m],
-                    {
-                        "Tick": tick,
-                        "Ia": s.ia,
-                        "Ib": s.ib,
-                        "Ic": s.ic,
-                        "ThetaE": s.theta_e,
-                        "OmegaM": s.omega_m,
-                        "ThetaM": s.theta_m,
-                        "Vdc": self.vdc,
-                        "DriverFault": int(p.overcurrent_trip(m) is not None),
-                    },
-                    saturate=True,
-                )
-            )
+            fault = int(p.overcurrent_trip(m) is not None)
+            values = (tick, s.ia, s.ib, s.ic, s.theta_e, s.omega_m, s.theta_m, self.vdc, fault)
+            out.append(self.encode_record(self._sense_names[m], values))
         return out
 
     def io_sample(self, j: int) -> list[Outgoing]:

@@ -101,7 +101,7 @@ class FastCodec:
         #: signal name -> (minimum, maximum) of its DBC range, physical units
         self.bounds = {s.name: (s.minimum, s.maximum) for s in signals}
         self._e2e_signals = tuple(e2e_signals)
-        self._encode, self._decode, self._in_range, self._encode_saturating = _compile(
+        self._encode, self._decode, self._in_range, self._encode_saturating, self._decode_frame = _compile(
             message_name, length, self.signals, frozenset(e2e_signals)
         )
 
@@ -177,10 +177,10 @@ class FastCodec:
 def _encode_source(
     fn: str, name: str, signals: tuple[SignalLayout, ...], length: int, saturate: bool, zeroed: frozenset[str]
 ) -> list[str]:
-    """Source of one straight-line encode function. `saturate`: float values (numpy floats too) are clipped
-    to the DBC range first, non-finite ones become 0.0 (what `emulator.nodes.signals.clip_all` does, in
-    the same function); `zeroed`: signals not taken from the mapping but encoded as 0 (the E2E CRC and
-    counter, which the sender fills in afterwards)."""
+    """Source of one straight-line encode function of a name-keyed mapping. `saturate`: float values (numpy
+    floats too) are clipped to the DBC range first, non-finite ones become 0.0 (what
+    `emulator.nodes.signals.clip_all` does, in the same function); `zeroed`: signals not taken from the
+    mapping but encoded as 0 (the E2E CRC and counter, which the sender fills in afterwards)."""
     given = [s for s in signals if s.name not in zeroed]
     lines = [
         f"def {fn}(s):",
@@ -193,50 +193,68 @@ def _encode_source(
             continue  # raw 0 (every signal's range holds 0 here: checked when the codec is built)
         mask = (1 << s.length) - 1
         lines.append(f"    v = s[{s.name!r}]")
-        if s.choices:
-            lines.append("    if v.__class__ is _str:")
-            lines.append(
-                f"        if v not in _ch{i}: raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})"
-            )
-            lines.append(f"        v = _ch{i}[v]")
-        clip = (
-            f"v = _float(_lo{i} if v < _lo{i} else _hi{i} if v > _hi{i} else v) "
-            "if -_inf < v < _inf else 0.0  # false for NaN and +-inf"
-        )
-        check = [
-            f"if not (_lo{i} <= v <= _hi{i}):  # also false for NaN",
-            f"    raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})",
-        ]
-        if saturate:
-            # a plain float in range (nearly every value) passes one test; the same result as clipping it
-            lines.append("    if v.__class__ is _float:")
-            lines.append(f"        if not (_lo{i} <= v <= _hi{i}):")
-            lines.append(f"            {clip}")
-            lines.extend(f"            {line}" for line in check)
-            lines.append("    else:")
-            lines.append("        if _isinstance(v, _float):")
-            lines.append(f"            {clip}")
-            lines.extend(f"        {line}" for line in check)
-        else:
-            lines.extend(f"    {line}" for line in check)
-        if s.is_identity:
-            lines.append("    r = _round(v)")
-        elif s.offset == 0:
-            lines.append(f"    r = _round(v / {s.scale!r})")
-        else:
-            lines.append(f"    r = _round((v - {s.offset!r}) / {s.scale!r})")
-        lines.append(f"    if r < {s.raw_min} or r > {s.raw_max}:")
-        lines.append(f"        raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})")
+        lines.extend(raw_value_source(i, s, name, saturate, "r"))
         lines.append(f"    x |= (r & {mask}) << {s.start}" if s.signed else f"    x |= r << {s.start}")
     lines.append(f"    return x.to_bytes({length}, 'little')")
     return lines
 
 
-def _compile(
-    name: str, length: int, signals: tuple[SignalLayout, ...], zeroed: frozenset[str] = frozenset()
-) -> tuple[Callable, Callable, Callable, Callable]:
-    """Generate the straight-line encode, decode, in-range and saturating encode functions of one message."""
-    env: dict = {
+def raw_value_source(i: int, s: SignalLayout, name: str, saturate: bool, raw: str) -> list[str]:
+    """Source lines (indented for a function body) that turn the physical value in local `v` of signal
+    number `i` into its raw integer in local `raw`, with the checks (and with `saturate` the clipping) of
+    the module docstring. Shared by this codec and `emulator.protocol.record_codec`, so both round and
+    saturate alike. The generated function's globals must hold `codec_globals()` and `_lo{i}`, `_hi{i}`
+    (and `_ch{i}` for a signal with a value table)."""
+    lines = []
+    if s.choices:
+        lines.append("    if v.__class__ is _str:")
+        lines.append(
+            f"        if v not in _ch{i}: raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})"
+        )
+        lines.append(f"        v = _ch{i}[v]")
+    clip = (
+        f"v = _float(_lo{i} if v < _lo{i} else _hi{i} if v > _hi{i} else v) "
+        "if -_inf < v < _inf else 0.0  # false for NaN and +-inf"
+    )
+    check = [
+        f"if not (_lo{i} <= v <= _hi{i}):  # also false for NaN",
+        f"    raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})",
+    ]
+    if saturate:
+        # a plain float in range (nearly every value) passes one test; the same result as clipping it
+        lines.append("    if v.__class__ is _float:")
+        lines.append(f"        if not (_lo{i} <= v <= _hi{i}):")
+        lines.append(f"            {clip}")
+        lines.extend(f"            {line}" for line in check)
+        lines.append("    else:")
+        lines.append("        if _isinstance(v, _float):")
+        lines.append(f"            {clip}")
+        lines.extend(f"        {line}" for line in check)
+    else:
+        lines.extend(f"    {line}" for line in check)
+    if s.is_identity:
+        lines.append(f"    {raw} = _round(v)")
+    elif s.offset == 0:
+        lines.append(f"    {raw} = _round(v / {s.scale!r})")
+    else:
+        lines.append(f"    {raw} = _round((v - {s.offset!r}) / {s.scale!r})")
+    lines.append(f"    if {raw} < {s.raw_min} or {raw} > {s.raw_max}:")
+    lines.append(f"        raise _range_error({name!r}, {s.name!r}, v, _lo{i}, _hi{i})")
+    return lines
+
+
+def physical_value_source(s: SignalLayout, raw: str) -> str:
+    """The expression of a signal's physical value from its raw integer `raw` (as cantools decodes)."""
+    if s.is_identity:
+        return raw
+    if s.offset == 0:
+        return f"{raw} * {s.scale!r}"
+    return f"{raw} * {s.scale!r} + {s.offset!r}"
+
+
+def codec_globals() -> dict:
+    """The names every generated encode function uses besides its per-signal bounds."""
+    return {
         "_range_error": SignalRangeError,
         "_set_error": SignalSetError,
         "_round": round,
@@ -245,27 +263,39 @@ def _compile(
         "_isinstance": isinstance,
         "_inf": math.inf,
     }
+
+
+def signal_bounds_globals(signals: tuple[SignalLayout, ...]) -> dict:
+    """`_lo{i}`, `_hi{i}` and `_ch{i}` of every signal, for a generated function's globals."""
+    env: dict = {}
+    for i, s in enumerate(signals):
+        env[f"_lo{i}"], env[f"_hi{i}"] = s.minimum, s.maximum
+        if s.choices:
+            env[f"_ch{i}"] = s.choices
+    return env
+
+
+def _compile(
+    name: str, length: int, signals: tuple[SignalLayout, ...], zeroed: frozenset[str] = frozenset()
+) -> tuple[Callable, Callable, Callable, Callable, Callable]:
+    """Generate the straight-line encode, decode, in-range, saturating encode and frame decode functions of
+    one message (the frame decode takes the payload bytes: `Receiver.receive` calls it per frame)."""
+    env = {**codec_globals(), **signal_bounds_globals(signals)}
     dec = ["def decode(x):"]
     values = []
     for i, s in enumerate(signals):
         mask = (1 << s.length) - 1
-        env[f"_lo{i}"], env[f"_hi{i}"] = s.minimum, s.maximum
-        if s.choices:
-            env[f"_ch{i}"] = s.choices
         dec.append(f"    r{i} = (x >> {s.start}) & {mask}" if s.start else f"    r{i} = x & {mask}")
         if s.signed:
             dec.append(f"    if r{i} > {s.raw_max}: r{i} -= {1 << s.length}")
-        if s.is_identity:
-            values.append(f"{s.name!r}: r{i}")
-        elif s.offset == 0:
-            values.append(f"{s.name!r}: r{i} * {s.scale!r}")
-        else:
-            values.append(f"{s.name!r}: r{i} * {s.scale!r} + {s.offset!r}")
+        values.append(f"{s.name!r}: {physical_value_source(s, f'r{i}')}")
     dec.append("    return {" + ", ".join(values) + "}")
+    frame = ["def decode_frame(data):", "    x = _from_bytes(data, 'little')", *dec[1:]]
+    env["_from_bytes"] = int.from_bytes
     enc = _encode_source("encode", name, signals, length, False, frozenset())
     sat = _encode_source("encode_saturating", name, signals, length, True, zeroed)
     checks = " and ".join(f"_lo{i} <= v[{s.name!r}] <= _hi{i}" for i, s in enumerate(signals)) or "True"
     rng = ["def in_range(v):", f"    return {checks}"]
-    source = "\n\n".join("\n".join(part) for part in (enc, dec, rng, sat)) + "\n"
+    source = "\n\n".join("\n".join(part) for part in (enc, dec, rng, sat, frame)) + "\n"
     exec(compile(source, f"<codec {name}>", "exec"), env)  # noqa: S102
-    return env["encode"], env["decode"], env["in_range"], env["encode_saturating"]
+    return env["encode"], env["decode"], env["in_range"], env["encode_saturating"], env["decode_frame"]

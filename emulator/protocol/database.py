@@ -22,6 +22,7 @@ from emulator.protocol.codec import FastCodec, layout_from_cantools
 from emulator.protocol.e2e import E2EConfig, p01_protect
 from emulator.protocol.endpoints import E2EFields, Receiver, Sender
 from emulator.protocol.errors import DbcError, FrameLengthError, UnknownMessageError
+from emulator.protocol.record_codec import RecordCodec
 from emulator.protocol.ticks import TICK_BITS, unwrap_tick
 
 #: nodes whose every message carries AUTOSAR E2E P01 (docs/contracts.md)
@@ -137,6 +138,7 @@ class Protocol:
         self._specs: dict[str, MessageSpec] = {}
         self._by_id: dict[int, str] = {}
         self._codecs: dict[str, FastCodec] = {}
+        self._records: dict[str, RecordCodec | None] = {}
         self.version = None
         data_ids: dict[int, str] = {}
         for path, db in files.items():
@@ -246,22 +248,47 @@ class Protocol:
         """Plain encode, no E2E (CRC and counter are taken as given): for tools and tests; nodes use `sender`."""
         return self.codec(name).encode(signals)
 
-    def sender(self, name: str, first_counter: int = 0) -> Sender:
+    def record_codec(self, name: str) -> RecordCodec:
+        """The tuple codec of a message (`emulator.protocol.record_codec`), built once; `DbcError` when its
+        signals do not tile into byte-aligned struct fields."""
         spec = self.spec(name)
-        return Sender(self._codecs[name], spec.e2e, first_counter)
+        if spec.name not in self._records:
+            codec = self._codecs[spec.name]
+            zeroed = frozenset((spec.e2e.crc_signal, spec.e2e.counter_signal)) if spec.e2e else frozenset()
+            self._records[spec.name] = RecordCodec.build(spec.name, codec.length, codec.signals, zeroed)
+        record = self._records[spec.name]
+        if record is None:
+            raise DbcError(f"{spec.name}: its signals do not tile into byte-aligned fields (no record codec)")
+        return record
+
+    def has_record_codec(self, name: str) -> bool:
+        try:
+            self.record_codec(name)
+        except DbcError:
+            return False
+        return True
+
+    def sender(self, name: str, first_counter: int = 0, record: bool = False) -> Sender:
+        """Send endpoint. `record`: also encode from tuples (`Sender.encode_record`) where the message has a
+        record codec."""
+        spec = self.spec(name)
+        tuple_codec = self.record_codec(name) if record and self.has_record_codec(name) else None
+        return Sender(self._codecs[spec.name], spec.e2e, first_counter, tuple_codec)
 
     def receiver(
-        self, name: str, timeout_s: float | None = None, config: E2EConfig | None = None
+        self, name: str, timeout_s: float | None = None, config: E2EConfig | None = None, record: bool = False
     ) -> Receiver:
         """Receive endpoint. Timeout: `timeout_s`, else `config.timeout_s`, else 5 cycle times (None for
-        event messages)."""
+        event messages). `record`: the decoded values are the message's record (a named tuple, see
+        `record_codec`) instead of a dict."""
         spec = self.spec(name)
         config = config or E2EConfig()
         if timeout_s is None:
             timeout_s = config.timeout_s
         if timeout_s is None and spec.cycle_s is not None:
             timeout_s = DEFAULT_TIMEOUT_CYCLES * spec.cycle_s
-        return Receiver(self._codecs[name], spec.e2e, config, timeout_s)
+        tuple_codec = self.record_codec(name) if record else None
+        return Receiver(self._codecs[spec.name], spec.e2e, config, timeout_s, tuple_codec)
 
     def peek_tick(self, name: str, data: bytes | bytearray, reference_tick: int) -> int | None:
         """The full tick a frame carries (16-bit ticks unwrapped against `reference_tick`), None if it has

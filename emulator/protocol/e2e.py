@@ -81,6 +81,15 @@ def p01_protect(buffer: bytearray, data_id: int, counter: int) -> None:
     _p01.e2e_p01_protect(buffer, data_id, data_id_mode=_p01.E2E_P01_DATAID_BOTH, increment_counter=False)
 
 
+def p01_protected(data: bytes, data_id: int, counter: int) -> bytes:
+    """A copy of `data`, whose counter nibble and CRC byte are 0, with `counter` (0..14, not checked: the
+    sender's own sequence) and the P01 CRC written in (the record encode path, once per io frame)."""
+    buffer = bytearray(data)
+    buffer[1] |= counter
+    _p01.e2e_p01_protect(buffer, data_id, data_id_mode=_p01.E2E_P01_DATAID_BOTH, increment_counter=False)
+    return bytes(buffer)
+
+
 def p01_crc_ok(data: bytes | bytearray, data_id: int) -> bool:
     """True when byte 0 is the P01 CRC of the frame and the counter is 0..14."""
     if data.__class__ is not bytearray:  # autosar-e2e 1.0 wants a writable buffer even to check

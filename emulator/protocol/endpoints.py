@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from emulator.protocol.codec import FastCodec
 from emulator.protocol.e2e import (
@@ -22,8 +22,10 @@ from emulator.protocol.e2e import (
     P01Checker,
     P01Status,
     p01_protect,
+    p01_protected,
 )
 from emulator.protocol.errors import SignalRangeError, SignalSetError
+from emulator.protocol.record_codec import RecordCodec
 
 
 @dataclass(frozen=True)
@@ -38,12 +40,43 @@ class E2EFields:
 class Sender:
     """Encodes one message; protected ones get this sender's next alive counter and the P01 CRC."""
 
-    def __init__(self, codec: FastCodec, e2e: E2EFields | None = None, first_counter: int = 0) -> None:
+    def __init__(
+        self,
+        codec: FastCodec,
+        e2e: E2EFields | None = None,
+        first_counter: int = 0,
+        record: RecordCodec | None = None,
+    ) -> None:
+        """`record`: the message's tuple codec, for `encode_record` (None: that method is not available)."""
         self.codec = codec
         self.e2e = e2e
         self.counter = first_counter % COUNTER_MODULUS  # counter of the next frame
         self.frames_sent = 0
         self._encode_saturating = codec._encode_saturating
+        self.record = record
+        self._encode_record = record.encode_saturating if record is not None else None
+        self._data_id = e2e.data_id if e2e is not None else None
+
+    def encode_record(self, values: tuple) -> bytes:
+        """Payload of the next frame from its values in `record.fields` order (the E2E CRC and counter left
+        out), saturated as `encode(..., saturate=True)` does; protected messages get this sender's next
+        alive counter and the P01 CRC. The io-rate path (one call per frame, no dict)."""
+        encode = self._encode_record
+        if encode is None:
+            raise SignalSetError(f"{self.message_name}: this sender has no record codec")
+        try:
+            data = encode(*values)
+        except TypeError as exc:  # a wrong number of values, or one that is not a number
+            raise SignalSetError(
+                f"{self.message_name}: expected values of {', '.join(self.record.fields)}, got {values!r}"
+            ) from exc
+        data_id = self._data_id
+        if data_id is not None:
+            c = self.counter
+            data = p01_protected(data, data_id, c)
+            self.counter = (c + 1) % COUNTER_MODULUS
+        self.frames_sent += 1
+        return data
 
     @property
     def message_name(self) -> str:
@@ -86,8 +119,9 @@ class RxResult(NamedTuple):
 
     status: P01Status
     state: E2EState
-    #: decoded values (None when the CRC failed or a value was out of range)
-    signals: dict | None
+    #: decoded values (None when the CRC failed or a value was out of range): a dict, or the message's
+    #: named tuple for a receiver built with a record codec
+    signals: Any
     #: CRC good, new data in sequence (OK, OKSOMELOST, INITIAL) and every value in range
     usable: bool
 
@@ -105,8 +139,14 @@ class Receiver:
     """
 
     def __init__(
-        self, codec: FastCodec, e2e: E2EFields | None, config: E2EConfig, timeout_s: float | None
+        self,
+        codec: FastCodec,
+        e2e: E2EFields | None,
+        config: E2EConfig,
+        timeout_s: float | None,
+        record: RecordCodec | None = None,
     ) -> None:
+        """`record`: decode into the message's named tuple (its tuple codec) instead of a dict."""
         self.codec = codec
         self.e2e = e2e
         self.config = config
@@ -114,15 +154,16 @@ class Receiver:
         self.checker = P01Checker(e2e.data_id, config.max_delta_counter_init) if e2e else None
         self.machine = E2EStateMachine(config)
         self.counts = E2ECounts()
-        self.last_signals: dict | None = None
+        self.last_signals: Any = None
         self.last_usable_s: float | None = None
         self._first_call_s: float | None = None
         self._frames_since_poll = 0
         self._timeout_reported = False
         #: the codec's generated decode and range test, called directly per frame (`receive`)
         self._length = codec.length
-        self._decode = codec._decode
-        self._in_range = codec._in_range
+        self._decode_frame = record.decode if record is not None else codec._decode_frame
+        self._in_range = record.in_range if record is not None else codec._in_range
+        self._check_range = record.check_range if record is not None else codec.check_range
 
     @property
     def message_name(self) -> str:
@@ -141,10 +182,10 @@ class Receiver:
         `crc_ok`: the P01 CRC result if the caller checked it already (`NodeLogic.receive` does, once)."""
         if self._first_call_s is None:  # `_touch`, inlined: this runs per frame
             self._first_call_s = now_s
-        values: dict | None
+        values: Any
         if len(data) != self._length:
             self.codec.decode(data)  # raises FrameLengthError: the frame is not this message
-        values = self._decode(int.from_bytes(data, "little"))  # `codec.decode`, inlined: per frame
+        values = self._decode_frame(data)
         self._frames_since_poll += 1
         checker = self.checker
         status = checker.check(data, crc_ok) if checker is not None else P01Status.OK
@@ -153,7 +194,7 @@ class Receiver:
             values = None
         elif usable and not self._in_range(values):
             try:
-                self.codec.check_range(values)  # names the value (raises)
+                self._check_range(values)  # names the value (raises)
             except SignalRangeError:
                 self.counts.out_of_range += 1
                 usable, values = False, None
