@@ -245,14 +245,15 @@ class NodeLogic(ABC):
         io period index and `period_s` the io period."""
         now_s = k * (self.tick_s if period_s is None else period_s)
         newest = None
-        for _, data, crc_ok, _ in self.take(name, k, realtime):
-            try:
-                result = receiver.receive(data, now_s, crc_ok)
-            except ProtocolError:
-                self.rx.bad_length += 1
-                continue
-            if result.usable:
-                newest = result.signals
+        if self.pending[name]:  # nothing due when nothing is pending (`take` would return [])
+            for _, data, crc_ok, _ in self.take(name, k, realtime):
+                try:
+                    values = receiver.receive_values(data, now_s, crc_ok)
+                except ProtocolError:
+                    self.rx.bad_length += 1
+                    continue
+                if values is not None:
+                    newest = values
         receiver.poll(now_s)
         return newest
 

@@ -155,6 +155,9 @@ class Receiver:
         self.machine = E2EStateMachine(config)
         self.counts = E2ECounts()
         self.last_signals: Any = None
+        #: the profile status and decoded values of the last frame received (`receive_values`)
+        self.last_status: P01Status | None = None
+        self.last_values: Any = None
         self.last_usable_s: float | None = None
         self._first_call_s: float | None = None
         self._frames_since_poll = 0
@@ -180,6 +183,13 @@ class Receiver:
     def receive(self, data: bytes | bytearray, now_s: float, crc_ok: bool | None = None) -> RxResult:
         """Check and decode one frame (raises only `FrameLengthError` for a payload of the wrong length).
         `crc_ok`: the P01 CRC result if the caller checked it already (`NodeLogic.receive` does, once)."""
+        usable = self.receive_values(data, now_s, crc_ok) is not None
+        return RxResult(self.last_status, self.machine.state, self.last_values, usable)
+
+    def receive_values(self, data: bytes | bytearray, now_s: float, crc_ok: bool | None = None) -> Any:
+        """`receive` without the result tuple: the decoded values of a usable frame, else None; the
+        profile status and the decoded values (also of an unusable frame) are `last_status` and
+        `last_values` (the node's per-frame path, `NodeLogic.consume`)."""
         if self._first_call_s is None:  # `_touch`, inlined: this runs per frame
             self._first_call_s = now_s
         values: Any
@@ -202,12 +212,15 @@ class Receiver:
         counts.by_status[status._value_] += 1  # _value_: `.value` is a Python-level property
         if checker is not None:
             counts.lost_frames = checker.lost_frames
-        state = self.machine.update(status)
+        self.machine.update(status)
+        self.last_status = status
+        self.last_values = values
         if usable:
             self.last_signals = values
             self.last_usable_s = now_s
             self._timeout_reported = False
-        return RxResult(status, state, values, usable)
+            return values
+        return None
 
     def timed_out(self, now_s: float) -> bool:
         """No usable frame for more than `timeout_s` (from the first call if none ever came)."""
