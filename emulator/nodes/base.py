@@ -68,7 +68,11 @@ class _RxLayout(NamedTuple):
     name: str
     length: int
     data_id: int | None
-    tick_start: int
+    #: the bytes [tick_first_byte, tick_end_byte) of the payload that hold the Tick signal, and its shift
+    #: and mask within them (read without turning the whole payload into one integer)
+    tick_first_byte: int
+    tick_end_byte: int
+    tick_shift: int
     tick_mask: int
     #: width of the Tick signal; 0 when the message has none (the frame is then due at once)
     tick_bits: int
@@ -80,7 +84,7 @@ class _RxLayout(NamedTuple):
     def of(cls, proto: Protocol, name: str, tags_per_tick: int = 1) -> _RxLayout:
         spec = proto.spec(name)
         if spec.tick_signal is None:
-            return cls(name, spec.length, proto.data_id(name), 0, 0, 0, tags_per_tick)
+            return cls(name, spec.length, proto.data_id(name), 0, 0, 0, 0, 0, tags_per_tick)
         tick = proto.codec(name).layout(spec.tick_signal)
         if not tick.is_identity or tick.signed:
             raise ValueError(f"{name}: the Tick signal must be an unsigned integer with scale 1")
@@ -88,7 +92,9 @@ class _RxLayout(NamedTuple):
             name,
             spec.length,
             proto.data_id(name),
-            tick.start,
+            tick.start // 8,
+            -(-(tick.start + tick.length) // 8),
+            tick.start % 8,
             (1 << tick.length) - 1,
             tick.length,
             tags_per_tick,
@@ -161,7 +167,7 @@ class NodeLogic(ABC):
             else:
                 self.rx.ignored += 1
             return
-        name, length, data_id, tick_start, tick_mask, tick_bits, tags_per_tick = layout
+        name, length, data_id, tick_first, tick_end, tick_shift, tick_mask, tick_bits, tags_per_tick = layout
         if len(data) != length:
             self.rx.bad_length += 1
             return
@@ -169,7 +175,7 @@ class NodeLogic(ABC):
         tick = None
         stand_in = False
         if tick_bits and crc_ok:
-            raw = (int.from_bytes(data, "little") >> tick_start) & tick_mask
+            raw = (int.from_bytes(data[tick_first:tick_end], "little") >> tick_shift) & tick_mask
             tick = raw if tick_bits >= 32 else unwrap_tick(raw, now_tick * tags_per_tick, tick_bits)
             if tags_per_tick > 1:
                 # a CRC-protected frame's tag is trustworthy when its CRC passes (a duty frame after a long

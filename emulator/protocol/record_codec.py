@@ -169,7 +169,7 @@ def _compile(
         "_pack": packer.pack,
         "_unpack": packer.unpack,
     }
-    env["_record"] = record_type
+    env["_record"], env["_tuple_new"] = record_type, tuple.__new__
     given = [i for i, s in enumerate(signals) if s.name not in zeroed]
     enc = [f"def encode_saturating({', '.join(f'v{i}' for i in given)}):"]
     for i in given:
@@ -211,7 +211,8 @@ def _compile(
             if s.signed:
                 dec.append(f"    if r{i} > {s.raw_max}: r{i} -= {1 << s.length}")
             values[i] = physical_value_source(s, f"r{i}")
-    dec.append(f"    return _record({', '.join(values[i] for i in range(len(signals)))})")
+    # tuple.__new__ directly: what the named tuple's own __new__ does, without its Python-level frame
+    dec.append(f"    return _tuple_new(_record, ({', '.join(values[i] for i in range(len(signals)))},))")
 
     checks = " and ".join(f"_lo{i} <= v[{i}] <= _hi{i}" for i in range(len(signals))) or "True"
     rng = ["def in_range(v):", f"    return {checks}"]

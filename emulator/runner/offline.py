@@ -83,6 +83,9 @@ class OfflineBench:
         self._log_stamp_s = -1.0
         self._log_prefix = ""
         self._log_heads: dict[tuple[int, bool], str] = {}
+        #: can.log lines not yet written: appended per frame, written once per CAN tick (`_flush_log`), a
+        #: fifth of the cost of a text file's write per line; the same bytes in the same order
+        self._log_lines: list[str] = []
 
     def _victim_ids(self) -> set[int]:
         return {rule.frame_id for rule in self.wire.rules}
@@ -114,7 +117,7 @@ class OfflineBench:
         self.frames += 1
         if self._log is not None:
             stamp = k * self.scenario.tick_s if stamp_s is None else stamp_s
-            self._log.write(self._log_line(frame_id, data, is_fd, stamp))
+            self._log_lines.append(self._log_line(frame_id, data, is_fd, stamp))
         consumers = self._consumers.get(frame_id)
         if consumers is None:
             consumers = self._consumers_of(frame_id)
@@ -138,9 +141,18 @@ class OfflineBench:
             )
         return f"{self._log_prefix}{head}{data.hex().upper()}\n"
 
+    def _flush_log(self) -> None:
+        if self._log is not None and self._log_lines:
+            self._log.write("".join(self._log_lines))
+            self._log_lines.clear()
+
     def _send(self, frames: list[Outgoing], k: int, stamp_s: float | None = None) -> None:
-        for out in frames:
-            self._deliver(out.frame_id, out.data, out.is_fd, k, stamp_s)
+        victims = self._victims
+        for _, frame_id, data, is_fd in frames:
+            if frame_id in victims:
+                self._deliver(frame_id, data, is_fd, k, stamp_s)
+            else:  # the common case (4 frames per io period): `_deliver`'s first branch without the call
+                self._put(frame_id, data, is_fd, k, stamp_s)
 
     def _release_held(self, k: int) -> None:
         for frame_id, payload, is_fd in self._held.due(k):
@@ -185,6 +197,7 @@ class OfflineBench:
         finally:
             self.plant.close()
             if self._log is not None:
+                self._flush_log()
                 self._log.close()
 
     def _run(self, progress: bool, interrupt: Interrupt | None) -> dict:
@@ -219,6 +232,7 @@ class OfflineBench:
                 for name, logic in self.nodes.items():
                     if self._runs(name, logic, k):
                         self._send(logic.step(k), k)
+            self._flush_log()
             if k % 100 == 0:
                 bar.update(k)
         bar.close()
