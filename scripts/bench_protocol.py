@@ -10,6 +10,9 @@ Columns:
 - P01 protect / check: `p01_protect` (counter nibble + CRC via autosar-e2e) / `p01_crc_ok` alone;
 - sender / receiver: `Sender.encode` (fast encode + counter + CRC) and `Receiver.receive` (decode, P01
   check, range check, state machine) + `poll`, i.e. what a node pays per frame.
+A second table compares, for the io-rate messages (sense and duty, sent once per io period), the dict path
+(`Sender.encode(dict, saturate=True)`, `Receiver.receive_values` of a dict receiver) with the record path
+the nodes use (`Sender.encode_record(tuple)`, `Receiver.receive_values` of a record receiver).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import statistics
 import time
 
 from emulator.protocol import Protocol, p01_crc_ok, p01_protect
+from emulator.protocol.bench import IO_RATE_MESSAGES
 
 
 def per_call_us(fn, loops: int, repeats: int) -> float:
@@ -99,7 +103,40 @@ def main() -> int:
                 totals[c].append(row[c])
         print(f"{name:<16} " + " ".join(f"{row[c]:>12.2f}" if c in row else f"{'-':>12}" for c in cols))
     print(f"{'mean':<16} " + " ".join(f"{statistics.fmean(totals[c]):>12.2f}" for c in cols))
+    print()
+    record_table(proto, args.loops, args.repeats)
     return 0
+
+
+def record_table(proto: Protocol, loops: int, repeats: int) -> None:
+    """Dict path vs record path of the io-rate messages, us per frame (encode with E2E; receive + poll)."""
+    cols = ("dict send", "record send", "dict receive", "record receive")
+    print(f"{'io message':<16} " + " ".join(f"{c:>14}" for c in cols))
+    for name in sorted(IO_RATE_MESSAGES):
+        by_dict, by_record = proto.sender(name), proto.sender(name, record=True)
+        values = {f: values_of(proto, name)[f] for f in by_record.record.fields}
+        as_tuple = tuple(values.values())
+        frames = [by_record.encode_record(as_tuple) for _ in range(15)]
+        row = [
+            per_call_us(lambda: by_dict.encode(values, saturate=True), loops, repeats),
+            per_call_us(lambda: by_record.encode_record(as_tuple), loops, repeats),
+        ]
+        for receiver in (proto.receiver(name, 0.01), proto.receiver(name, 0.01, record=True)):
+            state = {"i": 0}
+
+            def receive_one(receiver=receiver, state=state):
+                i = state["i"] = state["i"] + 1
+                receiver.receive_values(frames[i % 15], i * 1e-3, True)
+                receiver.poll(i * 1e-3)
+
+            row.append(per_call_us(receive_one, loops, repeats))
+        print(f"{name:<16} " + " ".join(f"{v:>14.2f}" for v in row))
+
+
+def values_of(proto: Protocol, name: str) -> dict:
+    """Sample values of every signal but the E2E ones (those the sender fills in)."""
+    e2e = proto.spec(name).e2e
+    return sample_values(proto.codec(name), (e2e.crc_signal, e2e.counter_signal) if e2e else ())
 
 
 if __name__ == "__main__":
