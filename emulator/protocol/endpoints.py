@@ -61,15 +61,13 @@ class Sender:
         """Payload of the next frame from its values in `record.fields` order (the E2E CRC and counter left
         out), saturated as `encode(..., saturate=True)` does; protected messages get this sender's next
         alive counter and the P01 CRC. The io-rate path (one call per frame, no dict)."""
-        encode = self._encode_record
-        if encode is None:
+        encode, record = self._encode_record, self.record
+        if encode is None or record is None:
             raise SignalSetError(f"{self.message_name}: this sender has no record codec")
         try:
             data = encode(*values)
         except TypeError as exc:  # a wrong number of values, or one that is not a number
-            raise SignalSetError(
-                f"{self.message_name}: expected values of {', '.join(self.record.fields)}, got {values!r}"
-            ) from exc
+            raise record.value_error(values) from exc
         data_id = self._data_id
         if data_id is not None:
             c = self.counter
@@ -184,7 +182,9 @@ class Receiver:
         """Check and decode one frame (raises only `FrameLengthError` for a payload of the wrong length).
         `crc_ok`: the P01 CRC result if the caller checked it already (`NodeLogic.receive` does, once)."""
         usable = self.receive_values(data, now_s, crc_ok) is not None
-        return RxResult(self.last_status, self.machine.state, self.last_values, usable)
+        status = self.last_status
+        assert status is not None  # set by receive_values
+        return RxResult(status, self.machine.state, self.last_values, usable)
 
     def receive_values(self, data: bytes | bytearray, now_s: float, crc_ok: bool | None = None) -> Any:
         """`receive` without the result tuple: the decoded values of a usable frame, else None; the

@@ -31,7 +31,7 @@ from emulator.protocol.codec import (
     raw_value_source,
     signal_bounds_globals,
 )
-from emulator.protocol.errors import FrameLengthError, SignalRangeError
+from emulator.protocol.errors import SignalRangeError, SignalSetError
 
 #: struct codes of an unsigned / signed field of n bytes
 _UNSIGNED = {1: "B", 2: "H", 4: "I", 8: "Q"}
@@ -119,9 +119,20 @@ class RecordCodec:
             if not layout.minimum <= value <= layout.maximum:
                 raise SignalRangeError(self.message_name, layout.name, value, layout.minimum, layout.maximum)
 
-    def check_length(self, data: bytes | bytearray) -> None:
-        if len(data) != self.length:
-            raise FrameLengthError(f"{self.message_name}: {len(data)} bytes, the DBC says {self.length}")
+    def value_error(self, values: tuple) -> SignalSetError | SignalRangeError:
+        """The error `encode_saturating(*values)` stands for when it raised TypeError: the wrong number of
+        values (`SignalSetError`), or a value that is not a number (`SignalRangeError` naming it)."""
+        if len(values) != len(self.fields):
+            return SignalSetError(
+                f"{self.message_name}: expected {len(self.fields)} values ({', '.join(self.fields)}), "
+                f"got {len(values)}"
+            )
+        by_name = {s.name: s for s in self.signals}
+        name, value = next(
+            ((n, v) for n, v in zip(self.fields, values) if not isinstance(v, (int, float, str))),
+            (self.fields[0], values[0]),
+        )
+        return SignalRangeError(self.message_name, name, value, by_name[name].minimum, by_name[name].maximum)
 
 
 def _struct_format(fields: list[_Field], signals: tuple[SignalLayout, ...], length: int) -> str:

@@ -126,6 +126,9 @@ def test_bad_values_raise_clear_errors():
         sender.encode_record((1, 0, 0.5, 0.5))  # one value short
     with pytest.raises(SignalRangeError, match="Tick"):
         sender.encode_record((1, 70000, 0.5, 0.5, 0.5))  # an integer beyond its range is not saturated
+    with pytest.raises(SignalRangeError, match="DutyB"):
+        sender.encode_record((1, 0, 0.5, None, 0.5))  # not a number
+    assert sender.counter == 0 and sender.frames_sent == 0  # nothing was sent
     with pytest.raises(SignalSetError, match="no record codec"):
         PROTO.sender("ECU1_Duty").encode_record((1, 0, 0.5, 0.5, 0.5))
 
