@@ -216,9 +216,8 @@ class NodeLogic(ABC):
                 self.last_tick_seen = tick
             elif name == self.io_trigger and tick > self.last_io_seen:
                 self.last_io_seen = tick
-        self.pending[name].append(
-            _tuple_new(Pending, (tick, data, crc_ok, stand_in))
-        )  # Pending(...), per frame
+        # Pending(tick, data, crc_ok, stand_in), built without its __new__ frame (per frame)
+        self.pending[name].append(_tuple_new(Pending, (tick, data, crc_ok, stand_in)))
         # an absent input becomes present again in take(), at a tick fixed by the frame's own tag, never
         # here: when a frame *arrives* depends on scheduling, and lockstep must not
 
@@ -353,9 +352,8 @@ class NodeLogic(ABC):
         entry = self._senders.get(name)
         if entry is None:
             entry = self._sender_entry(name)
-        return _tuple_new(
-            Outgoing, (name, entry[1], entry[0].encode_record(values), entry[2])
-        )  # per io frame
+        sender, frame_id, is_fd = entry
+        return _tuple_new(Outgoing, (name, frame_id, sender.encode_record(values), is_fd))  # per io frame
 
     def record_fields(self, name: str) -> tuple[str, ...]:
         """The order of the values `encode_record(name, ...)` takes (the DBC's, E2E fields left out)."""
@@ -388,7 +386,8 @@ class NodeLogic(ABC):
         tags outside the window (a real jump, e.g. after a long gap) are accepted: the sequence resyncs."""
         last = self._last_io_tag.get(name)
         if last is None or last - per_tick < tag <= last + IO_TAG_WINDOW_TICKS * per_tick:
-            self._io_tag_suspect.pop(name, None)
+            if self._io_tag_suspect:  # nearly always empty: no pop per frame
+                self._io_tag_suspect.pop(name, None)
             return True
         suspect = self._io_tag_suspect.get(name)
         self._io_tag_suspect[name] = tag

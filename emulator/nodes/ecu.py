@@ -185,10 +185,10 @@ class EcuLogic(NodeLogic):
         self._read_sensor(j, realtime, self.io_s)
         out: list[Outgoing] = []
         s = self.sample
-        if s is not None:
-            ia, ib, ic = float(s.Ia), float(s.Ib), float(s.Ic)
-            theta_e = float(s.ThetaE)
-            omega_e = float(s.OmegaM) * self.pole_pairs
+        if s is not None:  # scaled signals: the record's values are Python floats already (no float())
+            ia, ib, ic = s.Ia, s.Ib, s.Ic
+            theta_e = s.ThetaE
+            omega_e = s.OmegaM * self.pole_pairs
         if sub == 0:
             self._read_network(k, realtime)
             iq_meas = id_meas = 0.0
