@@ -353,6 +353,8 @@ class NodeLogic(ABC):
         if entry is None:
             entry = self._sender_entry(name)
         sender, frame_id, is_fd = entry
+        if sender.record is None:  # built on first use: only the messages a node sends this way pay for it
+            sender.attach_record(self.proto.record_codec(name))
         return _tuple_new(Outgoing, (name, frame_id, sender.encode_record(values), is_fd))  # per io frame
 
     def record_fields(self, name: str) -> tuple[str, ...]:
@@ -363,7 +365,7 @@ class NodeLogic(ABC):
         """This node's one sender of `name` (one alive counter, whichever encode is used), its frame ID and
         whether it is an FD frame."""
         entry = self._senders[name] = (
-            self.proto.sender(name, record=True),
+            self.proto.sender(name),
             self.proto.frame_id(name),
             self.proto.is_fd(name),
         )

@@ -101,7 +101,7 @@ class FastCodec:
         #: signal name -> (minimum, maximum) of its DBC range, physical units
         self.bounds = {s.name: (s.minimum, s.maximum) for s in signals}
         self._e2e_signals = tuple(e2e_signals)
-        self._encode, self._decode, self._in_range, self._encode_saturating, self._decode_frame = _compile(
+        self._encode, self._decode, self._in_range, self._encode_saturating = _compile(
             message_name, length, self.signals, frozenset(e2e_signals)
         )
 
@@ -142,6 +142,10 @@ class FastCodec:
         if strict:
             self.check_range(values)
         return values
+
+    def decode_frame(self, data: bytes | bytearray | memoryview) -> dict[str, float | int]:
+        """`decode` of a payload whose length the caller has checked (`Receiver.receive_values`)."""
+        return self._decode(int.from_bytes(data, "little"))
 
     def check_range(self, values: Mapping[str, float | int]) -> None:
         """`SignalRangeError` for the first decoded value outside its DBC range."""
@@ -277,9 +281,8 @@ def signal_bounds_globals(signals: tuple[SignalLayout, ...]) -> dict:
 
 def _compile(
     name: str, length: int, signals: tuple[SignalLayout, ...], zeroed: frozenset[str] = frozenset()
-) -> tuple[Callable, Callable, Callable, Callable, Callable]:
-    """Generate the straight-line encode, decode, in-range, saturating encode and frame decode functions of
-    one message (the frame decode takes the payload bytes: `Receiver.receive` calls it per frame)."""
+) -> tuple[Callable, Callable, Callable, Callable]:
+    """Generate the straight-line encode, decode, in-range and saturating encode functions of one message."""
     env = {**codec_globals(), **signal_bounds_globals(signals)}
     dec = ["def decode(x):"]
     values = []
@@ -290,12 +293,10 @@ def _compile(
             dec.append(f"    if r{i} > {s.raw_max}: r{i} -= {1 << s.length}")
         values.append(f"{s.name!r}: {physical_value_source(s, f'r{i}')}")
     dec.append("    return {" + ", ".join(values) + "}")
-    frame = ["def decode_frame(data):", "    x = _from_bytes(data, 'little')", *dec[1:]]
-    env["_from_bytes"] = int.from_bytes
     enc = _encode_source("encode", name, signals, length, False, frozenset())
     sat = _encode_source("encode_saturating", name, signals, length, True, zeroed)
     checks = " and ".join(f"_lo{i} <= v[{s.name!r}] <= _hi{i}" for i, s in enumerate(signals)) or "True"
     rng = ["def in_range(v):", f"    return {checks}"]
-    source = "\n\n".join("\n".join(part) for part in (enc, dec, rng, sat, frame)) + "\n"
+    source = "\n\n".join("\n".join(part) for part in (enc, dec, rng, sat)) + "\n"
     exec(compile(source, f"<codec {name}>", "exec"), env)  # noqa: S102
-    return env["encode"], env["decode"], env["in_range"], env["encode_saturating"], env["decode_frame"]
+    return env["encode"], env["decode"], env["in_range"], env["encode_saturating"]

@@ -8,7 +8,7 @@ decodes is OK, a cycle without one is NONEWDATA, and the state machine and timeo
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -53,9 +53,18 @@ class Sender:
         self.counter = first_counter % COUNTER_MODULUS  # counter of the next frame
         self.frames_sent = 0
         self._encode_saturating = codec._encode_saturating
-        self.record = record
-        self._encode_record = record.encode_saturating if record is not None else None
+        self.record: RecordCodec | None = None
+        self._encode_record: Callable | None = None
+        if record is not None:
+            self.attach_record(record)
         self._data_id = e2e.data_id if e2e is not None else None
+
+    def attach_record(self, record: RecordCodec) -> None:
+        """Encode from tuples from now on too (`encode_record`), with the same alive counter."""
+        if record.message_name != self.codec.message_name:
+            raise ValueError(f"record codec of {record.message_name}, not of {self.codec.message_name}")
+        self.record = record
+        self._encode_record = record.encode_saturating
 
     def encode_record(self, values: tuple) -> bytes:
         """Payload of the next frame from its values in `record.fields` order (the E2E CRC and counter left
@@ -162,7 +171,7 @@ class Receiver:
         self._timeout_reported = False
         #: the codec's generated decode and range test, called directly per frame (`receive`)
         self._length = codec.length
-        self._decode_frame = record.decode if record is not None else codec._decode_frame
+        self._decode_frame = record.decode if record is not None else codec.decode_frame
         self._in_range = record.in_range if record is not None else codec._in_range
         self._check_range = record.check_range if record is not None else codec.check_range
 
