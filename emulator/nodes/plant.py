@@ -235,7 +235,7 @@ class PlantLogic(NodeLogic):
         """Two-rate bench, io period j = k N + s with s >= 1: both motors' sense frames sampled at t_j
         (those of s = 0 go out with the CAN frames of `publish(k)`)."""
         p = self.plant
-        return self._sense_frames({m: p.sense(m) for m in (1, 2)}, j)
+        return self._sense_frames({1: p.sense(1), 2: p.sense(2)}, j)
 
     def io_advance(self, j: int, realtime: bool = False) -> None:
         """Two-rate bench: take the duty frames of io period j-1, integrate [t_j, t_j+1); at the last io
@@ -321,15 +321,11 @@ class PlantLogic(NodeLogic):
     def _note_trips(self, k: int) -> None:
         if len(self.overcurrent_trips) == 2:  # both noted already (this runs once per io period)
             return
+        trip_times, peaks = self.plant.trip_summary()
         for m in (1, 2):
-            tripped = (
-                self.plant.overcurrent_trip(m) is not None
-                or self.plant.peak_phase_current(m) > self._trip_limit_a
-            )
+            tripped = trip_times[m - 1] is not None or peaks[m - 1] > self._trip_limit_a
             if tripped and not any(t["motor"] == m for t in self.overcurrent_trips):
-                self.overcurrent_trips.append(
-                    {"motor": m, "tick": k, "peak_phase_current_a": self.plant.peak_phase_current(m)}
-                )
+                self.overcurrent_trips.append({"motor": m, "tick": k, "peak_phase_current_a": peaks[m - 1]})
 
     def step(self, k: int, realtime: bool = False) -> list[Outgoing]:
         """A whole tick: publish(k), then advance(k) (the clock host interleaves sending between them)."""

@@ -328,6 +328,11 @@ class Plant:
         """The largest |phase current| motor 1|2's overcurrent comparator has seen so far, A."""
         return float(self._trip[self._motor_index(motor), 2])
 
+    def trip_summary(self) -> tuple[list[float | None], list[float]]:
+        """`overcurrent_trip` and `peak_phase_current` of both motors (index 0: motor 1) in one call: the
+        plant node checks them after every step."""
+        return list(self._trip_time_s), self._trip[:, 2].tolist()
+
     # ------------------------------------------------------------------ outputs
     def currents(self, motor: int) -> tuple[float, float]:
         """True (id, iq) of motor 1|2, A."""
