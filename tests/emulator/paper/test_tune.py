@@ -8,7 +8,7 @@ import math
 from pathlib import Path
 
 from controllers.current_loops.sade_gains import GAINS_FILE, load_sade_gains
-from tests.cli import sbw
+from tests.cli import SINGLE_RATE, sbw
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -76,6 +76,7 @@ def test_closed_loop_tune_writes_the_contract_record(tmp_path, capsys):
             "--out",
             str(tmp_path / "gains.json"),
             "--quiet",
+            *SINGLE_RATE,  # the record's form does not depend on the rate; 1 kHz is 10x faster
         ]
     )
     assert status == 0, capsys.readouterr().err
@@ -144,6 +145,11 @@ def test_stsmc_gain_keys_reach_the_law(tmp_path, capsys):
         main(["offline", "scenarios/demo.toml", "--set", "ecu.stsmc_beta=-1", "--out", str(tmp_path / "x")])
         == 2
     )
+    capsys.readouterr()
+    pi_with_gains = ["--set", "controller=pi", "--set", "ecu.stsmc_gamma=9000", "--out", str(tmp_path / "y")]
+    assert main(["offline", "scenarios/demo.toml", *pi_with_gains]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "controller = 'pi' has none" in err[0]
 
 
 def test_tune_bad_scenario_exits_2(tmp_path):
