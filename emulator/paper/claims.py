@@ -9,7 +9,7 @@ computed from the paper's table values and from our seed means. A comparison is 
 is > 0, and *distinguishable* if the difference of the means exceeds the combined seed spread
 sqrt(std_a^2 + std_b^2). A settling time that is null (not settled) counts as infinitely long.
 Verdict: **held** if every comparison is better and distinguishable, **partly** if at least one is,
-**not held** if none is (a "better" inside the seed spread is no evidence). The physical reasons are written per claim and verdict in :data:`REASONS`.
+**not held** if none is (a "better" inside the seed spread is no evidence). The physical reasons are written per claim and verdict in :func:`emulator.paper.reasons.reasons_for`.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ from pathlib import Path
 from emulator.campaign import seeding as seeds_mod
 from emulator.paper.claims import build_claims, claim_lines
 from emulator.paper.experiments import CONTROLLER_LABELS, CONTROLLERS, EXPERIMENTS
-from emulator.paper.reasons import REASONS
+from emulator.paper.reasons import reasons_for
 from emulator.paper.tables import (
     Stat,
     detection_table,
@@ -206,7 +206,7 @@ def _claims_section(results: list[dict]) -> list[str]:
         "",
     ]
     claims = build_claims(results)
-    lines += claim_lines(claims, REASONS)
+    lines += claim_lines(claims, reasons_for(results))
     lines += ["### Summary", "", "| claim | verdict |", "|---|---|"]
     lines += [f"| {c.key}: {c.text} | {c.verdict} |" for c in claims] + [""]
     return lines

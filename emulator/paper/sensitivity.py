@@ -9,6 +9,7 @@ is a property of the law and which one of the loop rate.
 from __future__ import annotations
 
 from emulator.paper.claims import Claim, build_claims
+from emulator.paper.reasons import is_single_rate
 
 
 def rate_label(results: list[dict]) -> str:
@@ -31,7 +32,7 @@ def sensitivity_lines(result_sets: list[list[dict]]) -> list[str]:
         raise ValueError(f"each result set needs a current-loop rate of its own, got {labels}")
     claims_by_set = [build_claims(results) for results in result_sets]
     keys = [c.key for c in claims_by_set[0]]
-    single = [label for label, results in zip(labels, result_sets) if _single_rate(results)]
+    single = [label for label, results in zip(labels, result_sets) if is_single_rate(results)]
     lines = [
         f"## Sensitivity: the claims at {' and at '.join(labels)} current loop",
         "",
@@ -53,10 +54,3 @@ def sensitivity_lines(result_sets: list[list[dict]]) -> list[str]:
             cells.append(_cell(claim) if claim is not None else "not run")
         lines.append(f"| {key} | " + " | ".join(cells) + " |")
     return lines + [""]
-
-
-def _single_rate(results: list[dict]) -> bool:
-    return all(
-        r.get("current_loop_hz") and r.get("tick_s") and r["current_loop_hz"] * r["tick_s"] < 1.5
-        for r in results
-    )
