@@ -49,7 +49,8 @@ def test_divergence_offline_is_an_incomplete_run_naming_tick_and_quantity(tmp_pa
     assert cli.main(["offline", DEMO, "--out", str(out), *SHORT, *_load(1e300)]) == 1
     line = _one_line(capsys.readouterr().err)
     # at the 20 kHz default: the first io period of tick 10 (200) already leaves the bounds
-    assert "plant diverged at tick 10 (io period 200)" in line and ("not finite" in line or "beyond" in line)
+    assert "plant diverged at tick 10 (io period 200): m1_omega_m" in line
+    assert "not finite" in line or "beyond +-1000" in line
     metrics, report, nodes = _outcome(out)
     assert metrics["complete"] is False and "tick 10" in metrics["reason"] and "\n" not in metrics["reason"]
     assert report.splitlines()[0].startswith("INCOMPLETE: plant diverged at tick 10")

@@ -142,17 +142,37 @@ def test_runs_went_through_the_bench_with_the_seed_noise(smoke):
     assert main and all(r["detection"]["switches"] == ["S3"] for r in main)
 
 
+def _never_settling(results: list[dict], law: str, hz: float) -> list[dict]:
+    """A copy of `results` at current loop `hz` in which `law`'s motors never settle after the e3/e4 fault."""
+    out = []
+    for r in results:
+        r = json.loads(json.dumps(r))
+        r["current_loop_hz"] = hz
+        case = r["case"]
+        if case["experiment"] in ("e3", "e4") and (case["group"], case["variant"]) == ("main", law):
+            for event in r["metrics"]["events"]:
+                if event["kind"] == "fault":
+                    event["faulty"]["settling_time"] = event["normal"]["settling_time"] = None
+        out.append(r)
+    return out
+
+
 def test_the_sensitivity_table_puts_each_claims_verdict_per_rate_side_by_side(smoke):
     from emulator.paper.claims import build_claims
     from emulator.paper.sensitivity import sensitivity_lines
 
     results = json.loads((smoke / "results.json").read_text())["results"]
-    faster = [{**r, "current_loop_hz": 20000.0} for r in results]
-    lines = sensitivity_lines([faster, results])
-    assert lines[0].startswith("## Sensitivity") and "| claim | 20 kHz | 1 kHz |" in lines
-    claims = build_claims(results)
-    rows = [ln for ln in lines if ln.startswith("| ") and not ln.startswith("| claim")]
-    assert [row.split(" | ")[0].strip("| ") for row in rows] == [c.key for c in claims]
-    for row, claim in zip(rows, claims):
-        cells = [cell.strip() for cell in row.strip("|").split("|")[1:]]
-        assert cells[0] == cells[1] and cells[0].startswith(claim.verdict)
+    # A2 (SADE-STSMC settles faster than PI) made to hold in one set and to fail in the other
+    fast, slow = _never_settling(results, "sade-stsmc", 20000.0), _never_settling(results, "pi", 1000.0)
+    lines = sensitivity_lines([fast, slow])
+    assert lines[0] == "## Sensitivity: the claims at 20 kHz and at 1 kHz current loop"
+    assert "| claim | 20 kHz | 1 kHz |" in lines and any("single-rate" in ln for ln in lines)
+    rows = {ln.split(" | ")[0].strip("| "): [c.strip() for c in ln.strip("|").split("|")[1:]] for ln in lines
+            if ln.startswith("| ") and not ln.startswith("| claim")}  # fmt: skip
+    for column, claims in enumerate((build_claims(fast), build_claims(slow))):
+        for claim in claims:
+            won = sum(1 for c in claim.comparisons if c.better and c.distinguishable)
+            assert rows[claim.key][column] == f"{claim.verdict} ({won}/{len(claim.comparisons)})"
+    assert rows["A2"] == ["not held (0/4)", "held (4/4)"]
+    with pytest.raises(ValueError, match="a current-loop rate of its own"):
+        sensitivity_lines([results, results])
