@@ -189,6 +189,9 @@ class EcuLogic(NodeLogic):
             ia, ib, ic = s.Ia, s.Ib, s.Ic
             theta_e = s.ThetaE
             omega_e = s.OmegaM * self.pole_pairs
+            # the gate driver's fault line, read with every sample (as `step` does once per tick)
+            if s.DriverFault and self.fault_code != FAULT_OVERCURRENT:
+                self.fault_code, self.fault_tick = FAULT_OVERCURRENT, k
         if sub == 0:
             self._read_network(k, realtime)
             iq_meas = id_meas = 0.0

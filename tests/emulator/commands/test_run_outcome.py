@@ -91,6 +91,23 @@ def test_an_overload_trips_the_gate_drivers_and_the_supervisor_stops_safely(tmp_
     assert trace["m1_oc_trip"][-1] == 1.0 and trace["mode"][-1] == 3
 
 
+def test_at_the_default_rate_a_driver_trip_is_reported_by_the_ecu_and_the_supervisor_stops_safely(tmp_path):
+    """The two-rate ECU reads the gate driver's fault line with every io sample: with the trip threshold at
+    40 A (inverter.overcurrent_trip_a) the 60 N m overload trips both drivers at the 20 kHz default too, and
+    both ECUs report overcurrent after the trip (an ECU that ignored the line never did), the supervisor goes
+    to safe stop."""
+    out = tmp_path / "r"
+    low_trip = ["--set", "inverter.overcurrent_trip_a=40"]
+    assert cli.main(["run", DEMO, "--bus", "virtual", "--out", str(out), *SHORT, *_load(60), *low_trip]) == 0
+    _, _, nodes = _outcome(out)
+    by = {n["name"]: n for n in nodes}
+    trips = by["plant"]["overcurrent_trips"]
+    assert {t["motor"] for t in trips} == {1, 2}
+    for ecu in ("ecu1", "ecu2"):
+        assert by[ecu]["fault_code"] == 11 and by[ecu]["fault_tick"] >= trips[0]["tick"]
+    assert by["supervisor"]["mode_changes"][-1]["mode"] == 3
+
+
 def test_an_absurd_load_ends_protected_and_incomplete_not_346_km_away(tmp_path, capsys):
     out = tmp_path / "r"
     assert cli.main(["offline", DEMO, "--out", str(out), *SHORT, *_load(1e9)]) == 1
