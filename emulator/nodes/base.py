@@ -42,6 +42,11 @@ class Pending(NamedTuple):
     stand_in: bool = False
 
 
+#: `tuple.__new__(Cls, (fields...))` builds a NamedTuple without its Python-level `__new__` frame (measured
+#: 0.37 vs 0.51 us per Pending); used where one is made per io frame, with every field given
+_tuple_new = tuple.__new__
+
+
 @dataclass
 class InputState:
     """Per-input bookkeeping for lockstep waiting: an input whose frames stop coming is not waited for."""
@@ -68,7 +73,11 @@ class _RxLayout(NamedTuple):
     name: str
     length: int
     data_id: int | None
-    tick_start: int
+    #: the bytes [tick_first_byte, tick_end_byte) of the payload that hold the Tick signal, and its shift
+    #: and mask within them (read without turning the whole payload into one integer)
+    tick_first_byte: int
+    tick_end_byte: int
+    tick_shift: int
     tick_mask: int
     #: width of the Tick signal; 0 when the message has none (the frame is then due at once)
     tick_bits: int
@@ -80,7 +89,7 @@ class _RxLayout(NamedTuple):
     def of(cls, proto: Protocol, name: str, tags_per_tick: int = 1) -> _RxLayout:
         spec = proto.spec(name)
         if spec.tick_signal is None:
-            return cls(name, spec.length, proto.data_id(name), 0, 0, 0, tags_per_tick)
+            return cls(name, spec.length, proto.data_id(name), 0, 0, 0, 0, 0, tags_per_tick)
         tick = proto.codec(name).layout(spec.tick_signal)
         if not tick.is_identity or tick.signed:
             raise ValueError(f"{name}: the Tick signal must be an unsigned integer with scale 1")
@@ -88,7 +97,9 @@ class _RxLayout(NamedTuple):
             name,
             spec.length,
             proto.data_id(name),
-            tick.start,
+            tick.start // 8,
+            -(-(tick.start + tick.length) // 8),
+            tick.start % 8,
             (1 << tick.length) - 1,
             tick.length,
             tags_per_tick,
@@ -161,7 +172,7 @@ class NodeLogic(ABC):
             else:
                 self.rx.ignored += 1
             return
-        name, length, data_id, tick_start, tick_mask, tick_bits, tags_per_tick = layout
+        name, length, data_id, tick_first, tick_end, tick_shift, tick_mask, tick_bits, tags_per_tick = layout
         if len(data) != length:
             self.rx.bad_length += 1
             return
@@ -169,7 +180,7 @@ class NodeLogic(ABC):
         tick = None
         stand_in = False
         if tick_bits and crc_ok:
-            raw = (int.from_bytes(data, "little") >> tick_start) & tick_mask
+            raw = (int.from_bytes(data[tick_first:tick_end], "little") >> tick_shift) & tick_mask
             tick = raw if tick_bits >= 32 else unwrap_tick(raw, now_tick * tags_per_tick, tick_bits)
             if tags_per_tick > 1:
                 # a CRC-protected frame's tag is trustworthy when its CRC passes (a duty frame after a long
@@ -205,7 +216,8 @@ class NodeLogic(ABC):
                 self.last_tick_seen = tick
             elif name == self.io_trigger and tick > self.last_io_seen:
                 self.last_io_seen = tick
-        self.pending[name].append(Pending(tick, data, crc_ok, stand_in))
+        # Pending(tick, data, crc_ok, stand_in), built without its __new__ frame (per frame)
+        self.pending[name].append(_tuple_new(Pending, (tick, data, crc_ok, stand_in)))
         # an absent input becomes present again in take(), at a tick fixed by the frame's own tag, never
         # here: when a frame *arrives* depends on scheduling, and lockstep must not
 
@@ -245,14 +257,15 @@ class NodeLogic(ABC):
         io period index and `period_s` the io period."""
         now_s = k * (self.tick_s if period_s is None else period_s)
         newest = None
-        for _, data, crc_ok, _ in self.take(name, k, realtime):
-            try:
-                result = receiver.receive(data, now_s, crc_ok)
-            except ProtocolError:
-                self.rx.bad_length += 1
-                continue
-            if result.usable:
-                newest = result.signals
+        if self.pending[name]:  # nothing due when nothing is pending (`take` would return [])
+            for _, data, crc_ok, _ in self.take(name, k, realtime):
+                try:
+                    values = receiver.receive_values(data, now_s, crc_ok)
+                except ProtocolError:
+                    self.rx.bad_length += 1
+                    continue
+                if values is not None:
+                    newest = values
         receiver.poll(now_s)
         return newest
 
@@ -329,13 +342,34 @@ class NodeLogic(ABC):
         values are clipped to their DBC range first (non-finite -> 0.0), as `signals.clip_all` does."""
         entry = self._senders.get(name)
         if entry is None:
-            entry = self._senders[name] = (
-                self.proto.sender(name),
-                self.proto.frame_id(name),
-                self.proto.is_fd(name),
-            )
+            entry = self._sender_entry(name)
         sender, frame_id, is_fd = entry
         return Outgoing(name, frame_id, sender.encode(signals, saturate=saturate), is_fd)
+
+    def encode_record(self, name: str, values: tuple) -> Outgoing:
+        """`encode(name, ..., saturate=True)` from the message's values in its record codec's field order
+        (`record_fields(name)`): the io-rate frames' path, no dict per frame."""
+        entry = self._senders.get(name)
+        if entry is None:
+            entry = self._sender_entry(name)
+        sender, frame_id, is_fd = entry
+        if sender.record is None:  # built on first use: only the messages a node sends this way pay for it
+            sender.attach_record(self.proto.record_codec(name))
+        return _tuple_new(Outgoing, (name, frame_id, sender.encode_record(values), is_fd))  # per io frame
+
+    def record_fields(self, name: str) -> tuple[str, ...]:
+        """The order of the values `encode_record(name, ...)` takes (the DBC's, E2E fields left out)."""
+        return self.proto.record_codec(name).fields
+
+    def _sender_entry(self, name: str) -> tuple:
+        """This node's one sender of `name` (one alive counter, whichever encode is used), its frame ID and
+        whether it is an FD frame."""
+        entry = self._senders[name] = (
+            self.proto.sender(name),
+            self.proto.frame_id(name),
+            self.proto.is_fd(name),
+        )
+        return entry
 
     # ----------------------------------------------------------------- bench hooks (hosts call these)
     def on_handshake(self) -> list[Outgoing]:
@@ -354,7 +388,8 @@ class NodeLogic(ABC):
         tags outside the window (a real jump, e.g. after a long gap) are accepted: the sequence resyncs."""
         last = self._last_io_tag.get(name)
         if last is None or last - per_tick < tag <= last + IO_TAG_WINDOW_TICKS * per_tick:
-            self._io_tag_suspect.pop(name, None)
+            if self._io_tag_suspect:  # nearly always empty: no pop per frame
+                self._io_tag_suspect.pop(name, None)
             return True
         suspect = self._io_tag_suspect.get(name)
         self._io_tag_suspect[name] = tag

@@ -8,9 +8,9 @@ decodes is OK, a cycle without one is NONEWDATA, and the state machine and timeo
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from emulator.protocol.codec import FastCodec
 from emulator.protocol.e2e import (
@@ -22,8 +22,10 @@ from emulator.protocol.e2e import (
     P01Checker,
     P01Status,
     p01_protect,
+    p01_protected,
 )
 from emulator.protocol.errors import SignalRangeError, SignalSetError
+from emulator.protocol.record_codec import RecordCodec
 
 
 @dataclass(frozen=True)
@@ -38,12 +40,50 @@ class E2EFields:
 class Sender:
     """Encodes one message; protected ones get this sender's next alive counter and the P01 CRC."""
 
-    def __init__(self, codec: FastCodec, e2e: E2EFields | None = None, first_counter: int = 0) -> None:
+    def __init__(
+        self,
+        codec: FastCodec,
+        e2e: E2EFields | None = None,
+        first_counter: int = 0,
+        record: RecordCodec | None = None,
+    ) -> None:
+        """`record`: the message's tuple codec, for `encode_record` (None: that method is not available)."""
         self.codec = codec
         self.e2e = e2e
         self.counter = first_counter % COUNTER_MODULUS  # counter of the next frame
         self.frames_sent = 0
         self._encode_saturating = codec._encode_saturating
+        self.record: RecordCodec | None = None
+        self._encode_record: Callable | None = None
+        if record is not None:
+            self.attach_record(record)
+        self._data_id = e2e.data_id if e2e is not None else None
+
+    def attach_record(self, record: RecordCodec) -> None:
+        """Encode from tuples from now on too (`encode_record`), with the same alive counter."""
+        if record.message_name != self.codec.message_name:
+            raise ValueError(f"record codec of {record.message_name}, not of {self.codec.message_name}")
+        self.record = record
+        self._encode_record = record.encode_saturating
+
+    def encode_record(self, values: tuple) -> bytes:
+        """Payload of the next frame from its values in `record.fields` order (the E2E CRC and counter left
+        out), saturated as `encode(..., saturate=True)` does; protected messages get this sender's next
+        alive counter and the P01 CRC. The io-rate path (one call per frame, no dict)."""
+        encode, record = self._encode_record, self.record
+        if encode is None or record is None:
+            raise SignalSetError(f"{self.message_name}: this sender has no record codec")
+        try:
+            data = encode(*values)
+        except TypeError as exc:  # a wrong number of values, or one that is not a number
+            raise record.value_error(values) from exc
+        data_id = self._data_id
+        if data_id is not None:
+            c = self.counter
+            data = p01_protected(data, data_id, c)
+            self.counter = (c + 1) % COUNTER_MODULUS
+        self.frames_sent += 1
+        return data
 
     @property
     def message_name(self) -> str:
@@ -86,8 +126,9 @@ class RxResult(NamedTuple):
 
     status: P01Status
     state: E2EState
-    #: decoded values (None when the CRC failed or a value was out of range)
-    signals: dict | None
+    #: decoded values (None when the CRC failed or a value was out of range): a dict, or the message's
+    #: named tuple for a receiver built with a record codec
+    signals: Any
     #: CRC good, new data in sequence (OK, OKSOMELOST, INITIAL) and every value in range
     usable: bool
 
@@ -105,8 +146,14 @@ class Receiver:
     """
 
     def __init__(
-        self, codec: FastCodec, e2e: E2EFields | None, config: E2EConfig, timeout_s: float | None
+        self,
+        codec: FastCodec,
+        e2e: E2EFields | None,
+        config: E2EConfig,
+        timeout_s: float | None,
+        record: RecordCodec | None = None,
     ) -> None:
+        """`record`: decode into the message's named tuple (its tuple codec) instead of a dict."""
         self.codec = codec
         self.e2e = e2e
         self.config = config
@@ -114,15 +161,19 @@ class Receiver:
         self.checker = P01Checker(e2e.data_id, config.max_delta_counter_init) if e2e else None
         self.machine = E2EStateMachine(config)
         self.counts = E2ECounts()
-        self.last_signals: dict | None = None
+        self.last_signals: Any = None
+        #: the profile status and decoded values of the last frame received (`receive_values`)
+        self.last_status: P01Status | None = None
+        self.last_values: Any = None
         self.last_usable_s: float | None = None
         self._first_call_s: float | None = None
         self._frames_since_poll = 0
         self._timeout_reported = False
         #: the codec's generated decode and range test, called directly per frame (`receive`)
         self._length = codec.length
-        self._decode = codec._decode
-        self._in_range = codec._in_range
+        self._decode_frame = record.decode if record is not None else codec.decode_frame
+        self._in_range = record.in_range if record is not None else codec._in_range
+        self._check_range = record.check_range if record is not None else codec.check_range
 
     @property
     def message_name(self) -> str:
@@ -139,12 +190,21 @@ class Receiver:
     def receive(self, data: bytes | bytearray, now_s: float, crc_ok: bool | None = None) -> RxResult:
         """Check and decode one frame (raises only `FrameLengthError` for a payload of the wrong length).
         `crc_ok`: the P01 CRC result if the caller checked it already (`NodeLogic.receive` does, once)."""
+        usable = self.receive_values(data, now_s, crc_ok) is not None
+        status = self.last_status
+        assert status is not None  # set by receive_values
+        return RxResult(status, self.machine.state, self.last_values, usable)
+
+    def receive_values(self, data: bytes | bytearray, now_s: float, crc_ok: bool | None = None) -> Any:
+        """`receive` without the result tuple: the decoded values of a usable frame, else None; the
+        profile status and the decoded values (also of an unusable frame) are `last_status` and
+        `last_values` (the node's per-frame path, `NodeLogic.consume`)."""
         if self._first_call_s is None:  # `_touch`, inlined: this runs per frame
             self._first_call_s = now_s
-        values: dict | None
+        values: Any
         if len(data) != self._length:
             self.codec.decode(data)  # raises FrameLengthError: the frame is not this message
-        values = self._decode(int.from_bytes(data, "little"))  # `codec.decode`, inlined: per frame
+        values = self._decode_frame(data)
         self._frames_since_poll += 1
         checker = self.checker
         status = checker.check(data, crc_ok) if checker is not None else P01Status.OK
@@ -153,7 +213,7 @@ class Receiver:
             values = None
         elif usable and not self._in_range(values):
             try:
-                self.codec.check_range(values)  # names the value (raises)
+                self._check_range(values)  # names the value (raises)
             except SignalRangeError:
                 self.counts.out_of_range += 1
                 usable, values = False, None
@@ -161,12 +221,15 @@ class Receiver:
         counts.by_status[status._value_] += 1  # _value_: `.value` is a Python-level property
         if checker is not None:
             counts.lost_frames = checker.lost_frames
-        state = self.machine.update(status)
+        self.machine.update(status)
+        self.last_status = status
+        self.last_values = values
         if usable:
             self.last_signals = values
             self.last_usable_s = now_s
             self._timeout_reported = False
-        return RxResult(status, state, values, usable)
+            return values
+        return None
 
     def timed_out(self, now_s: float) -> bool:
         """No usable frame for more than `timeout_s` (from the first call if none ever came)."""
