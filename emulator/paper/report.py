@@ -27,12 +27,23 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def git_commit() -> str:
+    """HEAD, with "(with uncommitted changes)" when code or inputs differ from it; the regenerated outputs
+    themselves (docs/results.md and docs/results/, which `scripts/make_results.py` clears first) do not count."""
     try:
         head = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, check=True
         ).stdout.strip()
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            [
+                "git",
+                "status",
+                "--porcelain",
+                "--untracked-files=no",
+                "--",
+                ".",
+                ":!docs/results.md",
+                ":!docs/results",
+            ],
             cwd=REPO,
             capture_output=True,
             text=True,
