@@ -10,7 +10,7 @@ from pathlib import Path
 from emulator.campaign import seeding as seeds_mod
 from emulator.paper.claims import build_claims, claim_lines
 from emulator.paper.experiments import CONTROLLER_LABELS, CONTROLLERS, EXPERIMENTS
-from emulator.paper.reasons import reasons_for
+from emulator.paper.reasons import is_single_rate, reasons_for
 from emulator.paper.tables import (
     Stat,
     detection_table,
@@ -84,9 +84,7 @@ def _rate_text(results: list[dict]) -> str:
         return "current-loop rate not recorded in these results"
     rate = " and ".join(f"{hz / 1e3:g} kHz" for hz in rates)
     tick = " and ".join(f"{t * 1e3:g} ms" for t in ticks)
-    single = (
-        " (the single-rate bench: current loop at the CAN rate)" if rates == [1.0 / t for t in ticks] else ""
-    )
+    single = " (the single-rate bench: current loop at the CAN rate)" if is_single_rate(results) else ""
     return f"**current loop {rate}**, CAN tick {tick}{single}"
 
 
