@@ -22,6 +22,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+
+if os.environ.get("SBW_HIL_SOCKETCAN_INNER") == "1":
+    # the inner run inside the test VM writes no MF4: keep asammdf (and pandas with it) out of `import can`
+    # and `import cantools` in this process, as every node process does; measured in the VM, `import can`
+    # took 52 s with asammdf installed and `Protocol.load()` (cantools) 51 s
+    from emulator.nodes.canlog import skip_mf4_support
+
+    skip_mf4_support([])
+
 from socketcan_support import CandumpCapture, CangwRules, create_vcan, delete_vcan, usable_vcan
 from socketcan_vm_twin import INNER_ENV, REPORT_ENV, InnerReport, VmGroupRun, VmTwinItem
 

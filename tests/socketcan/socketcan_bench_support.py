@@ -96,23 +96,24 @@ def frame_of(line: str) -> tuple[int, bytes, bool]:
 
 
 def cantools_decode(lines: list[str]) -> list[str]:
-    """`cantools decode --single-line dbc/sbw.dbc` of the lines, one output line each."""
-    done = subprocess.run(
-        [str(Path(sys.executable).with_name("cantools")), "decode", "--single-line", str(DBC)],
-        input="\n".join(lines) + "\n",
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert done.returncode == 0, done.stderr
-    return [line for line in done.stdout.splitlines() if line.strip()]
+    """`cantools decode --single-line dbc/sbw.dbc` of the lines, one output line each: cantools' own
+    `decode` subcommand (its argument parser and its decode function), run in this process with the lines
+    as its standard input. In this process because a `cantools` process costs about a minute in the TCG
+    VM (measured: its `import can` pulls asammdf and pandas, 52 s)."""
+    import argparse
+    import contextlib
+    import io
 
+    from cantools.subparsers import decode
 
-def max_abs_diff(a_rows: list[dict[str, str]], b_rows: list[dict[str, str]]) -> dict[str, float]:
-    """Largest |a - b| per trace column (the rows must match one to one)."""
-    assert len(a_rows) == len(b_rows)
-    out: dict[str, float] = {}
-    for a, b in zip(a_rows, b_rows):
-        for key, value in a.items():
-            out[key] = max(out.get(key, 0.0), abs(float(value) - float(b[key])))
-    return out
+    parser = argparse.ArgumentParser(prog="cantools")
+    decode.add_subparser(parser.add_subparsers(dest="subcommand", required=True))
+    args = parser.parse_args(["decode", "--single-line", str(DBC)])
+    out, stdin = io.StringIO(), sys.stdin
+    sys.stdin = io.StringIO("\n".join(lines) + "\n")
+    try:
+        with contextlib.redirect_stdout(out):
+            args.func(args)
+    finally:
+        sys.stdin = stdin
+    return [line for line in out.getvalue().splitlines() if line.strip()]

@@ -2,13 +2,17 @@
 
 Usage: python socketcan_echo_peer.py CHANNEL COUNT. Prints "READY <pid>" once its socket is bound,
 answers COUNT frames, prints "DONE <pid>" and exits; exits 3 if a frame does not come within 30 s.
-Imports only python-can (no numpy/scipy: inside the TCG VM every import over 9p costs seconds).
+Imports only python-can, without its MF4 support (no asammdf, pandas, numpy: inside the TCG VM every
+import over 9p costs seconds).
 """
 
 import os
 import sys
 
-import can
+from emulator.nodes.canlog import skip_mf4_support
+
+skip_mf4_support([])  # python-can would import asammdf and pandas: 52 s in the TCG VM (measured)
+import can  # noqa: E402
 
 
 def main() -> int:
