@@ -1,9 +1,14 @@
-"""Helpers of the bench tests on a real vcan: run `sbw-hil` as a child process, read its run directory.
+"""Helpers of the bench tests on a real vcan: run `sbw-hil`, read its run directory.
 
-The children get SBW_PHYSICS_JIT=0: these tests are about processes and the bus, not the plant's
+`sbw` runs the command in this process (tests/cli.py): for `run` this process is the runner and every
+node its own OS process, for `offline` the whole run is here. Inside the TCG VM each Python process start
+costs tens of seconds of imports over 9p (numpy, cantools, python-can; measured 5-12 s each on a loaded
+host), and the runners and offline references of this folder were eleven such processes.
+
+The node processes get SBW_PHYSICS_JIT=0: these tests are about processes and the bus, not the plant's
 kernels, and numba's start-up (load LLVM and the cached kernels) costs about 50 s per plant process in
 the TCG VM against 1.3 s for the pure-Python kernels (measured; the kernels' equality is tested in
-tests/physics).
+tests/physics, and the VM's inner pytest runs with SBW_PHYSICS_JIT=0 itself).
 """
 
 from __future__ import annotations
@@ -16,13 +21,17 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[2]
 DBC = REPO / "dbc" / "sbw.dbc"
-CHILD_ENV = dict(os.environ, SBW_PHYSICS_JIT="0", PYTHONUNBUFFERED="1")
-RUN_TIMEOUT_S = 600.0
+#: what every node process gets on top of this process's environment
+CHILD_SETTINGS = {"SBW_PHYSICS_JIT": "0", "PYTHONUNBUFFERED": "1"}
+CHILD_ENV = dict(os.environ, **CHILD_SETTINGS)
 #: the demo runs of this folder that compare with the shared offline reference (conftest `demo_offline`):
-#: past the 0.1 s load step; the late gate fault (0.4 s) is the virtual-bus tests' job
-DEMO_TICKS = 250
+#: 50 ticks past the 0.1 s load step; the late gate fault (0.4 s) is the virtual-bus tests' job. In the TCG
+#: VM a lockstep tick costs several process round trips: every tick less is time the group saves
+DEMO_TICKS = 150
 #: the single-rate bench (current loop at the 1 kHz CAN rate): what these tests check is the SocketCAN
 #: transport, and in the TCG VM (pure-Python kernels) the 20 kHz default would cost 10-20x the time;
 #: test_socketcan_two_rates.py runs the two-rate bench on vcan0
@@ -30,16 +39,15 @@ SINGLE_RATE = ("--set", "ecu.current_loop_hz=1000")
 CANFD_FDF = 0x04
 
 
-def sbw(*args: str, timeout_s: float = RUN_TIMEOUT_S, env: dict | None = None) -> subprocess.CompletedProcess:
-    """`sbw-hil ARGS` as a child process (environment `env`, default CHILD_ENV), output captured."""
-    return subprocess.run(
-        [sys.executable, "-m", "emulator", *args],
-        cwd=REPO,
-        env=CHILD_ENV if env is None else env,
-        capture_output=True,
-        text=True,
-        timeout=timeout_s,
-    )
+def sbw(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    """`sbw-hil ARGS` in this process (`emulator.cli.main`), output captured; the node processes of a run
+    start with this process's environment plus CHILD_SETTINGS plus `env`."""
+    from tests.cli import sbw as sbw_in_process
+
+    with pytest.MonkeyPatch.context() as patch:
+        for name, value in {**CHILD_SETTINGS, **(env or {})}.items():
+            patch.setenv(name, value)
+        return sbw_in_process(*args)
 
 
 def start_node(name: str, scenario: Path | str, bus: str, out: Path, *extra: str) -> subprocess.Popen:

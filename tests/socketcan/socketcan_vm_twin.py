@@ -88,6 +88,9 @@ class VmGroupRun:
             f"{INNER_ENV}=1",
             "--env",
             f"{REPORT_ENV}={report_path}",
+            "--env",
+            "SBW_PHYSICS_JIT=0",  # the tests' offline runs in the inner pytest: pure-Python kernels, as
+            # the node processes (numba's start-up costs about 50 s per process in the VM)
             "--",
             sys.executable,
             "-m",

@@ -20,7 +20,7 @@ FAULTS = (
     "{t=0.08,kind='frame_delay',message='SUP_MotorCmd',duration_s=0.002,delay_ticks=2},"
     "{t=0.11,kind='frame_corrupt',message='SUP_MotorCmd',duration_s=0.004}]"
 )
-OVERRIDES = ["--set", "duration_s=0.15", "--set", FAULTS, *SINGLE_RATE]
+OVERRIDES = ["--set", "duration_s=0.12", "--set", FAULTS, *SINGLE_RATE]  # to 5 ticks past the last fault
 DROPPED, DELAYED, CORRUPTED = 5, 3, 5  # ticks 50-54, 80-82, 110-114 (windows include both ends)
 
 

@@ -13,8 +13,8 @@ import shutil
 import subprocess
 
 import pytest
-from socketcan_bench_support import CHILD_ENV, RUN_TIMEOUT_S, SINGLE_RATE, RunDir, sbw
 from socketcan_bench_support import DEMO_TICKS as TICKS  # the length of the shared offline reference
+from socketcan_bench_support import SINGLE_RATE, RunDir, sbw
 
 # the lockstep wait's wall-time failure detector, pinned at 10 s (the default, stated on purpose): under TCG
 # with the flood's sender and the recorder busy a node can be descheduled for seconds, and such a timeout
@@ -23,7 +23,7 @@ OVERRIDES = ["--set", f"duration_s={TICKS / 1000}", "--set", "bench.lockstep_tim
 FLOOD = ["cangen", "-e", "-g", "0.1", "-I", "r", "-L", "r", "-D", "r", "-i"]
 # node start-up under the flood in the TCG VM (imports over 9p, two vCPUs shared with cangen and the
 # recorder) took longer than the runner's default 180 s on a loaded host
-FLOODED_ENV = dict(CHILD_ENV, SBW_HIL_READY_TIMEOUT_S="900")
+FLOODED_ENV = {"SBW_HIL_READY_TIMEOUT_S": "900"}
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +46,6 @@ def flooded_and_virtual(vcan_channel, demo_offline, tmp_path_factory):
             "--quiet",
             *OVERRIDES,
             env=FLOODED_ENV,
-            timeout_s=2 * RUN_TIMEOUT_S,
         )
     finally:
         flood.terminate()

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from socketcan_bench_support import REPO, SINGLE_RATE, RunDir, start_node
 
-TICKS = 100
+TICKS = 60  # what these tests check is the start-up by hand; the ticks after it only have to run
 SCENARIO = REPO / "scenarios" / "demo.toml"
 READY_TIMEOUT_S = 300.0
 

@@ -114,7 +114,7 @@ def third_vcan(vcan_channel):
 def test_frame_faults_put_the_victim_on_the_next_free_vcan(
     vcan_channel, vcan_second_channel, third_vcan, tmp_path
 ):
-    overrides = ["--set", "duration_s=0.1", "--set", FAULTS, *SLOW_VM]
+    overrides = ["--set", "duration_s=0.06", "--set", FAULTS, *SLOW_VM]  # to 5 ticks past the drop
     done = sbw(
         "run",
         "scenarios/faults/frame_loss.toml",
