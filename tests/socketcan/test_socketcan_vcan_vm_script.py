@@ -24,9 +24,16 @@ def _vm_possible():
 
 
 def _vcan_vm(tmp_path, *args, timeout_s=300):
+    """scripts/vcan-vm ARGS with one vCPU: what these tests check is the script, and they run beside the
+    SocketCAN group's own VM on the host's two cores (a second vCPU only adds the guest's SMP bring-up)."""
     env = dict(os.environ, TMPDIR=str(tmp_path), SBW_TEST_SECRET="kept-out")
     return subprocess.run(
-        [str(VCAN_VM), *args], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=timeout_s
+        [str(VCAN_VM), "--smp", "1", *args],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
     )
 
 
