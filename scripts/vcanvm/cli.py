@@ -15,7 +15,7 @@ from vcanvm import packages
 from vcanvm.initramfs import ensure_initramfs
 from vcanvm.job import DEFAULT_PASSED_ENV, VmSettings, collect_env, create_job
 from vcanvm.kernel import find_kernel
-from vcanvm.qemu import EXIT_VM_FAILURE, QemuSettings, run_vm
+from vcanvm.qemu import DEFAULT_CPU, EXIT_VM_FAILURE, QemuSettings, run_vm
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -33,6 +33,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--mem", default="3G", help="guest memory (qemu -m), default 3G")
     parser.add_argument("--smp", type=int, default=2, help="guest CPUs, default 2")
+    parser.add_argument(
+        "--cpu",
+        default=DEFAULT_CPU,
+        help=f"guest CPU model (qemu -cpu), default {DEFAULT_CPU}: x86-64-v2, cheaper to emulate than max",
+    )
     parser.add_argument(
         "--timeout",
         type=float,
@@ -127,7 +132,9 @@ def main(argv: list[str] | None = None) -> int:
             kernel,
             initramfs,
             job,
-            QemuSettings(memory=args.mem, smp=args.smp, timeout_s=args.timeout, verbose=args.verbose),
+            QemuSettings(
+                memory=args.mem, smp=args.smp, cpu=args.cpu, timeout_s=args.timeout, verbose=args.verbose
+            ),
         )
     except KeyboardInterrupt:
         sys.stderr.write("vcan-vm: interrupted; qemu stopped\n")

@@ -25,10 +25,19 @@ EXIT_VM_FAILURE = 125  # the VM could not run the command (boot, module, qemu); 
 POWEROFF_GRACE_S = 15.0  # after VCANVM_EXIT/ERROR, how long qemu may take to power off before it is killed
 
 
+#: the guest CPU model. Nehalem (x86-64-v2: SSE4.2 and POPCNT, numpy's baseline) rather than "max": the
+#: guest's libraries then take their SSE code paths instead of AVX2 / AVX-512 ones, which TCG emulates at a
+#: higher cost. Measured (loaded host, the same job: numpy + cantools + python-can + the DBC, then two
+#: 100-tick `sbw-hil offline` runs): qemu CPU 91 s with Nehalem against 122 s with max; a first pair 105 s
+#: against 122 s
+DEFAULT_CPU = "Nehalem"
+
+
 @dataclass(frozen=True)
 class QemuSettings:
     memory: str = "3G"
     smp: int = 2
+    cpu: str = DEFAULT_CPU
     timeout_s: float = 1800.0
     verbose: bool = False  # copy the VM console to stderr as it arrives
 
@@ -50,7 +59,7 @@ def qemu_command(kernel: Kernel, initramfs: Path, job: Job, settings: QemuSettin
         "-machine",
         "accel=tcg",
         "-cpu",
-        "max",
+        settings.cpu,
         "-m",
         settings.memory,
         "-smp",
