@@ -89,19 +89,13 @@ only restart the observer.
 
 from __future__ import annotations
 
-import cmath
 import math
-from collections import deque
 from dataclasses import dataclass
 from enum import IntEnum
 
+from controllers import io_kernel as k
+from controllers._jit import kernel_array
 from controllers.current_loops.plant_model import MotorNominal
-
-_TWO_PI = 2.0 * math.pi
-_SQRT3_2 = 0.5 * math.sqrt(3.0)
-_INV_SQRT3 = 1.0 / math.sqrt(3.0)
-_AXES = tuple(cmath.exp(2j * math.pi * x / 3.0) for x in range(3))  # phase a, b, c axes in alpha-beta
-_AXES_CONJUGATE = tuple(axis.conjugate() for axis in _AXES)
 
 
 class FaultCode(IntEnum):
@@ -128,15 +122,7 @@ def switch_code(phase: int, upper: bool) -> FaultCode:
 
 def code_of_open_switches(switches: set[int]) -> FaultCode:
     """The code that names a set of open switches (0 = S1 .. 5 = S6): one switch, one phase, or several."""
-    if not switches:
-        return FaultCode.NONE
-    phases = {s // 2 for s in switches}
-    if len(phases) > 1:
-        return FaultCode.OPEN_MULTIPLE
-    if len(switches) == 2:
-        return FaultCode(FaultCode.OPEN_PHASE_A + phases.pop())
-    (only,) = switches
-    return switch_code(only // 2, only % 2 == 0)
+    return FaultCode(k.code_of_switches(sum(1 << s for s in switches)))
 
 
 @dataclass(frozen=True)
@@ -195,18 +181,13 @@ class DetectorConfig:
                 raise ValueError(f"{name} must be a number >= 0, got {value!r}")
 
 
-def _phases(x: complex) -> tuple[float, float, float]:
-    """Phase quantities (zero sequence 0) of an alpha-beta vector (amplitude invariant)."""
-    half = 0.5 * x.real
-    root = _SQRT3_2 * x.imag
-    return x.real, -half + root, -half - root
-
-
 class OpenSwitchDetector:
     """Per-sample open-switch detector of one inverter; see the module docstring.
 
     ``code``, ``latched_tick`` (sample index of the first report), ``latched_time_s`` and ``detected_by``
-    hold the verdict.
+    hold the verdict. The numerics are :func:`controllers.io_kernel.detector_step` on ``params``,
+    ``state`` and ``window`` (kernel arrays this object owns; the ECU's compiled io sample runs the same
+    kernel on them).
     """
 
     def __init__(self, motor: MotorNominal, sample_period_s: float, config: DetectorConfig | None = None):
@@ -214,77 +195,103 @@ class OpenSwitchDetector:
             raise ValueError(f"sample_period_s must be a positive number of seconds, got {sample_period_s!r}")
         self.motor = motor
         self.sample_period_s = float(sample_period_s)
-        self.config = config or DetectorConfig()
+        self.config = c = config or DetectorConfig()
         h = self.sample_period_s
         l_h = 0.5 * (motor.ld_h + motor.lq_h)
-        self._r = motor.r_ohm
-        self._psi_over_l = motor.psi_f_wb / l_h
-        self._inv_tau = motor.r_ohm / l_h
-        self._a = math.exp(-h * self._inv_tau)
-        self._gain = 1.0 - math.exp(-h / self.config.observer_correction_s)
+        inv_tau = motor.r_ohm / l_h
+        a = math.exp(-h * inv_tau)
+        gain = 1.0 - math.exp(-h / c.observer_correction_s)
         # steady prediction error per volt of unmodelled voltage: (1 - a) / (1 - a (1 - g)) / R
-        steady = (1.0 - self._a) / (1.0 - self._a * (1.0 - self._gain)) / self._r
-        self._inverter_error_a = steady * self.config.inverter_voltage_error_v
-        self._min_predicted_a = self.config.min_current_a + self._inverter_error_a
-        #: longest averaging window in samples
-        self._window_max_len = max(1, int(self.config.average_max_window_s / self.sample_period_s))
+        steady = (1.0 - a) / (1.0 - a * (1.0 - gain)) / motor.r_ohm
+        inverter_error_a = steady * c.inverter_voltage_error_v
+        par = [0.0] * k.DETECTOR_PARAMS_LEN
+        par[k.DP_ON] = 1.0
+        par[k.DP_H] = h
+        par[k.DP_R] = motor.r_ohm
+        par[k.DP_PSI_OVER_L] = motor.psi_f_wb / l_h
+        par[k.DP_INV_TAU] = inv_tau
+        par[k.DP_A] = a
+        par[k.DP_GAIN] = gain
+        par[k.DP_INVERTER_ERROR_A] = inverter_error_a
+        par[k.DP_MIN_PREDICTED_A] = c.min_current_a + inverter_error_a
+        par[k.DP_WINDOW_MAX] = max(1, int(c.average_max_window_s / h))  # longest averaging window, samples
+        par[k.DP_ZERO_BAND_A] = c.zero_band_a
+        par[k.DP_ZERO_FRACTION] = c.zero_fraction
+        par[k.DP_OFF_AXIS_FRACTION] = c.off_axis_fraction
+        par[k.DP_CONFIRM_S] = c.confirm_s
+        par[k.DP_DECAY_RATIO] = c.decay_ratio
+        par[k.DP_AVERAGE_THRESHOLD] = c.average_threshold
+        par[k.DP_AVERAGE_MIN_CURRENT_A] = c.average_min_current_a
+        par[k.DP_AVERAGE_CONFIRM_S] = c.average_confirm_s
+        par[k.DP_TEST_CURRENT_A] = c.test_current_a
+        par[k.DP_TEST_S] = c.test_s
+        par[k.DP_COMMANDS] = c.computation_delay_samples + 1
+        par[k.DP_TEST_ON] = 1.0 if (c.test_current_a > 0.0 and c.test_s > 0.0) else 0.0
+        par[k.DP_PREDICTED_FRACTION] = c.predicted_fraction
+        self.params = kernel_array(k, par)
+        self.state = kernel_array(k, [0.0] * k.detector_state_len(par))
+        self.window = kernel_array(k, [0.0] * k.window_len(par))
         self.reset()
 
     def reset(self) -> None:
-        self.tick = 0
-        self.code = FaultCode.NONE
-        self.latched_tick: int | None = None
-        self.latched_time_s: float | None = None
-        self.detected_by: str | None = None
-        self._confirmed: set[int] = set()  # switch index 0..5 = S1..S6
-        self._evidence = [0.0] * 6
-        #: (duties, gates on, vdc) commanded at each of the last samples; None = gates off or a held sample
-        self._commands: deque[tuple[tuple[float, float, float], bool, float] | None] = deque(
-            maxlen=self.config.computation_delay_samples + 1
-        )
-        self._estimate: complex | None = None  # corrected observer current at the previous sample
-        self._theta_prev = 0.0
-        self._omega_prev = 0.0
-        self._window: deque[tuple[float, float, float, float, float]] = deque()
-        self._window_sums = [0.0, 0.0, 0.0, 0.0, 0.0]  # angle, r_a, r_b, r_c, |i_pred| (all x |dtheta|)
-        self._window_direction = 0.0
-        self._average_suspect: int | None = None
-        self._average_since = 0.0
-        self._test_switch: int | None = None  # the switch the leg test asks to conduct
-        self._test_left_s: float | None = None  # None: not started
-        self.code_tick: int | None = None  #: sample index of the last change of ``code``
-        self.residual = 0j  #: last innovation i_meas - i_pred (alpha-beta, A), for traces and tests
-        self.predicted = 0j  #: last prediction (alpha-beta, A)
+        k.detector_reset(self.state)
+
+    # ------------------------------------------------------------------ the verdict (read from the state)
+    @property
+    def tick(self) -> int:
+        """Samples seen since the last reset."""
+        return int(self.state[k.DS_TICK])
+
+    @property
+    def code(self) -> FaultCode:
+        return FaultCode(int(self.state[k.DS_CODE]))
+
+    @property
+    def code_tick(self) -> int | None:
+        """Sample index of the last change of ``code``."""
+        return _index_or_none(self.state[k.DS_CODE_TICK])
+
+    @property
+    def latched_tick(self) -> int | None:
+        return _index_or_none(self.state[k.DS_LATCHED_TICK])
+
+    @property
+    def latched_time_s(self) -> float | None:
+        tick = self.latched_tick
+        return None if tick is None else tick * self.sample_period_s
+
+    @property
+    def detected_by(self) -> str | None:
+        return _METHODS.get(int(self.state[k.DS_DETECTED_BY]))
+
+    @property
+    def residual(self) -> complex:
+        """Last innovation i_meas - i_pred (alpha-beta, A), for traces and tests."""
+        return complex(float(self.state[k.DS_RESIDUAL]), float(self.state[k.DS_RESIDUAL + 1]))
+
+    @property
+    def predicted(self) -> complex:
+        """Last prediction (alpha-beta, A)."""
+        return complex(float(self.state[k.DS_PREDICTED]), float(self.state[k.DS_PREDICTED + 1]))
 
     # ------------------------------------------------------------------ the leg test
     @property
     def leg_test_pending(self) -> bool:
         """True from the first confirmed switch until the leg test is over (the ECU keeps its gates on)."""
-        return self._test_switch is not None
+        return self.state[k.DS_TEST_SWITCH] >= 0.0
 
     def start_leg_test(self) -> bool:
         """Start the leg test (the drive has no q demand now); True only on the call that starts it."""
-        if self._test_switch is None or self._test_left_s is not None:
+        st = self.state
+        if st[k.DS_TEST_SWITCH] < 0.0 or st[k.DS_TEST_STARTED] != 0.0:
             return False
-        self._test_left_s = self.config.test_s
+        st[k.DS_TEST_STARTED] = 1.0
+        st[k.DS_TEST_LEFT_S] = self.config.test_s
         return True
 
     def id_reference_a(self, theta_e_rad: float) -> float:
         """The d-axis current (A) the FOC should follow at this sample: the running leg test's, else 0."""
-        switch = self._test_switch
-        if switch is None or self._test_left_s is None:
-            return 0.0
-        share = math.cos(theta_e_rad - _TWO_PI * (switch // 2) / 3.0)  # phase x current per A of id
-        wanted = 1.0 if switch % 2 == 0 else -1.0  # upper switches carry positive phase current
-        return math.copysign(self.config.test_current_a, wanted * share)
-
-    def _test_tick(self) -> None:
-        if self._test_switch in self._confirmed:
-            self._test_switch = None
-        elif self._test_left_s is not None:
-            self._test_left_s -= self.sample_period_s
-            if self._test_left_s <= 0.0:
-                self._test_switch = None
+        return k.detector_id_reference(self.params, self.state, theta_e_rad)
 
     # ------------------------------------------------------------------ the sample
     def step(
@@ -302,172 +309,29 @@ class OpenSwitchDetector:
         """One current sample: the sampled phase currents (A), electrical angle (rad) and speed (rad/s),
         the DC link (V), the duties (0..1, legs a b c) the ECU commands at this sample and whether its
         gates are on; ``fresh`` False = a held (repeated) sample. Returns the latched fault code."""
-        # one sum instead of nine checks (this runs per io sample): a NaN or an infinity makes it non-finite;
-        # finite inputs (currents, angles, volts, duties: |x| < 1e6) cannot overflow it
-        if not math.isfinite(
-            ia_a + ib_a + ic_a + theta_e_rad + omega_e_rad_s + vdc_v + duties[0] + duties[1] + duties[2]
-        ):
+        code = k.detector_step(
+            self.params,
+            self.state,
+            self.window,
+            ia_a,
+            ib_a,
+            ic_a,
+            theta_e_rad,
+            omega_e_rad_s,
+            vdc_v,
+            duties[0],
+            duties[1],
+            duties[2],
+            bool(gates_on),
+            bool(fresh),
+        )
+        if code < 0:
             raise ValueError("detector inputs must be finite")
-        h = self.sample_period_s
-        # the command that acted over the interval that ended at this sample
-        applied = self._commands[0] if len(self._commands) == self._commands.maxlen else None
-        self._commands.append((duties, gates_on, vdc_v) if (gates_on and fresh) else None)
-        i_meas = complex((2.0 * ia_a - ib_a - ic_a) / 3.0, (ib_a - ic_a) * _INV_SQRT3)
-        estimate = self._estimate
-        if fresh and gates_on and applied is not None and estimate is not None:
-            omega = 0.5 * (self._omega_prev + omega_e_rad_s)
-            (da, db, dc), _, vdc_applied = applied
-            v = vdc_applied * complex((2.0 * da - db - dc) / 3.0, (db - dc) * _INV_SQRT3)
-            a = self._a
-            emf = (
-                1j
-                * omega
-                * self._psi_over_l
-                * cmath.exp(1j * self._theta_prev)
-                * (cmath.exp(1j * omega * h) - a)
-                / complex(self._inv_tau, omega)
-            )
-            pred = a * estimate + (1.0 - a) * v / self._r - emf
-            residual = i_meas - pred
-            self.predicted, self.residual = pred, residual
-            self._estimate = pred + self._gain * residual
-            self._blocked_update(ia_a, ib_a, ic_a, i_meas, pred, residual)
-            self._average_update(residual, pred, theta_e_rad)
-        else:
-            self._estimate = i_meas if (fresh and gates_on) else None
-            self._clear_window()
-        self._theta_prev = theta_e_rad
-        self._omega_prev = omega_e_rad_s
-        if self._test_switch is not None:
-            self._test_tick()
-        self.tick += 1
-        return self.code
+        return FaultCode(code)
 
-    # ------------------------------------------------------------------ method 1: blocked phase
-    def _blocked_update(
-        self, ia_a: float, ib_a: float, ic_a: float, i_meas: complex, pred: complex, residual: complex
-    ) -> None:
-        """Evidence of each switch: a phase measured near zero (floating) or carrying much less than
-        predicted (clamped on the partner diode) while the model predicts a current through that phase's
-        switch. The expensive parts (the off-axis test, the predicted phase currents, the limits) are
-        computed only for a phase measured near zero (a few samples per zero crossing) or when the
-        residual is at least the smallest blocked current (rare in a healthy drive): the same values and
-        decisions as computing them always, at a fraction of the cost per sample."""
-        c = self.config
-        evidence = self._evidence
-        zero_limit = c.zero_band_a + c.zero_fraction * abs(i_meas)
-        decay = c.decay_ratio * self.sample_period_s
-        predicted = None
-        residual_a = abs(residual)
-        # a clamped leg (the diode conducts) needs a residual of at least the smallest blocked current
-        clamp_possible = residual_a >= self._min_predicted_a
-        for phase, measured in ((0, ia_a), (1, ib_a), (2, ic_a)):
-            near_zero = -zero_limit <= measured <= zero_limit
-            if near_zero or clamp_possible:
-                axis = _AXES[phase]
-                along = (residual * _AXES_CONJUGATE[phase]).real  # the residual's phase-x current, A
-                off_axis_limit = c.zero_band_a + c.off_axis_fraction * residual_a
-                on_axis = abs(residual - along * axis) <= off_axis_limit
-            else:
-                on_axis = False
-            if not on_axis:
-                for switch in (2 * phase, 2 * phase + 1):
-                    if evidence[switch] != 0.0:  # max(0.0, 0.0 - x) is 0.0 again: nothing to do
-                        evidence[switch] = max(0.0, evidence[switch] - decay)
-                continue
-            if predicted is None:
-                predicted = _phases(pred)
-            p = predicted[phase]
-            # the leg test puts the current on its phase itself: no share of the vector asked there
-            tested = self._test_left_s is not None and self._test_switch in (2 * phase, 2 * phase + 1)
-            limit = (
-                self._min_predicted_a
-                if tested
-                else max(self._min_predicted_a, c.predicted_fraction * abs(pred))
-            )
-            # floating: the phase measured near zero while the model asks for current of one sign;
-            # clamped: the phase conducts through the open switch's partner diode (its leg sits on the
-            # other rail) and carries at least ``limit`` less than the model asks, along its own axis
-            upper = (near_zero and p >= limit) or (measured >= -zero_limit and -along >= limit)
-            lower = (near_zero and p <= -limit) or (measured <= zero_limit and along >= limit)
-            for switch, blocked in ((2 * phase, upper), (2 * phase + 1, lower)):
-                if blocked:
-                    evidence[switch] += self.sample_period_s
-                    if evidence[switch] >= c.confirm_s:
-                        self._confirm(switch, "model-residual")
-                else:
-                    evidence[switch] = max(0.0, evidence[switch] - decay)
 
-    # ------------------------------------------------------------------ method 2: average over a revolution
-    def _average_update(self, residual: complex, pred: complex, theta_e: float) -> None:
-        c = self.config
-        step = (theta_e - self._theta_prev + math.pi) % _TWO_PI - math.pi  # electrical rad this sample
-        if step == 0.0:
-            self._average_verdict(None)
-            return
-        if step * self._window_direction < 0.0:  # turned back: a revolution in one direction starts anew
-            self._clear_window()
-        self._window_direction = step
-        weight = abs(step)
-        r_a, r_b, r_c = _phases(residual)
-        entry = (weight, r_a * weight, r_b * weight, r_c * weight, abs(pred) * weight)
-        sums = self._window_sums
-        sums[0] += entry[0]
-        sums[1] += entry[1]
-        sums[2] += entry[2]
-        sums[3] += entry[3]
-        sums[4] += entry[4]
-        window = self._window
-        window.append(entry)
-        max_len = self._window_max_len
-        while len(window) > max_len or (len(window) > 1 and sums[0] - window[0][0] >= _TWO_PI):
-            old = window.popleft()
-            sums[0] -= old[0]
-            sums[1] -= old[1]
-            sums[2] -= old[2]
-            sums[3] -= old[3]
-            sums[4] -= old[4]
-        if sums[0] < _TWO_PI or sums[4] < c.average_min_current_a * sums[0]:
-            self._average_verdict(None)
-            return
-        eps = (sums[1] / sums[4], sums[2] / sums[4], sums[3] / sums[4])
-        worst = 0  # the first phase of the largest |eps| (what max(range(3), key=...) gives)
-        if abs(eps[1]) > abs(eps[worst]):
-            worst = 1
-        if abs(eps[2]) > abs(eps[worst]):
-            worst = 2
-        # the mean residual must be a part of the current and more than the inverter's error can make
-        if abs(eps[worst]) < c.average_threshold or abs(sums[1 + worst]) < self._inverter_error_a * sums[0]:
-            self._average_verdict(None)
-            return
-        self._average_verdict(2 * worst + (0 if eps[worst] < 0.0 else 1))
+_METHODS = {int(k.METHOD_MODEL_RESIDUAL): "model-residual", int(k.METHOD_AVERAGE_RESIDUAL): "average-residual"}
 
-    def _average_verdict(self, switch: int | None) -> None:
-        if switch is None or switch != self._average_suspect:
-            self._average_suspect = switch
-            self._average_since = 0.0
-            return
-        self._average_since += self.sample_period_s
-        if self._average_since >= self.config.average_confirm_s:
-            self._confirm(switch, "average-residual")
 
-    def _clear_window(self) -> None:
-        self._window.clear()
-        self._window_sums = [0.0, 0.0, 0.0, 0.0, 0.0]
-        self._window_direction = 0.0
-        self._average_suspect = None
-        self._average_since = 0.0
-
-    # ------------------------------------------------------------------ isolation
-    def _confirm(self, switch: int, method: str) -> None:
-        if switch in self._confirmed:
-            return
-        self._confirmed.add(switch)
-        self.code = code_of_open_switches(self._confirmed)
-        self.code_tick = self.tick
-        if self.latched_tick is None:
-            self.latched_tick = self.tick
-            self.latched_time_s = self.tick * self.sample_period_s
-            self.detected_by = method
-            if self.config.test_current_a > 0.0 and self.config.test_s > 0.0:
-                self._test_switch = switch ^ 1  # the phase's other switch: does it conduct?
+def _index_or_none(value: float) -> int | None:
+    return None if value < 0.0 else int(value)

@@ -4,7 +4,7 @@ Conventions: amplitude-invariant Clarke (``i_alpha = ia`` for a balanced set), P
 the rotor flux at electrical angle ``theta_e`` (rad): ``id = i_alpha cos + i_beta sin``,
 ``iq = -i_alpha sin + i_beta cos``.
 
-Per tick (plain floats, no numpy):
+Per tick (the compiled kernel :func:`controllers.io_kernel.foc_step`; plain Python without numba):
 1. Clarke/Park of the sampled currents at the sampled angle.
 2. Feedforward (the same for every law, ``decoupling=True``): ``vd_ff = -w_e Lq iq``,
    ``vq_ff = w_e (Ld id + psi_f)`` from the nominal motor.
@@ -18,6 +18,7 @@ Per tick (plain floats, no numpy):
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -25,7 +26,9 @@ from typing import NamedTuple
 from controllers.current_loops.base import CurrentLoop
 from controllers.current_loops.factory import make_current_loop
 from controllers.current_loops.plant_model import MotorNominal
-from controllers.svpwm import SQRT3, svpwm_duties
+from controllers import io_kernel as k
+from controllers._jit import kernel_array
+from controllers.svpwm import SQRT3
 
 TWO_THIRDS = 2.0 / 3.0
 INV_SQRT3 = 1.0 / SQRT3
@@ -96,13 +99,15 @@ class FocOutput(NamedTuple):
 
 
 class FocCurrentControl:
-    """One ECU's current control; see the module docstring."""
+    """One ECU's current control; see the module docstring. The numerics are
+    :func:`controllers.io_kernel.foc_step` on ``params`` (the constants and both laws' blocks) and
+    ``state`` (both laws' state): the d and q law objects give their parameters, the FOC runs them on
+    its own state."""
 
     def __init__(
         self, config: FocConfig, d_loop: CurrentLoop | None = None, q_loop: CurrentLoop | None = None
     ) -> None:
         self.config = config
-
         pairs = (("gamma", config.stsmc_gamma), ("beta", config.stsmc_beta))
         gains = {name: value for name, value in pairs if value is not None}
 
@@ -121,15 +126,22 @@ class FocCurrentControl:
         self.d_loop = d_loop if d_loop is not None else mk("d")
         self.q_loop = q_loop if q_loop is not None else mk("q")
         self.vdc_v = config.vdc_v
-        # per-sample constants, computed once with the same expressions as before (bit-identical)
         m = config.motor
-        self._ff = (m.lq_h, m.ld_h, m.psi_f_wb) if config.decoupling else None
-        self._v_max = config.modulation_limit * config.vdc_v * INV_SQRT3
-        self._advance = (config.angle_advance_ticks, config.tick_s)
+        params = [0.0] * k.FOC_PARAMS_LEN
+        params[k.FOC_FF_ON] = 1.0 if config.decoupling else 0.0
+        params[k.FOC_LQ], params[k.FOC_LD], params[k.FOC_PSI] = m.lq_h, m.ld_h, m.psi_f_wb
+        params[k.FOC_V_MAX] = config.modulation_limit * config.vdc_v * INV_SQRT3
+        params[k.FOC_ADVANCE] = config.angle_advance_ticks
+        params[k.FOC_TICK] = config.tick_s
+        params[k.FOC_VDC] = config.vdc_v
+        params[k.FOC_HALF] = 0.5
+        params[k.FOC_D_LAW : k.FOC_D_LAW + k.LAW_BLOCK_LEN] = self.d_loop.kernel_block()
+        params[k.FOC_Q_LAW : k.FOC_Q_LAW + k.LAW_BLOCK_LEN] = self.q_loop.kernel_block()
+        self.params = kernel_array(k, params)
+        self.state = kernel_array(k, [0.0] * k.FOC_STATE_LEN)
 
     def reset(self) -> None:
-        self.d_loop.reset()
-        self.q_loop.reset()
+        k.foc_reset(self.state)
 
     def step(
         self,
@@ -142,25 +154,17 @@ class FocCurrentControl:
         id_ref: float = 0.0,
     ) -> FocOutput:
         """Currents (A), electrical angle (rad) and speed (rad/s) sampled at tick k -> duties for tick k+1."""
-        i_alpha = TWO_THIRDS * (ia - 0.5 * (ib + ic))
-        i_beta = INV_SQRT3 * (ib - ic)
-        c, s = math.cos(theta_e), math.sin(theta_e)
-        i_d = i_alpha * c + i_beta * s
-        i_q = -i_alpha * s + i_beta * c
-        ff = self._ff
-        if ff is not None:
-            lq_h, ld_h, psi_f_wb = ff
-            vd_ff = -omega_e * lq_h * i_q
-            vq_ff = omega_e * (ld_h * i_d + psi_f_wb)
+        return FocOutput(*k.foc_step(self.params, self.state, ia, ib, ic, theta_e, omega_e, iq_ref, id_ref))
+
+    def io_sample_function(self, detector=None):
+        """The ECU's whole io sample in one call: ``f(ia, ib, ic, theta_e, omega_e, iq_ref, vdc, gates_on,
+        fresh) -> (duty_a, duty_b, duty_c, fault code)`` (:func:`controllers.io_kernel.ecu_io_sample` on
+        this FOC's arrays and those of ``detector``, a
+        :class:`controllers.diagnosis.OpenSwitchDetector` or None). The arrays are bound, not copied:
+        ``reset()`` of either object acts on what the function runs."""
+        if detector is None:
+            dpar = kernel_array(k, [0.0] * k.DETECTOR_PARAMS_LEN)  # DP_ON = 0: no detector
+            dst, win = kernel_array(k, [0.0]), kernel_array(k, [0.0])
         else:
-            vd_ff = vq_ff = 0.0
-        v_max = self._v_max
-        vd = self.d_loop.step(id_ref, i_d, vd_ff, v_max)
-        vq = self.q_loop.step(iq_ref, i_q, vq_ff, math.sqrt(max(v_max * v_max - vd * vd, 1e-12)))
-        advance_ticks, tick_s = self._advance
-        theta = theta_e + advance_ticks * omega_e * tick_s
-        c, s = math.cos(theta), math.sin(theta)
-        v_alpha = vd * c - vq * s
-        v_beta = vd * s + vq * c
-        da, db, dc = svpwm_duties(v_alpha, v_beta, self.vdc_v)
-        return FocOutput(da, db, dc, vd, vq, i_d, i_q)
+            dpar, dst, win = detector.params, detector.state, detector.window
+        return functools.partial(k.ecu_io_sample, self.params, self.state, dpar, dst, win)

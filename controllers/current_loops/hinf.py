@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from controllers.current_loops.base import CurrentLoop, clamp
+from controllers.current_loops.base import KernelLoop, law_block
 from controllers.current_loops.linear_discrete import DiscreteStateSpace, poly_eval, tustin
 from controllers.current_loops.plant_model import AxisPlant
 from controllers.design_targets import check_sample_time, current_loop_bandwidth_rad_s
@@ -90,7 +90,7 @@ def discrete_loop_gain(
     return poly_eval(num_z, z) / poly_eval(den_z, z) * disc.b_a_per_v / (z * (z - disc.a))
 
 
-class HinfCurrentLoop(CurrentLoop):
+class HinfCurrentLoop(KernelLoop):
     """Linear controller ``u = K(z) e`` (plus feedforward) with state-freezing anti-windup."""
 
     def __init__(
@@ -99,7 +99,7 @@ class HinfCurrentLoop(CurrentLoop):
         self.tick_s = tick_s
         self.design = design
         self._ss = DiscreteStateSpace(num_z, den_z)
-        self.reset()
+        self._init_kernel()
 
     @classmethod
     def from_stored(cls, plant: AxisPlant, tick_s: float, path: Path = DATA_FILE) -> HinfCurrentLoop:
@@ -107,13 +107,12 @@ class HinfCurrentLoop(CurrentLoop):
         num_z, den_z = design.discretise(tick_s)
         return cls(num_z, den_z, tick_s, design)
 
-    def reset(self) -> None:
-        self._x = [0.0] * self._ss.order
+    def kernel_block(self) -> list[float]:
+        """[kind, order n, d, b[0..n-1], a[0..n-1]] of the DF-II-transposed realisation; state: x[0..n-1].
+        The state advances unless the limit bites and the error pushes further into it."""
+        from controllers.io_kernel import HINF_MAX_ORDER, KIND_HINF
 
-    def step(self, i_ref_a: float, i_meas_a: float, v_ff_v: float, v_limit_v: float) -> float:
-        e = i_ref_a - i_meas_a
-        v_wanted = v_ff_v + self._ss.output(self._x, e)
-        v = clamp(v_wanted, -v_limit_v, v_limit_v)
-        if v == v_wanted or (v_wanted > v and e < 0.0) or (v_wanted < v and e > 0.0):
-            self._x = self._ss.advance(self._x, e)
-        return v
+        ss = self._ss
+        if ss.order > HINF_MAX_ORDER:
+            raise ValueError(f"H-infinity controller of order {ss.order}; the kernel holds {HINF_MAX_ORDER}")
+        return law_block(KIND_HINF, [float(ss.order), ss.d, *ss.b, *ss.a])

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from controllers.current_loops.base import CurrentLoop, clamp
+from controllers.current_loops.base import KernelLoop, law_block
 from controllers.current_loops.plant_model import AxisPlant
 from controllers.design_targets import current_loop_bandwidth_rad_s
 
@@ -41,7 +41,7 @@ class PiGains:
         return cls(kp_v_per_a=p * (1.0 - p) / disc.b_a_per_v, zero=disc.a)
 
 
-class PiCurrentLoop(CurrentLoop):
+class PiCurrentLoop(KernelLoop):
     """PI law of the module docstring. ``anti_windup=False`` is the textbook PI without it (the paper's
     baseline as its 83-101 A peaks suggest): the integral state keeps the unlimited voltage, so it runs
     past the inverter's limit while the current cannot follow and overshoots when the limit lets go."""
@@ -50,17 +50,13 @@ class PiCurrentLoop(CurrentLoop):
         self.gains = gains
         self.tick_s = tick_s
         self.anti_windup = anti_windup
-        self.reset()
+        self._init_kernel()
 
-    def reset(self) -> None:
-        self._u_fb_v = 0.0
-        self._e_prev_a = 0.0
+    def kernel_block(self) -> list[float]:
+        """[kind, kp, zero, anti-windup]; state: the feedback voltage (V) and the last error (A).
+        ``u_fb = u_fb_prev + kp (e - zero e_prev)``, ``v = clamp(v_ff + u_fb)``, ``u_fb_prev = v - v_ff``
+        with anti-windup (else ``u_fb``)."""
+        from controllers.io_kernel import KIND_PI
 
-    def step(self, i_ref_a: float, i_meas_a: float, v_ff_v: float, v_limit_v: float) -> float:
-        e = i_ref_a - i_meas_a
         g = self.gains
-        u_fb = self._u_fb_v + g.kp_v_per_a * (e - g.zero * self._e_prev_a)
-        v = clamp(v_ff_v + u_fb, -v_limit_v, v_limit_v)
-        self._u_fb_v = v - v_ff_v if self.anti_windup else u_fb
-        self._e_prev_a = e
-        return v
+        return law_block(KIND_PI, [g.kp_v_per_a, g.zero, 1.0 if self.anti_windup else 0.0])

@@ -36,7 +36,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from controllers.current_loops.base import CurrentLoop
+from controllers.current_loops.base import KernelLoop, law_block
 from controllers.current_loops.plant_model import AxisPlant
 from controllers.design_targets import current_loop_bandwidth_rad_s
 
@@ -120,20 +120,8 @@ class StsmcConfig:
         return cls(**kwargs)
 
 
-class FloatMath:
-    """The two array operations the kernel needs, for plain floats (numpy offers the same names)."""
-
-    @staticmethod
-    def clip(x, lo, hi):
-        return lo if x < lo else hi if x > hi else x
-
-    @staticmethod
-    def where(cond, a, b):
-        return a if cond else b
-
-
 def super_twisting_term(xp, s, nu, gamma, beta, phi, ts, implicit):
-    """(w, nu_next) of the module docstring, for floats (xp=FloatMath) or arrays (xp=numpy)."""
+    """(w, nu_next) of the module docstring, for arrays (xp=numpy; the scalar law is the io kernel's)."""
     if implicit:
         thr = ts * ts * beta
         z = s - ts * nu
@@ -203,23 +191,21 @@ class StsmcParams:
         )
 
 
-ZERO_STATE = (0.0, 0.0, 0.0, 0.0)
-
-
-class StsmcCurrentLoop(CurrentLoop):
-    """STSMC law of the module docstring (plain floats)."""
+class StsmcCurrentLoop(KernelLoop):
+    """STSMC law of the module docstring (one axis; :func:`stsmc_step` is the same law on arrays)."""
 
     def __init__(self, plant: AxisPlant, tick_s: float, config: StsmcConfig) -> None:
         self.config = config
         self.tick_s = tick_s
         self._params = StsmcParams.build(plant, tick_s, config)
-        self.reset()
+        self._init_kernel()
 
-    def reset(self) -> None:
-        self._state = ZERO_STATE
+    def kernel_block(self) -> list[float]:
+        """[kind, a, b, r, l_eff, ts, alpha, gamma, beta, phi, implicit, ref_ff]; state: (sigma, nu,
+        v_fb_prev, i_ref_prev) as in :func:`stsmc_step`."""
+        from controllers.io_kernel import KIND_STSMC
 
-    def step(self, i_ref_a: float, i_meas_a: float, v_ff_v: float, v_limit_v: float) -> float:
-        v, self._state = stsmc_step(
-            FloatMath, self._state, i_ref_a, i_meas_a, v_ff_v, v_limit_v, self._params
-        )
-        return v
+        p = self._params
+        flags = [1.0 if p.implicit else 0.0, 1.0 if p.ref_ff else 0.0]
+        values = [p.a, p.b, p.r, p.l_eff, p.ts, p.alpha, float(p.gamma), float(p.beta), p.phi, *flags]  # type: ignore[arg-type]
+        return law_block(KIND_STSMC, values)

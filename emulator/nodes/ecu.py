@@ -87,6 +87,8 @@ class EcuLogic(NodeLogic):
         self.foc = foc
         self.coupling = coupling
         self.detector = detector
+        #: FOC, current law and detector of one sample in one compiled call (the objects own its arrays)
+        self._io_sample = foc.io_sample_function(detector)
         self.cmd_rx = proto.receiver("SUP_MotorCmd", self.command_timeout * self.tick_s)
         self.peer_rx = proto.receiver(self.peer_name, self.peer_timeout * self.tick_s)
         #: the sense frame decodes into its record (a named tuple: `sample.Ia`), the duty frame encodes from
@@ -148,33 +150,28 @@ class EcuLogic(NodeLogic):
         id_meas, iq_meas = park(*clarke(ia, ib, ic), theta_e)
         comp = self.coupling.step(iq_meas, self.peer_iq, coupling_on)
         iq_ref = iq_demand + comp if gates_on else 0.0
-        duties = self._current_loop(k, s, ia, ib, ic, theta_e, omega_e, iq_ref, gates_on)
+        duties = self._current_loop(k, ia, ib, ic, theta_e, omega_e, float(s.Vdc), iq_ref, gates_on)
         return self._outputs(k, duties, gates_on, iq_meas, id_meas, iq_ref)
 
     def _current_loop(
-        self, k: int, s, ia, ib, ic, theta_e, omega_e, iq_ref: float, gates_on: bool
+        self, k: int, ia: float, ib: float, ic: float, theta_e: float, omega_e: float, vdc: float, iq_ref: float,
+        gates_on: bool,
     ) -> tuple[float, float, float]:
-        """FOC + the current law on sample `s` (the sense record; gates off: reset, mid duties), then the
-        detector on it."""
-        if gates_on:
-            id_ref = self.detector.id_reference_a(theta_e) if self.detector is not None else 0.0  # leg test
-            out = self.foc.step(ia, ib, ic, theta_e, omega_e, iq_ref, id_ref)
-            duties = (out.duty_a, out.duty_b, out.duty_c)
-        else:
-            self.foc.reset()
-            duties = (0.5, 0.5, 0.5)
-        self._diagnose(k, ia, ib, ic, theta_e, omega_e, float(s.Vdc), duties, gates_on)
-        return duties
+        """FOC + the current law on this sample (gates off: the law reset, mid duties), then the detector on
+        it: one compiled call (controllers.io_kernel.ecu_io_sample)."""
+        da, db, dc, code = self._io_sample(ia, ib, ic, theta_e, omega_e, iq_ref, vdc, gates_on, self.sample_fresh)
+        if code:
+            self._diagnose(k, code)
+        return da, db, dc
 
-    def _diagnose(self, k: int, ia, ib, ic, theta_e, omega_e, vdc, duties, gates_on) -> None:
-        """The open-switch detector on this current sample (its own currents and voltage command)."""
-        if self.detector is None:
-            return
-        code = self.detector.step(ia, ib, ic, theta_e, omega_e, vdc, duties, gates_on, self.sample_fresh)
-        # the first report latches the tick; a refinement (switch -> phase or several) updates the code
-        # a latched driver trip (overcurrent) outranks what the detector reads from the dead currents
-        if code and code != self.fault_code and self.fault_code != FAULT_OVERCURRENT:
-            self.fault_code = int(code)
+    def _diagnose(self, k: int, code: int) -> None:
+        """The open-switch detector's code of this sample (nonzero): the first report latches the tick; a
+        refinement (switch -> phase or several) updates the code; a latched driver trip (overcurrent)
+        outranks what the detector reads from the dead currents."""
+        if code < 0:
+            raise ValueError("detector inputs must be finite")
+        if code != self.fault_code and self.fault_code != FAULT_OVERCURRENT:
+            self.fault_code = code
             if self.fault_tick is None:
                 self.fault_tick = k
 
@@ -208,7 +205,7 @@ class EcuLogic(NodeLogic):
             duties: tuple[float, float, float] = (0.5, 0.5, 0.5)
             gates_on = False
         else:
-            duties = self._current_loop(k, s, ia, ib, ic, theta_e, omega_e, iq_ref, gates_on)
+            duties = self._current_loop(k, ia, ib, ic, theta_e, omega_e, s.Vdc, iq_ref, gates_on)
         out.insert(0, self._duty_frame(j, duties, gates_on))
         return out
 
