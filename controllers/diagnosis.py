@@ -92,8 +92,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
+from types import ModuleType
 
-from controllers import io_kernel as k
+from controllers import io_kernel
 from controllers._jit import kernel_array
 from controllers.current_loops.plant_model import MotorNominal
 
@@ -122,7 +123,7 @@ def switch_code(phase: int, upper: bool) -> FaultCode:
 
 def code_of_open_switches(switches: set[int]) -> FaultCode:
     """The code that names a set of open switches (0 = S1 .. 5 = S6): one switch, one phase, or several."""
-    return FaultCode(k.code_of_switches(sum(1 << s for s in switches)))
+    return FaultCode(io_kernel.code_of_switches(sum(1 << s for s in switches)))
 
 
 @dataclass(frozen=True)
@@ -190,7 +191,16 @@ class OpenSwitchDetector:
     kernel on them).
     """
 
-    def __init__(self, motor: MotorNominal, sample_period_s: float, config: DetectorConfig | None = None):
+    def __init__(
+        self,
+        motor: MotorNominal,
+        sample_period_s: float,
+        config: DetectorConfig | None = None,
+        kernels: ModuleType = io_kernel,
+    ):
+        """``kernels``: the kernel module (default the compiled one; the tests pass the pure-Python
+        reference, controllers._jit.reference_io_kernel())."""
+        k = self._k = kernels
         if not (math.isfinite(sample_period_s) and sample_period_s > 0.0):
             raise ValueError(f"sample_period_s must be a positive number of seconds, got {sample_period_s!r}")
         self.motor = motor
@@ -234,26 +244,26 @@ class OpenSwitchDetector:
         self.reset()
 
     def reset(self) -> None:
-        k.detector_reset(self.state)
+        self._k.detector_reset(self.state)
 
     # ------------------------------------------------------------------ the verdict (read from the state)
     @property
     def tick(self) -> int:
         """Samples seen since the last reset."""
-        return int(self.state[k.DS_TICK])
+        return int(self.state[io_kernel.DS_TICK])
 
     @property
     def code(self) -> FaultCode:
-        return FaultCode(int(self.state[k.DS_CODE]))
+        return FaultCode(int(self.state[io_kernel.DS_CODE]))
 
     @property
     def code_tick(self) -> int | None:
         """Sample index of the last change of ``code``."""
-        return _index_or_none(self.state[k.DS_CODE_TICK])
+        return _index_or_none(self.state[io_kernel.DS_CODE_TICK])
 
     @property
     def latched_tick(self) -> int | None:
-        return _index_or_none(self.state[k.DS_LATCHED_TICK])
+        return _index_or_none(self.state[io_kernel.DS_LATCHED_TICK])
 
     @property
     def latched_time_s(self) -> float | None:
@@ -262,36 +272,36 @@ class OpenSwitchDetector:
 
     @property
     def detected_by(self) -> str | None:
-        return _METHODS.get(int(self.state[k.DS_DETECTED_BY]))
+        return _METHODS.get(int(self.state[io_kernel.DS_DETECTED_BY]))
 
     @property
     def residual(self) -> complex:
         """Last innovation i_meas - i_pred (alpha-beta, A), for traces and tests."""
-        return complex(float(self.state[k.DS_RESIDUAL]), float(self.state[k.DS_RESIDUAL + 1]))
+        return complex(float(self.state[io_kernel.DS_RESIDUAL]), float(self.state[io_kernel.DS_RESIDUAL + 1]))
 
     @property
     def predicted(self) -> complex:
         """Last prediction (alpha-beta, A)."""
-        return complex(float(self.state[k.DS_PREDICTED]), float(self.state[k.DS_PREDICTED + 1]))
+        return complex(float(self.state[io_kernel.DS_PREDICTED]), float(self.state[io_kernel.DS_PREDICTED + 1]))
 
     # ------------------------------------------------------------------ the leg test
     @property
     def leg_test_pending(self) -> bool:
         """True from the first confirmed switch until the leg test is over (the ECU keeps its gates on)."""
-        return self.state[k.DS_TEST_SWITCH] >= 0.0
+        return self.state[io_kernel.DS_TEST_SWITCH] >= 0.0
 
     def start_leg_test(self) -> bool:
         """Start the leg test (the drive has no q demand now); True only on the call that starts it."""
         st = self.state
-        if st[k.DS_TEST_SWITCH] < 0.0 or st[k.DS_TEST_STARTED] != 0.0:
+        if st[io_kernel.DS_TEST_SWITCH] < 0.0 or st[io_kernel.DS_TEST_STARTED] != 0.0:
             return False
-        st[k.DS_TEST_STARTED] = 1.0
-        st[k.DS_TEST_LEFT_S] = self.config.test_s
+        st[io_kernel.DS_TEST_STARTED] = 1.0
+        st[io_kernel.DS_TEST_LEFT_S] = self.config.test_s
         return True
 
     def id_reference_a(self, theta_e_rad: float) -> float:
         """The d-axis current (A) the FOC should follow at this sample: the running leg test's, else 0."""
-        return k.detector_id_reference(self.params, self.state, theta_e_rad)
+        return self._k.detector_id_reference(self.params, self.state, theta_e_rad)
 
     # ------------------------------------------------------------------ the sample
     def step(
@@ -309,7 +319,7 @@ class OpenSwitchDetector:
         """One current sample: the sampled phase currents (A), electrical angle (rad) and speed (rad/s),
         the DC link (V), the duties (0..1, legs a b c) the ECU commands at this sample and whether its
         gates are on; ``fresh`` False = a held (repeated) sample. Returns the latched fault code."""
-        code = k.detector_step(
+        code = self._k.detector_step(
             self.params,
             self.state,
             self.window,
@@ -330,7 +340,10 @@ class OpenSwitchDetector:
         return FaultCode(code)
 
 
-_METHODS = {int(k.METHOD_MODEL_RESIDUAL): "model-residual", int(k.METHOD_AVERAGE_RESIDUAL): "average-residual"}
+_METHODS = {
+    int(io_kernel.METHOD_MODEL_RESIDUAL): "model-residual",
+    int(io_kernel.METHOD_AVERAGE_RESIDUAL): "average-residual",
+}
 
 
 def _index_or_none(value: float) -> int | None:

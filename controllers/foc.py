@@ -21,12 +21,13 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from types import ModuleType
 from typing import NamedTuple
 
 from controllers.current_loops.base import CurrentLoop
 from controllers.current_loops.factory import make_current_loop
 from controllers.current_loops.plant_model import MotorNominal
-from controllers import io_kernel as k
+from controllers import io_kernel
 from controllers._jit import kernel_array
 from controllers.svpwm import SQRT3
 
@@ -105,9 +106,16 @@ class FocCurrentControl:
     its own state."""
 
     def __init__(
-        self, config: FocConfig, d_loop: CurrentLoop | None = None, q_loop: CurrentLoop | None = None
+        self,
+        config: FocConfig,
+        d_loop: CurrentLoop | None = None,
+        q_loop: CurrentLoop | None = None,
+        kernels: ModuleType = io_kernel,
     ) -> None:
+        """``kernels``: the kernel module (default the compiled one; the tests pass the pure-Python
+        reference, controllers._jit.reference_io_kernel())."""
         self.config = config
+        self._k = k = kernels
         pairs = (("gamma", config.stsmc_gamma), ("beta", config.stsmc_beta))
         gains = {name: value for name, value in pairs if value is not None}
 
@@ -141,7 +149,7 @@ class FocCurrentControl:
         self.state = kernel_array(k, [0.0] * k.FOC_STATE_LEN)
 
     def reset(self) -> None:
-        k.foc_reset(self.state)
+        self._k.foc_reset(self.state)
 
     def step(
         self,
@@ -154,7 +162,7 @@ class FocCurrentControl:
         id_ref: float = 0.0,
     ) -> FocOutput:
         """Currents (A), electrical angle (rad) and speed (rad/s) sampled at tick k -> duties for tick k+1."""
-        return FocOutput(*k.foc_step(self.params, self.state, ia, ib, ic, theta_e, omega_e, iq_ref, id_ref))
+        return FocOutput(*self._k.foc_step(self.params, self.state, ia, ib, ic, theta_e, omega_e, iq_ref, id_ref))
 
     def io_sample_function(self, detector=None):
         """The ECU's whole io sample in one call: ``f(ia, ib, ic, theta_e, omega_e, iq_ref, vdc, gates_on,
@@ -162,6 +170,7 @@ class FocCurrentControl:
         this FOC's arrays and those of ``detector``, a
         :class:`controllers.diagnosis.OpenSwitchDetector` or None). The arrays are bound, not copied:
         ``reset()`` of either object acts on what the function runs."""
+        k = self._k
         if detector is None:
             dpar = kernel_array(k, [0.0] * k.DETECTOR_PARAMS_LEN)  # DP_ON = 0: no detector
             dst, win = kernel_array(k, [0.0]), kernel_array(k, [0.0])
