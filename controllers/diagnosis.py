@@ -282,7 +282,9 @@ class OpenSwitchDetector:
     @property
     def predicted(self) -> complex:
         """Last prediction (alpha-beta, A)."""
-        return complex(float(self.state[io_kernel.DS_PREDICTED]), float(self.state[io_kernel.DS_PREDICTED + 1]))
+        return complex(
+            float(self.state[io_kernel.DS_PREDICTED]), float(self.state[io_kernel.DS_PREDICTED + 1])
+        )
 
     # ------------------------------------------------------------------ the leg test
     @property

@@ -24,11 +24,11 @@ from dataclasses import dataclass
 from types import ModuleType
 from typing import NamedTuple
 
+from controllers import io_kernel
+from controllers._jit import kernel_array
 from controllers.current_loops.base import CurrentLoop
 from controllers.current_loops.factory import make_current_loop
 from controllers.current_loops.plant_model import MotorNominal
-from controllers import io_kernel
-from controllers._jit import kernel_array
 from controllers.svpwm import SQRT3
 
 TWO_THIRDS = 2.0 / 3.0
@@ -162,7 +162,9 @@ class FocCurrentControl:
         id_ref: float = 0.0,
     ) -> FocOutput:
         """Currents (A), electrical angle (rad) and speed (rad/s) sampled at tick k -> duties for tick k+1."""
-        return FocOutput(*self._k.foc_step(self.params, self.state, ia, ib, ic, theta_e, omega_e, iq_ref, id_ref))
+        return FocOutput(
+            *self._k.foc_step(self.params, self.state, ia, ib, ic, theta_e, omega_e, iq_ref, id_ref)
+        )
 
     def io_sample_function(self, detector=None):
         """The ECU's whole io sample in one call: ``f(ia, ib, ic, theta_e, omega_e, iq_ref, vdc, gates_on,

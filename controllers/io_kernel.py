@@ -247,7 +247,11 @@ METHOD_AVERAGE_RESIDUAL = 2.0
 _TWO_PI = 2.0 * math.pi
 _SQRT3_2 = 0.5 * math.sqrt(3.0)
 _INV_SQRT3 = 1.0 / math.sqrt(3.0)
-_AXES = (cmath.exp(2j * math.pi * 0 / 3.0), cmath.exp(2j * math.pi * 1 / 3.0), cmath.exp(2j * math.pi * 2 / 3.0))
+_AXES = (
+    cmath.exp(2j * math.pi * 0 / 3.0),
+    cmath.exp(2j * math.pi * 1 / 3.0),
+    cmath.exp(2j * math.pi * 2 / 3.0),
+)
 _AXES_CONJUGATE = (_AXES[0].conjugate(), _AXES[1].conjugate(), _AXES[2].conjugate())
 
 

@@ -47,7 +47,9 @@ class KernelLoop(CurrentLoop):
         self._kernels.foc_reset(self._state)
 
     def step(self, i_ref_a: float, i_meas_a: float, v_ff_v: float, v_limit_v: float) -> float:
-        return self._kernels.law_step(self._block, 0, self._state, 0, 0.5, i_ref_a, i_meas_a, v_ff_v, v_limit_v)
+        return self._kernels.law_step(
+            self._block, 0, self._state, 0, 0.5, i_ref_a, i_meas_a, v_ff_v, v_limit_v
+        )
 
 
 def law_block(kind: float, values: list[float]) -> list[float]:

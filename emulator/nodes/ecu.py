@@ -154,12 +154,22 @@ class EcuLogic(NodeLogic):
         return self._outputs(k, duties, gates_on, iq_meas, id_meas, iq_ref)
 
     def _current_loop(
-        self, k: int, ia: float, ib: float, ic: float, theta_e: float, omega_e: float, vdc: float, iq_ref: float,
+        self,
+        k: int,
+        ia: float,
+        ib: float,
+        ic: float,
+        theta_e: float,
+        omega_e: float,
+        vdc: float,
+        iq_ref: float,
         gates_on: bool,
     ) -> tuple[float, float, float]:
         """FOC + the current law on this sample (gates off: the law reset, mid duties), then the detector on
         it: one compiled call (controllers.io_kernel.ecu_io_sample)."""
-        da, db, dc, code = self._io_sample(ia, ib, ic, theta_e, omega_e, iq_ref, vdc, gates_on, self.sample_fresh)
+        da, db, dc, code = self._io_sample(
+            ia, ib, ic, theta_e, omega_e, iq_ref, vdc, gates_on, self.sample_fresh
+        )
         if code:
             self._diagnose(k, code)
         return da, db, dc
@@ -177,37 +187,46 @@ class EcuLogic(NodeLogic):
 
     def io_step(self, j: int, realtime: bool = False) -> list[Outgoing]:
         """Two-rate io period j (tick k = j // N): the current loop on sample j; at j = k N first the
-        CAN-cycle part of tick k. Returns the duty frame of j (and, at j = k N, the status of tick k)."""
-        k, sub = divmod(j, self.io_per_tick)
+        CAN-cycle part of tick k. Returns the duty frame of j (and, at j = k N, the status of tick k).
+
+        Per io period (20,000 a second per ECU at the default rate) this is the sense read, one compiled
+        call (FOC, current law, SVPWM and detector: controllers.io_kernel.ecu_io_sample) and the duty
+        frame; no tuple or list is built that the frame does not need."""
         self._read_sensor(j, realtime, self.io_s)
-        out: list[Outgoing] = []
         s = self.sample
-        if s is not None:  # scaled signals: the record's values are Python floats already (no float())
-            ia, ib, ic = s.Ia, s.Ib, s.Ic
-            theta_e = s.ThetaE
-            omega_e = s.OmegaM * self.pole_pairs
-            # the gate driver's fault line, read with every sample (as `step` does once per tick)
-            if s.DriverFault and self.fault_code != FAULT_OVERCURRENT:
-                self.fault_code, self.fault_tick = FAULT_OVERCURRENT, k
-        if sub == 0:
+        if s is None:  # nothing measured yet: stay off (the CAN-cycle part still runs and reports)
+            duty = self._duty_frame(j, False, 0.5, 0.5, 0.5)
+            if j % self.io_per_tick:
+                return [duty]
+            k = j // self.io_per_tick
             self._read_network(k, realtime)
-            iq_meas = id_meas = 0.0
-            if s is None:
-                self.held_reference = (False, 0.0)
-            else:
-                gates_on, iq_demand, coupling_on = self._decide()
-                id_meas, iq_meas = park(*clarke(ia, ib, ic), theta_e)
-                comp = self.coupling.step(iq_meas, self.peer_iq, coupling_on)
-                self.held_reference = (gates_on, iq_demand + comp if gates_on else 0.0)
-            out.append(self._status_frame(k, iq_meas, id_meas, self.held_reference[1]))
+            self.held_reference = (False, 0.0)
+            return [duty, self._status_frame(k, 0.0, 0.0, 0.0)]
+        # the gate driver's fault line, read with every sample (as `step` does once per tick)
+        if s.DriverFault and self.fault_code != FAULT_OVERCURRENT:
+            self.fault_code, self.fault_tick = FAULT_OVERCURRENT, j // self.io_per_tick
+        status = None
+        if j % self.io_per_tick == 0:
+            status = self._can_cycle(j // self.io_per_tick, s, realtime)
         gates_on, iq_ref = self.held_reference
-        if s is None:
-            duties: tuple[float, float, float] = (0.5, 0.5, 0.5)
-            gates_on = False
-        else:
-            duties = self._current_loop(k, ia, ib, ic, theta_e, omega_e, s.Vdc, iq_ref, gates_on)
-        out.insert(0, self._duty_frame(j, duties, gates_on))
-        return out
+        # scaled signals: the record's values are Python floats already (no float())
+        da, db, dc, code = self._io_sample(
+            s.Ia, s.Ib, s.Ic, s.ThetaE, s.OmegaM * self.pole_pairs, iq_ref, s.Vdc, gates_on, self.sample_fresh
+        )
+        if code:
+            self._diagnose(j // self.io_per_tick, code)
+        duty = self._duty_frame(j, gates_on, da, db, dc)
+        return [duty] if status is None else [duty, status]
+
+    def _can_cycle(self, k: int, s, realtime: bool) -> Outgoing:
+        """The CAN-cycle part of tick k on the two-rate bench: command and peer status of tick k-1, mode
+        logic, coupling; the current reference it decides is held over the tick. Returns the status frame."""
+        self._read_network(k, realtime)
+        gates_on, iq_demand, coupling_on = self._decide()
+        id_meas, iq_meas = park(*clarke(s.Ia, s.Ib, s.Ic), s.ThetaE)
+        comp = self.coupling.step(iq_meas, self.peer_iq, coupling_on)
+        self.held_reference = (gates_on, iq_demand + comp if gates_on else 0.0)
+        return self._status_frame(k, iq_meas, id_meas, self.held_reference[1])
 
     def _decide(self) -> tuple[bool, float, bool]:
         """(gates on, own q-current demand in A, coupling enabled) from the command and the peer."""
@@ -246,16 +265,16 @@ class EcuLogic(NodeLogic):
     def _outputs(
         self, k: int, duties, gates_on: bool, iq: float, id_: float, iq_ref: float
     ) -> list[Outgoing]:
-        return [self._duty_frame(k, duties, gates_on), self._status_frame(k, iq, id_, iq_ref)]
+        return [self._duty_frame(k, gates_on, *duties), self._status_frame(k, iq, id_, iq_ref)]
 
-    def _duty_frame(self, tag: int, duties, gates_on: bool) -> Outgoing:
+    def _duty_frame(self, tag: int, gates_on: bool, da: float, db: float, dc: float) -> Outgoing:
         """ECUx_Duty tagged `tag` (the CAN tick on the single-rate bench, else the io period index)."""
         tick = (
             tag & self._duty_tick_mask
             if self._duty_tick_mask
             else tick_field(self.proto, self.duty_name, tag)
         )
-        return self.encode_record(self.duty_name, (int(gates_on), tick, duties[0], duties[1], duties[2]))
+        return self.encode_record(self.duty_name, (1 if gates_on else 0, tick, da, db, dc))
 
     def _status_frame(self, k: int, iq: float, id_: float, iq_ref: float) -> Outgoing:
         status_name = f"ECU{self.index}_Status"

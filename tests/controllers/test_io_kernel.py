@@ -16,7 +16,13 @@ from controllers.diagnosis import DetectorConfig, FaultCode, OpenSwitchDetector
 from controllers.foc import FocConfig, FocCurrentControl
 from tests.controllers.test_diagnosis import NOMINAL, VDC, Harness
 
-LAWS = [("pi", "explicit"), ("hinf", "explicit"), ("stsmc", "explicit"), ("stsmc", "implicit"), ("sade-stsmc", "implicit")]
+LAWS = [
+    ("pi", "explicit"),
+    ("hinf", "explicit"),
+    ("stsmc", "explicit"),
+    ("stsmc", "implicit"),
+    ("sade-stsmc", "implicit"),
+]
 
 
 def test_the_io_kernels_are_compiled_when_numba_is_installed():
@@ -37,7 +43,14 @@ def test_compiled_foc_equals_plain_python_bit_for_bit(kind, disc):
     rng = np.random.default_rng(7)
     for n in range(4000):
         ia, ib = rng.normal(0.0, 20.0, 2)
-        args = (float(ia), float(ib), float(-ia - ib), 0.01 * n, float(rng.normal(0, 300)), 40.0 * math.sin(n / 300))
+        args = (
+            float(ia),
+            float(ib),
+            float(-ia - ib),
+            0.01 * n,
+            float(rng.normal(0, 300)),
+            40.0 * math.sin(n / 300),
+        )
         assert compiled.step(*args) == plain.step(*args)
         if n == 2000:
             compiled.reset()
@@ -56,12 +69,16 @@ def test_a_square_root_is_computed_as_python_computes_it():
     state = np.zeros(io_kernel.LAW_STATE_LEN)
     plain_state = [0.0] * io_kernel.LAW_STATE_LEN
     v = io_kernel.law_step(block, 0, state, 0, 0.5, s, 0.0, 0.0, 1e9)
-    v_plain = reference_io_kernel().law_step(list(map(float, block)), 0, plain_state, 0, 0.5, s, 0.0, 0.0, 1e9)
+    v_plain = reference_io_kernel().law_step(
+        list(map(float, block)), 0, plain_state, 0, 0.5, s, 0.0, 0.0, 1e9
+    )
     assert v == v_plain
 
 
 def _detector_pair(ts_s, config):
-    return OpenSwitchDetector(NOMINAL, ts_s, config), OpenSwitchDetector(NOMINAL, ts_s, config, reference_io_kernel())
+    return OpenSwitchDetector(NOMINAL, ts_s, config), OpenSwitchDetector(
+        NOMINAL, ts_s, config, reference_io_kernel()
+    )
 
 
 @pytest.mark.parametrize(
