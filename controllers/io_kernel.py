@@ -70,18 +70,14 @@ _INV_SQRT3_FOC = 1.0 / _SQRT3
 
 
 @kernel
-def _clip(x, lo, hi):
-    return lo if x < lo else hi if x > hi else x
-
-
-@kernel
 def law_step(par, o, st, s, half, i_ref, i_meas, v_ff, v_limit):
     """One sample of the law whose block starts at ``par[o]``, state at ``st[s]``: the axis voltage (V)."""
     kind = par[o + LAW_KIND]
     if kind == KIND_PI:
         e = i_ref - i_meas
         u_fb = st[s] + par[o + PI_KP] * (e - par[o + PI_ZERO] * st[s + 1])
-        v = _clip(v_ff + u_fb, -v_limit, v_limit)
+        v = v_ff + u_fb
+        v = -v_limit if v < -v_limit else v_limit if v > v_limit else v
         st[s] = v - v_ff if par[o + PI_ANTI_WINDUP] != 0.0 else u_fb
         st[s + 1] = e
         return v
@@ -99,20 +95,24 @@ def law_step(par, o, st, s, half, i_ref, i_meas, v_ff, v_limit):
             thr = ts * ts * beta
             z = sv - ts * nu
             hg = ts * gamma
-            r = 0.5 * (-hg + (hg * hg + 4.0 * _clip(abs(z) - thr, 0.0, math.inf)) ** half)
-            sgn = _clip(z / thr, -1.0, 1.0)
+            excess = abs(z) - thr
+            excess = 0.0 if excess < 0.0 else excess  # clip to [0, inf]: inf never exceeded
+            r = 0.5 * (-hg + (hg * hg + 4.0 * excess) ** half)
+            sgn = z / thr
+            sgn = -1.0 if sgn < -1.0 else 1.0 if sgn > 1.0 else sgn
             s_next = sgn * r * r
             w = (sv - s_next) / ts
             nu_next = nu + ts * beta * sgn
         else:
-            sat = _clip(sv / par[o + ST_PHI], -1.0, 1.0)
+            sat = sv / par[o + ST_PHI]
+            sat = -1.0 if sat < -1.0 else 1.0 if sat > 1.0 else sat
             w = gamma * abs(sv) ** half * sat + nu
             nu_next = nu + ts * beta * sat
         rate = alpha * e + w
         if par[o + ST_REF_FF] != 0.0:
             rate = rate + (i_ref - st[s + 3]) / ts
         v_wanted = v_ff + par[o + ST_R] * i_hat + par[o + ST_L_EFF] * rate
-        v = _clip(v_wanted, -v_limit, v_limit)
+        v = -v_limit if v_wanted < -v_limit else v_limit if v_wanted > v_limit else v_wanted
         if v == v_wanted:
             st[s] = sigma + ts * (i_ref - i_meas)
             st[s + 1] = nu_next
@@ -124,7 +124,7 @@ def law_step(par, o, st, s, half, i_ref, i_meas, v_ff, v_limit):
     e = i_ref - i_meas
     y_lin = st[s] if n else 0.0
     v_wanted = v_ff + (y_lin + par[o + HINF_D] * e)
-    v = _clip(v_wanted, -v_limit, v_limit)
+    v = -v_limit if v_wanted < -v_limit else v_limit if v_wanted > v_limit else v_wanted
     if v == v_wanted or (v_wanted > v and e < 0.0) or (v_wanted < v and e > 0.0):
         b = o + HINF_COEFFS
         a = b + n
@@ -178,7 +178,11 @@ def svpwm(v_alpha_v, v_beta_v, vdc_v):
     da = va * inv + offset
     db = vb * inv + offset
     dc = vc * inv + offset
-    return _clip(da, 0.0, 1.0), _clip(db, 0.0, 1.0), _clip(dc, 0.0, 1.0)
+    return (
+        0.0 if da < 0.0 else 1.0 if da > 1.0 else da,
+        0.0 if db < 0.0 else 1.0 if db > 1.0 else db,
+        0.0 if dc < 0.0 else 1.0 if dc > 1.0 else dc,
+    )
 
 
 @kernel
@@ -405,20 +409,30 @@ def _average_update(par, st, win, residual, pred, theta_e):
     head = int(st[DS_WINDOW_HEAD])
     length = int(st[DS_WINDOW_LEN])
     slot = WIN_ENTRY * ((head + length) % capacity)
+    w_a = residual.real * weight
+    w_b = (-half_re + root) * weight
+    w_c = (-half_re - root) * weight
+    w_i = abs(pred) * weight
     win[slot] = weight
-    win[slot + 1] = residual.real * weight
-    win[slot + 2] = (-half_re + root) * weight
-    win[slot + 3] = (-half_re - root) * weight
-    win[slot + 4] = abs(pred) * weight
+    win[slot + 1] = w_a
+    win[slot + 2] = w_b
+    win[slot + 3] = w_c
+    win[slot + 4] = w_i
     sums = DS_SUMS
-    for i in range(5):
-        st[sums + i] += win[slot + i]
+    st[sums] += weight
+    st[sums + 1] += w_a
+    st[sums + 2] += w_b
+    st[sums + 3] += w_c
+    st[sums + 4] += w_i
     length += 1
     max_len = capacity - 1
     while length > max_len or (length > 1 and st[sums] - win[WIN_ENTRY * head] >= _TWO_PI):
         old = WIN_ENTRY * head
-        for i in range(5):
-            st[sums + i] -= win[old + i]
+        st[sums] -= win[old]
+        st[sums + 1] -= win[old + 1]
+        st[sums + 2] -= win[old + 2]
+        st[sums + 3] -= win[old + 3]
+        st[sums + 4] -= win[old + 4]
         head = (head + 1) % capacity
         length -= 1
     st[DS_WINDOW_HEAD] = head

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Microseconds per call of each current law and of the whole FOC tick, the fuzzy gain lookup and
 the mean-deviation coupling (when controllers.coupling exists), and the wall time of a SADE run
-(30 x 50) on the offline current-loop objective. Median of 5 repeats.
+(30 x 50) on the offline current-loop objective; the ECU's whole io sample (FOC + law + detector in one
+kernel call), compiled and pure Python. Median of 5 repeats.
 
 Usage: .venv/bin/python scripts/bench_controllers.py [--ts 1e-3]
 """
@@ -93,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
 
     us = per_call_us(detect)
     print(f"OpenSwitchDetector.step: {us:6.2f} us/call ({_verdict(us, PER_TICK_BUDGET_US)})")
+    io_sample_us(motor, ts)
     from controllers.tuning import tune
 
     walls = []
@@ -104,6 +106,28 @@ def main(argv: list[str] | None = None) -> int:
         f"median {statistics.median(walls):.2f} s wall over 3 seeds"
     )
     return 0
+
+
+def io_sample_us(motor, ts: float) -> None:
+    """The ECU's whole io sample (FOC, law, SVPWM, detector: one controllers.io_kernel.ecu_io_sample
+    call, as the ECU makes it), compiled and as the pure-Python reference (what runs without numba).
+    The inputs are precomputed: the figure is the call alone."""
+    from controllers import io_kernel
+    from controllers._jit import is_compiled, reference_io_kernel
+    from controllers.diagnosis import OpenSwitchDetector
+
+    inputs = []
+    for k in range(64):
+        theta = (0.1 * k) % (2 * math.pi)
+        ia, ib = 10 * math.cos(theta), 10 * math.cos(theta - 2.0944)
+        inputs.append((ia, ib, -ia - ib, theta, 100.0, 5.0, 150.0, True, True))
+    compiled = "compiled" if is_compiled(io_kernel) else "pure Python (numba absent or SBW_PHYSICS_JIT=0)"
+    for label, kernels in ((compiled, io_kernel), ("pure Python reference", reference_io_kernel())):
+        for kind in ("pi", "hinf", "stsmc", "sade-stsmc"):
+            foc = FocCurrentControl(FocConfig(kind, motor, ts, vdc_v=150.0), kernels=kernels)
+            sample = foc.io_sample_function(OpenSwitchDetector(motor, ts, kernels=kernels))
+            us = per_call_us(lambda k: sample(*inputs[k & 63]))
+            print(f"ECU io sample ({kind:10s}, detector on), {label}: {us:6.2f} us/call")
 
 
 if __name__ == "__main__":
