@@ -151,3 +151,23 @@ def test_without_a_detector_the_io_sample_reports_no_code():
     sample = foc.io_sample_function(None)
     for n in range(50):
         assert sample(10.0, -5.0, -5.0, 0.1 * n, 50.0, 30.0, VDC, True, True)[3] == 0
+
+
+def test_compiled_detector_equals_plain_python_on_random_samples():
+    """Random currents, angles, speeds, duties and DC links (the complex prediction: exp, multiply,
+    divide, abs on arbitrary values), held samples and gate-offs: every state float stays equal."""
+    ts = 5e-5
+    compiled, plain = _detector_pair(ts, DetectorConfig(test_current_a=4.0))
+    rng = np.random.default_rng(11)
+    for n in range(20000):
+        ia, ib = (float(x) for x in rng.normal(0.0, 30.0, 2))
+        theta, omega = float(rng.uniform(-10.0, 10.0)), float(rng.normal(0.0, 800.0))
+        duties = tuple(float(x) for x in rng.uniform(0.0, 1.0, 3))
+        vdc = float(rng.uniform(10.0, 60.0))
+        gates_on, fresh = n % 500 < 480, n % 97 != 0
+        args = (ia, ib, -ia - ib, theta, omega, vdc, duties, gates_on, fresh)
+        assert compiled.step(*args) == plain.step(*args)
+        assert [float(x) for x in compiled.state] == plain.state
+        if n == 10000:
+            assert compiled.start_leg_test() == plain.start_leg_test()
+    assert compiled.predicted == plain.predicted and compiled.residual == plain.residual
