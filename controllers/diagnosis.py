@@ -239,12 +239,13 @@ class OpenSwitchDetector:
         par[k.DP_TEST_ON] = 1.0 if (c.test_current_a > 0.0 and c.test_s > 0.0) else 0.0
         par[k.DP_PREDICTED_FRACTION] = c.predicted_fraction
         self.params = kernel_array(k, par)
-        self.state = kernel_array(k, [0.0] * k.detector_state_len(par))
+        self._initial_state = k.detector_initial_state(par)
+        self.state = kernel_array(k, self._initial_state)
         self.window = kernel_array(k, [0.0] * k.window_len(par))
         self.reset()
 
     def reset(self) -> None:
-        self._k.detector_reset(self.state)
+        self.state[:] = self._initial_state  # in place: a bound io sample function sees it
 
     # ------------------------------------------------------------------ the verdict (read from the state)
     @property

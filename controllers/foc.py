@@ -25,7 +25,7 @@ from types import ModuleType
 from typing import NamedTuple
 
 from controllers import io_kernel
-from controllers._jit import kernel_array
+from controllers._jit import is_compiled, kernel_array
 from controllers.current_loops.base import CurrentLoop
 from controllers.current_loops.factory import make_current_loop
 from controllers.current_loops.plant_model import MotorNominal
@@ -149,7 +149,7 @@ class FocCurrentControl:
         self.state = kernel_array(k, [0.0] * k.FOC_STATE_LEN)
 
     def reset(self) -> None:
-        self._k.foc_reset(self.state)
+        self.state[:] = [0.0] * len(self.state)  # in place: a bound io sample function sees it
 
     def step(
         self,
@@ -178,4 +178,10 @@ class FocCurrentControl:
             dst, win = kernel_array(k, [0.0]), kernel_array(k, [0.0])
         else:
             dpar, dst, win = detector.params, detector.state, detector.window
+        if is_compiled(k):
+            # load the compiled code (numba's on-disk cache) now, on copies: not in the first io period,
+            # whose frame a lockstep peer waits for with a wall-clock timeout. The ECU passes floats and
+            # bools only, so this is the one signature it runs.
+            scratch = [array.copy() for array in (self.params, self.state, dpar, dst, win)]
+            k.ecu_io_sample(*scratch, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, float(self.vdc_v), True, True)
         return functools.partial(k.ecu_io_sample, self.params, self.state, dpar, dst, win)

@@ -267,14 +267,11 @@ def window_len(par) -> int:
     return WIN_ENTRY * (int(par[DP_WINDOW_MAX]) + 1)
 
 
-@kernel
-def detector_reset(st):
-    for i in range(len(st)):
-        st[i] = 0.0
-    st[DS_CODE_TICK] = -1.0
-    st[DS_LATCHED_TICK] = -1.0
-    st[DS_AVERAGE_SUSPECT] = -1.0
-    st[DS_TEST_SWITCH] = -1.0
+def detector_initial_state(par) -> list[float]:
+    """The detector's state after a reset: zeros, and -1 ("none") for the codes and switches."""
+    st = [0.0] * detector_state_len(par)
+    st[DS_CODE_TICK] = st[DS_LATCHED_TICK] = st[DS_AVERAGE_SUSPECT] = st[DS_TEST_SWITCH] = -1.0
+    return st
 
 
 @kernel

@@ -2,7 +2,7 @@
 """Microseconds per call of each current law and of the whole FOC tick, the fuzzy gain lookup and
 the mean-deviation coupling (when controllers.coupling exists), and the wall time of a SADE run
 (30 x 50) on the offline current-loop objective; the ECU's whole io sample (FOC + law + detector in one
-kernel call), compiled and pure Python. Median of 5 repeats.
+kernel call), compiled and pure Python. Thread CPU time, median of 5 repeats.
 
 Usage: .venv/bin/python scripts/bench_controllers.py [--ts 1e-3]
 """
@@ -31,10 +31,10 @@ def _verdict(us: float, budget_us: float) -> str:
 def per_call_us(fn, calls: int = CALLS) -> float:
     runs = []
     for _ in range(REPEATS):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()  # CPU time of this thread: on a shared, loaded machine what a call costs
         for k in range(calls):
             fn(k)
-        runs.append((time.perf_counter() - t0) / calls * 1e6)
+        runs.append((time.thread_time() - t0) / calls * 1e6)
     return statistics.median(runs)
 
 

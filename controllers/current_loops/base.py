@@ -44,7 +44,7 @@ class KernelLoop(CurrentLoop):
         self._state = kernel_array(io_kernel, [0.0] * io_kernel.LAW_STATE_LEN)
 
     def reset(self) -> None:
-        self._kernels.foc_reset(self._state)
+        self._state[:] = [0.0] * len(self._state)
 
     def step(self, i_ref_a: float, i_meas_a: float, v_ff_v: float, v_limit_v: float) -> float:
         return self._kernels.law_step(

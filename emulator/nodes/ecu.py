@@ -209,9 +209,18 @@ class EcuLogic(NodeLogic):
         if j % self.io_per_tick == 0:
             status = self._can_cycle(j // self.io_per_tick, s, realtime)
         gates_on, iq_ref = self.held_reference
-        # scaled signals: the record's values are Python floats already (no float())
+        # scaled signals: the record's values are Python floats already, but Vdc (factor 1) decodes to an
+        # int: float() keeps the compiled call to its one signature (all floats; see io_sample_function)
         da, db, dc, code = self._io_sample(
-            s.Ia, s.Ib, s.Ic, s.ThetaE, s.OmegaM * self.pole_pairs, iq_ref, s.Vdc, gates_on, self.sample_fresh
+            s.Ia,
+            s.Ib,
+            s.Ic,
+            s.ThetaE,
+            s.OmegaM * self.pole_pairs,
+            iq_ref,
+            float(s.Vdc),
+            gates_on,
+            self.sample_fresh,
         )
         if code:
             self._diagnose(j // self.io_per_tick, code)
