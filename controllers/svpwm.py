@@ -14,8 +14,9 @@ def svpwm_duties(v_alpha_v: float, v_beta_v: float, vdc_v: float) -> tuple[float
     """Duties (0..1) of legs a, b, c for the alpha-beta voltage (V) on a DC link ``vdc_v`` (V).
 
     Outside the linear range the duties are clipped to [0, 1] (the FOC's circle limit keeps it inside).
-    The arithmetic is :func:`controllers.io_kernel.svpwm` (the FOC's compiled sample runs it).
+    The arithmetic is :func:`controllers.io_kernel.svpwm` (the FOC's compiled sample runs it), here its
+    plain-Python form: one call from Python is not worth a numba dispatch (nor its first cache load).
     """
-    from controllers.io_kernel import svpwm
+    from controllers._jit import reference_io_kernel
 
-    return svpwm(v_alpha_v, v_beta_v, vdc_v)
+    return reference_io_kernel().svpwm(v_alpha_v, v_beta_v, vdc_v)
