@@ -24,23 +24,38 @@ def _identity(func):
 
 def kernel_decorator(module_name: str):
     """The decorator the kernel module applies to each of its functions."""
-    if module_name == REFERENCE_MODULE or os.environ.get("SBW_PHYSICS_JIT", "1") == "0":
+    return numba_decorator(module_name != REFERENCE_MODULE)
+
+
+def numba_decorator(compiled: bool = True):
+    """``numba.njit(cache=True, nogil=True, error_model="numpy")``, or the identity when ``compiled`` is
+    False, ``SBW_PHYSICS_JIT=0`` is set or numba is absent (the plant's kernels use it too).
+
+    error_model "numpy": a float division by zero gives inf / nan instead of raising ZeroDivisionError
+    (numba's default, "python", would make it an internal error). The plant's finiteness check reports
+    such a result as a divergence, one line (a scenario with R = 1e-250 ohm makes the dq step matrix
+    singular at standstill); the ECU's kernels check their inputs finite and divide by nonzero
+    constants. Finite results are bit-for-bit the same."""
+    if not compiled or os.environ.get("SBW_PHYSICS_JIT", "1") == "0":
         return _identity
     try:
         import numba
     except ImportError:  # numba is an optional speed-up; the pure-Python kernels are the same code
         return _identity
     _numba_target_without_scipy()
-    # error_model "numpy": a float division by zero gives inf / nan as in Python floats would not (they
-    # raise); the kernels' inputs are checked finite and their divisors are nonzero constants, so this
-    # only keeps numba from adding a zero test to every division.
     return numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
 def _numba_target_without_scipy() -> None:
-    """Load numba's array-math module with scipy.linalg blocked: its BLAS probe would import scipy.linalg
-    into the ECU process (the kernels call no BLAS). The plant's kernels do the same (see
-    emulator/physics/_jit.py, which measured 0.38 s -> 0.17-0.20 s for the first kernel call)."""
+    """Import `numba.np.arraymath` (numba's CPU target loads it at the first compile or cache load) with
+    scipy.linalg blocked, so that its BLAS probe fails instead of importing scipy.linalg.
+
+    The probe only matters to numba code that calls BLAS (`np.dot`, `np.linalg`): these kernels call
+    none. Measured on this machine: the first kernel call of a fresh process 0.38 s -> 0.17-0.20 s of CPU
+    (scipy.linalg and its LAPACK/BLAS extension modules are not loaded), the kernels' import 0.07 s
+    longer (the numba module now loads there); scipy.linalg stays out of the node processes (scipy costs
+    20+ s to import over 9p in the test VM). A process that has imported scipy.linalg or that numba
+    module already is left as it is."""
     if "scipy.linalg" in sys.modules or "numba.np.arraymath" in sys.modules:
         return
     sys.modules["scipy.linalg"] = None  # type: ignore[assignment]  # `import scipy.linalg` -> ImportError
@@ -69,15 +84,21 @@ def kernel_array(module: ModuleType, values) -> list[float]:
     return [float(v) for v in values]
 
 
+def load_uncompiled(module: ModuleType, name: str) -> ModuleType:
+    """``module``'s source loaded a second time as ``name`` (once per process): a kernel module whose
+    decorator leaves ``name`` uncompiled is then its pure-Python reference."""
+    loaded = sys.modules.get(name)
+    if loaded is None:
+        spec = importlib.util.spec_from_file_location(name, module.__file__)
+        assert spec is not None and spec.loader is not None
+        loaded = importlib.util.module_from_spec(spec)
+        sys.modules[name] = loaded
+        spec.loader.exec_module(loaded)
+    return loaded
+
+
 def reference_io_kernel() -> ModuleType:
     """The io kernel module as plain (uncompiled) Python, loaded once per process."""
-    module = sys.modules.get(REFERENCE_MODULE)
-    if module is None:
-        from controllers import io_kernel
+    from controllers import io_kernel
 
-        spec = importlib.util.spec_from_file_location(REFERENCE_MODULE, io_kernel.__file__)
-        assert spec is not None and spec.loader is not None
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[REFERENCE_MODULE] = module
-        spec.loader.exec_module(module)
-    return module
+    return load_uncompiled(io_kernel, REFERENCE_MODULE)
