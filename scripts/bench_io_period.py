@@ -74,6 +74,8 @@ def main(argv: list[str] | None = None) -> None:
             if ecu.detector is not None:
                 _timed(totals, ecu.detector, "step", "  open-switch detector", clock)
             _timed(totals, ecu, "_duty_frame", "  duty frame (encode, E2E)", clock)
+            # FOC, law, SVPWM and detector in one compiled call (controllers.io_kernel.ecu_io_sample)
+            _timed(totals, ecu, "_io_sample", "  io kernel (FOC, law, detector)", clock)
         return original_run(bench, *run_args)
 
     OfflineBench._run = instrumented_run  # type: ignore[method-assign]
@@ -103,6 +105,7 @@ def main(argv: list[str] | None = None) -> None:
         "  sense frame read (decode)",
         "  FOC + current law + SVPWM",
         "  open-switch detector",
+        "  io kernel (FOC, law, detector)",
         "  duty frame (encode, E2E)",
         "plant io advance",
         "  duty frame read (E2E, decode)",
