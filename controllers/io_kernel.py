@@ -11,7 +11,9 @@ compiled or not. One deliberate detail: ``x ** 0.5`` uses an exponent read from 
 (``FOC_HALF``): with a constant exponent LLVM turns ``pow`` into ``sqrt``, which differs from the C
 library's ``pow`` that Python uses in the last bit (1695 of 2e6 random arguments on this machine).
 
-Measured on this machine (scripts/bench_controllers.py): see docs/design.md "Two rates".
+Measured (scripts/bench_controllers.py, thread CPU on the shared machine): 1.1-1.3 us per io sample
+compiled, about 0.8 us of it numba's dispatch of the 14 arguments; 9-13 us as plain Python. More in
+docs/design.md, "Two rates: the CAN cycle and the current loop".
 """
 
 from __future__ import annotations
