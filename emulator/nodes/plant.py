@@ -240,18 +240,19 @@ class PlantLogic(NodeLogic):
     def io_advance(self, j: int, realtime: bool = False) -> None:
         """Two-rate bench: take the duty frames of io period j-1, integrate [t_j, t_j+1); at the last io
         period of tick k, complete the tick's averages in trace row k."""
-        k, sub = divmod(j, self.io_per_tick)
         if self.end_reason is not None:
             return
-        for m in (1, 2):
-            self._consume_duty(m, j, realtime, self.io_s)
-        p = self.plant
+        k, sub = divmod(j, self.io_per_tick)
+        self._consume_duty(1, j, realtime, self.io_s)
+        self._consume_duty(2, j, realtime, self.io_s)
+        sums = self._row_sums
         if sub == 0:
             self._apply_gate_arms(k)
+            sums.fill(0.0)
         limit = self.watchdog_periods
         t1, t2 = self.load(j * self.io_s)
         try:
-            p.step(
+            trips = self.plant.step_adding(
                 self.duties[1],
                 self.gate_enable[1] and self.duty_age[1] < limit,
                 self.duties[2],
@@ -259,6 +260,7 @@ class PlantLogic(NodeLogic):
                 t1,
                 t2,
                 self.io_s,
+                sums,
             )
         except PlantDiverged as exc:
             self._note_trips(k)
@@ -266,11 +268,8 @@ class PlantLogic(NodeLogic):
             self.pending_row = None
             self.trace.close()
             return
-        self._note_trips(k)
-        sums = self._row_sums
-        if sub == 0:
-            sums.fill(0.0)
-        p.add_step_averages(sums)
+        if trips:  # a gate driver latched or saw a current above its threshold (bits of step_adding)
+            self._note_trips(k)
         if sub == self.io_per_tick - 1:
             row = self.pending_row
             n = float(self.io_per_tick)

@@ -24,6 +24,10 @@ from emulator.physics.parameters import DivergenceBounds, MotorParams, PlantPara
 from emulator.physics.sensors import MotorSample, MotorSensors, VehicleSample, VehicleSensors
 
 ALL_GATES = 0x3F
+S_TRIPPED_1 = compiled_kernels.S_TRIPPED_1
+S_OVER_LIMIT_1 = compiled_kernels.S_OVER_LIMIT_1
+S_NOT_FINITE = compiled_kernels.S_NOT_FINITE
+S_BEYOND_BOUNDS = compiled_kernels.S_BEYOND_BOUNDS
 _MAX_PWM_PERIODS_PER_SUBSTEP = 16  # switch-level edge buffer: 12 edges per period, 256 slots
 
 
@@ -133,6 +137,11 @@ class Plant:
         self._veh = np.zeros(compiled_kernels.N_VEH)
         self._saved = (np.zeros((2, 2)), np.zeros(compiled_kernels.N_MECH), np.zeros(compiled_kernels.N_VEH))
         self._acc = np.zeros((2, compiled_kernels.N_ACC))
+        self._unused_sums = np.zeros_like(self._acc)  # what `step` gives `step_adding` to add into
+        bounds = params.bounds
+        self._bounds = np.array(
+            [bounds.max_phase_current_a, bounds.max_motor_speed_rad_s, bounds.max_rack_travel_m], dtype=float
+        )
         self._edges = np.zeros(compiled_kernels.EDGE_BUFFER)
         self._work = np.zeros(compiled_kernels.N_MECH)
         self._duties = np.zeros((2, 3))
@@ -220,13 +229,34 @@ class Plant:
         non-finite state or one beyond ``params.bounds`` raises PlantDiverged (a FloatingPointError) and
         restores the state before the step. A gate driver whose overcurrent trip latched keeps its gates off.
         """
+        self.step_adding(
+            duties1, gate_enable1, duties2, gate_enable2, ext_torque1_nm, ext_torque2_nm, dt_s, self._unused_sums
+        )
+
+    def step_adding(
+        self,
+        duties1: Sequence[float],
+        gate_enable1: bool,
+        duties2: Sequence[float],
+        gate_enable2: bool,
+        ext_torque1_nm: float,
+        ext_torque2_nm: float,
+        dt_s: float,
+        sums: np.ndarray,
+    ) -> int:
+        """:meth:`step`, and the step's averages added into ``sums`` (as :meth:`add_step_averages`), in one
+        kernel call with the divergence check (the plant node's io period). Returns 0, or the gate-driver
+        bits of ``kernels.io_advance`` (``S_TRIPPED_1 << m``: motor m+1 latched its overcurrent trip;
+        ``S_OVER_LIMIT_1 << m``: its peak phase current is above the trip threshold): see
+        :meth:`trip_summary`."""
         if not (type(dt_s) is float and 0.0 < dt_s < math.inf):
             _check_number("dt_s", dt_s, "a finite positive number of seconds", positive=True)
         d1a, d1b, d1c = self._checked_duties("duties1", duties1)
         d2a, d2b, d2c = self._checked_duties("duties2", duties2)
-        for name, value in (("ext_torque1_nm", ext_torque1_nm), ("ext_torque2_nm", ext_torque2_nm)):
-            if not (type(value) is float and -math.inf < value < math.inf):
-                _check_number(name, value, "a finite number (N m)")
+        if not (type(ext_torque1_nm) is float and -math.inf < ext_torque1_nm < math.inf):
+            _check_number("ext_torque1_nm", ext_torque1_nm, "a finite number (N m)")
+        if not (type(ext_torque2_nm) is float and -math.inf < ext_torque2_nm < math.inf):
+            _check_number("ext_torque2_nm", ext_torque2_nm, "a finite number (N m)")
         forced = self._forced_open
         if dt_s == self._last_dt:
             n_sub, h, (Ad, Bd) = self._last_split
@@ -236,8 +266,8 @@ class Plant:
             Ad, Bd = self._discretisation(h)
             self._last_dt, self._last_split = dt_s, (n_sub, h, (Ad, Bd))
         saved_elec, saved_mech, saved_veh = self._saved
-        # inputs, state copy and integration in one kernel call
-        ok = self._k.advance(
+        # inputs, state copy, integration, checks and the averages' sum in one kernel call
+        status = self._k.io_advance(
             d1a,
             d1b,
             d1c,
@@ -271,19 +301,47 @@ class Plant:
             self._edges,
             self._work,
             self._trip,
+            self._bounds,
+            sums,
         )
-        diverged = None if ok else self._non_finite()
-        if diverged is None:
-            diverged = self._beyond_bounds(self.params.bounds)
-        if diverged is not None:
-            self._elec[:] = saved_elec
-            self._mech[:] = saved_mech
-            self._veh[:] = saved_veh
-            raise PlantDiverged(*diverged, self._t)
-        for i in (0, 1):
-            if self._trip[i, 1] and self._trip_time_s[i] is None:
-                self._trip_time_s[i] = self._t + dt_s
+        if status:
+            status = self._after_flagged_step(status, sums)
+            if status:
+                for i in (0, 1):
+                    if status & (S_TRIPPED_1 << i) and self._trip_time_s[i] is None:
+                        self._trip_time_s[i] = self._t + dt_s
         self._t += dt_s
+        return status
+
+    def _after_flagged_step(self, status: int, sums: np.ndarray) -> int:
+        """A step the kernel flagged: raise PlantDiverged (state restored) for a diverged one, else return
+        the trip bits. The kernel decides a bound with its own `math.hypot`; should Python's (which names
+        the quantity) disagree in the last bit of the current amplitude, the step stands: bounds far outside
+        every operating point are not worth a second decision."""
+        diverged = None
+        if status & S_NOT_FINITE:
+            diverged = self._non_finite()
+        elif status & S_BEYOND_BOUNDS:
+            diverged = self._beyond_bounds(self.params.bounds)
+            if diverged is None:
+                np.add(sums, self._acc, out=sums)
+                return self._trip_bits()
+        if diverged is not None:
+            self._elec[:] = self._saved[0]
+            self._mech[:] = self._saved[1]
+            self._veh[:] = self._saved[2]
+            raise PlantDiverged(*diverged, self._t)
+        return status
+
+    def _trip_bits(self) -> int:
+        """The gate-driver bits `kernels.io_advance` returns, of the present state."""
+        bits = 0
+        for i in (0, 1):
+            if self._trip[i, 1]:
+                bits |= S_TRIPPED_1 << i
+            if self._trip[i, 2] > self.params.inverter.overcurrent_trip_a:
+                bits |= S_OVER_LIMIT_1 << i
+        return bits
 
     def _state_quantities(self):
         """(trace name, value) of every state the divergence check looks at."""
