@@ -42,6 +42,8 @@ from emulator.scenario import Scenario
 WATCHDOG_TICKS = 3
 #: the values of PLANT_Mx_Sense the plant sends, in the DBC's order (checked when the plant is built)
 SENSE_FIELDS = ("Tick", "Ia", "Ib", "Ic", "ThetaE", "OmegaM", "ThetaM", "Vdc", "DriverFault")
+#: the values of ECUx_Duty after its E2E CRC and counter, in the DBC's order (checked when the plant is built)
+DUTY_RECORD_FIELDS = ("GateEnable", "Tick", "DutyA", "DutyB", "DutyC")
 
 
 class PlantLogic(NodeLogic):
@@ -123,6 +125,10 @@ class PlantLogic(NodeLogic):
             if self.record_fields(name) != SENSE_FIELDS:
                 raise ValueError(f"{name}: expected the signals {SENSE_FIELDS} in this order in the DBC")
         self._duty_names = {m: f"ECU{m}_Duty" for m in (1, 2)}
+        for m, name in self._duty_names.items():
+            fields = tuple(proto.record_codec(name).record_type._fields)
+            if fields != (f"{name}_CRC", f"{name}_Counter", *DUTY_RECORD_FIELDS):
+                raise ValueError(f"{name}: expected the signals {DUTY_RECORD_FIELDS} after its E2E header")
         bits = {proto.spec(name).tick_bits for name in self._sense_names.values()}
         if len(bits) != 1 or not 0 < next(iter(bits)) < 32:
             raise ValueError(f"PLANT_Mx_Sense: expected one narrow Tick width, the DBC says {sorted(bits)}")
@@ -135,10 +141,14 @@ class PlantLogic(NodeLogic):
         """The duty frame of motor m due at `tag` (a CAN tick, or an io period on the two-rate bench)."""
         fresh = self.consume(self._duty_names[m], self.duty_rx[m], tag, realtime, period_s)
         if fresh is not None:
-            self.duties[m] = (float(fresh.DutyA), float(fresh.DutyB), float(fresh.DutyC))
-            self.gate_enable[m] = bool(int(fresh.GateEnable))
+            # the record in DBC order (checked in __init__): scaled duties decode as floats, GateEnable and
+            # Tick as ints (one unpack instead of seven attribute reads and conversions, per io period)
+            _, _, gate, tick, duty_a, duty_b, duty_c = fresh
+            self.duties[m] = (duty_a, duty_b, duty_c)
+            self.gate_enable[m] = gate != 0
             self.duty_age[m] = 0
-            self.duty_tick[m] = unwrap_tick(int(fresh.Tick), tag, 16)
+            if self.io_per_tick == 1:  # the single-rate bench's command age (`_consume`)
+                self.duty_tick[m] = unwrap_tick(tick, tag, 16)
         else:
             self.duty_age[m] += 1
             if self.duty_age[m] == self.watchdog_periods:

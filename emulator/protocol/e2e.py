@@ -168,6 +168,7 @@ class E2EStateMachine:
         self.config = config
         self.state = E2EState.NODATA
         self._window: deque[int] = deque(maxlen=config.window_size)  # +1 ok, -1 error, 0 neither
+        self.window_size = config.window_size
         self.ok_count = 0
         self.error_count = 0
 

@@ -27,6 +27,11 @@ from emulator.protocol.e2e import (
 from emulator.protocol.errors import SignalRangeError, SignalSetError
 from emulator.protocol.record_codec import RecordCodec
 
+# the per-frame fast path's constants (module globals: no Enum attribute lookup per frame)
+_OK = P01Status.OK
+_OK_KEY = P01Status.OK._value_
+_VALID = E2EState.VALID
+
 
 @dataclass(frozen=True)
 class E2EFields:
@@ -207,6 +212,18 @@ class Receiver:
         values = self._decode_frame(data)
         self._frames_since_poll += 1
         checker = self.checker
+        if checker is None and self._in_range(values):
+            # an unprotected frame in range (the io sense line, 20,000 per s and motor): OK, usable; the
+            # same counts, state machine step and fields as the general path below
+            self.counts.by_status[_OK_KEY] += 1
+            machine = self.machine
+            if not (machine.state is _VALID and machine.ok_count == machine.window_size):
+                machine.update(_OK)  # the state machine's own steady state is this test too
+            self.last_status = _OK
+            self.last_values = self.last_signals = values
+            self.last_usable_s = now_s
+            self._timeout_reported = False
+            return values
         status = checker.check(data, crc_ok) if checker is not None else P01Status.OK
         usable = status is P01Status.OK or status is P01Status.OKSOMELOST or status is P01Status.INITIAL
         if status is P01Status.WRONGCRC:
@@ -247,8 +264,11 @@ class Receiver:
             self.counts.by_status[status._value_] += 1
             self.machine.update(status)
         self._frames_since_poll = 0
-        if not self._timeout_reported and self.timed_out(now_s):
-            self._timeout_reported = True
-            self.counts.timeouts += 1
-            self.machine.force_invalid()
+        if not self._timeout_reported and self.timeout_s is not None:
+            # `timed_out`, inlined (per receive cycle: twice per io period and motor)
+            since = self.last_usable_s if self.last_usable_s is not None else self._first_call_s
+            if now_s - since > self.timeout_s + 1e-12:
+                self._timeout_reported = True
+                self.counts.timeouts += 1
+                self.machine.force_invalid()
         return self.machine.state
