@@ -153,6 +153,12 @@ class NodeLogic(ABC):
         self._last_data: dict[str, bytes] = {}
         self._io_tag_suspect: dict[str, int] = {}  #: the last implausible io tag per input (resync)
         self._senders: dict = {}
+        #: what `missing_io_inputs` looks at per io input: (name, tick offset, pending queue, input state)
+        self._io_waits = tuple(
+            (name, self.inputs[name], self.pending[name], self.input_state[name])
+            for name in self.io_inputs
+            if self.inputs.get(name) is not None
+        )
 
     # ----------------------------------------------------------------- reception (any thread of the host)
     def consumed_frame_ids(self) -> frozenset[int]:
@@ -310,13 +316,17 @@ class NodeLogic(ABC):
         """Io inputs io period j still waits for in lockstep (two-rate bench): the frame tagged j + offset
         (or a later one: a frame lost on the way is then held, not waited for) has not arrived."""
         missing = []
-        for name in self.io_inputs:
-            offset = self.inputs[name]
-            if offset is None or j + offset < 0 or self.input_state[name].absent:
-                continue
+        for name, offset, queue, state in self._io_waits:
             due = j + offset
-            if not any(p.tick is not None and p.tick >= due for p in self.pending[name]):
-                missing.append(name)
+            if due < 0 or state.absent:
+                continue
+            if queue:
+                newest = queue[-1].tick  # nearly always the frame looked for (a sender's tags rise)
+                if newest is not None and newest >= due:
+                    continue
+                if any(p.tick is not None and p.tick >= due for p in queue):
+                    continue
+            missing.append(name)
         return missing
 
     def note_timeout(self, names: list[str]) -> None:

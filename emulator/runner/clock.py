@@ -192,8 +192,8 @@ class PlantHost(NodeHost):
         try:
             self.handshake()
             cpu0 = time.thread_time()
-            loop0 = time.perf_counter()
             with paused_gc():
+                loop0 = time.perf_counter()  # after paused_gc's collection (0.09 s of start-up at 20 kHz)
                 if self.realtime:
                     self._run_realtime()
                 else:

@@ -89,6 +89,8 @@ class FaultSchedule:
     wire: dict[str, dict[int, Arrival]] = field(default_factory=dict)
     #: message name -> [(tag, release tick)] of the frames a frame_delay rule holds
     delayed: dict[str, list[tuple[int, int]]] = field(default_factory=dict)
+    #: message name -> whether no fault touches it (`arrival`'s shortcut, filled on first use)
+    _untouched: dict[str, bool] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @classmethod
     def from_scenario(cls, proto: Protocol, scenario: Scenario) -> FaultSchedule:
@@ -130,12 +132,23 @@ class FaultSchedule:
 
     def arrival(self, name: str, tag: int) -> Arrival:
         """What becomes of the frame of `name` tagged `tag`."""
+        untouched = self._untouched.get(name)
+        if untouched is None:
+            untouched = self._untouched[name] = self._is_untouched(name)
+        if untouched:  # the common case, asked per received frame by a waiting lockstep host
+            return Arrival.COMES
         per_tick = self.tags_per_tick.get(name, 1)
         plan = self.nodes.get(self.sender.get(name, ""))
         if plan is not None and not plan.runs(tag // per_tick):
             return Arrival.ABSENT
         fates = self.wire.get(name)
         return fates.get(tag, Arrival.COMES) if fates else Arrival.COMES
+
+    def _is_untouched(self, name: str) -> bool:
+        """No fault touches any frame of `name`: no wire-fault fate, and its sender is never killed or
+        frozen (the schedule is fixed once built)."""
+        plan = self.nodes.get(self.sender.get(name, ""))
+        return not self.wire.get(name) and (plan is None or (plan.kill_tick is None and not plan.frozen))
 
     def late_frames(self, names, receive_tick_offset: int = 0) -> dict[int, list[tuple[str, int]]]:
         """Delayed frames of the messages `names` by the tick at which their receiver uses them: {tick:
