@@ -125,7 +125,7 @@ class PlantLogic(NodeLogic):
             if self.record_fields(name) != SENSE_FIELDS:
                 raise ValueError(f"{name}: expected the signals {SENSE_FIELDS} in this order in the DBC")
         self._duty_names = {m: f"ECU{m}_Duty" for m in (1, 2)}
-        for m, name in self._duty_names.items():
+        for name in self._duty_names.values():
             fields = tuple(proto.record_codec(name).record_type._fields)
             if fields != (f"{name}_CRC", f"{name}_Counter", *DUTY_RECORD_FIELDS):
                 raise ValueError(f"{name}: expected the signals {DUTY_RECORD_FIELDS} after its E2E header")

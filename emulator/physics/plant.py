@@ -230,7 +230,14 @@ class Plant:
         restores the state before the step. A gate driver whose overcurrent trip latched keeps its gates off.
         """
         self.step_adding(
-            duties1, gate_enable1, duties2, gate_enable2, ext_torque1_nm, ext_torque2_nm, dt_s, self._unused_sums
+            duties1,
+            gate_enable1,
+            duties2,
+            gate_enable2,
+            ext_torque1_nm,
+            ext_torque2_nm,
+            dt_s,
+            self._unused_sums,
         )
 
     def step_adding(
