@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> None:
         _timed(totals, plant.plant, "sense", "  physics sense", clock)
         _timed(totals, plant, "io_advance", "plant io advance", clock)
         _timed(totals, plant, "_consume_duty", "  duty frame read (E2E, decode)", clock)
-        _timed(totals, plant.plant, "step_adding", "  physics step", clock)
+        _timed(totals, plant.plant, "step", "  physics step", clock)
         for name in ("ecu1", "ecu2"):
             ecu = bench.nodes[name]
             _timed(totals, ecu, "io_step", "ECU io step", clock)

@@ -262,7 +262,7 @@ class PlantLogic(NodeLogic):
         limit = self.watchdog_periods
         t1, t2 = self.load(j * self.io_s)
         try:
-            trips = self.plant.step_adding(
+            trips = self.plant.step(
                 self.duties[1],
                 self.gate_enable[1] and self.duty_age[1] < limit,
                 self.duties[2],
@@ -278,7 +278,7 @@ class PlantLogic(NodeLogic):
             self.pending_row = None
             self.trace.close()
             return
-        if trips:  # a gate driver latched or saw a current above its threshold (bits of step_adding)
+        if trips:  # a gate driver latched or saw a current above its threshold (bits of Plant.step)
             self._note_trips(k)
         if sub == self.io_per_tick - 1:
             row = self.pending_row

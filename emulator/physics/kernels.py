@@ -579,6 +579,27 @@ def overcurrent_check(m, h, elec, mech, motor, inv, masks, trip):
         masks[m] = masks[m] | ALL_GATES_MASK
 
 
+# status bits of :func:`advance`
+S_NOT_FINITE = 1  #: a state is not finite after the step
+S_BEYOND_BOUNDS = 2  #: a state is beyond the divergence bounds (``bounds``)
+S_TRIPPED_1 = 4  #: motor 1's gate driver has latched its overcurrent trip (bit << m for motor m + 1)
+S_OVER_LIMIT_1 = 16  #: motor 1's peak phase current so far is above the trip threshold (bit << m)
+# layout of the divergence bounds vector
+B_CURRENT, B_SPEED, B_RACK = 0, 1, 2
+
+
+@jit
+def beyond_bounds(elec, mech, bounds):
+    """Whether a state is beyond ``bounds`` (current amplitude, motor speed, rack travel): the decision of
+    ``Plant._beyond_bounds``, which names the quantity when this says yes."""
+    for m in range(2):
+        if math.hypot(elec[m, 0], elec[m, 1]) > bounds[B_CURRENT]:
+            return True
+        if abs(mech[2 * m + 1]) > bounds[B_SPEED]:
+            return True
+    return abs(mech[4]) > bounds[B_RACK]
+
+
 @jit
 def advance(
     d1a,
@@ -614,6 +635,8 @@ def advance(
     edges,
     work,
     trip,
+    bounds,
+    sums,
 ):
     """Integrate the whole plant over ``n_sub`` substeps of ``h`` seconds from time ``t0``.
 
@@ -623,12 +646,17 @@ def advance(
     ``ext`` (2,); N m, positive opposes positive rotation). The states are copied into ``saved_*`` first
     (the caller restores them when the step diverged). ``acc`` (2, N_ACC) receives the averages over the
     call. ``trip`` (2, N_TRIP) is the gate drivers' overcurrent state, checked after every substep
-    (:func:`overcurrent_check`). Returns True when every state is finite afterwards.
+    (:func:`overcurrent_check`). After the step, what the plant checks after every step, in the same call:
+    finiteness, the divergence ``bounds`` (:func:`beyond_bounds`), the step averages added into ``sums``
+    (2, N_ACC; only after a good step) and the gate drivers' trips. Returns 0 for a good step without trips,
+    else ``S_*`` bits (``S_NOT_FINITE`` / ``S_BEYOND_BOUNDS``: the caller restores the saved state; trips:
+    the caller notes them).
 
     Why the numbers and the copy are here: one call instead of a dozen numpy item writes and three array
     copies per step (the plant steps once per io period on the two-rate bench): 14.7 -> 10.7 us per io
     period of the plant's step at 20 kHz (e3, PI; in-process wall-clock timers as in
-    scripts/bench_io_period.py --clock wall, one run on the loaded shared machine).
+    scripts/bench_io_period.py --clock wall, one run on the loaded shared machine); the checks, the averages'
+    array add and the trip summary after the step cost as much Python around the kernel as its dispatch.
     """
     duties[0, 0] = d1a
     duties[0, 1] = d1b
@@ -689,111 +717,6 @@ def advance(
         ok = ok and math.isfinite(mech[i])
     for i in range(N_VEH):
         ok = ok and math.isfinite(veh[i])
-    return ok
-
-
-# status bits of :func:`io_advance`
-S_NOT_FINITE = 1  #: a state is not finite after the step
-S_BEYOND_BOUNDS = 2  #: a state is beyond the divergence bounds (``bounds``)
-S_TRIPPED_1 = 4  #: motor 1's gate driver has latched its overcurrent trip (bit << m for motor m + 1)
-S_OVER_LIMIT_1 = 16  #: motor 1's peak phase current so far is above the trip threshold (bit << m)
-# layout of the divergence bounds vector
-B_CURRENT, B_SPEED, B_RACK = 0, 1, 2
-
-
-@jit
-def beyond_bounds(elec, mech, bounds):
-    """Whether a state is beyond ``bounds`` (current amplitude, motor speed, rack travel): the decision of
-    ``Plant._beyond_bounds``, which names the quantity when this says yes."""
-    for m in range(2):
-        if math.hypot(elec[m, 0], elec[m, 1]) > bounds[B_CURRENT]:
-            return True
-        if abs(mech[2 * m + 1]) > bounds[B_SPEED]:
-            return True
-    return abs(mech[4]) > bounds[B_RACK]
-
-
-@jit
-def io_advance(
-    d1a,
-    d1b,
-    d1c,
-    mask1,
-    d2a,
-    d2b,
-    d2c,
-    mask2,
-    ext1,
-    ext2,
-    saved_elec,
-    saved_mech,
-    saved_veh,
-    n_sub,
-    h,
-    switching,
-    t0,
-    elec,
-    mech,
-    veh,
-    motor,
-    inv,
-    masks,
-    duties,
-    ext,
-    Ad,
-    Bd,
-    mechp,
-    vehp,
-    acc,
-    edges,
-    work,
-    trip,
-    bounds,
-    sums,
-):
-    """One plant step (:func:`advance`, the same arguments) with what the plant checks after every step, in
-    the same call: finiteness, the divergence ``bounds`` (:func:`beyond_bounds`), the step averages added
-    into ``sums`` (2, N_ACC) and the gate drivers' trips. Returns 0 for a good step without trips, else
-    ``S_*`` bits (``S_NOT_FINITE`` / ``S_BEYOND_BOUNDS``: the caller restores the saved state; trips: the
-    caller notes them); ``sums`` is only added to after a good step.
-
-    Why one call: the plant steps once per io period (20 kHz), and the checks, the averages' array add and
-    the trip summary cost as much Python around the kernel as the dispatch of the kernel itself."""
-    ok = advance(
-        d1a,
-        d1b,
-        d1c,
-        mask1,
-        d2a,
-        d2b,
-        d2c,
-        mask2,
-        ext1,
-        ext2,
-        saved_elec,
-        saved_mech,
-        saved_veh,
-        n_sub,
-        h,
-        switching,
-        t0,
-        elec,
-        mech,
-        veh,
-        motor,
-        inv,
-        masks,
-        duties,
-        ext,
-        Ad,
-        Bd,
-        mechp,
-        vehp,
-        acc,
-        edges,
-        work,
-        trip,
-    )
     if not ok:
         return S_NOT_FINITE
     if beyond_bounds(elec, mech, bounds):

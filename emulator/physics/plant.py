@@ -137,7 +137,7 @@ class Plant:
         self._veh = np.zeros(compiled_kernels.N_VEH)
         self._saved = (np.zeros((2, 2)), np.zeros(compiled_kernels.N_MECH), np.zeros(compiled_kernels.N_VEH))
         self._acc = np.zeros((2, compiled_kernels.N_ACC))
-        self._unused_sums = np.zeros_like(self._acc)  # what `step` gives `step_adding` to add into
+        self._unused_sums = np.zeros_like(self._acc)  # what `step` adds into when given no `sums`
         bounds = params.bounds
         self._bounds = np.array(
             [bounds.max_phase_current_a, bounds.max_motor_speed_rad_s, bounds.max_rack_travel_m], dtype=float
@@ -219,7 +219,8 @@ class Plant:
         ext_torque1_nm: float,
         ext_torque2_nm: float,
         dt_s: float,
-    ) -> None:
+        sums: np.ndarray | None = None,
+    ) -> int:
         """Integrate ``dt_s`` seconds with the inputs held.
 
         ``duties1``/``duties2``: three duty cycles (phase a, b, c) in [0, 1]; ``gate_enableX`` False = all six
@@ -228,34 +229,15 @@ class Plant:
         ``ceil(dt_s / substep_s)`` equal substeps. Bad inputs raise ValueError and integrate nothing; a
         non-finite state or one beyond ``params.bounds`` raises PlantDiverged (a FloatingPointError) and
         restores the state before the step. A gate driver whose overcurrent trip latched keeps its gates off.
-        """
-        self.step_adding(
-            duties1,
-            gate_enable1,
-            duties2,
-            gate_enable2,
-            ext_torque1_nm,
-            ext_torque2_nm,
-            dt_s,
-            self._unused_sums,
-        )
 
-    def step_adding(
-        self,
-        duties1: Sequence[float],
-        gate_enable1: bool,
-        duties2: Sequence[float],
-        gate_enable2: bool,
-        ext_torque1_nm: float,
-        ext_torque2_nm: float,
-        dt_s: float,
-        sums: np.ndarray,
-    ) -> int:
-        """:meth:`step`, and the step's averages added into ``sums`` (as :meth:`add_step_averages`), in one
-        kernel call with the divergence check (the plant node's io period). Returns 0, or the gate-driver
-        bits of ``kernels.io_advance`` (``S_TRIPPED_1 << m``: motor m+1 latched its overcurrent trip;
-        ``S_OVER_LIMIT_1 << m``: its peak phase current is above the trip threshold): see
-        :meth:`trip_summary`."""
+        ``sums``: a (2, n) array (`new_step_average_sums`) the step's averages are added into, as
+        :meth:`add_step_averages` does, in the same kernel call as the step and its divergence check (the
+        plant node's io period). Returns 0, or the gate-driver bits of ``kernels.advance``
+        (``S_TRIPPED_1 << m``: motor m+1 latched its overcurrent trip; ``S_OVER_LIMIT_1 << m``: its peak
+        phase current is above the trip threshold): see :meth:`trip_summary`.
+        """
+        if sums is None:
+            sums = self._unused_sums
         if not (type(dt_s) is float and 0.0 < dt_s < math.inf):
             _check_number("dt_s", dt_s, "a finite positive number of seconds", positive=True)
         d1a, d1b, d1c = self._checked_duties("duties1", duties1)
@@ -274,7 +256,7 @@ class Plant:
             self._last_dt, self._last_split = dt_s, (n_sub, h, (Ad, Bd))
         saved_elec, saved_mech, saved_veh = self._saved
         # inputs, state copy, integration, checks and the averages' sum in one kernel call
-        status = self._k.io_advance(
+        status = self._k.advance(
             d1a,
             d1b,
             d1c,
@@ -341,7 +323,7 @@ class Plant:
         return status
 
     def _trip_bits(self) -> int:
-        """The gate-driver bits `kernels.io_advance` returns, of the present state."""
+        """The gate-driver bits `kernels.advance` returns, of the present state."""
         bits = 0
         for i in (0, 1):
             if self._trip[i, 1]:
