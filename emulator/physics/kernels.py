@@ -721,9 +721,7 @@ def advance(
         return S_NOT_FINITE
     if beyond_bounds(elec, mech, bounds):
         return S_BEYOND_BOUNDS
-    for m in range(2):
-        for k in range(acc.shape[1]):
-            sums[m, k] += acc[m, k]
+    sums += acc  # in place, element by element (one numpy add, not 16 item updates, without numba)
     status = 0
     for m in range(2):
         if trip[m, T_TRIPPED] != 0.0:
