@@ -87,6 +87,8 @@ class EcuLogic(NodeLogic):
         self.foc = foc
         self.coupling = coupling
         self.detector = detector
+        #: FOC, current law and detector of one sample in one compiled call (the objects own its arrays)
+        self._io_sample = foc.io_sample_function(detector)
         self.cmd_rx = proto.receiver("SUP_MotorCmd", self.command_timeout * self.tick_s)
         self.peer_rx = proto.receiver(self.peer_name, self.peer_timeout * self.tick_s)
         #: the sense frame decodes into its record (a named tuple: `sample.Ia`), the duty frame encodes from
@@ -148,69 +150,92 @@ class EcuLogic(NodeLogic):
         id_meas, iq_meas = park(*clarke(ia, ib, ic), theta_e)
         comp = self.coupling.step(iq_meas, self.peer_iq, coupling_on)
         iq_ref = iq_demand + comp if gates_on else 0.0
-        duties = self._current_loop(k, s, ia, ib, ic, theta_e, omega_e, iq_ref, gates_on)
+        duties = self._current_loop(k, ia, ib, ic, theta_e, omega_e, float(s.Vdc), iq_ref, gates_on)
         return self._outputs(k, duties, gates_on, iq_meas, id_meas, iq_ref)
 
     def _current_loop(
-        self, k: int, s, ia, ib, ic, theta_e, omega_e, iq_ref: float, gates_on: bool
+        self,
+        k: int,
+        ia: float,
+        ib: float,
+        ic: float,
+        theta_e: float,
+        omega_e: float,
+        vdc: float,
+        iq_ref: float,
+        gates_on: bool,
     ) -> tuple[float, float, float]:
-        """FOC + the current law on sample `s` (the sense record; gates off: reset, mid duties), then the
-        detector on it."""
-        if gates_on:
-            id_ref = self.detector.id_reference_a(theta_e) if self.detector is not None else 0.0  # leg test
-            out = self.foc.step(ia, ib, ic, theta_e, omega_e, iq_ref, id_ref)
-            duties = (out.duty_a, out.duty_b, out.duty_c)
-        else:
-            self.foc.reset()
-            duties = (0.5, 0.5, 0.5)
-        self._diagnose(k, ia, ib, ic, theta_e, omega_e, float(s.Vdc), duties, gates_on)
-        return duties
+        """FOC + the current law on this sample (gates off: the law reset, mid duties), then the detector on
+        it: one compiled call (controllers.io_kernel.ecu_io_sample)."""
+        da, db, dc, code = self._io_sample(
+            ia, ib, ic, theta_e, omega_e, iq_ref, vdc, gates_on, self.sample_fresh
+        )
+        if code:
+            self._diagnose(k, code)
+        return da, db, dc
 
-    def _diagnose(self, k: int, ia, ib, ic, theta_e, omega_e, vdc, duties, gates_on) -> None:
-        """The open-switch detector on this current sample (its own currents and voltage command)."""
-        if self.detector is None:
-            return
-        code = self.detector.step(ia, ib, ic, theta_e, omega_e, vdc, duties, gates_on, self.sample_fresh)
-        # the first report latches the tick; a refinement (switch -> phase or several) updates the code
-        # a latched driver trip (overcurrent) outranks what the detector reads from the dead currents
-        if code and code != self.fault_code and self.fault_code != FAULT_OVERCURRENT:
-            self.fault_code = int(code)
+    def _diagnose(self, k: int, code: int) -> None:
+        """The open-switch detector's code of this sample (nonzero): the first report latches the tick; a
+        refinement (switch -> phase or several) updates the code; a latched driver trip (overcurrent)
+        outranks what the detector reads from the dead currents."""
+        if code < 0:
+            raise ValueError("detector inputs must be finite")
+        if code != self.fault_code and self.fault_code != FAULT_OVERCURRENT:
+            self.fault_code = code
             if self.fault_tick is None:
                 self.fault_tick = k
 
     def io_step(self, j: int, realtime: bool = False) -> list[Outgoing]:
         """Two-rate io period j (tick k = j // N): the current loop on sample j; at j = k N first the
-        CAN-cycle part of tick k. Returns the duty frame of j (and, at j = k N, the status of tick k)."""
-        k, sub = divmod(j, self.io_per_tick)
+        CAN-cycle part of tick k. Returns the duty frame of j (and, at j = k N, the status of tick k).
+
+        Per io period (20,000 a second per ECU at the default rate) this is the sense read, one compiled
+        call (FOC, current law, SVPWM and detector: controllers.io_kernel.ecu_io_sample) and the duty
+        frame; no tuple or list is built that the frame does not need."""
         self._read_sensor(j, realtime, self.io_s)
-        out: list[Outgoing] = []
         s = self.sample
-        if s is not None:  # scaled signals: the record's values are Python floats already (no float())
-            ia, ib, ic = s.Ia, s.Ib, s.Ic
-            theta_e = s.ThetaE
-            omega_e = s.OmegaM * self.pole_pairs
-            # the gate driver's fault line, read with every sample (as `step` does once per tick)
-            if s.DriverFault and self.fault_code != FAULT_OVERCURRENT:
-                self.fault_code, self.fault_tick = FAULT_OVERCURRENT, k
-        if sub == 0:
+        if s is None:  # nothing measured yet: stay off (the CAN-cycle part still runs and reports)
+            duty = self._duty_frame(j, False, 0.5, 0.5, 0.5)
+            if j % self.io_per_tick:
+                return [duty]
+            k = j // self.io_per_tick
             self._read_network(k, realtime)
-            iq_meas = id_meas = 0.0
-            if s is None:
-                self.held_reference = (False, 0.0)
-            else:
-                gates_on, iq_demand, coupling_on = self._decide()
-                id_meas, iq_meas = park(*clarke(ia, ib, ic), theta_e)
-                comp = self.coupling.step(iq_meas, self.peer_iq, coupling_on)
-                self.held_reference = (gates_on, iq_demand + comp if gates_on else 0.0)
-            out.append(self._status_frame(k, iq_meas, id_meas, self.held_reference[1]))
+            self.held_reference = (False, 0.0)
+            return [duty, self._status_frame(k, 0.0, 0.0, 0.0)]
+        # the gate driver's fault line, read with every sample (as `step` does once per tick)
+        if s.DriverFault and self.fault_code != FAULT_OVERCURRENT:
+            self.fault_code, self.fault_tick = FAULT_OVERCURRENT, j // self.io_per_tick
+        status = None
+        if j % self.io_per_tick == 0:
+            status = self._can_cycle(j // self.io_per_tick, s, realtime)
         gates_on, iq_ref = self.held_reference
-        if s is None:
-            duties: tuple[float, float, float] = (0.5, 0.5, 0.5)
-            gates_on = False
-        else:
-            duties = self._current_loop(k, s, ia, ib, ic, theta_e, omega_e, iq_ref, gates_on)
-        out.insert(0, self._duty_frame(j, duties, gates_on))
-        return out
+        # scaled signals: the record's values are Python floats already, but Vdc (factor 1) decodes to an
+        # int: float() keeps the compiled call to its one signature (all floats; see io_sample_function)
+        da, db, dc, code = self._io_sample(
+            s.Ia,
+            s.Ib,
+            s.Ic,
+            s.ThetaE,
+            s.OmegaM * self.pole_pairs,
+            iq_ref,
+            float(s.Vdc),
+            gates_on,
+            self.sample_fresh,
+        )
+        if code:
+            self._diagnose(j // self.io_per_tick, code)
+        duty = self._duty_frame(j, gates_on, da, db, dc)
+        return [duty] if status is None else [duty, status]
+
+    def _can_cycle(self, k: int, s, realtime: bool) -> Outgoing:
+        """The CAN-cycle part of tick k on the two-rate bench: command and peer status of tick k-1, mode
+        logic, coupling; the current reference it decides is held over the tick. Returns the status frame."""
+        self._read_network(k, realtime)
+        gates_on, iq_demand, coupling_on = self._decide()
+        id_meas, iq_meas = park(*clarke(s.Ia, s.Ib, s.Ic), s.ThetaE)
+        comp = self.coupling.step(iq_meas, self.peer_iq, coupling_on)
+        self.held_reference = (gates_on, iq_demand + comp if gates_on else 0.0)
+        return self._status_frame(k, iq_meas, id_meas, self.held_reference[1])
 
     def _decide(self) -> tuple[bool, float, bool]:
         """(gates on, own q-current demand in A, coupling enabled) from the command and the peer."""
@@ -249,16 +274,16 @@ class EcuLogic(NodeLogic):
     def _outputs(
         self, k: int, duties, gates_on: bool, iq: float, id_: float, iq_ref: float
     ) -> list[Outgoing]:
-        return [self._duty_frame(k, duties, gates_on), self._status_frame(k, iq, id_, iq_ref)]
+        return [self._duty_frame(k, gates_on, *duties), self._status_frame(k, iq, id_, iq_ref)]
 
-    def _duty_frame(self, tag: int, duties, gates_on: bool) -> Outgoing:
+    def _duty_frame(self, tag: int, gates_on: bool, da: float, db: float, dc: float) -> Outgoing:
         """ECUx_Duty tagged `tag` (the CAN tick on the single-rate bench, else the io period index)."""
         tick = (
             tag & self._duty_tick_mask
             if self._duty_tick_mask
             else tick_field(self.proto, self.duty_name, tag)
         )
-        return self.encode_record(self.duty_name, (int(gates_on), tick, duties[0], duties[1], duties[2]))
+        return self.encode_record(self.duty_name, (1 if gates_on else 0, tick, da, db, dc))
 
     def _status_frame(self, k: int, iq: float, id_: float, iq_ref: float) -> Outgoing:
         status_name = f"ECU{self.index}_Status"

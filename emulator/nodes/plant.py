@@ -42,6 +42,8 @@ from emulator.scenario import Scenario
 WATCHDOG_TICKS = 3
 #: the values of PLANT_Mx_Sense the plant sends, in the DBC's order (checked when the plant is built)
 SENSE_FIELDS = ("Tick", "Ia", "Ib", "Ic", "ThetaE", "OmegaM", "ThetaM", "Vdc", "DriverFault")
+#: the values of ECUx_Duty after its E2E CRC and counter, in the DBC's order (checked when the plant is built)
+DUTY_RECORD_FIELDS = ("GateEnable", "Tick", "DutyA", "DutyB", "DutyC")
 
 
 class PlantLogic(NodeLogic):
@@ -123,6 +125,10 @@ class PlantLogic(NodeLogic):
             if self.record_fields(name) != SENSE_FIELDS:
                 raise ValueError(f"{name}: expected the signals {SENSE_FIELDS} in this order in the DBC")
         self._duty_names = {m: f"ECU{m}_Duty" for m in (1, 2)}
+        for name in self._duty_names.values():
+            fields = tuple(proto.record_codec(name).record_type._fields)
+            if fields != (f"{name}_CRC", f"{name}_Counter", *DUTY_RECORD_FIELDS):
+                raise ValueError(f"{name}: expected the signals {DUTY_RECORD_FIELDS} after its E2E header")
         bits = {proto.spec(name).tick_bits for name in self._sense_names.values()}
         if len(bits) != 1 or not 0 < next(iter(bits)) < 32:
             raise ValueError(f"PLANT_Mx_Sense: expected one narrow Tick width, the DBC says {sorted(bits)}")
@@ -135,10 +141,14 @@ class PlantLogic(NodeLogic):
         """The duty frame of motor m due at `tag` (a CAN tick, or an io period on the two-rate bench)."""
         fresh = self.consume(self._duty_names[m], self.duty_rx[m], tag, realtime, period_s)
         if fresh is not None:
-            self.duties[m] = (float(fresh.DutyA), float(fresh.DutyB), float(fresh.DutyC))
-            self.gate_enable[m] = bool(int(fresh.GateEnable))
+            # the record in DBC order (checked in __init__): scaled duties decode as floats, GateEnable and
+            # Tick as ints (one unpack instead of seven attribute reads and conversions, per io period)
+            _, _, gate, tick, duty_a, duty_b, duty_c = fresh
+            self.duties[m] = (duty_a, duty_b, duty_c)
+            self.gate_enable[m] = gate != 0
             self.duty_age[m] = 0
-            self.duty_tick[m] = unwrap_tick(int(fresh.Tick), tag, 16)
+            if self.io_per_tick == 1:  # the single-rate bench's command age (`_consume`)
+                self.duty_tick[m] = unwrap_tick(tick, tag, 16)
         else:
             self.duty_age[m] += 1
             if self.duty_age[m] == self.watchdog_periods:
@@ -240,18 +250,19 @@ class PlantLogic(NodeLogic):
     def io_advance(self, j: int, realtime: bool = False) -> None:
         """Two-rate bench: take the duty frames of io period j-1, integrate [t_j, t_j+1); at the last io
         period of tick k, complete the tick's averages in trace row k."""
-        k, sub = divmod(j, self.io_per_tick)
         if self.end_reason is not None:
             return
-        for m in (1, 2):
-            self._consume_duty(m, j, realtime, self.io_s)
-        p = self.plant
+        k, sub = divmod(j, self.io_per_tick)
+        self._consume_duty(1, j, realtime, self.io_s)
+        self._consume_duty(2, j, realtime, self.io_s)
+        sums = self._row_sums
         if sub == 0:
             self._apply_gate_arms(k)
+            sums.fill(0.0)
         limit = self.watchdog_periods
         t1, t2 = self.load(j * self.io_s)
         try:
-            p.step(
+            trips = self.plant.step(
                 self.duties[1],
                 self.gate_enable[1] and self.duty_age[1] < limit,
                 self.duties[2],
@@ -259,6 +270,7 @@ class PlantLogic(NodeLogic):
                 t1,
                 t2,
                 self.io_s,
+                sums,
             )
         except PlantDiverged as exc:
             self._note_trips(k)
@@ -266,11 +278,8 @@ class PlantLogic(NodeLogic):
             self.pending_row = None
             self.trace.close()
             return
-        self._note_trips(k)
-        sums = self._row_sums
-        if sub == 0:
-            sums.fill(0.0)
-        p.add_step_averages(sums)
+        if trips:  # a gate driver latched or saw a current above its threshold (bits of Plant.step)
+            self._note_trips(k)
         if sub == self.io_per_tick - 1:
             row = self.pending_row
             n = float(self.io_per_tick)
