@@ -142,10 +142,15 @@ def test_lockstep_is_deterministic(demo_lockstep, demo_lockstep_again):
 
     pa, pb = payloads(a), payloads(b)
     assert pa.keys() == pb.keys()
+    # the handshake's frames repeat until every node has answered, so how often depends on start-up
+    # timing: the hellos, PLANT_Tick (0A0, its handshake pings) and the injector's arms FI_GateFault /
+    # FI_FaultNotice (100 / 110, sent with every ping); their distinct payloads must still agree
+    handshake = ("0A0", "100", "110", "701", "702", "703", "705")
     for ident in pa:
-        if ident in ("0A0", "701", "702", "703", "705"):  # handshake repetitions depend on start-up timing
-            continue
-        assert pa[ident] == pb[ident], ident
+        if ident in handshake:
+            assert set(pa[ident]) == set(pb[ident]), ident
+        else:
+            assert pa[ident] == pb[ident], ident
 
 
 def test_offline_equals_lockstep(demo_lockstep, demo_offline):

@@ -222,7 +222,7 @@ def test_a_killed_ecu_does_not_stall_the_two_rate_bench(tmp_path):
 
 def test_a_frozen_ecu_skips_its_ticks_from_the_schedule_without_a_timeout(tmp_path):
     freeze = '{t = 0.02, kind = "node_freeze", node = "ecu2", duration_s = 0.6}'
-    nodes = _faulted_lockstep(tmp_path, "two-rate-freeze", freeze, 0.1)
+    nodes = _faulted_lockstep(tmp_path, "two-rate-freeze", freeze, 0.5)
     plant = nodes["plant"]
     assert plant["late_or_missing"] == {} and plant["lockstep_unscheduled_timeouts"] == 0
     assert plant["io_link"]["io_periods"] == 1000

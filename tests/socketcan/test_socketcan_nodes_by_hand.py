@@ -7,8 +7,10 @@ injector, each started on its own and reporting `ready`, then the plant, which w
 
 from __future__ import annotations
 
-from socketcan_bench_support import REPO, SINGLE_RATE, RunDir, start_node
+from socketcan_bench_support import REPO, SINGLE_RATE, RunDir, frame_of, start_node
 
+#: the injector's frames (dbc/sbw.dbc): FI_GateFault, FI_FaultNotice, FI_Hello
+INJECTOR_IDS = {0x100, 0x110, 0x705}
 TICKS = 60  # what these tests check is the start-up by hand; the ticks after it only have to run
 SCENARIO = REPO / "scenarios" / "demo.toml"
 READY_TIMEOUT_S = 300.0
@@ -55,10 +57,12 @@ def test_six_commands_run_the_demo(vcan_channel, tmp_path):
     assert len(run.trace_rows()) == TICKS
     assert _stats(run, "plant")["late_or_missing"] == {}
     assert _stats(run, "recorder")["frames_received"] == len(run.log_lines()) > 10 * TICKS
+    assert 0x705 in {frame_of(line)[0] for line in run.log_lines()}  # the injector said hello
 
 
 def test_leaving_the_injector_out_still_completes(vcan_channel, tmp_path):
     run = _run_by_hand(vcan_channel, tmp_path, ["ecu1", "ecu2", "supervisor"])
     assert len(run.trace_rows()) == TICKS
     assert not (run.path / "nodes" / "injector.json").exists()
-    assert _stats(run, "plant")["gate_faults_applied"] == []  # nobody armed the demo's gate fault
+    # nobody armed the demo's gate fault (at 0.4 s, past these runs' end): the bus shows no injector at all
+    assert not INJECTOR_IDS & {frame_of(line)[0] for line in run.log_lines()}
