@@ -22,11 +22,17 @@ from emulator.nodes.canlog import closing_time_s
 from emulator.protocol.bench import FAULTABLE_NODES
 from emulator.runner.buslayout import BusLayout
 from emulator.runner.busspec import BusSpec
+from emulator.runner.forkserver import SERVERS, ForkedProcess, ForkServerError, enabled
 from emulator.runner.interrupt import Interrupt, Interrupted
 from emulator.runner.progress import Progress
 from emulator.runner.records import NodeRecord
 from emulator.runner.segments import process_segments
 from emulator.scenario import Scenario
+
+#: a node's process: forked from the fork server, or (no server, or a recorder writing MF4, which needs
+#: asammdf that the server keeps out) started with Popen
+NodeProcess = subprocess.Popen | ForkedProcess
+
 
 #: start order (the plant is the clock, so it starts last); the recorder is not a bus speaker
 NODE_ORDER = ("recorder", "ecu1", "ecu2", "supervisor", "injector", "plant")
@@ -141,9 +147,11 @@ def run_processes(
     scenario_path = out_dir / "scenario.toml"
     segments = process_segments(scenario, bus, io_bus)
     layout = BusLayout(bus, io_bus)
-    procs: dict[str, subprocess.Popen] = {}
+    procs: dict[str, NodeProcess] = {}
     records: dict[str, NodeRecord] = {}
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    server = SERVERS.server_for(env) if enabled(env) else None  # starts now, beside the set-up below
+    no_mf4_log = not any(Path(p).suffix.lower() == ".mf4" for p in logs)
 
     def start(name: str) -> None:
         spec = layout.with_control(segments[name]) if name in segments else layout
@@ -151,9 +159,7 @@ def run_processes(
         if name == "recorder":
             extra += [f"--log={path}" for path in logs]
         cmd = node_command(name, scenario_path, spec, realtime, out_dir, extra)
-        procs[name] = subprocess.Popen(
-            cmd, stdout=subprocess.PIPE, stderr=None, env=env, start_new_session=True, text=True
-        )
+        procs[name] = _launch(cmd, env, server if no_mf4_log or name != "recorder" else None)
         records[name] = NodeRecord(name, procs[name].pid, str(spec), start_time=time.time())
 
     try:
@@ -192,7 +198,20 @@ def run_processes(
     return [records[n] for n in NODE_ORDER]
 
 
-def _terminate_all(procs: dict[str, subprocess.Popen]) -> None:
+def _launch(cmd: list[str], env: dict[str, str], server) -> NodeProcess:
+    """Start one node process: forked from `server` when given (cmd is `python -m emulator node ...`),
+    else, or when the server failed, as a fresh interpreter in its own session."""
+    if server is not None:
+        try:
+            return server.launch(cmd[3:], os.getcwd())
+        except ForkServerError as exc:
+            sys.stderr.write(f"sbw-hil: warning: {exc}; starting the node as a fresh process\n")
+    return subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=None, env=env, start_new_session=True, text=True
+    )
+
+
+def _terminate_all(procs: dict[str, NodeProcess]) -> None:
     """An interrupted run: SIGTERM to every node's process group (each closes its files and writes its
     counters), the plant first so the others see its stopping tick; SIGKILL for one that does not end."""
     order = sorted(procs, key=lambda n: n != "plant")
@@ -213,7 +232,7 @@ def _check_interrupt(interrupt: Interrupt | None) -> None:
 
 def _await_ready(
     names: list[str],
-    procs: dict[str, subprocess.Popen],
+    procs: dict[str, NodeProcess],
     interrupt: Interrupt | None = None,
     ticks_done: dict[str, int] | None = None,
 ) -> None:
@@ -247,7 +266,7 @@ def _await_ready(
 
 
 def _wait_plant(
-    proc: subprocess.Popen,
+    proc: NodeProcess,
     ticks_done: dict[str, int],
     scenario: Scenario,
     progress: bool,
@@ -268,7 +287,7 @@ def _wait_plant(
         bar.close()
 
 
-def _stop_after_the_plant(proc: subprocess.Popen, extra_s: float = 0.0) -> None:
+def _stop_after_the_plant(proc: NodeProcess, extra_s: float = 0.0) -> None:
     """Every node stops by itself on the plant's BenchState stopping (the recorder once the bus went quiet
     after it); one that missed it (the plant died, or a lost udp datagram) gets SIGTERM, which makes it
     close its files and write its counters (marked `stopped_by_signal`), and SIGKILL if even that fails."""
@@ -279,14 +298,14 @@ def _stop_after_the_plant(proc: subprocess.Popen, extra_s: float = 0.0) -> None:
         _wait_or_kill(proc, NON_CLOCK_WAIT_S)
 
 
-def _wait_or_kill(proc: subprocess.Popen, timeout_s: float) -> None:
+def _wait_or_kill(proc: NodeProcess, timeout_s: float) -> None:
     try:
         proc.wait(timeout=timeout_s)
     except subprocess.TimeoutExpired:
         _kill_group(proc)
 
 
-def _kill_group(proc: subprocess.Popen) -> None:
+def _kill_group(proc: NodeProcess) -> None:
     try:
         os.killpg(proc.pid, signal.SIGKILL)
     except ProcessLookupError:
