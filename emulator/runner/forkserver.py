@@ -69,7 +69,10 @@ PRELOAD = (
 FORKSERVER_ENV = "SBW_HIL_FORKSERVER"
 MAX_REQUEST_BYTES = 1 << 20
 #: servers kept per runner process (one per distinct environment); the oldest is closed beyond this
-MAX_SERVERS = 2
+MAX_SERVERS = 3
+#: environment variables that change from run to run without changing what an import does: not part of a
+#: server's key (pytest sets PYTEST_CURRENT_TEST per test); the child gets the launch's own value anyway
+VOLATILE_ENV = frozenset({"PYTEST_CURRENT_TEST"})
 
 
 class ForkServerError(RuntimeError):
@@ -152,12 +155,13 @@ class ForkServer:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def launch(self, argv: list[str], cwd: str) -> ForkedProcess:
+    def launch(self, argv: list[str], cwd: str, env: dict[str, str] | None = None) -> ForkedProcess:
         """Fork `sbw-hil node ...` (argv without the program name) with stdout on a new pipe and stderr on
-        this process's fd 2 (as Popen with stdout=PIPE, stderr=None). Waits for the child's pid."""
+        this process's fd 2 (as Popen with stdout=PIPE, stderr=None), in `cwd`, with the environment `env`
+        (default: the server's). Waits for the child's pid."""
         mine, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
         out_r, out_w = os.pipe()
-        request = json.dumps({"argv": argv, "cwd": cwd}).encode()
+        request = json.dumps({"argv": argv, "cwd": cwd, "env": env if env is not None else self.env}).encode()
         try:
             with self._lock:
                 socket.send_fds(self._control, [request], [theirs.fileno(), out_w, sys.stderr.fileno()])
@@ -206,7 +210,8 @@ class ForkServers:
 
     def server_for(self, env: dict[str, str]) -> ForkServer:
         cwd = os.getcwd()
-        key = hashlib.sha256(json.dumps([sys.executable, cwd, sorted(env.items())]).encode()).hexdigest()
+        lasting = sorted((k, v) for k, v in env.items() if k not in VOLATILE_ENV)
+        key = hashlib.sha256(json.dumps([sys.executable, cwd, lasting]).encode()).hexdigest()
         with self._lock:
             server = self._servers.get(key)
             if server is None or not server.alive():
@@ -264,6 +269,8 @@ def _child(request: dict, fds: list[int], close: list[int]) -> None:
         os.write(status_fd, f"pid {os.getpid()}\n".encode())
         os.close(status_fd)
         os.chdir(request["cwd"])
+        os.environ.clear()
+        os.environ.update(request["env"])
         sys.argv = ["sbw-hil", *request["argv"]]
         from emulator.cli import main
 

@@ -203,7 +203,7 @@ def _launch(cmd: list[str], env: dict[str, str], server) -> NodeProcess:
     else, or when the server failed, as a fresh interpreter in its own session."""
     if server is not None:
         try:
-            return server.launch(cmd[3:], os.getcwd())
+            return server.launch(cmd[3:], os.getcwd(), env)
         except ForkServerError as exc:
             sys.stderr.write(f"sbw-hil: warning: {exc}; starting the node as a fresh process\n")
     return subprocess.Popen(

@@ -47,12 +47,13 @@ def test_a_forked_node_is_a_session_leader_killed_with_its_group(server, tmp_pat
             "--announce-ready",
         ],
         str(tmp_path),
+        {**server.env, "SBW_HIL_TEST_MARK": "per-launch"},
     )
     assert node.stdout.readline().strip() == "ready"
     assert os.getpgid(node.pid) == node.pid and os.getsid(node.pid) == node.pid
     assert os.readlink(f"/proc/{node.pid}/cwd") == str(tmp_path)
     environ = open(f"/proc/{node.pid}/environ", "rb").read().split(b"\0")
-    assert b"SBW_HIL_TEST_MARK=from-the-server" in environ
+    assert b"SBW_HIL_TEST_MARK=per-launch" in environ
     assert node.poll() is None
     with pytest.raises(subprocess.TimeoutExpired):
         node.wait(0.1)
