@@ -14,7 +14,7 @@ from emulator.runner.forkserver import ForkServer, ForkServerError
 
 @pytest.fixture
 def server(tmp_path):
-    env = dict(os.environ, PYTHONUNBUFFERED="1", SBW_HIL_TEST_MARK="from-the-server")
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
     started = ForkServer(env, os.getcwd())
     yield started
     started.close()
@@ -47,19 +47,25 @@ def test_a_forked_node_is_a_session_leader_killed_with_its_group(server, tmp_pat
             "--announce-ready",
         ],
         str(tmp_path),
-        {**server.env, "SBW_HIL_TEST_MARK": "per-launch"},
     )
     assert node.stdout.readline().strip() == "ready"
     assert os.getpgid(node.pid) == node.pid and os.getsid(node.pid) == node.pid
     assert os.readlink(f"/proc/{node.pid}/cwd") == str(tmp_path)
-    environ = open(f"/proc/{node.pid}/environ", "rb").read().split(b"\0")
-    assert b"SBW_HIL_TEST_MARK=per-launch" in environ
     assert node.poll() is None
     with pytest.raises(subprocess.TimeoutExpired):
         node.wait(0.1)
     os.killpg(node.pid, signal.SIGKILL)
     assert node.wait(30) == -signal.SIGKILL
     node.stdout.close()
+
+
+def test_the_child_sees_the_launch_environment(server, capfd):
+    scenario = os.path.abspath("scenarios/demo.toml")
+    env = {**server.env, "CAN_INTERFACE": "no_such_interface", "CAN_CHANNEL": "x"}
+    node = server.launch(["node", "ecu1", "--scenario", scenario], os.getcwd(), env)
+    assert node.wait(30) == 2
+    node.stdout.close()
+    assert "unknown interface 'no_such_interface'" in capfd.readouterr().err
 
 
 def test_a_closed_server_refuses_and_ends(server):
