@@ -24,24 +24,41 @@ def _event_lines(ax, scenario: dict[str, Any]) -> None:
         ax.axvline(ev.t0, color="tab:red" if ev.kind == "fault" else "0.6", lw=0.8, ls="--")
 
 
+#: figure margins (fractions of the figure), fixed instead of `tight_layout`: the same look for these
+#: figures (8 in wide, one or two axes, labels of known length) without a layout pass that draws every text
+#: once more (measured: tight_layout took 0.42 s of the 2.0 s the five figures cost)
+MARGINS = {"left": 0.085, "right": 0.985}
+MARGIN_IN = {"bottom": 0.5, "top": 0.35, "top_untitled": 0.15}  # inches: the x label, the title
+FIGURE_DPI = 110
+
+
+def _figure(height_in: float, rows: int = 1, *, left: float = MARGINS["left"], title: bool = True):
+    """A matplotlib Figure (object API on the Agg canvas: no pyplot state machine, nothing to close)
+    with `rows` axes sharing x, and fixed margins."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8, height_in), dpi=FIGURE_DPI)
+    FigureCanvasAgg(fig)
+    top = 1 - MARGIN_IN["top" if title else "top_untitled"] / height_in
+    fig.subplots_adjust(
+        left=left, right=MARGINS["right"], bottom=MARGIN_IN["bottom"] / height_in, top=top, hspace=0.12
+    )
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    return fig, axes
+
+
 def write_figures(
     run_dir: Path, trace: dict[str, np.ndarray], scenario: dict[str, Any], irms: dict[int, np.ndarray]
 ) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     t = trace["t"]
     made = []
 
     def save(fig, name):
-        fig.tight_layout()
-        fig.savefig(run_dir / name, dpi=110)
-        plt.close(fig)
+        fig.savefig(run_dir / name, dpi=FIGURE_DPI)
         made.append(name)
 
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig, (ax,) = _figure(3.5)
     ax.plot(t, irms[1], label="motor 1")
     ax.plot(t, irms[2], label="motor 2")
     _event_lines(ax, scenario)
@@ -53,13 +70,13 @@ def write_figures(
     ax.legend()
     save(fig, "rms_currents.png")
 
-    fig, ax = plt.subplots(figsize=(8, 3.0))
+    fig, (ax,) = _figure(3.0)
     ax.plot(t, irms[1] - irms[2], color="tab:purple")
     _event_lines(ax, scenario)
     ax.set(xlabel="t (s)", ylabel="d = irms1 - irms2 (A)", title="Current mismatch")
     save(fig, "mismatch.png")
 
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    fig, axes = _figure(5.0, rows=2, title=False)
     for m, ax in zip((1, 2), axes):
         ax.plot(t, trace[f"m{m}_iq"], label="iq")
         ax.plot(t, trace[f"m{m}_iq_ref"], label="iq_ref", lw=0.8)
@@ -70,7 +87,7 @@ def write_figures(
     axes[-1].set_xlabel("t (s)")
     save(fig, "iq_tracking.png")
 
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig, (ax,) = _figure(3.5)
     ax.plot(t, np.degrees(trace["motor_angle_ref"]), label="reference", color="k", lw=1)
     ax.plot(t, np.degrees(trace["m1_theta_m"]), label="motor 1")
     ax.plot(t, np.degrees(trace["m2_theta_m"]), label="motor 2", ls="--")
@@ -79,7 +96,7 @@ def write_figures(
     ax.legend()
     save(fig, "motor_angle.png")
 
-    fig, ax = plt.subplots(figsize=(8, 2.8))
+    fig, (ax,) = _figure(2.8, left=0.125)  # room for the mode names as y tick labels
     ax.step(t, trace["mode"], where="post", label="mode")
     ax.step(t, trace["m1_fault"] * 0.9, where="post", label="m1 gate fault", lw=0.8)
     ax.step(t, trace["m2_fault"] * 0.8, where="post", label="m2 gate fault", lw=0.8)
@@ -160,19 +177,18 @@ def _io_link_line(link: dict) -> str:
     )
 
 
-def _bus_lines(run_dir: Path, strict_scan) -> list[str]:
+def _bus_lines(run_dir: Path, strict_scan, proto) -> list[str]:
     """Frames per message and bus in can.log (read with python-can's can.LogReader); `strict_scan`: the
-    report's cached `count_strict_candump`."""
+    report's cached `count_strict_candump`; `proto`: the report's cached Protocol.load."""
     from collections import Counter
 
     from emulator.errors import UsageError
     from emulator.nodes.canlog import read_log
-    from emulator.protocol import Protocol
 
     path = run_dir / "can.log"
     if not path.exists():
         return ["(no can.log)"]
-    proto = Protocol.load()
+    proto = proto()
 
     def message(frame_id: int) -> str:
         return proto.name_of(frame_id) if proto.knows(frame_id) else f"0x{frame_id:X}"
@@ -195,15 +211,17 @@ def _bus_lines(run_dir: Path, strict_scan) -> list[str]:
 
 
 def write_report(
-    run_dir: str | Path, figures: bool = True, outcome: RunOutcome | None = None
+    run_dir: str | Path, figures: bool = True, outcome: RunOutcome | None = None, proto=None
 ) -> dict[str, Any]:
     """metrics.json, the figures and report.md of a run directory; returns metrics.json's content.
 
     ``outcome`` is the run's own (from the command that ran it); without it, an incomplete outcome the run
     recorded in metrics.json is kept. Either way the files are checked, and a missing or cut one makes the
     run incomplete with the problem as its reason. Raises UsageError (one line) only when there is no
-    usable scenario.toml."""
+    usable scenario.toml. ``proto``: the run's loaded Protocol, if the caller has one (else loaded here,
+    once, when the report needs the DBC's names: 0.17 s of cantools)."""
     run_dir = Path(run_dir)
+    protocol = (lambda: proto) if proto is not None else functools.cache(_load_protocol)
     scenario = read_scenario(run_dir)
     n_ticks = int(round(scenario["duration_s"] / scenario["tick_s"]))
     trace, cut, trace_problem = load_trace(run_dir)
@@ -240,7 +258,7 @@ def write_report(
         lines += ["", "## Missing or partial files", ""] + [f"- {p}" for p in problems]
     made: list[str] = []
     if trace is not None and rows:
-        lines += _state_lines(trace, nodes)
+        lines += _state_lines(trace, nodes, protocol)
         lines += _event_table(result)
         if figures:
             n_win = metrics.rms_window_ticks(metrics.RMS_WINDOW_S, float(scenario["tick_s"]))
@@ -256,7 +274,9 @@ def write_report(
         ]
     lines += ["", "## Nodes", ""] + _node_lines(nodes)
     lines += (
-        ["", "## Frames on the bus (can.log)", ""] + _bus_lines(run_dir, strict_scan) + ["", "## Figures", ""]
+        ["", "## Frames on the bus (can.log)", ""]
+        + _bus_lines(run_dir, strict_scan, protocol)
+        + ["", "## Figures", ""]
     )
     lines += [f"![{name}]({name})" for name in made]
     (run_dir / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
@@ -278,11 +298,15 @@ def _header_lines(scenario: dict[str, Any], rows: int | None, outcome: RunOutcom
     ]
 
 
-def _fault_name(code: int) -> str:
-    """The DBC's name of an ECUx_Status.FaultCode value."""
+def _load_protocol():
     from emulator.protocol import Protocol
 
-    choices = Protocol.load().message("ECU1_Status").get_signal_by_name("FaultCode").choices or {}
+    return Protocol.load()
+
+
+def _fault_name(code: int, proto) -> str:
+    """The DBC's name of an ECUx_Status.FaultCode value."""
+    choices = proto().message("ECU1_Status").get_signal_by_name("FaultCode").choices or {}
     return str(choices.get(code, "?"))
 
 
@@ -292,7 +316,7 @@ def _fmt_rows(rows: int | None, tick_s: float) -> str:
     return f"{rows} ticks, {rows * tick_s:.3f} s of data"
 
 
-def _state_lines(trace: dict[str, np.ndarray], nodes: list[dict]) -> list[str]:
+def _state_lines(trace: dict[str, np.ndarray], nodes: list[dict], proto) -> list[str]:
     ref = trace["motor_angle_ref"]
     err = np.degrees(np.abs(ref - 0.5 * (trace["m1_theta_m"] + trace["m2_theta_m"])))
     lines = [
@@ -311,7 +335,7 @@ def _state_lines(trace: dict[str, np.ndarray], nodes: list[dict]) -> list[str]:
     for n in nodes:
         if n.get("name") in ("ecu1", "ecu2") and n.get("fault_code"):
             lines.append(
-                f"- {n['name']} reported FaultCode {n['fault_code']} ({_fault_name(n['fault_code'])}) "
+                f"- {n['name']} reported FaultCode {n['fault_code']} ({_fault_name(n['fault_code'], proto)}) "
                 f"at tick {n.get('fault_tick')}"
             )
     return lines

@@ -178,15 +178,23 @@ def write_nodes(out: Path, records: list[dict]) -> None:
 
 
 def finish_run(
-    out: Path, records: list[dict], outcome: RunOutcome, *, figures: bool, quiet: bool, announce: bool = True
+    out: Path,
+    records: list[dict],
+    outcome: RunOutcome,
+    *,
+    figures: bool,
+    quiet: bool,
+    announce: bool = True,
+    proto=None,
 ) -> int:
     """nodes.json, metrics.json and the report of a run that ended (completely or not); the exit status.
 
-    An incomplete run says so in one line on stderr (unless `announce` is False: the caller says it)."""
+    An incomplete run says so in one line on stderr (unless `announce` is False: the caller says it).
+    `proto`: the run's loaded Protocol, if the caller has one (the report needs the DBC's names)."""
     from emulator.report import write_report
 
     write_nodes(out, records)
-    result = write_report(out, figures=figures, outcome=outcome)
+    result = write_report(out, figures=figures, outcome=outcome, proto=proto)
     if not quiet:
         print(f"run directory: {out}")
     if not result.get("complete", False) and announce:

@@ -38,5 +38,10 @@ def run(args) -> int:
         bench.run(progress=not args.quiet, interrupt=interrupt)
         records = [record.as_json() for record in offline_records(bench, start, time.time())]
         return finish_run(
-            out, records, outcome_of(records, scen, interrupt), figures=not args.no_figures, quiet=args.quiet
+            out,
+            records,
+            outcome_of(records, scen, interrupt),
+            figures=not args.no_figures,
+            quiet=args.quiet,
+            proto=bench.proto,
         )
