@@ -249,6 +249,16 @@ def _preload() -> None:
             pass
 
 
+def _name_process(argv: list[str]) -> None:
+    """The child's command name (`ps -o comm`, top) `sbw-NODE`; its command line stays the server's."""
+    name = argv[1] if len(argv) > 1 and argv[0] == "node" else "sbw-hil"
+    try:
+        with open("/proc/self/comm", "w") as comm:
+            comm.write(f"sbw-{name}"[:15])
+    except OSError:  # not Linux, or /proc missing: the name is cosmetic
+        pass
+
+
 def _child(request: dict, fds: list[int], close: list[int]) -> None:
     """In the forked child: become the node process; never returns."""
     code = 1
@@ -268,6 +278,7 @@ def _child(request: dict, fds: list[int], close: list[int]) -> None:
             os.close(fd)
         os.write(status_fd, f"pid {os.getpid()}\n".encode())
         os.close(status_fd)
+        _name_process(request["argv"])
         os.chdir(request["cwd"])
         os.environ.clear()
         os.environ.update(request["env"])

@@ -51,6 +51,7 @@ def test_a_forked_node_is_a_session_leader_killed_with_its_group(server, tmp_pat
     assert node.stdout.readline().strip() == "ready"
     assert os.getpgid(node.pid) == node.pid and os.getsid(node.pid) == node.pid
     assert os.readlink(f"/proc/{node.pid}/cwd") == str(tmp_path)
+    assert open(f"/proc/{node.pid}/comm").read().strip() == "sbw-recorder"
     assert node.poll() is None
     with pytest.raises(subprocess.TimeoutExpired):
         node.wait(0.1)
