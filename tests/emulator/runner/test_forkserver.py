@@ -48,14 +48,16 @@ def test_a_forked_node_is_a_session_leader_killed_with_its_group(server, tmp_pat
         ],
         str(tmp_path),
     )
-    assert node.stdout.readline().strip() == "ready"
-    assert os.getpgid(node.pid) == node.pid and os.getsid(node.pid) == node.pid
-    assert os.readlink(f"/proc/{node.pid}/cwd") == str(tmp_path)
-    assert open(f"/proc/{node.pid}/comm").read().strip() == "sbw-recorder"
-    assert node.poll() is None
-    with pytest.raises(subprocess.TimeoutExpired):
-        node.wait(0.1)
-    os.killpg(node.pid, signal.SIGKILL)
+    try:
+        assert node.stdout.readline().strip() == "ready"
+        assert os.getpgid(node.pid) == node.pid and os.getsid(node.pid) == node.pid
+        assert os.readlink(f"/proc/{node.pid}/cwd") == str(tmp_path)
+        assert open(f"/proc/{node.pid}/comm").read().strip() == "sbw-recorder"
+        assert node.poll() is None
+        with pytest.raises(subprocess.TimeoutExpired):
+            node.wait(0.1)
+    finally:
+        os.killpg(node.pid, signal.SIGKILL)  # also when an assert above failed
     assert node.wait(30) == -signal.SIGKILL
     node.stdout.close()
 
