@@ -39,6 +39,8 @@ def run(args) -> int:
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec, io_spec = bus_layout(args)
+    if spec.multiprocess:  # the node fork server imports while this process does the set-up below
+        processes.prestart_fork_server()
     io_rate = None
     if scen.clock == "realtime" and scen.io_per_tick > 1:
         scen, io_rate = _realtime_io_rate(args, scen)

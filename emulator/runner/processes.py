@@ -82,6 +82,19 @@ def _signal_quietly(pid: int, sig: int) -> bool:
     return True
 
 
+def node_environment() -> dict[str, str]:
+    """The environment of every node process: this process's, stdout unbuffered (`ready`, `tick K`)."""
+    return dict(os.environ, PYTHONUNBUFFERED="1")
+
+
+def prestart_fork_server():
+    """The fork server for this process's node environment, started now if it is not running (the command
+    calls this as soon as it knows it will start processes, so the server's imports overlap its own
+    set-up); None when SBW_HIL_FORKSERVER=0."""
+    env = node_environment()
+    return SERVERS.server_for(env) if enabled(env) else None
+
+
 def node_command(
     name: str,
     scenario_path: Path,
@@ -149,8 +162,8 @@ def run_processes(
     layout = BusLayout(bus, io_bus)
     procs: dict[str, NodeProcess] = {}
     records: dict[str, NodeRecord] = {}
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    server = SERVERS.server_for(env) if enabled(env) else None  # starts now, beside the set-up below
+    env = node_environment()
+    server = prestart_fork_server()
     no_mf4_log = not any(Path(p).suffix.lower() == ".mf4" for p in logs)
 
     def start(name: str) -> None:

@@ -27,6 +27,8 @@ import pytest
 INNER_ENV = "SBW_HIL_SOCKETCAN_INNER"  # "1" in the inner run: never start another VM
 REPORT_ENV = "SBW_HIL_SOCKETCAN_REPORT"  # path of the inner run's JSON report
 VM_TIMEOUT_ENV = "SBW_HIL_SOCKETCAN_VM_TIMEOUT"
+#: the project's packages byte-compiled on the host before the VM starts (`VmGroupRun.precompile`)
+PRECOMPILED = ("emulator", "controllers", "tests", "scripts")
 DEFAULT_VM_TIMEOUT_S = 1800.0  # the group took > 900 s under a loaded 2-core host (measured Dec 2026)
 
 
@@ -107,7 +109,18 @@ class VmGroupRun:
             *self.nodeids,
         ]
 
+    def precompile(self) -> None:
+        """Byte-compile the project's packages on the host before the VM reads them: a clean clone has
+        .pyc files only for what collection imported, and the guest (TCG, over 9p) would otherwise
+        compile each node module itself, in every node process that imports it before the first
+        one wrote its cache. The same Python version, so the guest uses these files as they are."""
+        import compileall
+
+        for package in PRECOMPILED:
+            compileall.compile_dir(self.rootdir / package, quiet=1, workers=1)
+
     def run(self) -> None:
+        self.precompile()
         work = self.rootdir / ".vm"
         work.mkdir(exist_ok=True)
         report_path = work / f"socketcan-report-{os.getpid()}.json"
