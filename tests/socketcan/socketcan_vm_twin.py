@@ -27,6 +27,8 @@ import pytest
 INNER_ENV = "SBW_HIL_SOCKETCAN_INNER"  # "1" in the inner run: never start another VM
 REPORT_ENV = "SBW_HIL_SOCKETCAN_REPORT"  # path of the inner run's JSON report
 VM_TIMEOUT_ENV = "SBW_HIL_SOCKETCAN_VM_TIMEOUT"
+#: host settings the inner run gets too (SBW_HIL_FORKSERVER=0: node processes as fresh interpreters)
+FORWARDED_ENV = ("SBW_HIL_FORKSERVER",)
 #: the project's packages byte-compiled on the host before the VM starts (`VmGroupRun.precompile`)
 PRECOMPILED = ("emulator", "controllers", "tests", "scripts")
 DEFAULT_VM_TIMEOUT_S = 1800.0  # the group took > 900 s under a loaded 2-core host (measured Dec 2026)
@@ -93,6 +95,12 @@ class VmGroupRun:
             "--env",
             "SBW_PHYSICS_JIT=0",  # the tests' offline runs in the inner pytest: pure-Python kernels, as
             # the node processes (numba's start-up costs about 50 s per process in the VM)
+            *(
+                arg
+                for name in FORWARDED_ENV
+                if name in os.environ
+                for arg in ("--env", f"{name}={os.environ[name]}")
+            ),
             "--",
             sys.executable,
             "-m",
