@@ -68,6 +68,7 @@ PRELOAD = (
 #: environment variable: "0" starts node processes with a plain `python -m emulator node` (no server)
 FORKSERVER_ENV = "SBW_HIL_FORKSERVER"
 MAX_REQUEST_BYTES = 1 << 20
+STDERR_FD = 2
 #: servers kept per runner process (one per distinct environment); the oldest is closed beyond this
 MAX_SERVERS = 3
 #: environment variables that change from run to run without changing what an import does: not part of a
@@ -164,7 +165,9 @@ class ForkServer:
         request = json.dumps({"argv": argv, "cwd": cwd, "env": env if env is not None else self.env}).encode()
         try:
             with self._lock:
-                socket.send_fds(self._control, [request], [theirs.fileno(), out_w, sys.stderr.fileno()])
+                # fd 2 itself, as Popen(stderr=None) inherits it: sys.stderr may be no file at all (a
+                # caller's redirect_stderr into a StringIO, as the tests' in-process runs do)
+                socket.send_fds(self._control, [request], [theirs.fileno(), out_w, STDERR_FD])
         except OSError as exc:
             os.close(out_r)
             mine.close()

@@ -71,6 +71,19 @@ def test_the_child_sees_the_launch_environment(server, capfd):
     assert "unknown interface 'no_such_interface'" in capfd.readouterr().err
 
 
+def test_a_launch_forks_when_sys_stderr_is_no_file(server, capfd):
+    """In-process runs capture sys.stderr into a StringIO (tests/cli.py): the node still forks, and its
+    stderr is this process's fd 2, as for Popen(stderr=None)."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stderr(io.StringIO()):
+        bad = server.launch(["no-such-command"], os.getcwd())
+    assert bad.wait(30) == 2
+    bad.stdout.close()
+    assert "invalid choice" in capfd.readouterr().err
+
+
 def test_a_closed_server_refuses_and_ends(server):
     server.close()
     with pytest.raises(ForkServerError):
