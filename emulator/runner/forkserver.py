@@ -69,6 +69,9 @@ PRELOAD = (
 FORKSERVER_ENV = "SBW_HIL_FORKSERVER"
 MAX_REQUEST_BYTES = 1 << 20
 STDERR_FD = 2
+#: how long a launch waits for the child's pid (the first one waits for the server's imports: over 9p in
+#: the TCG test VM, a minute or more)
+LAUNCH_TIMEOUT_S = 600.0
 #: servers kept per runner process (one per distinct environment); the oldest is closed beyond this
 MAX_SERVERS = 3
 #: environment variables that change from run to run without changing what an import does: not part of a
@@ -178,8 +181,12 @@ class ForkServer:
         stdout = os.fdopen(out_r, "r", encoding="utf-8")
         proc = ForkedProcess([sys.executable, "-m", "emulator", *argv], 0, mine, stdout)
         line = b""
+        mine.settimeout(LAUNCH_TIMEOUT_S)  # the first launch waits for the server's imports
         while not line.endswith(b"\n"):
-            chunk = mine.recv(64)
+            try:
+                chunk = mine.recv(64)
+            except TimeoutError:
+                chunk = b""
             if not chunk:
                 stdout.close()
                 raise ForkServerError(f"the fork server did not start {argv[:2]} (exit {self.proc.poll()})")
