@@ -41,15 +41,21 @@ class BusLayout:
         receive_ids: Iterable[int] | None = None,
         bench_ids: Iterable[int] | None = None,
         receive_own_messages: bool = False,
+        defer_wake: bool = False,
+        poll_s: float | None = None,
     ):
         """One bus object for the node: the control bus itself, or a SegmentedBus over both.
-        `receive_ids` / `bench_ids`: as `BusSpec.open` (the same filter on both buses)."""
+        `receive_ids` / `bench_ids` / `defer_wake` / `poll_s`: as `BusSpec.open` (the same on both buses)."""
         ids = None if receive_ids is None else sorted(set(receive_ids))
         options: dict[str, Any] = {
             "receive_ids": ids,
             "bench_ids": bench_ids,
             "receive_own_messages": receive_own_messages,
+            "defer_wake": defer_wake,
+            "poll_s": poll_s,
         }
+        if self.io is not None:  # SegmentedBus's reader threads, not the node, block in the buses' recv
+            options["defer_wake"] = False
         control = self.control.open(**options)
         if self.io is None:
             return control

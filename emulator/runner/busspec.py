@@ -72,6 +72,8 @@ class BusSpec:
         receive_ids: Iterable[int] | None = None,
         bench_ids: Iterable[int] | None = None,
         receive_own_messages: bool = False,
+        defer_wake: bool = False,
+        poll_s: float | None = None,
     ):
         """Open the python-can bus. Raises UsageError with one line if the interface is unusable.
 
@@ -80,6 +82,8 @@ class BusSpec:
         only those messages' groups; local/virtual: before the frame is queued or copied; any other
         interface: python-can's `can_filters`). None (the recorder, gateways): every frame.
         `bench_ids`: every frame ID of the DBC, for the udp_multicast layout (loaded from dbc/ if not given).
+        `defer_wake`, `poll_s`: when the `local` bus wakes a receiver (`emulator.runner.localbus`); the
+        other interfaces wake a receiver at every frame and ignore them.
         """
         import can
 
@@ -97,7 +101,13 @@ class BusSpec:
             if self.interface == "local":
                 from emulator.runner.localbus import LocalBus
 
-                return LocalBus(self.channel, receive_own_messages=receive_own_messages, receive_ids=ids)
+                return LocalBus(
+                    self.channel,
+                    receive_own_messages=receive_own_messages,
+                    receive_ids=ids,
+                    defer_wake=defer_wake,
+                    poll_s=poll_s,
+                )
             if self.interface == "virtual":
                 from emulator.runner.virtualbus import FilteredVirtualBus
 

@@ -27,7 +27,7 @@ import numpy as np
 from emulator.errors import UsageError
 from emulator.protocol.bench import BENCH_RUNNING, BENCH_STOPPING, BENCH_WAITING, bench_tick_signals
 from emulator.runner.fault_schedule import FaultSchedule
-from emulator.runner.host import HostStats, NodeHost
+from emulator.runner.host import HostStats, NodeHost, wake_queued
 
 if TYPE_CHECKING:
     from emulator.nodes.plant import PlantLogic
@@ -203,6 +203,7 @@ class PlantHost(NodeHost):
                 self._bench_tick(BENCH_STOPPING, self.n_ticks)
             self.stats.cpu_s = time.thread_time() - cpu0
         finally:
+            wake_queued(self.bus)
             self.logic.close()
             self.stats.end_wall = time.time()
             self.stats.ticks = getattr(self.logic, "ticks_done", 0)

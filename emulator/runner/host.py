@@ -65,6 +65,14 @@ class HostStats:
         }
 
 
+def wake_queued(bus) -> None:
+    """A host leaves its loop: a bus that defers its receivers' wake-ups to its owner's next blocking
+    receive (`local` in lockstep, `emulator.runner.localbus`) wakes them now."""
+    wake = getattr(bus, "wake_queued", None)
+    if wake is not None:
+        wake()
+
+
 def node_receive_ids(logic: NodeLogic) -> frozenset[int]:
     """What a non-clock node's bus must deliver: the messages its logic consumes and the bench clock."""
     return logic.consumed_frame_ids() | {logic.proto.frame_id("PLANT_Tick")}
@@ -277,6 +285,7 @@ class NodeHost:
         finally:
             self.stats.cpu_s = time.thread_time() - cpu0
             self.stats.end_wall = time.time()
+            wake_queued(self.bus)
         return self.stats
 
     def _run_ticks(self) -> None:
