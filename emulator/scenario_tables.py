@@ -100,6 +100,10 @@ class BenchConfig:
     #: the input and reports the run not reproducible (an unscheduled absence: a crashed node, a lost frame
     #: no fault scheduled); frames a fault removes are never waited for
     lockstep_timeout_s: float = 10.0
+    #: lockstep with every node a thread (`virtual`, `local`): all the bench's threads on one CPU, the least
+    #: loaded (a hand-off between threads across CPUs costs several times one on a CPU); false: the OS places
+    #: them (`emulator.runner.onecpu`)
+    lockstep_one_cpu: bool = True
     max_duration_s: float = 3600.0  #: the longest duration_s accepted, s (a typo such as 1e9 is refused)
 
 

@@ -13,10 +13,15 @@ from emulator.runner.buslayout import BusLayout
 from emulator.runner.busspec import BusSpec
 from emulator.runner.fault_schedule import FaultSchedule
 from emulator.runner.interrupt import Interrupt
+from emulator.runner.onecpu import OneCpu
 from emulator.runner.progress import Progress
 from emulator.runner.records import NodeRecord, host_stats
 from emulator.runner.segments import segment_channel, segment_nodes
 from emulator.scenario import Scenario
+
+#: the recorder's bus (`local`) is not woken by frames: it looks every RECORDER_POLL_S (s) and logs what
+#: came, instead of being woken for each of the 80,000 io frames per second of a 20 kHz current loop
+RECORDER_POLL_S = 0.002
 
 
 class ThreadNodeControl:
@@ -102,8 +107,12 @@ class _ThreadBench:
         self._buses: list = []
         self.errors: dict[str, BaseException] = {}
         self.bench_ids = [m.frame_id for m in self.proto.specs()]
+        #: lockstep: a host's sends wake their receivers when it blocks (`emulator.runner.localbus`)
+        self._defer = not realtime
+        #: lockstep: every bench thread on one CPU (`emulator.runner.onecpu`), unless the scenario says not
+        self.one_cpu = OneCpu(enabled=not realtime and scenario.bench.lockstep_one_cpu)
         self.recorder = Recorder(
-            self._open(layout),
+            self._open(layout, poll_s=RECORDER_POLL_S),
             out_dir / "can.log",
             channel_name=bus.channel,
             extra_logs=logs,
@@ -112,8 +121,10 @@ class _ThreadBench:
         self._records["recorder"] = NodeRecord("recorder", os.getpid(), str(layout))
         self.gateway = None
         if self.segments:
-            main_bus = self._open(bus)
-            segment_buses = {node: self._open(segment_channel(bus, node)) for node in self.segments}
+            main_bus = self._open(bus, defer_wake=self._defer)
+            segment_buses = {
+                node: self._open(segment_channel(bus, node), defer_wake=self._defer) for node in self.segments
+            }
             self.gateway = Gateway(self.proto, scenario, main_bus, segment_buses, stop_event=self.stop)
             self._records["gateway"] = NodeRecord("gateway", os.getpid(), str(bus))
         self.hosts = self._node_hosts(realtime, factories, external)
@@ -123,7 +134,7 @@ class _ThreadBench:
         hellos = [HELLO_OF[n] for n in (*self.hosts, *external)]
         self.plant = PlantHost(
             self.plant_logic,
-            self._open(plant_spec, plant_receive_ids(self.plant_logic, hellos)),
+            self._open(plant_spec, plant_receive_ids(self.plant_logic, hellos), defer_wake=self._defer),
             realtime=realtime,
             lockstep_timeout_s=2 * scenario.bench.lockstep_timeout_s,
             n_ticks=scenario.n_ticks,
@@ -134,12 +145,13 @@ class _ThreadBench:
         )
         self._records["plant"] = NodeRecord("plant", os.getpid(), str(plant_spec))
 
-    def _open(self, spec: BusSpec | BusLayout, receive_ids=None):
-        """`receive_ids`: what the bus delivers (a node's inputs); None for the recorder and gateway."""
+    def _open(self, spec: BusSpec | BusLayout, receive_ids=None, **wake):
+        """`receive_ids`: what the bus delivers (a node's inputs); None for the recorder and gateway.
+        `wake`: `defer_wake` / `poll_s` of `BusSpec.open`."""
         if isinstance(spec, BusLayout):
-            opened = spec.open(self.proto, receive_ids=receive_ids, bench_ids=self.bench_ids)
+            opened = spec.open(self.proto, receive_ids=receive_ids, bench_ids=self.bench_ids, **wake)
         else:
-            opened = spec.open(receive_ids=receive_ids, bench_ids=self.bench_ids)
+            opened = spec.open(receive_ids=receive_ids, bench_ids=self.bench_ids, **wake)
         self._buses.append(opened)
         return opened
 
@@ -164,7 +176,7 @@ class _ThreadBench:
                 logic = build_logic(name, self.scenario, self.proto, control=self.control)
             hosts[name] = NodeHost(
                 logic,
-                self._open(spec, node_receive_ids(logic)),
+                self._open(spec, node_receive_ids(logic), defer_wake=self._defer),
                 realtime=realtime,
                 lockstep_timeout_s=self.scenario.bench.lockstep_timeout_s,
                 stop_event=self.stop,
@@ -177,6 +189,7 @@ class _ThreadBench:
 
     def _thread(self, name: str, fn) -> threading.Thread:
         def body():
+            self.one_cpu.pin_current_thread()
             self._records[name].start_time = time.time()
             try:
                 fn()
@@ -197,7 +210,9 @@ class _ThreadBench:
             th.start()
         plant_thread.start()
         try:
-            _wait_with_progress(plant_thread, self.plant_logic, self.scenario, progress, interrupt, self.stop)
+            _wait_with_progress(
+                plant_thread, self.plant_logic, self.scenario, progress, interrupt, self.stop, self.one_cpu
+            )
         except KeyboardInterrupt:
             self.stop.set()
             plant_thread.join()
@@ -233,6 +248,8 @@ class _ThreadBench:
         for name, host in [*self.hosts.items(), ("plant", self.plant)]:
             rec = self._records[name]
             rec.stats = host_stats(host)
+            if name == "plant":
+                rec.stats["lockstep_cpu"] = self.one_cpu.report()
             rec.killed_on_purpose = name in self.control.killed
             rec.exit_status = 1 if name in self.errors or host.stats.handler_errors else 0
             if name in self.errors:
@@ -255,11 +272,13 @@ def _wait_with_progress(
     progress: bool,
     interrupt: Interrupt | None,
     stop: threading.Event,
+    one_cpu: OneCpu,
 ) -> None:
     bar = Progress(scenario.n_ticks, scenario.tick_s, enabled=progress)
     try:
         while thread.is_alive():
             thread.join(timeout=0.2)
+            one_cpu.rebalance()
             if interrupt is not None and interrupt.is_set():
                 stop.set()  # the plant ends its loop and closes the trace; the others see the stop too
             bar.update(plant_logic.ticks_done)

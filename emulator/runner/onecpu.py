@@ -1,0 +1,124 @@
+"""Lockstep in threads: every bench thread on one CPU, the least loaded one, re-chosen while the run goes.
+
+The threads of one interpreter run Python one at a time (the GIL), and a lockstep hand-off wakes the next
+node the moment the current one blocks. A wake-up across CPUs costs an inter-processor interrupt and, when
+the other CPU idles, its wake from idle: measured on this project's 2-CPU machine, a ring of 4 threads
+passing a lock took 19-44 us per hand-off spread over both CPUs and 8-10 us on one (3 us of it the
+hand-off, `scripts/bench_bench.py` shows what it does to the bench). So the bench's threads share one CPU.
+
+Which one: the one with the least load from other processes. `/proc/stat` gives each CPU's busy time
+(steal included: time a virtual machine's host took); this process's own CPU time is the part of the
+chosen CPU's load that is ours. `rebalance()`, called every few hundred ms, moves every bench thread to
+another CPU when that one has at least `MOVE_MARGIN` of a CPU less foreign load (another program started
+on ours): each thread of this process pinned to the old CPU, which includes the threads the bench's
+threads started (they inherit the affinity: the gateway's pumps, the trace writer). Where the OS allows no
+affinity, or there is only one CPU, nothing is pinned and that is said. Realtime runs are not pinned.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+#: another CPU must have this much less foreign load (fraction of one CPU) before the threads move there
+MOVE_MARGIN = 0.25
+
+
+def _cpu_times() -> dict[int, tuple[float, float]]:
+    """Per CPU: (busy, total) clock ticks since boot, from /proc/stat (busy: all but idle and iowait)."""
+    out = {}
+    with open("/proc/stat", encoding="ascii") as f:
+        for line in f:
+            if not line.startswith("cpu") or line.startswith("cpu "):
+                continue
+            name, *fields = line.split()
+            values = [float(v) for v in fields[:8]]
+            total = sum(values)
+            out[int(name[3:])] = (total - values[3] - values[4], total)
+    return out
+
+
+class OneCpu:
+    """Pins the threads that `pin_current_thread()` (each calls it at its start) to one CPU."""
+
+    def __init__(self, enabled: bool = True) -> None:
+        self._lock = threading.Lock()
+        try:
+            allowed = sorted(os.sched_getaffinity(0))
+            self._last = _cpu_times()
+        except (AttributeError, OSError):  # no affinity or no /proc/stat (not Linux)
+            allowed, self._last = [], {}
+        self.allowed = [c for c in allowed if c in self._last]
+        self.enabled = enabled and len(self.allowed) > 1
+        self.cpu: int | None = None
+        self.cpus_used: list[int] = []
+        self.moves = 0
+        self.reason = None if self.enabled else ("not asked for" if not enabled else "one CPU or no affinity")
+        self._own_cpu_s = time.process_time()
+        self._last_wall = time.monotonic()
+        if self.enabled:
+            self._move(self._least_loaded(None, wait_s=0.02))
+
+    def _least_loaded(self, ours: int | None, wait_s: float = 0.0) -> int:
+        """The allowed CPU with the least foreign load since the last call (or over `wait_s` now)."""
+        if wait_s:
+            self._last = _cpu_times()
+            self._own_cpu_s = time.process_time()
+            time.sleep(wait_s)
+        now = _cpu_times()
+        own = time.process_time() - self._own_cpu_s
+        self._own_cpu_s += own
+        hz = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+        loads = {}
+        for cpu in self.allowed:
+            busy0, total0 = self._last.get(cpu, (0.0, 0.0))
+            busy1, total1 = now.get(cpu, (busy0, total0))
+            span = total1 - total0
+            busy = busy1 - busy0 - (own * hz if cpu == ours else 0.0)
+            loads[cpu] = max(0.0, busy) / span if span > 0 else 0.0
+        self._last = now
+        best = min(loads, key=lambda c: (loads[c], c))
+        if ours is not None and loads[best] + MOVE_MARGIN > loads[ours]:
+            return ours
+        return best
+
+    def _move(self, cpu: int) -> None:
+        with self._lock:
+            if cpu == self.cpu:
+                return
+            if self.cpu is not None:
+                self.moves += 1
+            old, self.cpu = self.cpu, cpu
+            self.cpus_used.append(cpu)
+            if old is None:
+                return
+            for name in os.listdir("/proc/self/task"):
+                tid = int(name)
+                try:
+                    if os.sched_getaffinity(tid) == {old}:
+                        os.sched_setaffinity(tid, {cpu})
+                except OSError:  # the thread has ended meanwhile
+                    pass
+
+    def pin_current_thread(self) -> None:
+        """Called by each bench thread as it starts."""
+        if not self.enabled or self.cpu is None:
+            return
+        with self._lock:
+            try:
+                os.sched_setaffinity(threading.get_native_id(), {self.cpu})
+            except OSError as exc:
+                self.enabled = False
+                self.reason = f"affinity refused: {exc}"
+
+    def rebalance(self) -> None:
+        """Move every pinned thread to a CPU with clearly less foreign load, if there is one."""
+        if self.enabled and self.cpu is not None:
+            self._move(self._least_loaded(self.cpu))
+
+    def report(self) -> dict:
+        """For nodes.json: the CPU(s) the bench threads ran on, or why they were not pinned."""
+        if not self.enabled:
+            return {"pinned": False, "reason": self.reason}
+        return {"pinned": True, "cpus": list(self.cpus_used), "moves": self.moves}
