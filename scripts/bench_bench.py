@@ -18,7 +18,7 @@
    (every node takes only what it consumes: receive filters before the copy);
 4. --profile: cProfile of one lockstep run, the 25 most expensive functions by own time;
 5. the two-rate bench in lockstep on `local` (`--two-rate-hz`, default 20 kHz; `--two-rate-only` runs
-   this part alone): simulated s per wall s of the plant's loop (nodes.json `io_link.realtime_factor`,
+   this part alone; `--lockstep-only` runs parts 2, 3 and 5): simulated s per wall s of the plant's loop (nodes.json `io_link.realtime_factor`,
    target >= 0.3) on `--two-rate-scenario` for `--two-rate-duration` s, and the CPU per io period of each
    node thread.
 Medians of `--repeats` runs.
@@ -135,12 +135,28 @@ def main() -> int:
     )
     parser.add_argument("--two-rate-duration", type=float, default=0.3)
     parser.add_argument("--two-rate-only", action="store_true", help="only the two-rate lockstep case")
+    parser.add_argument(
+        "--lockstep-only", action="store_true", help="only the lockstep parts (no offline, no start-up)"
+    )
     args = parser.parse_args()
     if args.two_rate_only:
         print(json.dumps({"two_rate_local_sim_s_per_wall_s": two_rate_speed(args)}))
         return 0
 
     overrides = (f"ecu.current_loop_hz={args.current_loop_hz:g}",)
+    if args.lockstep_only:
+        results = lockstep_speeds(args, overrides)
+        two_rate = two_rate_speed(args)
+        print(
+            json.dumps(
+                {
+                    **{f"lockstep_{i}_ticks_per_s": r[0] for i, r in results.items()},
+                    **{f"lockstep_{i}_ticks_per_s_whole": r[1] for i, r in results.items()},
+                    "two_rate_local_sim_s_per_wall_s": two_rate,
+                }
+            )
+        )
+        return 0
     single_rate = args.current_loop_hz == 1000.0
     label = f" [{overrides[0]}]"
     speed, wall = offline_speed(args.scenario, args.repeats, overrides)
@@ -170,24 +186,7 @@ def main() -> int:
         + ", ".join(f"{name} {t:.2f} s" for name, t in startup.items())
     )
 
-    results = {}
-    for interface in ("virtual", "local"):
-        runs = [
-            lockstep_run(args.scenario, f"bench-bench-{i}", interface, list(overrides))
-            for i in range(args.repeats)
-        ]
-        scen = runs[0][0]
-        n = scen.n_ticks
-        loop = statistics.median(r[1]["plant"]["loop_wall_s"] for r in runs)
-        whole = statistics.median(r[2] for r in runs)
-        results[interface] = (n / loop, n / whole)
-        target = LOCKSTEP_TARGETS[interface]
-        print(
-            f"lockstep, {interface} bus: {n / loop:.0f} ticks per wall s in the tick loop (target >= {target}), "
-            f"{n / whole:.0f} including start-up ({whole:.2f} s wall, median of {args.repeats})"
-        )
-        nodes = runs[len(runs) // 2][1]
-        print_cpu(nodes, n, interface)
+    results = lockstep_speeds(args, overrides)
     two_rate = two_rate_speed(args)
     if args.profile:
         import cProfile
@@ -214,6 +213,30 @@ def main() -> int:
     return 0
 
 
+def lockstep_speeds(args, overrides: tuple[str, ...]) -> dict[str, tuple[float, float]]:
+    """Lockstep on `virtual` and `local` (every node a thread): ticks per wall s of the plant's tick loop
+    and of the whole run, medians of `--repeats`, printed with the CPU per tick of each node thread."""
+    results = {}
+    for interface in ("virtual", "local"):
+        runs = [
+            lockstep_run(args.scenario, f"bench-bench-{i}", interface, list(overrides))
+            for i in range(args.repeats)
+        ]
+        scen = runs[0][0]
+        n = scen.n_ticks
+        loop = statistics.median(r[1]["plant"]["loop_wall_s"] for r in runs)
+        whole = statistics.median(r[2] for r in runs)
+        results[interface] = (n / loop, n / whole)
+        target = LOCKSTEP_TARGETS[interface]
+        print(
+            f"lockstep, {interface} bus: {n / loop:.0f} ticks per wall s in the tick loop (target >= {target}), "
+            f"{n / whole:.0f} including start-up ({whole:.2f} s wall, median of {args.repeats})"
+        )
+        nodes = runs[len(runs) // 2][1]
+        print_cpu(nodes, n, interface)
+    return results
+
+
 def two_rate_speed(args) -> float:
     """Two-rate lockstep on `local`: the median simulated s per wall s of the plant's loop, printed with the
     CPU per io period of each node thread of the median run."""
@@ -236,6 +259,7 @@ def two_rate_speed(args) -> float:
     )
     for name in ("plant", "ecu1", "ecu2", "supervisor", "injector"):
         print(f"    {name:10s} {1e6 * nodes[name].get('cpu_s', 0.0) / n_io:7.1f} us CPU per io period")
+    print(f"    bench threads' CPU (median run): {nodes['plant'].get('lockstep_cpu')}")
     return factor
 
 
