@@ -1,4 +1,5 @@
-"""Lockstep in threads: every bench thread on one CPU, the least loaded one, re-chosen while the run goes.
+"""Lockstep in threads: every bench thread on one CPU, the least loaded one, re-chosen while the run goes,
+under the SCHED_BATCH policy.
 
 The threads of one interpreter run Python one at a time (the GIL), and a lockstep hand-off wakes the next
 node the moment the current one blocks. A wake-up across CPUs costs an inter-processor interrupt and, when
@@ -13,6 +14,11 @@ another CPU when that one has at least `MOVE_MARGIN` of a CPU less foreign load 
 on ours): each thread of this process pinned to the old CPU, which includes the threads the bench's
 threads started (they inherit the affinity: the gateway's pumps, the trace writer). Where the OS allows no
 affinity, or there is only one CPU, nothing is pinned and that is said. Realtime runs are not pinned.
+
+SCHED_BATCH (no privilege needed): a thread woken by a frame does not preempt the thread that woke it, which
+is about to block and hand over the interpreter lock anyway; preempting it costs two context switches and a
+wake-up for the lock per hand-off (a ring of 4 threads passing a lock: 9.8-11.8 us per hand-off against
+13.8-14.1 us under SCHED_OTHER, unpinned; 7.7-11.9 against 11.1-16.1 on one CPU).
 """
 
 from __future__ import annotations
@@ -40,10 +46,13 @@ def _cpu_times() -> dict[int, tuple[float, float]]:
 
 
 class OneCpu:
-    """Pins the threads that `pin_current_thread()` (each calls it at its start) to one CPU."""
+    """Places the threads that call `place_current_thread()` (each at its start): on one CPU (`enabled`),
+    under SCHED_BATCH (`batch`)."""
 
-    def __init__(self, enabled: bool = True) -> None:
+    def __init__(self, enabled: bool = True, batch: bool = True) -> None:
         self._lock = threading.Lock()
+        self.batch = batch and hasattr(os, "SCHED_BATCH")
+        self.policy = "SCHED_BATCH" if self.batch else "SCHED_OTHER"
         try:
             allowed = sorted(os.sched_getaffinity(0))
             self._last = _cpu_times()
@@ -101,8 +110,14 @@ class OneCpu:
                 except OSError:  # the thread has ended meanwhile
                     pass
 
-    def pin_current_thread(self) -> None:
+    def place_current_thread(self) -> None:
         """Called by each bench thread as it starts."""
+        if self.batch:
+            try:
+                os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+            except OSError as exc:
+                self.batch = False
+                self.policy = f"SCHED_OTHER (SCHED_BATCH refused: {exc})"
         if not self.enabled or self.cpu is None:
             return
         with self._lock:
@@ -120,5 +135,5 @@ class OneCpu:
     def report(self) -> dict:
         """For nodes.json: the CPU(s) the bench threads ran on, or why they were not pinned."""
         if not self.enabled:
-            return {"pinned": False, "reason": self.reason}
-        return {"pinned": True, "cpus": list(self.cpus_used), "moves": self.moves}
+            return {"pinned": False, "reason": self.reason, "policy": self.policy}
+        return {"pinned": True, "cpus": list(self.cpus_used), "moves": self.moves, "policy": self.policy}

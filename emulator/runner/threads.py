@@ -109,8 +109,9 @@ class _ThreadBench:
         self.bench_ids = [m.frame_id for m in self.proto.specs()]
         #: lockstep: a host's sends wake their receivers when it blocks (`emulator.runner.localbus`)
         self._defer = not realtime
-        #: lockstep: every bench thread on one CPU (`emulator.runner.onecpu`), unless the scenario says not
-        self.one_cpu = OneCpu(enabled=not realtime and scenario.bench.lockstep_one_cpu)
+        #: lockstep: every bench thread on one CPU, unless the scenario says not, and under SCHED_BATCH
+        #: (`emulator.runner.onecpu`)
+        self.one_cpu = OneCpu(enabled=not realtime and scenario.bench.lockstep_one_cpu, batch=not realtime)
         self.recorder = Recorder(
             self._open(layout, poll_s=RECORDER_POLL_S),
             out_dir / "can.log",
@@ -189,7 +190,7 @@ class _ThreadBench:
 
     def _thread(self, name: str, fn) -> threading.Thread:
         def body():
-            self.one_cpu.pin_current_thread()
+            self.one_cpu.place_current_thread()
             self._records[name].start_time = time.time()
             try:
                 fn()

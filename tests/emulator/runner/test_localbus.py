@@ -1,5 +1,6 @@
 """The `local` bus: delivery and order, receive filters, and when a receiver is woken (defer_wake, poll_s)."""
 
+import os
 import threading
 import time
 
@@ -134,23 +135,26 @@ def test_a_polling_receiver_is_never_woken_by_frames_but_gets_every_one_in_order
 
 def test_one_cpu_pins_the_threads_that_ask_to_one_allowed_cpu_or_says_why_not():
     pin = OneCpu(enabled=True)
-    if not pin.enabled:
-        assert pin.report() == {"pinned": False, "reason": pin.reason}
-        return
     seen = []
 
     def body():
-        import os
+        pin.place_current_thread()
+        seen.append((os.sched_getaffinity(0), os.sched_getscheduler(0)))
 
-        pin.pin_current_thread()
-        seen.append(os.sched_getaffinity(0))
+    if not pin.enabled:
+        assert pin.report() == {"pinned": False, "reason": pin.reason, "policy": pin.policy}
+        return
 
     th = threading.Thread(target=body)
     th.start()
     th.join()
-    assert seen == [{pin.cpu}]
+    assert seen == [({pin.cpu}, os.SCHED_BATCH if pin.batch else os.SCHED_OTHER)]
     assert pin.cpu in pin.allowed
     pin.rebalance()
     report = pin.report()
     assert report["pinned"] and report["cpus"][-1] == pin.cpu and report["moves"] == len(report["cpus"]) - 1
-    assert OneCpu(enabled=False).report() == {"pinned": False, "reason": "not asked for"}
+    assert OneCpu(enabled=False, batch=False).report() == {
+        "pinned": False,
+        "reason": "not asked for",
+        "policy": "SCHED_OTHER",
+    }
