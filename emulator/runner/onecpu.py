@@ -3,32 +3,37 @@ under the SCHED_BATCH policy.
 
 The threads of one interpreter run Python one at a time (the GIL), and a lockstep hand-off wakes the next
 node the moment the current one blocks. A wake-up across CPUs costs an inter-processor interrupt and, when
-the other CPU idles, its wake from idle: measured on this project's 2-CPU machine, a ring of 4 threads
-passing a lock took 19-44 us per hand-off spread over both CPUs and 8-10 us on one (3 us of it the
-hand-off, `scripts/bench_bench.py` shows what it does to the bench). So the bench's threads share one CPU.
+the other CPU idles, its wake from idle: on this project's 2-CPU machine (shared with other work) a lock
+release that wakes a thread on the other CPU took 15 us against 0.7 us on the same one, and a ring of 4
+threads passing a lock with 5 us of work each took 14-44 us per hand-off left to the OS against 8-16 us on
+one CPU (8-10 on the less loaded one). So the bench's threads share one CPU.
 
 Which one: the one with the least load from other processes. `/proc/stat` gives each CPU's busy time
 (steal included: time a virtual machine's host took); this process's own CPU time is the part of the
-chosen CPU's load that is ours. `rebalance()`, called every few hundred ms, moves every bench thread to
-another CPU when that one has at least `MOVE_MARGIN` of a CPU less foreign load (another program started
-on ours): each thread of this process pinned to the old CPU, which includes the threads the bench's
-threads started (they inherit the affinity: the gateway's pumps, the trace writer). Where the OS allows no
-affinity, or there is only one CPU, nothing is pinned and that is said. Realtime runs are not pinned.
+chosen CPU's load that is ours. `rebalance()`, called every 0.2 s, looks every 0.2-0.6 s (at random, so
+that two benches on one CPU do not both move at once) and moves every bench thread to another CPU when
+that one has at least `MOVE_MARGIN` of a CPU less foreign load (another program started on ours): each
+thread of this process pinned to the old CPU, which includes the threads the bench's threads started
+(they inherit the affinity: the gateway's pumps, the trace writer). Where the OS allows no affinity, or
+there is only one CPU, nothing is pinned and that is said. Realtime runs are not pinned.
 
 SCHED_BATCH (no privilege needed): a thread woken by a frame does not preempt the thread that woke it, which
 is about to block and hand over the interpreter lock anyway; preempting it costs two context switches and a
-wake-up for the lock per hand-off (a ring of 4 threads passing a lock: 9.8-11.8 us per hand-off against
-13.8-14.1 us under SCHED_OTHER, unpinned; 7.7-11.9 against 11.1-16.1 on one CPU).
+wake-up for the lock per hand-off (the ring of 4 threads: 9.8-11.8 us per hand-off against 13.8-14.1 us
+under SCHED_OTHER, left to the OS; 7.7-11.9 against 11.1-16.1 on one CPU).
 """
 
 from __future__ import annotations
 
 import os
+import random
 import threading
 import time
 
 #: another CPU must have this much less foreign load (fraction of one CPU) before the threads move there
 MOVE_MARGIN = 0.25
+#: how often `rebalance` looks, at random within these bounds (s of wall time)
+REBALANCE_S = (0.2, 0.6)
 
 
 def _cpu_times() -> dict[int, tuple[float, float]]:
@@ -65,7 +70,8 @@ class OneCpu:
         self.moves = 0
         self.reason = None if self.enabled else ("not asked for" if not enabled else "one CPU or no affinity")
         self._own_cpu_s = time.process_time()
-        self._last_wall = time.monotonic()
+        self._rng = random.Random()  # its own: the timing of the looks touches no one else's random state
+        self._next_look = time.monotonic() + self._rng.uniform(*REBALANCE_S)
         if self.enabled:
             self._move(self._least_loaded(None, wait_s=0.02))
 
@@ -128,8 +134,12 @@ class OneCpu:
                 self.reason = f"affinity refused: {exc}"
 
     def rebalance(self) -> None:
-        """Move every pinned thread to a CPU with clearly less foreign load, if there is one."""
-        if self.enabled and self.cpu is not None:
+        """Move every pinned thread to a CPU with clearly less foreign load, if there is one. Looks at a
+        random interval of REBALANCE_S: two benches pinned to the same CPU would otherwise both move at the
+        same moment, again and again."""
+        now = time.monotonic()
+        if self.enabled and self.cpu is not None and now >= self._next_look:
+            self._next_look = now + self._rng.uniform(*REBALANCE_S)
             self._move(self._least_loaded(self.cpu))
 
     def report(self) -> dict:

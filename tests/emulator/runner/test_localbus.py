@@ -150,6 +150,7 @@ def test_one_cpu_pins_the_threads_that_ask_to_one_allowed_cpu_or_says_why_not():
     th.join()
     assert seen == [({pin.cpu}, os.SCHED_BATCH if pin.batch else os.SCHED_OTHER)]
     assert pin.cpu in pin.allowed
+    pin._next_look = 0.0  # look now
     pin.rebalance()
     report = pin.report()
     assert report["pinned"] and report["cpus"][-1] == pin.cpu and report["moves"] == len(report["cpus"]) - 1
