@@ -1,5 +1,6 @@
 """The `local` bus: delivery and order, receive filters, and when a receiver is woken (defer_wake, poll_s)."""
 
+import inspect
 import os
 import threading
 import time
@@ -159,3 +160,21 @@ def test_one_cpu_pins_the_threads_that_ask_to_one_allowed_cpu_or_says_why_not():
         "reason": "not asked for",
         "policy": "SCHED_OTHER",
     }
+
+
+def test_python_can_message_takes_the_positional_order_the_hosts_send_with():
+    """`NodeHost.send` builds its frames with positional arguments (faster than keywords): python-can's
+    Message must keep that order."""
+    assert tuple(inspect.signature(can.Message).parameters)[:11] == (
+        "timestamp",
+        "arbitration_id",
+        "is_extended_id",
+        "is_remote_frame",
+        "is_error_frame",
+        "channel",
+        "dlc",
+        "data",
+        "is_fd",
+        "is_rx",
+        "bitrate_switch",
+    )
