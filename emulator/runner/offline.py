@@ -132,14 +132,24 @@ class OfflineBench:
         tenth of the cost; the same text, tested)."""
         if stamp_s != self._log_stamp_s:
             self._log_stamp_s = stamp_s
-            self._log_prefix = f"({LOG_EPOCH_S + stamp_s:.6f}) {self.channel} "
+            self._log_prefix = self._stamp_prefix(stamp_s)
         head = self._log_heads.get((frame_id, is_fd))
         if head is None or (not is_fd and len(data) > 8):
-            line = format_line(0.0, "", frame_id, data, is_fd=is_fd, bitrate_switch=is_fd)  # checks too
-            head = self._log_heads[(frame_id, is_fd)] = line[line.index(" ", 11) + 1 :].split("#")[0] + (
-                "##1" if is_fd else "#"
-            )
+            head = self._log_head(frame_id, data, is_fd)
         return f"{self._log_prefix}{head}{data.hex().upper()}\n"
+
+    def _stamp_prefix(self, stamp_s: float) -> str:
+        """The "(time) channel " start of a can.log line stamped `stamp_s` (bench time)."""
+        return f"({LOG_EPOCH_S + stamp_s:.6f}) {self.channel} "
+
+    def _log_head(self, frame_id: int, data: bytes, is_fd: bool) -> str:
+        """The "ID#" (classical) or "ID##1" (FD with BRS) part of a can.log line, cached per (ID, FD); raises
+        as `format_line` does for a frame it cannot write."""
+        line = format_line(0.0, "", frame_id, data, is_fd=is_fd, bitrate_switch=is_fd)  # checks too
+        head = self._log_heads[(frame_id, is_fd)] = line[line.index(" ", 11) + 1 :].split("#")[0] + (
+            "##1" if is_fd else "#"
+        )
+        return head
 
     def _flush_log(self) -> None:
         if self._log is not None and self._log_lines:
@@ -168,22 +178,67 @@ class OfflineBench:
             logic.note_timeout(missing)
         return True
 
+    def _io_routes(self) -> dict[int, tuple[tuple, str | None]]:
+        """This tick's route of every io frame (`io` segment) whose ID no wire fault names: the `receive` of
+        each live consumer, and its can.log head (None: no can.log). An io frame's producer and consumers
+        are fixed, so the io period routes it by one lookup instead of `_send`'s general path (which the
+        victims of wire faults and every CAN-cycle frame still take); the same calls in the same order."""
+        killed = self.control.killed
+        routes: dict[int, tuple[tuple, str | None]] = {}
+        for spec in self.proto.specs():
+            if spec.segment != "io" or spec.frame_id in self._victims:
+                continue
+            receivers = tuple(
+                logic.receive for name, logic in self._consumers_of(spec.frame_id) if name not in killed
+            )
+            head = None
+            if self._log is not None:
+                head = self._log_heads.get((spec.frame_id, spec.is_fd))
+                if head is None:
+                    head = self._log_head(spec.frame_id, bytes(spec.length), spec.is_fd)
+            routes[spec.frame_id] = (receivers, head)
+        return routes
+
+    def _route_io(
+        self, frames: list[Outgoing], k: int, stamp_s: float, prefix: str, routes: dict[int, tuple]
+    ) -> None:
+        """`_send(frames, k, stamp_s)` for the frames of an io period, io frames by their route (`_io_routes`;
+        `prefix`: `_stamp_prefix(stamp_s)`), any other frame the general way, in the frames' order."""
+        lines = self._log_lines
+        for frame in frames:
+            route = routes.get(frame[1])
+            if route is None:
+                self._send([frame], k, stamp_s)
+                continue
+            self.frames += 1
+            receivers, head = route
+            frame_id, data = frame[1], frame[2]
+            if head is not None:
+                lines.append(f"{prefix}{head}{data.hex().upper()}\n")
+            for receive in receivers:
+                receive(frame_id, data, k)
+
     def _run_io_periods(self, k: int) -> None:
         """The N io periods of tick k on the two-rate bench (the order of the module docstring)."""
         n_io = self.io_per_tick
         io_s = self.scenario.io_s
         ecus = [(name, self.nodes[name]) for name in ("ecu1", "ecu2")]
-        running = [(name, logic) for name, logic in ecus if self._runs(name, logic, k)]
-        for j in range(k * n_io, (k + 1) * n_io):
+        running = [logic for name, logic in ecus if self._runs(name, logic, k)]
+        routes = self._io_routes()
+        route = self._route_io
+        plant = self.plant
+        first = k * n_io
+        for j in range(first, first + n_io):
             stamp_s = j * io_s
-            if j > k * n_io:
-                self._send(self.plant.io_sample(j), k, stamp_s)
-            self.plant.io_advance(j)
-            if self.plant.end_reason is not None:
+            prefix = self._stamp_prefix(stamp_s)
+            if j > first:
+                route(plant.io_sample(j), k, stamp_s, prefix, routes)
+            plant.io_advance(j)
+            if plant.end_reason is not None:
                 return
-            for _, logic in running:
-                self._send(logic.io_step(j), k, stamp_s)
-            if j == k * n_io and self._runs("supervisor", self.nodes["supervisor"], k):
+            for logic in running:
+                route(logic.io_step(j), k, stamp_s, prefix, routes)
+            if j == first and self._runs("supervisor", self.nodes["supervisor"], k):
                 self._send(self.nodes["supervisor"].step(k), k)
 
     def run(self, progress: bool = False, interrupt: Interrupt | None = None) -> dict:
