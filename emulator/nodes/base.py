@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -159,6 +160,12 @@ class NodeLogic(ABC):
             for name in self.io_inputs
             if self.inputs.get(name) is not None
         )
+        #: frame ID -> the specialised `receive` of an io input (`_io_receive_function`)
+        self._io_receive: dict[int, Callable[[int, bytes, int], None]] = {
+            frame_id: self._io_receive_function(layout)
+            for frame_id, layout in self._rx_layout.items()
+            if layout.tags_per_tick > 1 and layout.tick_bits and layout.name != self.trigger
+        }
 
     # ----------------------------------------------------------------- reception (any thread of the host)
     def consumed_frame_ids(self) -> frozenset[int]:
@@ -170,6 +177,10 @@ class NodeLogic(ABC):
 
         The P01 CRC of a protected frame is checked here, once; the result travels with the frame to its
         receiver (`consume`), which does not compute it again."""
+        io_receive = self._io_receive.get(frame_id)
+        if io_receive is not None:  # an io input (two-rate bench): its own specialised path
+            io_receive(frame_id, data, now_tick)
+            return
         self.rx.frames += 1
         layout = self._rx_layout.get(frame_id)
         if layout is None:
@@ -226,6 +237,58 @@ class NodeLogic(ABC):
         self.pending[name].append(_tuple_new(Pending, (tick, data, crc_ok, stand_in)))
         # an absent input becomes present again in take(), at a tick fixed by the frame's own tag, never
         # here: when a frame *arrives* depends on scheduling, and lockstep must not
+
+    def receive_function(self, frame_id: int) -> Callable[[int, bytes, int], None]:
+        """What `receive(frame_id, ...)` calls for this frame ID, for a host that routes one ID many times (the
+        offline runner's io frames): the io input's specialised path, else `receive` itself."""
+        return self._io_receive.get(frame_id, self.receive)
+
+    def _io_receive_function(self, layout: _RxLayout) -> Callable[[int, bytes, int], None]:
+        """`receive` of one io input (tagged with the io period index: 20,000 frames a second per motor at the
+        default rate), with the layout's constants and the input's queue bound once and the tag's unwrap
+        (`unwrap_tick`) and window test (`_plausible_io_tag`) inline; the same outcome as the general path
+        of `receive`, which it stands for (measured: scripts/bench_protocol.py, io receive line)."""
+        name, length, data_id, first, end, shift, mask, bits, per_tick = layout
+        queue = self.pending[name]
+        rx = self.rx
+        last_tags = self._last_io_tag
+        suspects = self._io_tag_suspect
+        is_trigger = name == self.io_trigger
+        modulus = 1 << bits
+        half = modulus >> 1
+        window = IO_TAG_WINDOW_TICKS * per_tick
+        wide = bits >= 32
+
+        def receive_io(frame_id: int, data: bytes, now_tick: int) -> None:
+            rx.frames += 1
+            if len(data) != length:
+                rx.bad_length += 1
+                return
+            if data_id is not None and not p01_crc_ok(data, data_id):
+                # no trustworthy tag: due as the sender's next frame (see the general path of `receive`)
+                tick = last_tags.get(name, -1) + 1
+                last_tags[name] = tick
+                queue.append(Pending(tick, data, False))
+                return
+            tick = (int.from_bytes(data[first:end], "little") >> shift) & mask
+            if not wide:  # unwrap_tick(tick, now_tick * per_tick, bits)
+                reference = now_tick * per_tick
+                delta = (tick - reference) % modulus
+                tick = reference + (delta - modulus if delta > half else delta)
+            if data_id is None:  # the unprotected sense line: the tag window (`_plausible_io_tag`)
+                last = last_tags.get(name)
+                if last is None or last - per_tick < tick <= last + window:
+                    if suspects:
+                        suspects.pop(name, None)
+                elif not self._plausible_io_tag(name, tick, per_tick):
+                    rx.bad_tag += 1
+                    return
+            last_tags[name] = tick
+            if is_trigger and tick > self.last_io_seen:
+                self.last_io_seen = tick
+            queue.append(_tuple_new(Pending, (tick, data, True, False)))
+
+        return receive_io
 
     def take(self, name: str, k: int, realtime: bool) -> list[Pending]:
         """Frames of `name` due at tick k, oldest first; all of them in realtime.

@@ -189,7 +189,9 @@ class OfflineBench:
             if spec.segment != "io" or spec.frame_id in self._victims:
                 continue
             receivers = tuple(
-                logic.receive for name, logic in self._consumers_of(spec.frame_id) if name not in killed
+                logic.receive_function(spec.frame_id)
+                for name, logic in self._consumers_of(spec.frame_id)
+                if name not in killed
             )
             head = None
             if self._log is not None:
