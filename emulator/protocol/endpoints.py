@@ -31,6 +31,8 @@ from emulator.protocol.record_codec import RecordCodec
 _OK = P01Status.OK
 _OK_KEY = P01Status.OK._value_
 _VALID = E2EState.VALID
+#: `counter - last_counter` of the next frame in sequence ((delta % COUNTER_MODULUS) == 1 for counters 0..14)
+_NEXT_COUNTER_DELTAS = frozenset({1, 1 - COUNTER_MODULUS})
 
 
 @dataclass(frozen=True)
@@ -212,9 +214,25 @@ class Receiver:
         values = self._decode_frame(data)
         self._frames_since_poll += 1
         checker = self.checker
-        if checker is None and self._in_range(values):
-            # an unprotected frame in range (the io sense line, 20,000 per s and motor): OK, usable; the
-            # same counts, state machine step and fields as the general path below
+        if checker is None:
+            steady = self._in_range(values)
+        else:
+            # a protected frame whose CRC the caller found good and whose counter is its predecessor's + 1:
+            # what `P01Checker.check` returns OK for (its sequence state updated as it would), when in range
+            last = checker.last_counter
+            steady = (
+                crc_ok is True
+                and last is not None
+                and (data[1] & 0x0F) - last in _NEXT_COUNTER_DELTAS
+                and self._in_range(values)
+            )
+            if steady:
+                checker.last_counter = data[1] & 0x0F
+                checker.max_delta_counter = checker.max_delta_counter_init
+        if steady:
+            # an OK frame in range (the io lines, 20,000 per s and motor: the sense frames have no E2E, the
+            # duty frames are in sequence): usable; the same counts, state machine step and fields as the
+            # general path below
             self.counts.by_status[_OK_KEY] += 1
             machine = self.machine
             if not (machine.state is _VALID and machine.ok_count == machine.window_size):
