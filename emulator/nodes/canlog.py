@@ -204,9 +204,14 @@ class LoggedFrame:
 #: `ID##<flags>HEX`, upper-case hex, an ID below the error flag, a printable channel): python-can's
 #: `CanutilsLogReader` reads every such line as exactly one frame of that channel and ID, so a file made
 #: only of them needs no per-line parse; any other line is left to python-can to judge
+#: (possessive quantifiers where what follows cannot be matched by what they repeat: the same lines, no
+#: backtracking state; measured 0.075 s instead of 0.12 s for the 86,000 lines of a 1 s two-rate run)
 _STRICT_CANDUMP_LINE = re.compile(
-    rb"\(\d+\.\d+\) ([\x21-\x7e]+) ([0-9A-F]{3}|[01][0-9A-F]{7})#(?:#[0-9])?(?:[0-9A-F]{2})*\n"
+    rb"\(\d++\.\d++\) ([\x21-\x7e]++) ([0-9A-F]{3}|[01][0-9A-F]{7})#(?:#[0-9])?(?:[0-9A-F][0-9A-F])*+\n"
 )
+#: the same line, anchored at a line start in a block of many (`count_strict_candump`)
+_STRICT_CANDUMP_LINES = re.compile(b"(?m)^" + _STRICT_CANDUMP_LINE.pattern)
+_READ_BLOCK_BYTES = 1 << 22
 
 
 def count_strict_candump(path: str | Path) -> Counter[tuple[str, int]] | None:
@@ -215,15 +220,27 @@ def count_strict_candump(path: str | Path) -> Counter[tuple[str, int]] | None:
 
     Why: python-can's reader costs 12 us a line and the per-line check of a run's can.log 43 us; the
     two-rate bench writes 86,000 lines per simulated second (20 kHz io frames), so reading its can.log
-    back after the run cost more than the run. A regular-expression match is about 1 us a line."""
+    back after the run cost more than the run. A regular-expression match is about 1 us a line; one
+    `findall` per 4 MiB block (no Python loop per line) is 0.9 us a line."""
     counts: Counter[tuple[bytes, bytes]] = Counter()
-    match = _STRICT_CANDUMP_LINE.fullmatch
+    find = _STRICT_CANDUMP_LINES.findall
     with open(path, "rb") as fh:
-        for line in fh:
-            found = match(line)
-            if found is None:
+        rest = b""
+        while True:
+            block = fh.read(_READ_BLOCK_BYTES)
+            if not block:
+                if rest:  # a last line without its newline is not in the strict form
+                    return None
+                break
+            block = rest + block
+            end = block.rfind(b"\n") + 1
+            rest = block[end:]
+            found = find(block, 0, end)
+            # each match is one whole line (no part of the pattern matches a newline but its last one), so
+            # as many matches as lines means that every line has the strict form
+            if len(found) != block.count(b"\n", 0, end):
                 return None
-            counts[found.group(1, 2)] += 1
+            counts.update(found)
     out: Counter[tuple[str, int]] = Counter()
     for (channel, frame_id), n in counts.items():
         name = channel.decode("ascii")
