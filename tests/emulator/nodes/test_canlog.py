@@ -92,6 +92,21 @@ def test_the_strict_scan_counts_what_python_can_reads(tmp_path):
     assert expected[("1", 0x1FFFFFFF)] == 3
 
 
+def test_the_strict_scan_reads_lines_across_its_blocks(tmp_path, monkeypatch):
+    """count_strict_candump reads the file in blocks: a line cut by a block's end is read whole, and a bad
+    line in a later block is still found."""
+    from collections import Counter
+
+    from emulator.nodes import canlog
+
+    monkeypatch.setattr(canlog, "_READ_BLOCK_BYTES", 7)  # shorter than any line
+    path = tmp_path / "can.log"
+    path.write_bytes(b"".join(STRICT_LINES * 2))
+    assert canlog.count_strict_candump(path) == Counter((f.channel, f.frame_id) for f in read_log(path))
+    path.write_bytes(b"".join(STRICT_LINES * 2) + b"(1700000000.000000) offline 0A0#000\n")
+    assert canlog.count_strict_candump(path) is None
+
+
 @pytest.mark.parametrize(
     "line",
     [
