@@ -154,6 +154,8 @@ class NodeLogic(ABC):
         self._last_data: dict[str, bytes] = {}
         self._io_tag_suspect: dict[str, int] = {}  #: the last implausible io tag per input (resync)
         self._senders: dict = {}
+        #: message -> (its sender's encode_record, frame ID, FD): `encode_record`'s one lookup per io frame
+        self._record_senders: dict[str, tuple[Callable[[tuple], bytes], int, bool]] = {}
         #: what `missing_io_inputs` looks at per io input: (name, tick offset, pending queue, input state)
         self._io_waits = tuple(
             (name, self.inputs[name], self.pending[name], self.input_state[name])
@@ -301,18 +303,24 @@ class NodeLogic(ABC):
         tick on)."""
         queue = self.pending[name]
         offset = self.inputs[name]
-        out = []
         if realtime or offset is None:
-            while queue:
-                out.append(queue.popleft())
+            out = list(queue)
+            queue.clear()
             return out
         state = self.input_state[name]
         if state.absent:  # the delay is physical time: RETURN_DELAY_TICKS CAN ticks also for an io input
             due = k + offset - RETURN_DELAY_TICKS * (self.io_per_tick if name in self.io_inputs else 1)
         else:
             due = k + offset
-        while queue and (queue[0].tick is None or queue[0].tick <= due):
-            out.append(queue.popleft())
+        if len(queue) == 1:  # the common case (one frame per input and period): no loop
+            tick = queue[0][0]
+            if tick is not None and tick > due:
+                return []
+            out = [queue.popleft()]
+        else:
+            out = []
+            while queue and ((tick := queue[0][0]) is None or tick <= due):  # [0]: Pending.tick
+                out.append(queue.popleft())
         if out:
             state.consecutive_missing = 0
             state.absent = False
@@ -422,13 +430,14 @@ class NodeLogic(ABC):
     def encode_record(self, name: str, values: tuple) -> Outgoing:
         """`encode(name, ..., saturate=True)` from the message's values in its record codec's field order
         (`record_fields(name)`): the io-rate frames' path, no dict per frame."""
-        entry = self._senders.get(name)
+        entry = self._record_senders.get(name)
         if entry is None:
-            entry = self._sender_entry(name)
-        sender, frame_id, is_fd = entry
-        if sender.record is None:  # built on first use: only the messages a node sends this way pay for it
-            sender.attach_record(self.proto.record_codec(name))
-        return _tuple_new(Outgoing, (name, frame_id, sender.encode_record(values), is_fd))  # per io frame
+            sender, frame_id, is_fd = self._senders.get(name) or self._sender_entry(name)
+            if sender.record is None:  # built on first use: only the messages a node sends this way pay
+                sender.attach_record(self.proto.record_codec(name))
+            entry = self._record_senders[name] = (sender.encode_record, frame_id, is_fd)
+        encode, frame_id, is_fd = entry
+        return _tuple_new(Outgoing, (name, frame_id, encode(values), is_fd))  # per io frame
 
     def record_fields(self, name: str) -> tuple[str, ...]:
         """The order of the values `encode_record(name, ...)` takes (the DBC's, E2E fields left out)."""
