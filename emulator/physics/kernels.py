@@ -133,6 +133,68 @@ def _phase_current(k, ia, ib):
     return EBX * ia - EBY * ib
 
 
+# layout of a motor's sensor parameter vector (`sensor_reading`): per-shunt gain and offset (A), white-noise
+# standard deviations of the shunts (A) and of the speed (rad/s), ADC LSB (A, 0: none), shunts (2 or 3),
+# encoder angle LSB (rad, 0: ideal), pole pairs
+S_GAIN_A, S_GAIN_B, S_GAIN_C, S_OFF_A, S_OFF_B, S_OFF_C = 0, 1, 2, 3, 4, 5
+S_NOISE, S_SPEED_NOISE, S_LSB, S_SHUNTS, S_ANGLE_LSB, S_POLE_PAIRS = 6, 7, 8, 9, 10, 11
+N_SENSOR = 12
+TWO_PI = 2.0 * math.pi
+HALF_SQRT3 = 0.5 * math.sqrt(3.0)
+
+
+@jit
+def dq_to_phase(theta_e, i_d, i_q):
+    """(ia, ib, ic), A, of the dq currents (A) at the electrical angle theta_e (rad): inverse Park and
+    Clarke, amplitude-invariant."""
+    c, s = math.cos(theta_e), math.sin(theta_e)
+    alpha = c * i_d - s * i_q
+    beta = s * i_d + c * i_q
+    half, root = 0.5 * alpha, HALF_SQRT3 * beta
+    return alpha, -half + root, -half - root
+
+
+@jit
+def sensor_reading(ia, ib, ic, theta_m, omega_m, sensp, noisy, na, nb, nc, ns):
+    """What a motor's sensors read (shunts, encoder, speed; `sensp`: the S_* layout) from its true phase
+    currents (A), multi-turn angle (rad) and speed (rad/s); `noisy`: add the standard normals na nb nc (shunts)
+    and ns (speed) times their deviations (float(): Python floats in the uncompiled kernels too). Returns (ia, ib, ic, theta_e in [0, 2 pi), omega_m, theta_m)."""
+    a = float(sensp[S_GAIN_A]) * ia + float(sensp[S_OFF_A])
+    b = float(sensp[S_GAIN_B]) * ib + float(sensp[S_OFF_B])
+    c = float(sensp[S_GAIN_C]) * ic + float(sensp[S_OFF_C])
+    if noisy:
+        sigma = float(sensp[S_NOISE])
+        a += sigma * na
+        b += sigma * nb
+        c += sigma * nc
+        speed = omega_m + float(sensp[S_SPEED_NOISE]) * ns
+    else:
+        speed = omega_m + 0.0
+    lsb = float(sensp[S_LSB])
+    if lsb > 0.0:
+        a = round(a / lsb) * lsb
+        b = round(b / lsb) * lsb
+        c = round(c / lsb) * lsb
+    if float(sensp[S_SHUNTS]) == 2.0:
+        c = -a - b
+    angle_lsb = float(sensp[S_ANGLE_LSB])
+    if angle_lsb:
+        theta_q = math.floor(theta_m / angle_lsb) * angle_lsb
+    else:
+        theta_q = theta_m
+    return a, b, c, (int(sensp[S_POLE_PAIRS]) * theta_q) % TWO_PI, speed, theta_q
+
+
+@jit
+def motor_sense(m, elec, mech, sensp, noisy, na, nb, nc, ns):
+    """`sensor_reading` of motor m (0|1) at the present state: its phase currents from elec[m] (dq, A) at
+    the electrical angle of its shaft angle mech[2 m] (rad), its speed mech[2 m + 1] (rad/s)."""
+    theta_m = float(mech[2 * m])  # float(): Python floats in the uncompiled kernels too
+    omega_m = float(mech[2 * m + 1])
+    ia, ib, ic = dq_to_phase(int(sensp[S_POLE_PAIRS]) * theta_m, float(elec[m, 0]), float(elec[m, 1]))
+    return sensor_reading(ia, ib, ic, theta_m, omega_m, sensp, noisy, na, nb, nc, ns)
+
+
 @jit
 def _ex(k):
     if k == 0:

@@ -31,17 +31,8 @@ S_BEYOND_BOUNDS = compiled_kernels.S_BEYOND_BOUNDS
 _MAX_PWM_PERIODS_PER_SUBSTEP = 16  # switch-level edge buffer: 12 edges per period, 256 slots
 
 
-_HALF_SQRT3 = 0.5 * math.sqrt(3.0)
-
-
-def _phase_currents(theta_e: float, i_d: float, i_q: float) -> tuple[float, float, float]:
-    """(ia, ib, ic), A, of the dq currents (A) at the electrical angle theta_e (rad): inverse Park and
-    Clarke, amplitude-invariant."""
-    c, s = math.cos(theta_e), math.sin(theta_e)
-    alpha = c * i_d - s * i_q
-    beta = s * i_d + c * i_q
-    half, root = 0.5 * alpha, _HALF_SQRT3 * beta
-    return alpha, -half + root, -half - root
+#: `tuple.__new__(MotorSample, values)`: a sample without the named tuple's Python-level `__new__` frame
+_tuple_new = tuple.__new__
 
 
 def _check_number(name: str, value, what: str, positive: bool = False) -> None:
@@ -154,8 +145,12 @@ class Plant:
         self._last_split = (1, params.substep_s, (np.eye(6), np.zeros((6, 3))))
         seeds = np.random.SeedSequence(seed).spawn(3)
         self._sensors = (
-            MotorSensors(params.motor_sensors(1), params.motor1.pole_pairs, np.random.default_rng(seeds[0])),
-            MotorSensors(params.motor_sensors(2), params.motor2.pole_pairs, np.random.default_rng(seeds[1])),
+            MotorSensors(
+                params.motor_sensors(1), params.motor1.pole_pairs, np.random.default_rng(seeds[0]), self._k
+            ),
+            MotorSensors(
+                params.motor_sensors(2), params.motor2.pole_pairs, np.random.default_rng(seeds[1]), self._k
+            ),
         )
         self._vehicle_sensors = VehicleSensors(params.sensors, np.random.default_rng(seeds[2]))
         self._last_sample: list[MotorSample | None] = [None, None]
@@ -390,7 +385,7 @@ class Plant:
         """True (ia, ib, ic) of motor 1|2 (inverse Park, amplitude-invariant), A."""
         i = self._motor_index(motor)
         i_d, i_q = self._elec[i].tolist()
-        return _phase_currents(self._pole_pairs[i] * float(self._mech[2 * i]), i_d, i_q)
+        return self._k.dq_to_phase(self._pole_pairs[i] * float(self._mech[2 * i]), i_d, i_q)
 
     def motor_angle(self, motor: int) -> float:
         """Mechanical angle theta_m of motor 1|2, rad (unwrapped)."""
@@ -459,12 +454,12 @@ class Plant:
     def sense(self, motor: int) -> MotorSample:
         """Sensor sample of motor 1|2 at the present state (shunts, encoder, speed)."""
         i = self._motor_index(motor)
-        # Python floats, not numpy scalars: the same IEEE operations at a tenth of the cost (per io sample)
-        theta_m, omega_m = self._mech[2 * i : 2 * i + 2].tolist()
-        i_d, i_q = self._elec[i].tolist()
-        ia, ib, ic = _phase_currents(self._pole_pairs[i] * theta_m, i_d, i_q)
-        sample = self._sensors[i].sample(ia, ib, ic, theta_m, omega_m)
-        self._last_sample[i] = sample
+        sensors = self._sensors[i]
+        # phase currents and sensor model in one kernel call (per motor and io period)
+        reading = self._k.motor_sense(
+            i, self._elec, self._mech, sensors.params, sensors.noisy, *sensors.next_noise()
+        )
+        sample = self._last_sample[i] = _tuple_new(MotorSample, reading)
         return sample
 
     def vehicle_sense(self) -> VehicleSample:

@@ -6,15 +6,19 @@ Each motor and the vehicle have their own random stream (spawned from the plant 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
 
+from emulator.physics import kernels as compiled_kernels
 from emulator.physics.parameters import SensorParams
 
-TWO_PI = 2.0 * math.pi
+TWO_PI = compiled_kernels.TWO_PI
+_NO_NOISE = (0.0, 0.0, 0.0, 0.0)
+#: `tuple.__new__(MotorSample, values)`: a sample without the named tuple's Python-level `__new__` frame
+_tuple_new = tuple.__new__
 
 
 class MotorSample(NamedTuple):
@@ -47,18 +51,48 @@ NOISE_BLOCK_SAMPLES = 1024
 
 
 class MotorSensors:
-    """Shunts, encoder and speed of one motor."""
+    """Shunts, encoder and speed of one motor (the model: `kernels.sensor_reading`)."""
 
-    def __init__(self, params: SensorParams, pole_pairs: int, rng: np.random.Generator):
+    def __init__(
+        self,
+        params: SensorParams,
+        pole_pairs: int,
+        rng: np.random.Generator,
+        kernels: ModuleType | None = None,
+    ):
+        """`kernels`: the kernels module to compute with (default the compiled one)."""
         self._p = params
         self._pole_pairs = pole_pairs
         self._rng = rng
-        self._angle_lsb = TWO_PI / params.encoder_counts_per_rev if params.encoder_counts_per_rev else 0.0
-        self._noisy = bool(params.current_noise_a or params.speed_noise_rad_s)
+        self._k = kernels if kernels is not None else compiled_kernels
+        angle_lsb = TWO_PI / params.encoder_counts_per_rev if params.encoder_counts_per_rev else 0.0
+        #: the model's parameters in the kernels' S_* layout
+        self.params = np.zeros(compiled_kernels.N_SENSOR)
+        k = compiled_kernels
+        for index, value in (
+            (k.S_GAIN_A, params.current_gain[0]),
+            (k.S_GAIN_B, params.current_gain[1]),
+            (k.S_GAIN_C, params.current_gain[2]),
+            (k.S_OFF_A, params.current_offset_a[0]),
+            (k.S_OFF_B, params.current_offset_a[1]),
+            (k.S_OFF_C, params.current_offset_a[2]),
+            (k.S_NOISE, params.current_noise_a),
+            (k.S_SPEED_NOISE, params.speed_noise_rad_s),
+            (k.S_LSB, params.current_lsb_a),
+            (k.S_SHUNTS, params.current_shunts),
+            (k.S_ANGLE_LSB, angle_lsb),
+            (k.S_POLE_PAIRS, pole_pairs),
+        ):
+            self.params[index] = value
+        #: whether the model draws noise (`next_noise`)
+        self.noisy = bool(params.current_noise_a or params.speed_noise_rad_s)
         self._noise: list[float] = []  # drawn, not yet used: 4 per sample (shunts a b c, speed)
         self._noise_at = 0
 
-    def _next_noise(self) -> tuple[float, float, float, float]:
+    def next_noise(self) -> tuple[float, float, float, float]:
+        """The standard normals of the next sample (shunts a b c, speed): zeros for an ideal model."""
+        if not self.noisy:
+            return _NO_NOISE
         at = self._noise_at
         if at == len(self._noise):
             # .tolist(): Python floats, so that a noisy sample is a float in frames and the trace
@@ -69,31 +103,11 @@ class MotorSensors:
         return noise[at], noise[at + 1], noise[at + 2], noise[at + 3]
 
     def sample(self, ia: float, ib: float, ic: float, theta_m: float, omega_m: float) -> MotorSample:
-        p = self._p
-        gain, offset, lsb = p.current_gain, p.current_offset_a, p.current_lsb_a
-        a = gain[0] * ia + offset[0]
-        b = gain[1] * ib + offset[1]
-        c = gain[2] * ic + offset[2]
-        if self._noisy:
-            na, nb, nc, ns = self._next_noise()
-            sigma = p.current_noise_a
-            a += sigma * na
-            b += sigma * nb
-            c += sigma * nc
-            speed = omega_m + p.speed_noise_rad_s * ns
-        else:
-            speed = omega_m + 0.0
-        if lsb > 0.0:
-            a = round(a / lsb) * lsb
-            b = round(b / lsb) * lsb
-            c = round(c / lsb) * lsb
-        if p.current_shunts == 2:
-            c = -a - b
-        if self._angle_lsb:
-            theta_q = math.floor(theta_m / self._angle_lsb) * self._angle_lsb
-        else:
-            theta_q = theta_m
-        return MotorSample(a, b, c, (self._pole_pairs * theta_q) % TWO_PI, speed, theta_q)
+        """The sample of the true phase currents (A), multi-turn angle (rad) and speed (rad/s)."""
+        reading = self._k.sensor_reading(
+            ia, ib, ic, theta_m, omega_m, self.params, self.noisy, *self.next_noise()
+        )
+        return _tuple_new(MotorSample, reading)
 
 
 class VehicleSensors:
