@@ -166,7 +166,7 @@ class NodeLogic(ABC):
         self._io_receive: dict[int, Callable[[int, bytes, int], None]] = {
             frame_id: self._io_receive_function(layout)
             for frame_id, layout in self._rx_layout.items()
-            if layout.tags_per_tick > 1 and layout.tick_bits and layout.name != self.trigger
+            if layout.tags_per_tick > 1 and layout.tick_bits
         }
 
     # ----------------------------------------------------------------- reception (any thread of the host)
@@ -191,45 +191,29 @@ class NodeLogic(ABC):
             else:
                 self.rx.ignored += 1
             return
-        name, length, data_id, tick_first, tick_end, tick_shift, tick_mask, tick_bits, tags_per_tick = layout
+        name, length, data_id, tick_first, tick_end, tick_shift, tick_mask, tick_bits, _ = layout
         if len(data) != length:
             self.rx.bad_length += 1
             return
         crc_ok = True if data_id is None else p01_crc_ok(data, data_id)
         tick = None
         stand_in = False
-        if tick_bits and crc_ok:
+        if tick_bits and crc_ok:  # a CAN-cycle frame (io frames take `_io_receive_function`'s path)
             raw = (int.from_bytes(data[tick_first:tick_end], "little") >> tick_shift) & tick_mask
-            tick = raw if tick_bits >= 32 else unwrap_tick(raw, now_tick * tags_per_tick, tick_bits)
-            if tags_per_tick > 1:
-                # a CRC-protected frame's tag is trustworthy when its CRC passes (a duty frame after a long
-                # gap, e.g. an ECU freeze, is no bad tag); only the unprotected sense line needs the window
-                if data_id is None and not self._plausible_io_tag(name, tick, tags_per_tick):
-                    self.rx.bad_tag += 1
-                    return
-                self._last_io_tag[name] = tick
-            else:
-                last = self._last_tag.get(name)
-                if last is not None and tick <= last and data == self._last_data.get(name):
-                    tick = last + 1  # its predecessor's bytes again (frame_repeat): a stand-in for the next
-                    stand_in = True
-                self._last_tag[name] = tick if last is None else max(last, tick)  # a late (delayed) frame
-                self._last_data[name] = data
-        elif tick_bits and tags_per_tick == 1:
+            tick = raw if tick_bits >= 32 else unwrap_tick(raw, now_tick, tick_bits)
+            last = self._last_tag.get(name)
+            if last is not None and tick <= last and data == self._last_data.get(name):
+                tick = last + 1  # its predecessor's bytes again (frame_repeat): a stand-in for the next
+                stand_in = True
+            self._last_tag[name] = tick if last is None else max(last, tick)  # a late (delayed) frame
+            self._last_data[name] = data
+        elif tick_bits:
             # a CAN-cycle frame whose CRC fails carries no trustworthy tag: it stands in for the sender's next
             # frame (its predecessor's tag + 1), so the tick that takes it does not depend on when it arrived
             # (the sender's frames arrive in order); lockstep waits for it where the fault schedule says so
             tick = self._last_tag.get(name, -1) + 1
             self._last_tag[name] = tick
             stand_in = True
-        elif tick_bits and tags_per_tick > 1:
-            # an io frame whose CRC fails is due as the sender's next frame (its predecessor's tag + 1):
-            # io frames are pipelined (the next one may arrive before its receiver's io period), so "at once"
-            # would depend on scheduling; each sender's frames arrive in order, so this does not
-            tick = self._last_io_tag.get(name, -1) + 1
-            self._last_io_tag[name] = tick
-            self.pending[name].append(Pending(tick, data, crc_ok))
-            return
         if tick is not None:
             if name == self.trigger and tick > self.last_tick_seen:
                 self.last_tick_seen = tick
@@ -248,14 +232,21 @@ class NodeLogic(ABC):
     def _io_receive_function(self, layout: _RxLayout) -> Callable[[int, bytes, int], None]:
         """`receive` of one io input (tagged with the io period index: 20,000 frames a second per motor at the
         default rate), with the layout's constants and the input's queue bound once and the tag's unwrap
-        (`unwrap_tick`) and window test (`_plausible_io_tag`) inline; the same outcome as the general path
-        of `receive`, which it stands for (measured: scripts/bench_protocol.py, io receive line)."""
+        (`unwrap_tick`) and window test (`_plausible_io_tag`) inline. `receive` calls it for every frame of
+        that ID; the offline runner calls it directly (`receive_function`).
+
+        A CRC-protected io frame's tag is trustworthy when its CRC passes (a duty frame after a long gap,
+        e.g. an ECU freeze, is no bad tag); only the unprotected sense line needs the window. An io frame
+        whose CRC fails is due as the sender's next frame (its predecessor's tag + 1): io frames are
+        pipelined (the next one may arrive before its receiver's io period), so "at once" would depend on
+        scheduling; each sender's frames arrive in order, so this does not."""
         name, length, data_id, first, end, shift, mask, bits, per_tick = layout
         queue = self.pending[name]
         rx = self.rx
         last_tags = self._last_io_tag
         suspects = self._io_tag_suspect
-        is_trigger = name == self.io_trigger
+        is_trigger = name == self.trigger  # (the CAN-cycle trigger: never an io input on the bench's nodes)
+        is_io_trigger = name == self.io_trigger
         modulus = 1 << bits
         half = modulus >> 1
         window = IO_TAG_WINDOW_TICKS * per_tick
@@ -286,7 +277,10 @@ class NodeLogic(ABC):
                     rx.bad_tag += 1
                     return
             last_tags[name] = tick
-            if is_trigger and tick > self.last_io_seen:
+            if is_trigger:
+                if tick > self.last_tick_seen:
+                    self.last_tick_seen = tick
+            elif is_io_trigger and tick > self.last_io_seen:
                 self.last_io_seen = tick
             queue.append(_tuple_new(Pending, (tick, data, True, False)))
 

@@ -79,6 +79,7 @@ class OfflineBench:
         self._held: HeldFrames[tuple[int, bytes, bool]] = HeldFrames()
         self.frames = 0
         self._victims = self._victim_ids()
+        self._io_specs = [spec for spec in self.proto.specs() if spec.segment == "io"]
         self._consumers: dict[int, list[tuple[str, NodeLogic]]] = {}
         self._log_stamp_s = -1.0
         self._log_prefix = ""
@@ -185,8 +186,8 @@ class OfflineBench:
         victims of wire faults and every CAN-cycle frame still take); the same calls in the same order."""
         killed = self.control.killed
         routes: dict[int, tuple[tuple, str | None]] = {}
-        for spec in self.proto.specs():
-            if spec.segment != "io" or spec.frame_id in self._victims:
+        for spec in self._io_specs:
+            if spec.frame_id in self._victims:
                 continue
             receivers = tuple(
                 logic.receive_function(spec.frame_id)
