@@ -16,6 +16,7 @@ angle ``theta_m`` at zero gear twist, and ``delta_f = theta_m / 256`` with the d
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -148,6 +149,19 @@ class LoadProfile:
 
     def __init__(self, entries: Sequence[LoadEntry] = ()):
         self.entries = tuple(sorted(entries, key=lambda e: e.t_s))
+        #: the entries' times, and per motor the segment (start, target, t0, ramp) in force once the first n
+        #: entries have begun (index n): `torque` finds n by bisection instead of walking the entries (it
+        #: runs twice per io period); the same segments, built by the same `_segment` calls
+        self._times = [entry.t_s for entry in self.entries]
+        self._segments: dict[int, list[tuple[float, float, float, float]]] = {}
+        for motor in (1, 2):
+            segment = (0.0, 0.0, -math.inf, 0.0)
+            segments = [segment]
+            for entry in self.entries:
+                if motor in entry.motors:
+                    segment = (_segment(*segment, entry.t_s), entry.torque_nm, entry.t_s, entry.ramp_s)
+                segments.append(segment)
+            self._segments[motor] = segments
 
     @classmethod
     def from_entries(cls, entries: Iterable[Any]) -> LoadProfile:
@@ -193,13 +207,10 @@ class LoadProfile:
 
     def torque(self, motor: int, t_s: float) -> float:
         """External load torque on motor 1|2 at t_s, N m."""
-        start, target, t0, ramp = 0.0, 0.0, -math.inf, 0.0
-        for entry in self.entries:
-            if entry.t_s > t_s:
-                break
-            if motor in entry.motors:
-                start = _segment(start, target, t0, ramp, entry.t_s)
-                target, t0, ramp = entry.torque_nm, entry.t_s, entry.ramp_s
+        segments = self._segments.get(motor)
+        if segments is None:  # no such motor: no entry loads it
+            return 0.0
+        start, target, t0, ramp = segments[bisect_right(self._times, t_s)]
         return _segment(start, target, t0, ramp, t_s)
 
     def torques(self, t_s: float) -> tuple[float, float]:
