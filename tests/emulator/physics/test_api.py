@@ -215,3 +215,40 @@ def test_step_average_sums_equal_the_per_key_sums_bit_for_bit():
                 by_key[(m, key)] += value
     assert {(m, key): sums[m - 1, col] for m in (1, 2) for key, col in columns.items()} == by_key
     assert any(v != 0.0 for v in by_key.values())
+
+
+def test_load_profile_segments_equal_walking_the_entries():
+    """`LoadProfile.torque` (bisection over precomputed segments) against the definition: walk the entries
+    begun by t, each one starting a step or ramp from the value its predecessor had reached."""
+    import math
+    import random
+
+    def walked(profile, motor, t):
+        def segment(start, target, t0, ramp, at):
+            return target if ramp <= 0.0 or at >= t0 + ramp else start + (target - start) * (at - t0) / ramp
+
+        start, target, t0, ramp = 0.0, 0.0, -math.inf, 0.0
+        for entry in profile.entries:
+            if entry.t_s > t:
+                break
+            if motor in entry.motors:
+                start = segment(start, target, t0, ramp, entry.t_s)
+                target, t0, ramp = entry.torque_nm, entry.t_s, entry.ramp_s
+        return segment(start, target, t0, ramp, t)
+
+    rng = random.Random(5)
+    for _ in range(100):
+        entries = [
+            {
+                "t": rng.choice([0.0, 0.1, 0.1, rng.uniform(0.0, 1.0)]),
+                "motor": rng.choice([1, 2, "both"]),
+                "torque": rng.uniform(-20.0, 20.0),
+                "ramp_s": rng.choice([0.0, 0.05, rng.uniform(0.0, 0.5)]),
+            }
+            for _ in range(rng.randint(0, 5))
+        ]
+        profile = LoadProfile.from_entries(entries)
+        times = [rng.uniform(0.0, 1.5) for _ in range(50)] + [e["t"] for e in entries]
+        for t in times:
+            for motor in (1, 2):
+                assert profile.torque(motor, t) == walked(profile, motor, t), (entries, t, motor)

@@ -61,3 +61,41 @@ def test_block_drawn_noise_equals_one_draw_per_sample(monkeypatch):
         inputs = (1.0 + 0.1 * n, -0.5, -0.5 - 0.1 * n, 0.3 + 0.01 * n, 2.0 - 0.2 * n)
         got = tuple(model.sample(*inputs))
         assert got == _one_draw_per_sample(params, reference, *inputs), n
+
+
+def test_compiled_and_plain_python_sensor_kernels_agree_bit_for_bit():
+    """`motor_sense` (the plant's per-io-sample call) compiled and as plain Python: the same floats, zero
+    signs included, for ideal, quantised, two-shunt and noisy sensor models."""
+    import math
+
+    from emulator.physics import kernels
+    from emulator.physics._jit import reference_kernels
+
+    plain = reference_kernels()
+    rng = np.random.default_rng(11)
+    models = [
+        SensorParams(),
+        SensorParams(current_lsb_a=0.0123, encoder_counts_per_rev=1000, current_shunts=2),
+        SensorParams(
+            current_noise_a=0.05,
+            speed_noise_rad_s=0.1,
+            current_lsb_a=0.01,
+            current_gain=(1.01, 0.99, 1.0),
+            current_offset_a=(0.01, -0.02, 0.0),
+            encoder_counts_per_rev=4096,
+        ),
+    ]
+    for params in models:
+        sensors = MotorSensors(params, pole_pairs=4, rng=np.random.default_rng(1))
+        for _ in range(500):
+            elec = rng.uniform(-60.0, 60.0, (2, 2))
+            mech = rng.uniform(-200.0, 200.0, kernels.N_MECH)
+            if rng.random() < 0.1:
+                elec[1] = (0.0, -0.0)
+            noise = tuple(rng.standard_normal(4).tolist())
+            args = (1, elec, mech, sensors.params, sensors.noisy, *noise)
+            compiled, reference = kernels.motor_sense(*args), plain.motor_sense(*args)
+            assert [type(v) for v in reference] == [float] * 6
+            assert [(v, math.copysign(1.0, v)) for v in compiled] == [
+                (v, math.copysign(1.0, v)) for v in reference
+            ]
