@@ -10,7 +10,9 @@ costs, not how long it waited for a core; the clock read adds about 1 us per cal
 `time.perf_counter` (about 0.2 us per call; a quiet machine only). Parts marked with two spaces are inside
 the unmarked one above them in the io period: the ECU's io step holds the sensor read, the FOC, the
 detector and the duty frame; the plant's io advance holds the duty reads and the physics step; the
-runner's send holds the can.log line and every receiver's `receive`). Figures are microseconds per io
+runner's io routes hold the io frames' can.log lines and their receivers' `receive`; "runner send" is
+the general `_send` of the CAN-cycle frames sent inside the io loop: the ECUs' status frames, from within
+the routes, and the supervisor's). Figures are microseconds per io
 period (both motors / both ECUs); TOTAL is the runner's whole io loop, with the wrappers inside it.
 Quote a median of several runs.
 """
@@ -60,7 +62,8 @@ def main(argv: list[str] | None = None) -> None:
     def instrumented_run(bench: OfflineBench, *run_args):
         plant = bench.plant
         _timed(totals, bench, "_run_io_periods", "TOTAL io loop", clock)
-        _timed(totals, bench, "_send", "runner send (can.log, receive)", clock)
+        _timed(totals, bench, "_route_io", "runner io routes (can.log, receive)", clock)
+        _timed(totals, bench, "_send", "  runner send (the other frames)", clock)
         _timed(totals, plant, "io_sample", "plant io sample (sense + encode)", clock)
         _timed(totals, plant.plant, "sense", "  physics sense", clock)
         _timed(totals, plant, "io_advance", "plant io advance", clock)
@@ -112,7 +115,8 @@ def main(argv: list[str] | None = None) -> None:
         "  physics step",
         "plant io sample (sense + encode)",
         "  physics sense",
-        "runner send (can.log, receive)",
+        "runner io routes (can.log, receive)",
+        "  runner send (the other frames)",
     ]
     for key in order:
         if key in totals:
