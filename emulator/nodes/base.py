@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -153,12 +154,20 @@ class NodeLogic(ABC):
         self._last_data: dict[str, bytes] = {}
         self._io_tag_suspect: dict[str, int] = {}  #: the last implausible io tag per input (resync)
         self._senders: dict = {}
+        #: message -> (its sender's encode_record, frame ID, FD): `encode_record`'s one lookup per io frame
+        self._record_senders: dict[str, tuple[Callable[[tuple], bytes], int, bool]] = {}
         #: what `missing_io_inputs` looks at per io input: (name, tick offset, pending queue, input state)
         self._io_waits = tuple(
             (name, self.inputs[name], self.pending[name], self.input_state[name])
             for name in self.io_inputs
             if self.inputs.get(name) is not None
         )
+        #: frame ID -> the specialised `receive` of an io input (`_io_receive_function`)
+        self._io_receive: dict[int, Callable[[int, bytes, int], None]] = {
+            frame_id: self._io_receive_function(layout)
+            for frame_id, layout in self._rx_layout.items()
+            if layout.tags_per_tick > 1 and layout.tick_bits
+        }
 
     # ----------------------------------------------------------------- reception (any thread of the host)
     def consumed_frame_ids(self) -> frozenset[int]:
@@ -170,6 +179,10 @@ class NodeLogic(ABC):
 
         The P01 CRC of a protected frame is checked here, once; the result travels with the frame to its
         receiver (`consume`), which does not compute it again."""
+        io_receive = self._io_receive.get(frame_id)
+        if io_receive is not None:  # an io input (two-rate bench): its own specialised path
+            io_receive(frame_id, data, now_tick)
+            return
         self.rx.frames += 1
         layout = self._rx_layout.get(frame_id)
         if layout is None:
@@ -178,45 +191,29 @@ class NodeLogic(ABC):
             else:
                 self.rx.ignored += 1
             return
-        name, length, data_id, tick_first, tick_end, tick_shift, tick_mask, tick_bits, tags_per_tick = layout
+        name, length, data_id, tick_first, tick_end, tick_shift, tick_mask, tick_bits, _ = layout
         if len(data) != length:
             self.rx.bad_length += 1
             return
         crc_ok = True if data_id is None else p01_crc_ok(data, data_id)
         tick = None
         stand_in = False
-        if tick_bits and crc_ok:
+        if tick_bits and crc_ok:  # a CAN-cycle frame (io frames take `_io_receive_function`'s path)
             raw = (int.from_bytes(data[tick_first:tick_end], "little") >> tick_shift) & tick_mask
-            tick = raw if tick_bits >= 32 else unwrap_tick(raw, now_tick * tags_per_tick, tick_bits)
-            if tags_per_tick > 1:
-                # a CRC-protected frame's tag is trustworthy when its CRC passes (a duty frame after a long
-                # gap, e.g. an ECU freeze, is no bad tag); only the unprotected sense line needs the window
-                if data_id is None and not self._plausible_io_tag(name, tick, tags_per_tick):
-                    self.rx.bad_tag += 1
-                    return
-                self._last_io_tag[name] = tick
-            else:
-                last = self._last_tag.get(name)
-                if last is not None and tick <= last and data == self._last_data.get(name):
-                    tick = last + 1  # its predecessor's bytes again (frame_repeat): a stand-in for the next
-                    stand_in = True
-                self._last_tag[name] = tick if last is None else max(last, tick)  # a late (delayed) frame
-                self._last_data[name] = data
-        elif tick_bits and tags_per_tick == 1:
+            tick = raw if tick_bits >= 32 else unwrap_tick(raw, now_tick, tick_bits)
+            last = self._last_tag.get(name)
+            if last is not None and tick <= last and data == self._last_data.get(name):
+                tick = last + 1  # its predecessor's bytes again (frame_repeat): a stand-in for the next
+                stand_in = True
+            self._last_tag[name] = tick if last is None else max(last, tick)  # a late (delayed) frame
+            self._last_data[name] = data
+        elif tick_bits:
             # a CAN-cycle frame whose CRC fails carries no trustworthy tag: it stands in for the sender's next
             # frame (its predecessor's tag + 1), so the tick that takes it does not depend on when it arrived
             # (the sender's frames arrive in order); lockstep waits for it where the fault schedule says so
             tick = self._last_tag.get(name, -1) + 1
             self._last_tag[name] = tick
             stand_in = True
-        elif tick_bits and tags_per_tick > 1:
-            # an io frame whose CRC fails is due as the sender's next frame (its predecessor's tag + 1):
-            # io frames are pipelined (the next one may arrive before its receiver's io period), so "at once"
-            # would depend on scheduling; each sender's frames arrive in order, so this does not
-            tick = self._last_io_tag.get(name, -1) + 1
-            self._last_io_tag[name] = tick
-            self.pending[name].append(Pending(tick, data, crc_ok))
-            return
         if tick is not None:
             if name == self.trigger and tick > self.last_tick_seen:
                 self.last_tick_seen = tick
@@ -226,6 +223,68 @@ class NodeLogic(ABC):
         self.pending[name].append(_tuple_new(Pending, (tick, data, crc_ok, stand_in)))
         # an absent input becomes present again in take(), at a tick fixed by the frame's own tag, never
         # here: when a frame *arrives* depends on scheduling, and lockstep must not
+
+    def receive_function(self, frame_id: int) -> Callable[[int, bytes, int], None]:
+        """What `receive(frame_id, ...)` calls for this frame ID, for a host that routes one ID many times (the
+        offline runner's io frames): the io input's specialised path, else `receive` itself."""
+        return self._io_receive.get(frame_id, self.receive)
+
+    def _io_receive_function(self, layout: _RxLayout) -> Callable[[int, bytes, int], None]:
+        """`receive` of one io input (tagged with the io period index: 20,000 frames a second per motor at the
+        default rate), with the layout's constants and the input's queue bound once and the tag's unwrap
+        (`unwrap_tick`) and window test (`_plausible_io_tag`) inline. `receive` calls it for every frame of
+        that ID; the offline runner calls it directly (`receive_function`).
+
+        A CRC-protected io frame's tag is trustworthy when its CRC passes (a duty frame after a long gap,
+        e.g. an ECU freeze, is no bad tag); only the unprotected sense line needs the window. An io frame
+        whose CRC fails is due as the sender's next frame (its predecessor's tag + 1): io frames are
+        pipelined (the next one may arrive before its receiver's io period), so "at once" would depend on
+        scheduling; each sender's frames arrive in order, so this does not."""
+        name, length, data_id, first, end, shift, mask, bits, per_tick = layout
+        queue = self.pending[name]
+        rx = self.rx
+        last_tags = self._last_io_tag
+        suspects = self._io_tag_suspect
+        is_trigger = name == self.trigger  # (the CAN-cycle trigger: never an io input on the bench's nodes)
+        is_io_trigger = name == self.io_trigger
+        modulus = 1 << bits
+        half = modulus >> 1
+        window = IO_TAG_WINDOW_TICKS * per_tick
+        wide = bits >= 32
+
+        def receive_io(frame_id: int, data: bytes, now_tick: int) -> None:
+            rx.frames += 1
+            if len(data) != length:
+                rx.bad_length += 1
+                return
+            if data_id is not None and not p01_crc_ok(data, data_id):
+                # no trustworthy tag: due as the sender's next frame (see the general path of `receive`)
+                tick = last_tags.get(name, -1) + 1
+                last_tags[name] = tick
+                queue.append(Pending(tick, data, False))
+                return
+            tick = (int.from_bytes(data[first:end], "little") >> shift) & mask
+            if not wide:  # unwrap_tick(tick, now_tick * per_tick, bits)
+                reference = now_tick * per_tick
+                delta = (tick - reference) % modulus
+                tick = reference + (delta - modulus if delta > half else delta)
+            if data_id is None:  # the unprotected sense line: the tag window (`_plausible_io_tag`)
+                last = last_tags.get(name)
+                if last is None or last - per_tick < tick <= last + window:
+                    if suspects:
+                        suspects.pop(name, None)
+                elif not self._plausible_io_tag(name, tick, per_tick):
+                    rx.bad_tag += 1
+                    return
+            last_tags[name] = tick
+            if is_trigger:
+                if tick > self.last_tick_seen:
+                    self.last_tick_seen = tick
+            elif is_io_trigger and tick > self.last_io_seen:
+                self.last_io_seen = tick
+            queue.append(_tuple_new(Pending, (tick, data, True, False)))
+
+        return receive_io
 
     def take(self, name: str, k: int, realtime: bool) -> list[Pending]:
         """Frames of `name` due at tick k, oldest first; all of them in realtime.
@@ -238,18 +297,24 @@ class NodeLogic(ABC):
         tick on)."""
         queue = self.pending[name]
         offset = self.inputs[name]
-        out = []
         if realtime or offset is None:
-            while queue:
-                out.append(queue.popleft())
+            out = list(queue)
+            queue.clear()
             return out
         state = self.input_state[name]
         if state.absent:  # the delay is physical time: RETURN_DELAY_TICKS CAN ticks also for an io input
             due = k + offset - RETURN_DELAY_TICKS * (self.io_per_tick if name in self.io_inputs else 1)
         else:
             due = k + offset
-        while queue and (queue[0].tick is None or queue[0].tick <= due):
-            out.append(queue.popleft())
+        if len(queue) == 1:  # the common case (one frame per input and period): no loop
+            tick = queue[0][0]
+            if tick is not None and tick > due:
+                return []
+            out = [queue.popleft()]
+        else:
+            out = []
+            while queue and ((tick := queue[0][0]) is None or tick <= due):  # [0]: Pending.tick
+                out.append(queue.popleft())
         if out:
             state.consecutive_missing = 0
             state.absent = False
@@ -359,13 +424,14 @@ class NodeLogic(ABC):
     def encode_record(self, name: str, values: tuple) -> Outgoing:
         """`encode(name, ..., saturate=True)` from the message's values in its record codec's field order
         (`record_fields(name)`): the io-rate frames' path, no dict per frame."""
-        entry = self._senders.get(name)
+        entry = self._record_senders.get(name)
         if entry is None:
-            entry = self._sender_entry(name)
-        sender, frame_id, is_fd = entry
-        if sender.record is None:  # built on first use: only the messages a node sends this way pay for it
-            sender.attach_record(self.proto.record_codec(name))
-        return _tuple_new(Outgoing, (name, frame_id, sender.encode_record(values), is_fd))  # per io frame
+            sender, frame_id, is_fd = self._senders.get(name) or self._sender_entry(name)
+            if sender.record is None:  # built on first use: only the messages a node sends this way pay
+                sender.attach_record(self.proto.record_codec(name))
+            entry = self._record_senders[name] = (sender.encode_record, frame_id, is_fd)
+        encode, frame_id, is_fd = entry
+        return _tuple_new(Outgoing, (name, frame_id, encode(values), is_fd))  # per io frame
 
     def record_fields(self, name: str) -> tuple[str, ...]:
         """The order of the values `encode_record(name, ...)` takes (the DBC's, E2E fields left out)."""
