@@ -86,7 +86,10 @@ def test_defer_wake_wakes_a_receiver_when_the_sender_blocks_and_each_block_wakes
     threads = [threading.Thread(target=wait, args=a) for a in (("first", first), ("second", second))]
     for th in threads:
         th.start()
-    time.sleep(0.1)  # both blocked
+    deadline = time.monotonic() + 30
+    while not (first._waiting and second._waiting) and time.monotonic() < deadline:
+        time.sleep(0.01)  # until both are blocked in recv (a loaded machine may start threads late)
+    assert first._waiting and second._waiting
     sender.send(_msg(1))
     sender.send(_msg(2))
     time.sleep(0.2)
