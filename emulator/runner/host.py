@@ -65,6 +65,14 @@ class HostStats:
         }
 
 
+def wake_queued(bus) -> None:
+    """A host leaves its loop: a bus that defers its receivers' wake-ups to its owner's next blocking
+    receive (`local` in lockstep, `emulator.runner.localbus`) wakes them now."""
+    wake = getattr(bus, "wake_queued", None)
+    if wake is not None:
+        wake()
+
+
 def node_receive_ids(logic: NodeLogic) -> frozenset[int]:
     """What a non-clock node's bus must deliver: the messages its logic consumes and the bench clock."""
     return logic.consumed_frame_ids() | {logic.proto.frame_id("PLANT_Tick")}
@@ -143,16 +151,15 @@ class NodeHost:
     def send(self, outgoing: list[Outgoing]) -> None:
         import can
 
-        for out in outgoing:
-            msg = can.Message(
-                arbitration_id=out.frame_id,
-                data=out.data,
-                is_extended_id=False,
-                is_fd=out.is_fd,
-                bitrate_switch=out.is_fd,
-            )
+        message = can.Message
+        send = self.bus.send
+        for _, frame_id, data, is_fd in outgoing:
+            # Message(timestamp, arbitration_id, is_extended_id, is_remote_frame, is_error_frame, channel,
+            # dlc, data, is_fd, is_rx, bitrate_switch): python-can 4's order, positional (1.2-2.2 us against
+            # 2.9-4.0 us with keywords, per frame; 4 io frames per io period at 20 kHz)
+            msg = message(0.0, frame_id, False, False, False, None, None, data, is_fd, True, is_fd)
             try:
-                self.bus.send(msg)
+                send(msg)
                 self.stats.frames_sent += 1
             except (can.CanError, OSError):
                 self.stats.send_errors += 1
@@ -277,6 +284,7 @@ class NodeHost:
         finally:
             self.stats.cpu_s = time.thread_time() - cpu0
             self.stats.end_wall = time.time()
+            wake_queued(self.bus)
         return self.stats
 
     def _run_ticks(self) -> None:
