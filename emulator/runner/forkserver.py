@@ -1,20 +1,20 @@
 """Node processes forked from a pre-imported server: each node still its own OS process, without paying
 the interpreter start and the imports (numpy, python-can, cantools, numba, the node code) once per node.
 
-`python -m emulator.runner.forkserver FD` is the server: it imports what a node process imports
-(`PRELOAD`), then, per request on the control socket FD, forks a child that becomes `sbw-hil node ...`:
-its own session (process group), the requested argv, environment and working directory, stdout and
-stderr on the file descriptors the runner passed (SCM_RIGHTS), stdin on /dev/null. The child writes its
-pid on its status socket once it is a session leader (so a `killpg` from the runner never misses it);
-the server writes the child's exit status there when it reaps it (`-N` for signal N, as
+The server (`emulator.runner.forkserver_serve`, run as `python -m emulator.runner.forkserver_serve FD`)
+imports what a node process imports, then, per request on the control socket FD, forks a child that
+becomes `sbw-hil node ...`: its own session (process group), the requested argv, environment and working
+directory, stdout and stderr on the file descriptors the runner passed (SCM_RIGHTS), stdin on /dev/null.
+The child writes its pid on its status socket once it is a session leader (so a `killpg` from the runner
+never misses it); the server writes the child's exit status there when it reaps it (`-N` for signal N, as
 `subprocess.Popen.returncode`). `ForkedProcess` is the runner's handle, with the part of Popen's
 interface the runner uses (pid, stdout, poll, wait, send_signal).
 
-Measured on the 2-core host (scripts/bench_startup.py): a node process from `python -m emulator node`
-took 1.07 s to its `ready` line; forked from the server, 0.1-0.2 s (the server itself starts in about
-1 s, once per runner process and environment, overlapping the runner's own start). In the TCG test VM,
-where every interpreter start plus these imports over 9p costs tens of seconds of CPU, the six node
-processes of a bench run pay the imports once (once per test session in the inner pytest).
+Measured on the 2-core host (scripts/bench_startup.py, medians of 3): launch to `ready` of the plant
+0.64 s as a fresh interpreter, 0.30 s forked from a running server (ecu1 0.61 -> 0.27 s, the recorder
+0.23 -> 0.06 s); the server starts once per runner process and environment, beside the runner's own
+set-up. In the TCG test VM, where every interpreter start plus these imports over 9p costs tens of
+seconds of CPU, the node processes of all the bench runs of a test session pay the imports once.
 
 Why not multiprocessing's forkserver: it fixes the environment when the server starts and, in every
 child, re-runs the parent's `__main__` (pytest's script in the tests) before the target; a node process
@@ -24,47 +24,15 @@ needs Popen's contract instead (argv, environment, cwd, its own session, stdout/
 from __future__ import annotations
 
 import atexit
-import errno
 import hashlib
-import importlib
 import json
 import os
-import selectors
 import signal
 import socket
 import subprocess
 import sys
 import threading
 
-#: what a node process imports on its way to `ready` (measured with `python -X importtime`): imported once
-#: by the server. Optional ones (a python-can interface missing on the platform) are skipped quietly.
-PRELOAD = (
-    "numpy",
-    "can",
-    "cantools",
-    "emulator.cli",
-    "emulator.commands.node",
-    "emulator.protocol",
-    "emulator.nodes.factory",
-    "emulator.nodes.ecu",
-    "emulator.nodes.plant",
-    "emulator.nodes.supervisor",
-    "emulator.nodes.injector",
-    "emulator.nodes.recorder",
-    "emulator.nodes.gateway",
-    "emulator.runner.clock",
-    "emulator.runner.fault_schedule",
-    "emulator.runner.host",
-    "emulator.runner.processes",
-    "emulator.runner.realtime",
-    "emulator.runner.records",
-    "controllers.diagnosis",
-    "controllers.io_kernel",
-    "controllers.foc",
-    "can.interfaces.socketcan",
-    "can.interfaces.udp_multicast",
-    "emulator.runner.udpbus",
-)
 #: environment variable: "0" starts node processes with a plain `python -m emulator node` (no server)
 FORKSERVER_ENV = "SBW_HIL_FORKSERVER"
 MAX_REQUEST_BYTES = 1 << 20
@@ -146,7 +114,7 @@ class ForkServer:
         self._control, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self._lock = threading.Lock()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "emulator.runner.forkserver", str(theirs.fileno())],
+            [sys.executable, "-m", "emulator.runner.forkserver_serve", str(theirs.fileno())],
             pass_fds=[theirs.fileno()],
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
@@ -243,143 +211,3 @@ def enabled(env: dict[str, str]) -> bool:
 #: this process's servers: like multiprocessing's own forkserver, one registry per process, so that
 #: later runs in the same process (the tests) reuse a server instead of paying its imports again
 SERVERS = ForkServers()
-
-
-# --------------------------------------------------------------------------------------- server side
-def _preload() -> None:
-    # no MF4 log here: keep asammdf (and pandas) out of `import can`; a recorder asked for an .mf4 log is
-    # started as a plain process by the runner (emulator.runner.processes)
-    from emulator.nodes.canlog import skip_mf4_support
-
-    skip_mf4_support([])
-    for name in PRELOAD:
-        try:
-            importlib.import_module(name)
-        except ImportError:
-            pass
-
-
-def _name_process(argv: list[str]) -> None:
-    """The child's command name (`ps -o comm`, top) `sbw-NODE`; its command line stays the server's."""
-    name = argv[1] if len(argv) > 1 and argv[0] == "node" else "sbw-hil"
-    try:
-        with open("/proc/self/comm", "w") as comm:
-            comm.write(f"sbw-{name}"[:15])
-    except OSError:  # not Linux, or /proc missing: the name is cosmetic
-        pass
-
-
-def _child(request: dict, fds: list[int], close: list[int]) -> None:
-    """In the forked child: become the node process; never returns."""
-    code = 1
-    try:
-        status_fd, out_fd, err_fd = fds
-        os.setsid()
-        signal.set_wakeup_fd(-1)
-        signal.signal(signal.SIGCHLD, signal.SIG_DFL)
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        for fd in close:
-            os.close(fd)
-        devnull = os.open(os.devnull, os.O_RDONLY)
-        os.dup2(devnull, 0)
-        os.dup2(out_fd, 1)
-        os.dup2(err_fd, 2)
-        for fd in (devnull, out_fd, err_fd):
-            os.close(fd)
-        os.write(status_fd, f"pid {os.getpid()}\n".encode())
-        os.close(status_fd)
-        _name_process(request["argv"])
-        os.chdir(request["cwd"])
-        os.environ.clear()
-        os.environ.update(request["env"])
-        sys.argv = ["sbw-hil", *request["argv"]]
-        from emulator.cli import main
-
-        code = main(request["argv"])
-    except SystemExit as exc:
-        code = exc.code if isinstance(exc.code, int) else 1
-    except BaseException:  # noqa: BLE001 - the child must end here, with a traceback, whatever happened
-        import traceback
-
-        traceback.print_exc()
-        code = 1
-    finally:
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except (OSError, ValueError):
-                pass
-        os._exit(code)
-
-
-def serve(control_fd: int) -> None:
-    """The server loop: fork a node per request, report each child's exit status; end when the control
-    socket is closed and every child has ended."""
-    _preload()
-    sys.stdout.reconfigure(line_buffering=True)  # type: ignore[union-attr]  # children print `ready`
-    control = socket.socket(fileno=control_fd)
-    wake_r, wake_w = os.pipe()
-    os.set_blocking(wake_w, False)
-    signal.set_wakeup_fd(wake_w)
-    signal.signal(signal.SIGCHLD, lambda *_: None)
-    selector = selectors.DefaultSelector()
-    selector.register(control, selectors.EVENT_READ)
-    selector.register(wake_r, selectors.EVENT_READ)
-    children: dict[int, socket.socket] = {}
-    open_requests = True
-    while open_requests or children:
-        for key, _ in selector.select(timeout=1.0):
-            if key.fileobj is control:
-                try:
-                    message, fds, _, _ = socket.recv_fds(control, MAX_REQUEST_BYTES, 3)
-                except OSError:
-                    message, fds = b"", []
-                if not message:
-                    selector.unregister(control)
-                    control.close()
-                    open_requests = False
-                    continue
-                _fork_one(json.loads(message), fds, children, [control_fd, wake_r, wake_w])
-            else:
-                try:
-                    os.read(wake_r, 4096)
-                except BlockingIOError:
-                    pass
-        _reap(children)
-
-
-def _fork_one(request: dict, fds: list[int], children: dict[int, socket.socket], own: list[int]) -> None:
-    if len(fds) != 3:
-        for fd in fds:
-            os.close(fd)
-        return
-    status = socket.socket(fileno=fds[0])
-    pid = os.fork()
-    if pid == 0:
-        _child(request, fds, own + [s.fileno() for s in children.values()])
-    os.close(fds[1])
-    os.close(fds[2])
-    children[pid] = status
-
-
-def _reap(children: dict[int, socket.socket]) -> None:
-    while children:
-        try:
-            pid, wait_status = os.waitpid(-1, os.WNOHANG)
-        except ChildProcessError:
-            return
-        if pid == 0:
-            return
-        status = children.pop(pid, None)
-        if status is None:
-            continue
-        try:
-            status.sendall(f"exit {os.waitstatus_to_exitcode(wait_status)}\n".encode())
-        except OSError as exc:
-            if exc.errno not in (errno.EPIPE, errno.ECONNRESET):
-                raise
-        status.close()
-
-
-if __name__ == "__main__":
-    serve(int(sys.argv[1]))
