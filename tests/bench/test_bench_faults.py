@@ -129,7 +129,9 @@ def test_flood_of_bad_frames_changes_nothing(sbw_bench):
     result = bench.wait(timeout_s=600)
     stop.set()
     th.join()
-    assert sent[0] > 5000
+    # more flood frames than the run has ticks (2000): at least one bad frame per tick on average; the flood's
+    # count is wall-rate bound (10,000/s), so a faster lockstep sends fewer (about 4,400-4,900 at ~2,000 ticks/s)
+    assert sent[0] > 2000
     plant = result.node("plant")
     assert plant["trace_rows"] == 2000
     total_bad = sum(
