@@ -128,6 +128,8 @@ class BusSpec:
             opened = can.Bus(**kwargs)
             if ids is not None and self.interface == "socketcan":
                 _drop_frames_from_before_the_filter(opened)
+            if ids is None and self.interface == "socketcan":
+                _enlarge_receive_buffer(opened)
             return opened
         except (can.CanError, OSError, ValueError, ImportError) as exc:
             raise UsageError(f"cannot open bus {self}: {exc}") from None
@@ -141,6 +143,33 @@ def _drop_frames_from_before_the_filter(bus) -> int:
     while bus.recv(timeout=0) is not None:
         dropped += 1
     return dropped
+
+
+#: receive buffer of a socket that takes every frame (recorder, gateways), bytes: the kernel's default
+#: (net.core.rmem_default, 212,992 B) holds about 250 CAN frames (each skb's truesize ~850 B on vcan), i.e.
+#: 6 ms of the two-rate bench's 40,000 io frames per simulated s; a pause of the reading process longer
+#: than that (a garbage collection under the test VM's TCG) dropped frames from can.log. 16 MiB: ~0.4 s.
+WIDE_RECEIVE_BUFFER_BYTES = 16 << 20
+
+
+def _enlarge_receive_buffer(bus) -> int:
+    """Asks for `WIDE_RECEIVE_BUFFER_BYTES` of receive buffer on a SocketCAN bus's socket: SO_RCVBUFFORCE
+    where the process may (CAP_NET_ADMIN: root in the test VM), else SO_RCVBUF (capped by
+    net.core.rmem_max). Returns the size the kernel granted (it reports double the request, its
+    bookkeeping), 0 where the bus has no socket to ask."""
+    import socket
+
+    sock = getattr(bus, "socket", None)
+    if sock is None:
+        return 0
+    force = getattr(socket, "SO_RCVBUFFORCE", None)
+    try:
+        if force is None:
+            raise PermissionError
+        sock.setsockopt(socket.SOL_SOCKET, force, WIDE_RECEIVE_BUFFER_BYTES)
+    except PermissionError:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, WIDE_RECEIVE_BUFFER_BYTES)
+    return int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
 
 
 def _warn_if_multicast_can_leave() -> None:

@@ -67,3 +67,24 @@ def test_the_io_segment_goes_on_its_own_bus_and_both_come_back_on_recv():
         node.shutdown()
         control.shutdown()
         io.shutdown()
+
+
+def test_a_socket_that_takes_every_frame_gets_a_wide_receive_buffer():
+    """The recorder's SocketCAN socket: the kernel default (~250 CAN frames) is 6 ms of the two-rate bench's
+    io frames; the widened one is granted in full where the process may force it (CAP_NET_ADMIN), else up to
+    net.core.rmem_max (a real socket; SocketCAN and UDP sockets share SOL_SOCKET's buffer options; the
+    kernel reports double what it grants)."""
+    import socket
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from emulator.runner.busspec import WIDE_RECEIVE_BUFFER_BYTES, _enlarge_receive_buffer
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        before = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+        granted = _enlarge_receive_buffer(SimpleNamespace(socket=sock))
+        assert granted == sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+        assert granted >= before
+        rmem_max = int(Path("/proc/sys/net/core/rmem_max").read_text())
+        assert granted >= 2 * min(WIDE_RECEIVE_BUFFER_BYTES, rmem_max)
+    assert _enlarge_receive_buffer(SimpleNamespace()) == 0
