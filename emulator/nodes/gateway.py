@@ -9,12 +9,16 @@ bus, each blocking in `recv`; the rules are shared under a lock.
 from __future__ import annotations
 
 import threading
+import time
 
 from emulator.nodes.held_frames import HeldFrames
 from emulator.nodes.wire_faults import WireFaults
 from emulator.protocol import Protocol
 from emulator.protocol.bench import BenchTickDecoder
 from emulator.scenario import Scenario
+
+#: the longest the pumps go on forwarding what is queued after the stop, s (as the recorder's drain)
+DRAIN_LIMIT_S = 2.0
 
 
 class Gateway:
@@ -38,6 +42,8 @@ class Gateway:
         self.now_tick = 0
         self._tick_decoder = BenchTickDecoder(proto)
         self.forward_errors = 0
+        #: monotonic time after which the pumps stop draining (set at the first look after the stop)
+        self._drain_end: float | None = None
 
     def _observe_tick(self, msg) -> None:
         if self._tick_decoder.matches(msg.arbitration_id, msg.is_extended_id):
@@ -59,10 +65,26 @@ class Gateway:
             except Exception:  # a full or closed bus: count, go on
                 self.forward_errors += 1
 
+    def _next(self, bus):
+        """The next frame on `bus`, None when there is none: waits up to poll_s while the run goes; once
+        stopped, takes only what is already queued, so that the frames sent before the end (the last io
+        period's, which a loaded machine may leave in the queue until after the stop) are still forwarded
+        and logged: leaving at the stop lost them from can.log (a CI run of the io frame-loss lockstep
+        test, the one CPU shared with the test VM)."""
+        if self.stop_event.is_set():
+            if self._drain_end is None:
+                self._drain_end = time.monotonic() + DRAIN_LIMIT_S
+            if time.monotonic() > self._drain_end:  # a bus that never goes quiet (a flood) ends it anyway
+                return None
+            return bus.recv(timeout=0)
+        return bus.recv(timeout=self.poll_s)
+
     def _pump_main(self) -> None:
-        while not self.stop_event.is_set():
-            msg = self.main.recv(timeout=self.poll_s)
+        while True:
+            msg = self._next(self.main)
             if msg is None:
+                if self.stop_event.is_set():
+                    return
                 continue
             self._observe_tick(msg)
             self._send_to(list(self.segments), msg)
@@ -72,9 +94,11 @@ class Gateway:
 
         bus = self.segments[name]
         others = ["main"] + [n for n in self.segments if n != name]
-        while not self.stop_event.is_set():
-            msg = bus.recv(timeout=self.poll_s)
+        while True:
+            msg = self._next(bus)
             if msg is None:
+                if self.stop_event.is_set():
+                    return
                 continue
             self._observe_tick(msg)
             if msg.is_extended_id or msg.is_error_frame:
