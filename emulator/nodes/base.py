@@ -16,7 +16,7 @@ from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from emulator.protocol import Protocol, ProtocolError, p01_crc_ok, unwrap_tick
 from emulator.protocol.bench import HEARTBEAT_OF, NODE_READY, NODE_RUNNING, PROTOCOL_VERSION
@@ -339,6 +339,36 @@ class NodeLogic(ABC):
                     newest = values
         receiver.poll(now_s)
         return newest
+
+    def io_consumer(self, name: str, receiver, period_s: float) -> Callable[[int, bool], Any]:
+        """`consume(name, receiver, j, realtime, period_s)` of an io input (twice per io period on the plant,
+        once on each ECU), with its queue, offset and state bound once: the common case, one pending frame
+        that is due (lockstep or offline, the input present), is taken and run through the receiver in one
+        `Receiver.receive_cycle`; anything else takes `consume` itself. Measured: see `scripts/bench_io_period.py`."""
+        queue = self.pending[name]
+        offset = self.inputs[name]
+        state = self.input_state[name]
+        receive_cycle = receiver.receive_cycle
+        consume = self.consume
+        rx = self.rx
+        if offset is None:
+            raise ValueError(f"{name}: an untagged input has no io period")
+
+        def consume_io(j: int, realtime: bool) -> Any:
+            if len(queue) == 1 and not realtime and not state.absent:
+                tick, data, crc_ok, _ = queue[0]
+                if tick is not None and tick <= j + offset:  # `take`'s one-frame case
+                    queue.popleft()
+                    state.consecutive_missing = 0
+                    try:
+                        return receive_cycle(data, j * period_s, crc_ok)
+                    except ProtocolError:
+                        rx.bad_length += 1
+                        receiver.poll(j * period_s)
+                        return None
+            return consume(name, receiver, j, realtime, period_s)
+
+        return consume_io
 
     def events(self, name: str, k: int, realtime: bool) -> list[dict]:
         """Decoded event frames (untagged inputs such as the injector's) due at tick k; a frame whose values

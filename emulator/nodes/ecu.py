@@ -94,6 +94,7 @@ class EcuLogic(NodeLogic):
         #: the sense frame decodes into its record (a named tuple: `sample.Ia`), the duty frame encodes from
         #: a tuple in DUTY_FIELDS order: the io-rate path, no dict per frame
         self.sense_rx = proto.receiver(self.sense_name, self.command_timeout * self.tick_s, record=True)
+        self._consume_sense_io = self.io_consumer(self.sense_name, self.sense_rx, self.io_s)
         if self.record_fields(self.duty_name) != DUTY_FIELDS:
             raise ValueError(f"{self.duty_name}: expected the signals {DUTY_FIELDS} in this order in the DBC")
         self.sample = None
@@ -110,8 +111,12 @@ class EcuLogic(NodeLogic):
         self.held_reference = (False, 0.0)
 
     # ------------------------------------------------------------------ inputs
-    def _read_sensor(self, k: int, realtime: bool, period_s: float | None = None) -> None:
-        sample = self.consume(self.sense_name, self.sense_rx, k, realtime, period_s)
+    def _read_sensor(self, k: int, realtime: bool, io_period: bool = False) -> None:
+        """The sense frame of tick k, or (`io_period`) of io period k on the two-rate bench."""
+        if io_period:
+            sample = self._consume_sense_io(k, realtime)
+        else:
+            sample = self.consume(self.sense_name, self.sense_rx, k, realtime)
         self.sample_fresh = sample is not None
         if sample is not None:
             self.sample = sample
@@ -192,7 +197,7 @@ class EcuLogic(NodeLogic):
         Per io period (20,000 a second per ECU at the default rate) this is the sense read, one compiled
         call (FOC, current law, SVPWM and detector: controllers.io_kernel.ecu_io_sample) and the duty
         frame; no tuple or list is built that the frame does not need."""
-        self._read_sensor(j, realtime, self.io_s)
+        self._read_sensor(j, realtime, True)
         s = self.sample
         if s is None:  # nothing measured yet: stay off (the CAN-cycle part still runs and reports)
             duty = self._duty_frame(j, False, 0.5, 0.5, 0.5)

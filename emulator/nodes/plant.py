@@ -93,6 +93,10 @@ class PlantLogic(NodeLogic):
         self.duty_rx = {
             m: proto.receiver(f"ECU{m}_Duty", WATCHDOG_TICKS * self.tick_s, record=True) for m in (1, 2)
         }
+        #: the duty frames' `consume` per io period (`NodeLogic.io_consumer`)
+        self._consume_duty_io = {
+            m: self.io_consumer(f"ECU{m}_Duty", self.duty_rx[m], self.io_s) for m in (1, 2)
+        }
         self.status_rx = {m: proto.receiver(f"ECU{m}_Status", WATCHDOG_TICKS * self.tick_s) for m in (1, 2)}
         self.cmd_rx = proto.receiver("SUP_MotorCmd", WATCHDOG_TICKS * self.tick_s)
         self.duties = {1: (0.5, 0.5, 0.5), 2: (0.5, 0.5, 0.5)}
@@ -137,9 +141,13 @@ class PlantLogic(NodeLogic):
         self._trip_limit_a = plant.params.inverter.overcurrent_trip_a
 
     # ------------------------------------------------------------------ inputs of tick k-1
-    def _consume_duty(self, m: int, tag: int, realtime: bool, period_s: float | None = None) -> None:
-        """The duty frame of motor m due at `tag` (a CAN tick, or an io period on the two-rate bench)."""
-        fresh = self.consume(self._duty_names[m], self.duty_rx[m], tag, realtime, period_s)
+    def _consume_duty(self, m: int, tag: int, realtime: bool, io_period: bool = False) -> None:
+        """The duty frame of motor m due at `tag` (a CAN tick, or with `io_period` an io period on the
+        two-rate bench)."""
+        if io_period:
+            fresh = self._consume_duty_io[m](tag, realtime)
+        else:
+            fresh = self.consume(self._duty_names[m], self.duty_rx[m], tag, realtime)
         if fresh is not None:
             # the record in DBC order (checked in __init__): scaled duties decode as floats, GateEnable and
             # Tick as ints (one unpack instead of seven attribute reads and conversions, per io period)
@@ -253,8 +261,8 @@ class PlantLogic(NodeLogic):
         if self.end_reason is not None:
             return
         k, sub = divmod(j, self.io_per_tick)
-        self._consume_duty(1, j, realtime, self.io_s)
-        self._consume_duty(2, j, realtime, self.io_s)
+        self._consume_duty(1, j, realtime, True)
+        self._consume_duty(2, j, realtime, True)
         sums = self._row_sums
         if sub == 0:
             self._apply_gate_arms(k)

@@ -176,6 +176,8 @@ class Receiver:
         self._first_call_s: float | None = None
         self._frames_since_poll = 0
         self._timeout_reported = False
+        #: a usable frame's `poll` cannot time out (`receive_cycle`)
+        self._timeout_not_negative = timeout_s is None or timeout_s >= 0.0
         #: the codec's generated decode and range test, called directly per frame (`receive`)
         self._length = codec.length
         self._decode_frame = record.decode if record is not None else codec.decode_frame
@@ -265,6 +267,17 @@ class Receiver:
             self._timeout_reported = False
             return values
         return None
+
+    def receive_cycle(self, data: bytes | bytearray, now_s: float, crc_ok: bool | None = None) -> Any:
+        """`receive_values(data, now_s, crc_ok)` then `poll(now_s)`: a receive cycle of exactly one frame (an
+        io input's period), in one call. A usable frame's poll has nothing to do but close the cycle (the
+        frame came, and it is no older than the timeout: it is now), so that case is one assignment."""
+        values = self.receive_values(data, now_s, crc_ok)
+        if values is not None and self._timeout_not_negative:
+            self._frames_since_poll = 0  # `poll`: a frame came, the newest usable one is of now_s
+            return values
+        self.poll(now_s)
+        return values
 
     def timed_out(self, now_s: float) -> bool:
         """No usable frame for more than `timeout_s` (from the first call if none ever came)."""
