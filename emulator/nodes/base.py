@@ -154,8 +154,8 @@ class NodeLogic(ABC):
         self._last_data: dict[str, bytes] = {}
         self._io_tag_suspect: dict[str, int] = {}  #: the last implausible io tag per input (resync)
         self._senders: dict = {}
-        #: message -> (its sender's encode_record, frame ID, FD): `encode_record`'s one lookup per io frame
-        self._record_senders: dict[str, tuple[Callable[[tuple], bytes], int, bool]] = {}
+        #: message -> its `record_encoder`: `encode_record`'s one lookup per io frame
+        self._record_senders: dict[str, Callable[[tuple], Outgoing]] = {}
         #: what `missing_io_inputs` looks at per io input: (name, tick offset, pending queue, input state)
         self._io_waits = tuple(
             (name, self.inputs[name], self.pending[name], self.input_state[name])
@@ -454,14 +454,28 @@ class NodeLogic(ABC):
     def encode_record(self, name: str, values: tuple) -> Outgoing:
         """`encode(name, ..., saturate=True)` from the message's values in its record codec's field order
         (`record_fields(name)`): the io-rate frames' path, no dict per frame."""
-        entry = self._record_senders.get(name)
-        if entry is None:
-            sender, frame_id, is_fd = self._senders.get(name) or self._sender_entry(name)
-            if sender.record is None:  # built on first use: only the messages a node sends this way pay
-                sender.attach_record(self.proto.record_codec(name))
-            entry = self._record_senders[name] = (sender.encode_record, frame_id, is_fd)
-        encode, frame_id, is_fd = entry
-        return _tuple_new(Outgoing, (name, frame_id, encode(values), is_fd))  # per io frame
+        encoder = self._record_senders.get(name)
+        if encoder is None:
+            encoder = self.record_encoder(name)
+        return encoder(values)
+
+    def record_encoder(self, name: str) -> Callable[[tuple], Outgoing]:
+        """`encode_record(name, values)` as a function of the values alone, for a node that sends `name`
+        every io period (one call and one lookup fewer per frame); the same sender, so the same alive
+        counter, whichever of the two is used."""
+        encoder = self._record_senders.get(name)
+        if encoder is not None:
+            return encoder
+        sender, frame_id, is_fd = self._senders.get(name) or self._sender_entry(name)
+        if sender.record is None:  # built on first use: only the messages a node sends this way pay
+            sender.attach_record(self.proto.record_codec(name))
+        encode = sender.encode_record
+
+        def encode_frame(values: tuple) -> Outgoing:
+            return _tuple_new(Outgoing, (name, frame_id, encode(values), is_fd))  # per io frame
+
+        self._record_senders[name] = encode_frame
+        return encode_frame
 
     def record_fields(self, name: str) -> tuple[str, ...]:
         """The order of the values `encode_record(name, ...)` takes (the DBC's, E2E fields left out)."""

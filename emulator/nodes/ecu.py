@@ -97,6 +97,7 @@ class EcuLogic(NodeLogic):
         self._consume_sense_io = self.io_consumer(self.sense_name, self.sense_rx, self.io_s)
         if self.record_fields(self.duty_name) != DUTY_FIELDS:
             raise ValueError(f"{self.duty_name}: expected the signals {DUTY_FIELDS} in this order in the DBC")
+        self._encode_duty = self.record_encoder(self.duty_name)
         self.sample = None
         self.sample_fresh = False
         self.cmd = None
@@ -286,7 +287,7 @@ class EcuLogic(NodeLogic):
             if self._duty_tick_mask
             else tick_field(self.proto, self.duty_name, tag)
         )
-        return self.encode_record(self.duty_name, (1 if gates_on else 0, tick, da, db, dc))
+        return self._encode_duty((1 if gates_on else 0, tick, da, db, dc))
 
     def _status_frame(self, k: int, iq: float, id_: float, iq_ref: float) -> Outgoing:
         status_name = f"ECU{self.index}_Status"

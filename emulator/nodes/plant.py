@@ -133,6 +133,9 @@ class PlantLogic(NodeLogic):
             fields = tuple(proto.record_codec(name).record_type._fields)
             if fields != (f"{name}_CRC", f"{name}_Counter", *DUTY_RECORD_FIELDS):
                 raise ValueError(f"{name}: expected the signals {DUTY_RECORD_FIELDS} after its E2E header")
+        #: the sense frames' encoders (`NodeLogic.record_encoder`), once per io period each
+        self._encode_sense1 = self.record_encoder(self._sense_names[1])
+        self._encode_sense2 = self.record_encoder(self._sense_names[2])
         bits = {proto.spec(name).tick_bits for name in self._sense_names.values()}
         if len(bits) != 1 or not 0 < next(iter(bits)) < 32:
             raise ValueError(f"PLANT_Mx_Sense: expected one narrow Tick width, the DBC says {sorted(bits)}")
@@ -202,7 +205,7 @@ class PlantLogic(NodeLogic):
         p = self.plant
         t = k * self.tick_s
         steer, steer_rate = self.steering(t, p)
-        samples = {m: p.sense(m) for m in (1, 2)}
+        sample1, sample2 = p.sense(1), p.sense(2)
         vehicle = p.vehicle_sense()
         row = p.trace_values()
         row["t"] = t
@@ -213,7 +216,7 @@ class PlantLogic(NodeLogic):
         for m in (1, 2):
             row[f"m{m}_irms"] = self.rms[m].update(row[f"m{m}_ia"], row[f"m{m}_ib"], row[f"m{m}_ic"])
         self.pending_row = row
-        out = self._sense_frames(samples, k * self.io_per_tick)
+        out = self._sense_frames(sample1, sample2, k * self.io_per_tick)
         out.append(
             self.encode(
                 "PLANT_Vehicle",
@@ -239,21 +242,43 @@ class PlantLogic(NodeLogic):
         )
         return out
 
-    def _sense_frames(self, samples: dict, tag: int) -> list[Outgoing]:
+    def _sense_frames(self, sample1, sample2, tag: int) -> list[Outgoing]:
+        """Both motors' sense frames tagged `tag` from their samples (`Plant.sense`)."""
         p = self.plant
-        out = []
         tick = tag & self._sense_tick_mask
-        for m, s in samples.items():
-            fault = int(p.overcurrent_trip(m) is not None)
-            values = (tick, s.ia, s.ib, s.ic, s.theta_e, s.omega_m, s.theta_m, self.vdc, fault)
-            out.append(self.encode_record(self._sense_names[m], values))
-        return out
+        vdc = self.vdc
+        s = sample1
+        values = (
+            tick,
+            s.ia,
+            s.ib,
+            s.ic,
+            s.theta_e,
+            s.omega_m,
+            s.theta_m,
+            vdc,
+            int(p.overcurrent_trip(1) is not None),
+        )
+        frame1 = self._encode_sense1(values)
+        s = sample2
+        values = (
+            tick,
+            s.ia,
+            s.ib,
+            s.ic,
+            s.theta_e,
+            s.omega_m,
+            s.theta_m,
+            vdc,
+            int(p.overcurrent_trip(2) is not None),
+        )
+        return [frame1, self._encode_sense2(values)]
 
     def io_sample(self, j: int) -> list[Outgoing]:
         """Two-rate bench, io period j = k N + s with s >= 1: both motors' sense frames sampled at t_j
         (those of s = 0 go out with the CAN frames of `publish(k)`)."""
         p = self.plant
-        return self._sense_frames({1: p.sense(1), 2: p.sense(2)}, j)
+        return self._sense_frames(p.sense(1), p.sense(2), j)
 
     def io_advance(self, j: int, realtime: bool = False) -> None:
         """Two-rate bench: take the duty frames of io period j-1, integrate [t_j, t_j+1); at the last io

@@ -235,8 +235,30 @@ class Plant:
             sums = self._unused_sums
         if not (type(dt_s) is float and 0.0 < dt_s < math.inf):
             _check_number("dt_s", dt_s, "a finite positive number of seconds", positive=True)
-        d1a, d1b, d1c = self._checked_duties("duties1", duties1)
-        d2a, d2b, d2c = self._checked_duties("duties2", duties2)
+        # `_checked_duties` of both, its test inline (per io period: the node's duties are plain floats in
+        # range, two calls fewer)
+        try:
+            d1a, d1b, d1c = duties1
+            d2a, d2b, d2c = duties2
+            fast = (
+                type(d1a) is float
+                and type(d1b) is float
+                and type(d1c) is float
+                and type(d2a) is float
+                and type(d2b) is float
+                and type(d2c) is float
+                and 0.0 <= d1a <= 1.0
+                and 0.0 <= d1b <= 1.0
+                and 0.0 <= d1c <= 1.0
+                and 0.0 <= d2a <= 1.0
+                and 0.0 <= d2b <= 1.0
+                and 0.0 <= d2c <= 1.0
+            )
+        except (TypeError, ValueError):
+            fast = False
+        if not fast:  # the precise error, or plain floats from numbers
+            d1a, d1b, d1c = self._checked_duties("duties1", duties1)
+            d2a, d2b, d2c = self._checked_duties("duties2", duties2)
         if not (type(ext_torque1_nm) is float and -math.inf < ext_torque1_nm < math.inf):
             _check_number("ext_torque1_nm", ext_torque1_nm, "a finite number (N m)")
         if not (type(ext_torque2_nm) is float and -math.inf < ext_torque2_nm < math.inf):

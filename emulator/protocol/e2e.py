@@ -73,6 +73,20 @@ class E2EState(enum.IntEnum):
     INVALID = 3
 
 
+def _default_data_id_mode_is_both() -> bool:
+    """Whether autosar-e2e's P01 functions default to data ID mode BOTH (the bench's), checked at import:
+    the per-frame calls below rely on it instead of passing the mode."""
+    frame = bytearray(4)
+    _p01.e2e_p01_protect(frame, 0x1234, increment_counter=False)
+    both = bytearray(4)
+    _p01.e2e_p01_protect(both, 0x1234, data_id_mode=_p01.E2E_P01_DATAID_BOTH, increment_counter=False)
+    return frame == both and _p01.e2e_p01_check(both, 0x1234) is True
+
+
+if not _default_data_id_mode_is_both():  # pragma: no cover - a change of the library's default
+    raise ImportError("autosar-e2e: the P01 default data ID mode is no longer BOTH")
+
+
 def p01_protect(buffer: bytearray, data_id: int, counter: int) -> None:
     """Write `counter` into the low nibble of byte 1 and the P01 CRC into byte 0, in place."""
     if not 0 <= counter < COUNTER_MODULUS:
@@ -86,7 +100,9 @@ def p01_protected(data: bytes, data_id: int, counter: int) -> bytes:
     sender's own sequence) and the P01 CRC written in (the record encode path, once per io frame)."""
     buffer = bytearray(data)
     buffer[1] |= counter
-    _p01.e2e_p01_protect(buffer, data_id, data_id_mode=_p01.E2E_P01_DATAID_BOTH, increment_counter=False)
+    # data_id_mode left at its default, E2E_P01_DATAID_BOTH (asserted below): a keyword costs the C call
+    # about 0.1 us of argument parsing, per io frame
+    _p01.e2e_p01_protect(buffer, data_id, increment_counter=False)
     return bytes(buffer)
 
 
@@ -94,7 +110,7 @@ def p01_crc_ok(data: bytes | bytearray, data_id: int) -> bool:
     """True when byte 0 is the P01 CRC of the frame and the counter is 0..14."""
     if data.__class__ is not bytearray:  # autosar-e2e 1.0 wants a writable buffer even to check
         data = bytearray(data)
-    return bool(_p01.e2e_p01_check(data, data_id, data_id_mode=_p01.E2E_P01_DATAID_BOTH))
+    return _p01.e2e_p01_check(data, data_id)  # data_id_mode: the default, BOTH (see `p01_protected`)
 
 
 @dataclass(frozen=True)
