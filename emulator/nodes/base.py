@@ -18,6 +18,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
+from e2e.p01 import e2e_p01_check as _p01_check
+
 from emulator.protocol import Protocol, ProtocolError, p01_crc_ok, unwrap_tick
 from emulator.protocol.bench import HEARTBEAT_OF, NODE_READY, NODE_RUNNING, PROTOCOL_VERSION
 
@@ -251,13 +253,14 @@ class NodeLogic(ABC):
         half = modulus >> 1
         window = IO_TAG_WINDOW_TICKS * per_tick
         wide = bits >= 32
+        crc_check = _p01_check  # data ID mode BOTH: the library's default (emulator.protocol.e2e)
 
         def receive_io(frame_id: int, data: bytes, now_tick: int) -> None:
             rx.frames += 1
             if len(data) != length:
                 rx.bad_length += 1
                 return
-            if data_id is not None and not p01_crc_ok(data, data_id):
+            if data_id is not None and not crc_check(bytearray(data), data_id):  # `p01_crc_ok` inline
                 # no trustworthy tag: due as the sender's next frame (see the general path of `receive`)
                 tick = last_tags.get(name, -1) + 1
                 last_tags[name] = tick

@@ -12,6 +12,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
+import e2e.p01 as _p01
+
 from emulator.protocol.codec import FastCodec
 from emulator.protocol.e2e import (
     COUNTER_MODULUS,
@@ -22,11 +24,11 @@ from emulator.protocol.e2e import (
     P01Checker,
     P01Status,
     p01_protect,
-    p01_protected,
 )
 from emulator.protocol.errors import SignalRangeError, SignalSetError
 from emulator.protocol.record_codec import RecordCodec
 
+_p01_protect = _p01.e2e_p01_protect
 # the per-frame fast path's constants (module globals: no Enum attribute lookup per frame)
 _OK = P01Status.OK
 _OK_KEY = P01Status.OK._value_
@@ -87,7 +89,11 @@ class Sender:
         data_id = self._data_id
         if data_id is not None:
             c = self.counter
-            data = p01_protected(data, data_id, c)
+            # `p01_protected(data, data_id, c)` inline (per io frame: a Python call fewer)
+            buffer = bytearray(data)
+            buffer[1] |= c
+            _p01_protect(buffer, data_id, increment_counter=False)  # mode BOTH: the default (e2e.py)
+            data = bytes(buffer)
             self.counter = (c + 1) % COUNTER_MODULUS
         self.frames_sent += 1
         return data
