@@ -56,3 +56,56 @@ def test_a_duty_frame_with_a_bad_crc_is_due_as_the_senders_next_frame():
     plant.receive(good.frame_id, bytes(bad), 2)
     queue = plant.pending["ECU1_Duty"]
     assert [(p.tick, p.crc_ok, p.stand_in) for p in queue] == [(41, True, False), (42, False, False)]
+
+
+def test_io_consumer_is_consume_of_the_io_input():
+    """`NodeLogic.io_consumer` (its one-frame fast case and its fall-back to `consume`) gives what `consume`
+    gives, with the same queue, input state and receiver counts: frames in time, lost, late, several
+    pending, a frame of the wrong length, the input absent after timeouts, and realtime."""
+    import random
+
+    proto, ecu, plant = _logics()
+    _, twin, _ = _logics()
+    name = "PLANT_M1_Sense"
+    consume_io = twin.io_consumer(name, twin.sense_rx, twin.io_s)
+    rng = random.Random(7)
+    backlog: list[tuple[int, bytes]] = []
+    for j in range(1, 400):
+        roll = rng.random()
+        frame = _sense(proto, plant, j)
+        if roll < 0.1:
+            backlog.append(frame)  # late: delivered with a later one
+        elif roll < 0.15:
+            pass  # lost
+        else:
+            for frame_id, data in [*backlog, frame]:
+                if rng.random() < 0.03:
+                    data = data[:-1]
+                for logic in (ecu, twin):
+                    logic.receive_function(frame_id)(frame_id, data, j // N_IO)
+            backlog.clear()
+        if j % 97 == 0:
+            for logic in (ecu, twin):
+                logic.note_timeout([name])
+                logic.note_timeout([name])  # absent
+        realtime = j % 131 == 0
+        expected = ecu.consume(name, ecu.sense_rx, j, realtime, ecu.io_s)
+        assert consume_io(j, realtime) == expected, j
+        assert list(twin.pending[name]) == list(ecu.pending[name])
+        assert twin.input_state[name] == ecu.input_state[name]
+        assert twin.sense_rx.counts.as_dict() == ecu.sense_rx.counts.as_dict()
+        assert twin.rx == ecu.rx
+
+
+def test_record_encoder_shares_the_senders_alive_counter():
+    proto, ecu, _ = _logics()
+    encode = ecu.record_encoder("ECU1_Duty")
+    assert ecu.record_encoder("ECU1_Duty") is encode
+    frames = [
+        (encode if i % 2 else lambda v: ecu.encode_record("ECU1_Duty", v))((1, i, 0.5, 0.25, 0.75))
+        for i in range(20)
+    ]
+    assert [f.data[1] & 0x0F for f in frames] == [i % 15 for i in range(20)]
+    assert {(f.name, f.frame_id, f.is_fd) for f in frames} == {
+        ("ECU1_Duty", proto.frame_id("ECU1_Duty"), True)
+    }
