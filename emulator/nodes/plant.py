@@ -134,8 +134,7 @@ class PlantLogic(NodeLogic):
             if fields != (f"{name}_CRC", f"{name}_Counter", *DUTY_RECORD_FIELDS):
                 raise ValueError(f"{name}: expected the signals {DUTY_RECORD_FIELDS} after its E2E header")
         #: the sense frames' encoders (`NodeLogic.record_encoder`), once per io period each
-        self._encode_sense1 = self.record_encoder(self._sense_names[1])
-        self._encode_sense2 = self.record_encoder(self._sense_names[2])
+        self._sense_encoders = tuple((m, self.record_encoder(self._sense_names[m])) for m in (1, 2))
         bits = {proto.spec(name).tick_bits for name in self._sense_names.values()}
         if len(bits) != 1 or not 0 < next(iter(bits)) < 32:
             raise ValueError(f"PLANT_Mx_Sense: expected one narrow Tick width, the DBC says {sorted(bits)}")
@@ -247,32 +246,11 @@ class PlantLogic(NodeLogic):
         p = self.plant
         tick = tag & self._sense_tick_mask
         vdc = self.vdc
-        s = sample1
-        values = (
-            tick,
-            s.ia,
-            s.ib,
-            s.ic,
-            s.theta_e,
-            s.omega_m,
-            s.theta_m,
-            vdc,
-            int(p.overcurrent_trip(1) is not None),
-        )
-        frame1 = self._encode_sense1(values)
-        s = sample2
-        values = (
-            tick,
-            s.ia,
-            s.ib,
-            s.ic,
-            s.theta_e,
-            s.omega_m,
-            s.theta_m,
-            vdc,
-            int(p.overcurrent_trip(2) is not None),
-        )
-        return [frame1, self._encode_sense2(values)]
+        out = []
+        for (m, encode), s in zip(self._sense_encoders, (sample1, sample2)):
+            fault = int(p.overcurrent_trip(m) is not None)
+            out.append(encode((tick, s.ia, s.ib, s.ic, s.theta_e, s.omega_m, s.theta_m, vdc, fault)))
+        return out
 
     def io_sample(self, j: int) -> list[Outgoing]:
         """Two-rate bench, io period j = k N + s with s >= 1: both motors' sense frames sampled at t_j

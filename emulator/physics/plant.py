@@ -235,30 +235,7 @@ class Plant:
             sums = self._unused_sums
         if not (type(dt_s) is float and 0.0 < dt_s < math.inf):
             _check_number("dt_s", dt_s, "a finite positive number of seconds", positive=True)
-        # `_checked_duties` of both, its test inline (per io period: the node's duties are plain floats in
-        # range, two calls fewer)
-        try:
-            d1a, d1b, d1c = duties1
-            d2a, d2b, d2c = duties2
-            fast = (
-                type(d1a) is float
-                and type(d1b) is float
-                and type(d1c) is float
-                and type(d2a) is float
-                and type(d2b) is float
-                and type(d2c) is float
-                and 0.0 <= d1a <= 1.0
-                and 0.0 <= d1b <= 1.0
-                and 0.0 <= d1c <= 1.0
-                and 0.0 <= d2a <= 1.0
-                and 0.0 <= d2b <= 1.0
-                and 0.0 <= d2c <= 1.0
-            )
-        except (TypeError, ValueError):
-            fast = False
-        if not fast:  # the precise error, or plain floats from numbers
-            d1a, d1b, d1c = self._checked_duties("duties1", duties1)
-            d2a, d2b, d2c = self._checked_duties("duties2", duties2)
+        d1a, d1b, d1c, d2a, d2b, d2c = self._checked_duties(duties1, duties2)
         if not (type(ext_torque1_nm) is float and -math.inf < ext_torque1_nm < math.inf):
             _check_number("ext_torque1_nm", ext_torque1_nm, "a finite number (N m)")
         if not (type(ext_torque2_nm) is float and -math.inf < ext_torque2_nm < math.inf):
@@ -563,24 +540,36 @@ class Plant:
             raise ValueError(f"motor must be 1 or 2, got {motor!r}")
         return motor - 1
 
-    def _checked_duties(self, name: str, duties: Sequence[float]) -> tuple[float, float, float]:
-        """Three duties as Python floats in [0, 1], or the precise ValueError (`_diagnose_duties`)."""
+    def _checked_duties(
+        self, duties1: Sequence[float], duties2: Sequence[float]
+    ) -> tuple[float, float, float, float, float, float]:
+        """Both inverters' three duties as Python floats in [0, 1], or the precise ValueError
+        (`_diagnose_duties`). Both in one call: this runs every io period."""
         try:
-            d0, d1, d2 = duties
+            d1a, d1b, d1c = duties1
+            d2a, d2b, d2c = duties2
             fast = (
-                type(d0) is float
-                and type(d1) is float
-                and type(d2) is float
-                and 0.0 <= d0 <= 1.0
-                and 0.0 <= d1 <= 1.0
-                and 0.0 <= d2 <= 1.0
+                type(d1a) is float
+                and type(d1b) is float
+                and type(d1c) is float
+                and type(d2a) is float
+                and type(d2b) is float
+                and type(d2c) is float
+                and 0.0 <= d1a <= 1.0
+                and 0.0 <= d1b <= 1.0
+                and 0.0 <= d1c <= 1.0
+                and 0.0 <= d2a <= 1.0
+                and 0.0 <= d2b <= 1.0
+                and 0.0 <= d2c <= 1.0
             )
         except (TypeError, ValueError):
             fast = False
         if not fast:
-            self._diagnose_duties(name, duties)
-            d0, d1, d2 = (float(d) for d in duties)
-        return d0, d1, d2
+            self._diagnose_duties("duties1", duties1)
+            self._diagnose_duties("duties2", duties2)
+            d1a, d1b, d1c = (float(d) for d in duties1)
+            d2a, d2b, d2c = (float(d) for d in duties2)
+        return d1a, d1b, d1c, d2a, d2b, d2c
 
     @staticmethod
     def _diagnose_duties(name: str, duties: Sequence[float]) -> None:

@@ -100,8 +100,8 @@ def p01_protected(data: bytes, data_id: int, counter: int) -> bytes:
     sender's own sequence) and the P01 CRC written in (the record encode path, once per io frame)."""
     buffer = bytearray(data)
     buffer[1] |= counter
-    # data_id_mode left at its default, E2E_P01_DATAID_BOTH (asserted below): a keyword costs the C call
-    # about 0.1 us of argument parsing, per io frame
+    # data_id_mode left at its default, E2E_P01_DATAID_BOTH (checked at import, above): the keyword cost the
+    # C call about 0.1 us of argument parsing, per io frame
     _p01.e2e_p01_protect(buffer, data_id, increment_counter=False)
     return bytes(buffer)
 
