@@ -662,6 +662,51 @@ def beyond_bounds(elec, mech, bounds):
     return abs(mech[4]) > bounds[B_RACK]
 
 
+# The float arrays `advance` reads and writes, packed one after the other into one float64 array (the
+# plant's `arena`; `Plant` keeps each as a view of it): their slots in the int64 `layout` (three entries
+# per slot: offset, rows, columns; columns 0 for a 1-D array). Why: numba unboxes every array argument on
+# every call, about 75 ns each; `advance` took 23 arrays (1.85 us of dispatch for a no-op kernel with
+# its 35 arguments, against 0.3 us for one array and a few numbers), and it runs every io period.
+(
+    PK_SAVED_ELEC,
+    PK_SAVED_MECH,
+    PK_SAVED_VEH,
+    PK_ELEC,
+    PK_MECH,
+    PK_VEH,
+    PK_MOTOR,
+    PK_INV,
+    PK_DUTIES,
+    PK_EXT,
+    PK_AD,
+    PK_BD,
+    PK_MECHP,
+    PK_VEHP,
+    PK_ACC,
+    PK_EDGES,
+    PK_WORK,
+    PK_TRIP,
+    PK_BOUNDS,
+) = range(19)
+N_PACKED = 19
+
+
+@jit
+def packed_1d(arena, layout, slot):
+    """The 1-D array of `slot` in the packed `arena` (a view)."""
+    start = layout[3 * slot]
+    return arena[start : start + layout[3 * slot + 1]]
+
+
+@jit
+def packed_2d(arena, layout, slot):
+    """The 2-D array of `slot` in the packed `arena` (a view)."""
+    start = layout[3 * slot]
+    rows = layout[3 * slot + 1]
+    cols = layout[3 * slot + 2]
+    return arena[start : start + rows * cols].reshape((rows, cols))
+
+
 @jit
 def advance(
     d1a,
@@ -674,33 +719,21 @@ def advance(
     mask2,
     ext1,
     ext2,
-    saved_elec,
-    saved_mech,
-    saved_veh,
     n_sub,
     h,
     switching,
     t0,
-    elec,
-    mech,
-    veh,
-    motor,
-    inv,
+    arena,
+    layout,
     masks,
-    duties,
-    ext,
-    Ad,
-    Bd,
-    mechp,
-    vehp,
-    acc,
-    edges,
-    work,
-    trip,
-    bounds,
     sums,
 ):
     """Integrate the whole plant over ``n_sub`` substeps of ``h`` seconds from time ``t0``.
+
+    The plant's float arrays are views of ``arena`` (slots ``PK_*`` of ``layout``, above): the states
+    ``elec`` (2, 2), ``mech``, ``veh``, their copies ``saved_*``, the parameters ``motor``, ``inv``,
+    ``mechp``, ``vehp``, ``bounds``, the discretisation ``Ad``, ``Bd`` in use, and the work arrays;
+    ``masks`` (2,) is int64, ``sums`` the caller's.
 
     Inputs held, given as numbers and loaded here into their arrays: the duties ``d1a .. d2c`` (into
     ``duties`` (2, 3)), the open masks ``mask1``, ``mask2`` (into ``masks`` (2,); a gate driver whose trip
@@ -720,6 +753,25 @@ def advance(
     scripts/bench_io_period.py --clock wall, one run on the loaded shared machine); the checks, the averages'
     array add and the trip summary after the step cost as much Python around the kernel as its dispatch.
     """
+    saved_elec = packed_2d(arena, layout, PK_SAVED_ELEC)
+    saved_mech = packed_1d(arena, layout, PK_SAVED_MECH)
+    saved_veh = packed_1d(arena, layout, PK_SAVED_VEH)
+    elec = packed_2d(arena, layout, PK_ELEC)
+    mech = packed_1d(arena, layout, PK_MECH)
+    veh = packed_1d(arena, layout, PK_VEH)
+    motor = packed_2d(arena, layout, PK_MOTOR)
+    inv = packed_1d(arena, layout, PK_INV)
+    duties = packed_2d(arena, layout, PK_DUTIES)
+    ext = packed_1d(arena, layout, PK_EXT)
+    Ad = packed_2d(arena, layout, PK_AD)
+    Bd = packed_2d(arena, layout, PK_BD)
+    mechp = packed_1d(arena, layout, PK_MECHP)
+    vehp = packed_1d(arena, layout, PK_VEHP)
+    acc = packed_2d(arena, layout, PK_ACC)
+    edges = packed_1d(arena, layout, PK_EDGES)
+    work = packed_1d(arena, layout, PK_WORK)
+    trip = packed_2d(arena, layout, PK_TRIP)
+    bounds = packed_1d(arena, layout, PK_BOUNDS)
     duties[0, 0] = d1a
     duties[0, 1] = d1b
     duties[0, 2] = d1c

@@ -57,6 +57,24 @@ class PlantDiverged(FloatingPointError):
         super().__init__(f"{quantity} = {value:.6g} ({where}) in the step from t = {t_s:.6f} s")
 
 
+def _packed(arrays: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """One float64 array holding copies of `arrays` one after the other, the int64 layout `kernels.advance`
+    finds them by (offset, rows, columns per array; columns 0 for a 1-D one), and each one's view of it."""
+    arena = np.zeros(sum(a.size for a in arrays))
+    layout = np.zeros(3 * len(arrays), dtype=np.int64)
+    views = []
+    start = 0
+    for slot, array in enumerate(arrays):
+        if array.ndim not in (1, 2) or array.dtype != np.float64:
+            raise ValueError(f"slot {slot}: only 1-D and 2-D float64 arrays are packed")
+        view = arena[start : start + array.size].reshape(array.shape)
+        view[...] = array
+        layout[3 * slot : 3 * slot + 3] = (start, array.shape[0], array.shape[1] if array.ndim == 2 else 0)
+        views.append(view)
+        start += array.size
+    return arena, layout, views
+
+
 def _motor_row(motor: MotorParams) -> list[float]:
     return [motor.R, motor.Ld, motor.Lq, motor.psi_f, float(motor.pole_pairs), motor.J, motor.B]
 
@@ -142,7 +160,54 @@ class Plant:
         self._ext = np.zeros(2)
         self._t = 0.0
         self._last_dt = -1.0
-        self._last_split = (1, params.substep_s, (np.eye(6), np.zeros((6, 3))))
+        self._last_split = (1, params.substep_s)
+        # every float array `advance` takes, as views of one array (`kernels.PK_*`: one numba argument
+        # instead of 19); the discretisation in use is copied into its slots when the step length changes
+        k = compiled_kernels
+        self._arena, self._arena_layout, views = _packed(
+            [
+                *self._saved,
+                self._elec,
+                self._mech,
+                self._veh,
+                self._motor,
+                self._inv,
+                self._duties,
+                self._ext,
+                np.eye(k.N_MECH),
+                np.zeros((k.N_MECH, 3)),
+                self._mechp,
+                self._vehp,
+                self._acc,
+                self._edges,
+                self._work,
+                self._trip,
+                self._bounds,
+            ]
+        )
+        assert len(views) == k.N_PACKED
+        (
+            saved_elec,
+            saved_mech,
+            saved_veh,
+            self._elec,
+            self._mech,
+            self._veh,
+            self._motor,
+            self._inv,
+            self._duties,
+            self._ext,
+            self._Ad,
+            self._Bd,
+            self._mechp,
+            self._vehp,
+            self._acc,
+            self._edges,
+            self._work,
+            self._trip,
+            self._bounds,
+        ) = views
+        self._saved = (saved_elec, saved_mech, saved_veh)
         seeds = np.random.SeedSequence(seed).spawn(3)
         self._sensors = (
             MotorSensors(
@@ -242,13 +307,14 @@ class Plant:
             _check_number("ext_torque2_nm", ext_torque2_nm, "a finite number (N m)")
         forced = self._forced_open
         if dt_s == self._last_dt:
-            n_sub, h, (Ad, Bd) = self._last_split
+            n_sub, h = self._last_split
         else:
             n_sub = max(1, int(math.ceil(dt_s / self.params.substep_s - 1e-9)))
             h = dt_s / n_sub
             Ad, Bd = self._discretisation(h)
-            self._last_dt, self._last_split = dt_s, (n_sub, h, (Ad, Bd))
-        saved_elec, saved_mech, saved_veh = self._saved
+            self._Ad[...] = Ad  # into the arena (`advance` reads them there)
+            self._Bd[...] = Bd
+            self._last_dt, self._last_split = dt_s, (n_sub, h)
         # inputs, state copy, integration, checks and the averages' sum in one kernel call
         status = self._k.advance(
             d1a,
@@ -261,30 +327,13 @@ class Plant:
             forced[1] | (0 if gate_enable2 else ALL_GATES),
             float(ext_torque1_nm),
             float(ext_torque2_nm),
-            saved_elec,
-            saved_mech,
-            saved_veh,
             n_sub,
             h,
             self._switching,
             self._t,
-            self._elec,
-            self._mech,
-            self._veh,
-            self._motor,
-            self._inv,
+            self._arena,
+            self._arena_layout,
             self._masks,
-            self._duties,
-            self._ext,
-            Ad,
-            Bd,
-            self._mechp,
-            self._vehp,
-            self._acc,
-            self._edges,
-            self._work,
-            self._trip,
-            self._bounds,
             sums,
         )
         if status:
