@@ -347,7 +347,9 @@ class NodeLogic(ABC):
         """`consume(name, receiver, j, realtime, period_s)` of an io input (twice per io period on the plant,
         once on each ECU), with its queue, offset and state bound once: the common case, one pending frame
         that is due (lockstep or offline, the input present), is taken and run through the receiver in one
-        `Receiver.receive_cycle`; anything else takes `consume` itself. Measured: see `scripts/bench_io_period.py`."""
+        `Receiver.receive_cycle`; anything else takes `consume` itself. Measured with
+        `scripts/bench_io_period.py` (demo, sade-stsmc, CPU clock, medians of 3 against the code before):
+        the sense frames' consume 8.0 -> 6.4 us per io period (both ECUs), the duty frames' 8.6 -> 6.8."""
         queue = self.pending[name]
         offset = self.inputs[name]
         state = self.input_state[name]
