@@ -16,7 +16,9 @@ from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
+
+from e2e.p01 import e2e_p01_check as _p01_check
 
 from emulator.protocol import Protocol, ProtocolError, p01_crc_ok, unwrap_tick
 from emulator.protocol.bench import HEARTBEAT_OF, NODE_READY, NODE_RUNNING, PROTOCOL_VERSION
@@ -154,8 +156,8 @@ class NodeLogic(ABC):
         self._last_data: dict[str, bytes] = {}
         self._io_tag_suspect: dict[str, int] = {}  #: the last implausible io tag per input (resync)
         self._senders: dict = {}
-        #: message -> (its sender's encode_record, frame ID, FD): `encode_record`'s one lookup per io frame
-        self._record_senders: dict[str, tuple[Callable[[tuple], bytes], int, bool]] = {}
+        #: message -> its `record_encoder`: `encode_record`'s one lookup per io frame
+        self._record_senders: dict[str, Callable[[tuple], Outgoing]] = {}
         #: what `missing_io_inputs` looks at per io input: (name, tick offset, pending queue, input state)
         self._io_waits = tuple(
             (name, self.inputs[name], self.pending[name], self.input_state[name])
@@ -251,13 +253,14 @@ class NodeLogic(ABC):
         half = modulus >> 1
         window = IO_TAG_WINDOW_TICKS * per_tick
         wide = bits >= 32
+        crc_check = _p01_check  # data ID mode BOTH: the library's default (emulator.protocol.e2e)
 
         def receive_io(frame_id: int, data: bytes, now_tick: int) -> None:
             rx.frames += 1
             if len(data) != length:
                 rx.bad_length += 1
                 return
-            if data_id is not None and not p01_crc_ok(data, data_id):
+            if data_id is not None and not crc_check(bytearray(data), data_id):  # `p01_crc_ok` inline
                 # no trustworthy tag: due as the sender's next frame (see the general path of `receive`)
                 tick = last_tags.get(name, -1) + 1
                 last_tags[name] = tick
@@ -339,6 +342,38 @@ class NodeLogic(ABC):
                     newest = values
         receiver.poll(now_s)
         return newest
+
+    def io_consumer(self, name: str, receiver, period_s: float) -> Callable[[int, bool], Any]:
+        """`consume(name, receiver, j, realtime, period_s)` of an io input (twice per io period on the plant,
+        once on each ECU), with its queue, offset and state bound once: the common case, one pending frame
+        that is due (lockstep or offline, the input present), is taken and run through the receiver in one
+        `Receiver.receive_cycle`; anything else takes `consume` itself. Measured with
+        `scripts/bench_io_period.py` (demo, sade-stsmc, CPU clock, medians of 3 against the code before):
+        the sense frames' consume 8.0 -> 6.4 us per io period (both ECUs), the duty frames' 8.6 -> 6.8."""
+        queue = self.pending[name]
+        offset = self.inputs[name]
+        state = self.input_state[name]
+        receive_cycle = receiver.receive_cycle
+        consume = self.consume
+        rx = self.rx
+        if offset is None:
+            raise ValueError(f"{name}: an untagged input has no io period")
+
+        def consume_io(j: int, realtime: bool) -> Any:
+            if len(queue) == 1 and not realtime and not state.absent:
+                tick, data, crc_ok, _ = queue[0]
+                if tick is not None and tick <= j + offset:  # `take`'s one-frame case
+                    queue.popleft()
+                    state.consecutive_missing = 0
+                    try:
+                        return receive_cycle(data, j * period_s, crc_ok)
+                    except ProtocolError:
+                        rx.bad_length += 1
+                        receiver.poll(j * period_s)
+                        return None
+            return consume(name, receiver, j, realtime, period_s)
+
+        return consume_io
 
     def events(self, name: str, k: int, realtime: bool) -> list[dict]:
         """Decoded event frames (untagged inputs such as the injector's) due at tick k; a frame whose values
@@ -424,14 +459,28 @@ class NodeLogic(ABC):
     def encode_record(self, name: str, values: tuple) -> Outgoing:
         """`encode(name, ..., saturate=True)` from the message's values in its record codec's field order
         (`record_fields(name)`): the io-rate frames' path, no dict per frame."""
-        entry = self._record_senders.get(name)
-        if entry is None:
-            sender, frame_id, is_fd = self._senders.get(name) or self._sender_entry(name)
-            if sender.record is None:  # built on first use: only the messages a node sends this way pay
-                sender.attach_record(self.proto.record_codec(name))
-            entry = self._record_senders[name] = (sender.encode_record, frame_id, is_fd)
-        encode, frame_id, is_fd = entry
-        return _tuple_new(Outgoing, (name, frame_id, encode(values), is_fd))  # per io frame
+        encoder = self._record_senders.get(name)
+        if encoder is None:
+            encoder = self.record_encoder(name)
+        return encoder(values)
+
+    def record_encoder(self, name: str) -> Callable[[tuple], Outgoing]:
+        """`encode_record(name, values)` as a function of the values alone, for a node that sends `name`
+        every io period (one call and one lookup fewer per frame); the same sender, so the same alive
+        counter, whichever of the two is used."""
+        encoder = self._record_senders.get(name)
+        if encoder is not None:
+            return encoder
+        sender, frame_id, is_fd = self._senders.get(name) or self._sender_entry(name)
+        if sender.record is None:  # built on first use: only the messages a node sends this way pay
+            sender.attach_record(self.proto.record_codec(name))
+        encode = sender.encode_record
+
+        def encode_frame(values: tuple) -> Outgoing:
+            return _tuple_new(Outgoing, (name, frame_id, encode(values), is_fd))  # per io frame
+
+        self._record_senders[name] = encode_frame
+        return encode_frame
 
     def record_fields(self, name: str) -> tuple[str, ...]:
         """The order of the values `encode_record(name, ...)` takes (the DBC's, E2E fields left out)."""

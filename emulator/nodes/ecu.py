@@ -94,8 +94,10 @@ class EcuLogic(NodeLogic):
         #: the sense frame decodes into its record (a named tuple: `sample.Ia`), the duty frame encodes from
         #: a tuple in DUTY_FIELDS order: the io-rate path, no dict per frame
         self.sense_rx = proto.receiver(self.sense_name, self.command_timeout * self.tick_s, record=True)
+        self._consume_sense_io = self.io_consumer(self.sense_name, self.sense_rx, self.io_s)
         if self.record_fields(self.duty_name) != DUTY_FIELDS:
             raise ValueError(f"{self.duty_name}: expected the signals {DUTY_FIELDS} in this order in the DBC")
+        self._encode_duty = self.record_encoder(self.duty_name)
         self.sample = None
         self.sample_fresh = False
         self.cmd = None
@@ -110,8 +112,12 @@ class EcuLogic(NodeLogic):
         self.held_reference = (False, 0.0)
 
     # ------------------------------------------------------------------ inputs
-    def _read_sensor(self, k: int, realtime: bool, period_s: float | None = None) -> None:
-        sample = self.consume(self.sense_name, self.sense_rx, k, realtime, period_s)
+    def _read_sensor(self, k: int, realtime: bool, io_period: bool = False) -> None:
+        """The sense frame of tick k, or (`io_period`) of io period k on the two-rate bench."""
+        if io_period:
+            sample = self._consume_sense_io(k, realtime)
+        else:
+            sample = self.consume(self.sense_name, self.sense_rx, k, realtime)
         self.sample_fresh = sample is not None
         if sample is not None:
             self.sample = sample
@@ -192,7 +198,7 @@ class EcuLogic(NodeLogic):
         Per io period (20,000 a second per ECU at the default rate) this is the sense read, one compiled
         call (FOC, current law, SVPWM and detector: controllers.io_kernel.ecu_io_sample) and the duty
         frame; no tuple or list is built that the frame does not need."""
-        self._read_sensor(j, realtime, self.io_s)
+        self._read_sensor(j, realtime, True)
         s = self.sample
         if s is None:  # nothing measured yet: stay off (the CAN-cycle part still runs and reports)
             duty = self._duty_frame(j, False, 0.5, 0.5, 0.5)
@@ -209,19 +215,22 @@ class EcuLogic(NodeLogic):
         if j % self.io_per_tick == 0:
             status = self._can_cycle(j // self.io_per_tick, s, realtime)
         gates_on, iq_ref = self.held_reference
-        # scaled signals: the record's values are Python floats already, but Vdc (factor 1) decodes to an
-        # int: float() keeps the compiled call to its one signature (all floats; see io_sample_function)
-        da, db, dc = self._current_loop(
-            j // self.io_per_tick,
+        # `_current_loop`, its one call inline (per io period). Scaled signals: the record's values are
+        # Python floats already, but Vdc (factor 1) decodes to an int: float() keeps the compiled call to
+        # its one signature (all floats; see io_sample_function)
+        da, db, dc, code = self._io_sample(
             s.Ia,
             s.Ib,
             s.Ic,
             s.ThetaE,
             s.OmegaM * self.pole_pairs,
-            float(s.Vdc),
             iq_ref,
+            float(s.Vdc),
             gates_on,
+            self.sample_fresh,
         )
+        if code:
+            self._diagnose(j // self.io_per_tick, code)
         duty = self._duty_frame(j, gates_on, da, db, dc)
         return [duty] if status is None else [duty, status]
 
@@ -281,7 +290,7 @@ class EcuLogic(NodeLogic):
             if self._duty_tick_mask
             else tick_field(self.proto, self.duty_name, tag)
         )
-        return self.encode_record(self.duty_name, (1 if gates_on else 0, tick, da, db, dc))
+        return self._encode_duty((1 if gates_on else 0, tick, da, db, dc))
 
     def _status_frame(self, k: int, iq: float, id_: float, iq_ref: float) -> Outgoing:
         status_name = f"ECU{self.index}_Status"

@@ -93,6 +93,10 @@ class PlantLogic(NodeLogic):
         self.duty_rx = {
             m: proto.receiver(f"ECU{m}_Duty", WATCHDOG_TICKS * self.tick_s, record=True) for m in (1, 2)
         }
+        #: the duty frames' `consume` per io period (`NodeLogic.io_consumer`)
+        self._consume_duty_io = {
+            m: self.io_consumer(f"ECU{m}_Duty", self.duty_rx[m], self.io_s) for m in (1, 2)
+        }
         self.status_rx = {m: proto.receiver(f"ECU{m}_Status", WATCHDOG_TICKS * self.tick_s) for m in (1, 2)}
         self.cmd_rx = proto.receiver("SUP_MotorCmd", WATCHDOG_TICKS * self.tick_s)
         self.duties = {1: (0.5, 0.5, 0.5), 2: (0.5, 0.5, 0.5)}
@@ -129,6 +133,8 @@ class PlantLogic(NodeLogic):
             fields = tuple(proto.record_codec(name).record_type._fields)
             if fields != (f"{name}_CRC", f"{name}_Counter", *DUTY_RECORD_FIELDS):
                 raise ValueError(f"{name}: expected the signals {DUTY_RECORD_FIELDS} after its E2E header")
+        #: the sense frames' encoders (`NodeLogic.record_encoder`), once per io period each
+        self._sense_encoders = tuple((m, self.record_encoder(self._sense_names[m])) for m in (1, 2))
         bits = {proto.spec(name).tick_bits for name in self._sense_names.values()}
         if len(bits) != 1 or not 0 < next(iter(bits)) < 32:
             raise ValueError(f"PLANT_Mx_Sense: expected one narrow Tick width, the DBC says {sorted(bits)}")
@@ -137,9 +143,13 @@ class PlantLogic(NodeLogic):
         self._trip_limit_a = plant.params.inverter.overcurrent_trip_a
 
     # ------------------------------------------------------------------ inputs of tick k-1
-    def _consume_duty(self, m: int, tag: int, realtime: bool, period_s: float | None = None) -> None:
-        """The duty frame of motor m due at `tag` (a CAN tick, or an io period on the two-rate bench)."""
-        fresh = self.consume(self._duty_names[m], self.duty_rx[m], tag, realtime, period_s)
+    def _consume_duty(self, m: int, tag: int, realtime: bool, io_period: bool = False) -> None:
+        """The duty frame of motor m due at `tag` (a CAN tick, or with `io_period` an io period on the
+        two-rate bench)."""
+        if io_period:
+            fresh = self._consume_duty_io[m](tag, realtime)
+        else:
+            fresh = self.consume(self._duty_names[m], self.duty_rx[m], tag, realtime)
         if fresh is not None:
             # the record in DBC order (checked in __init__): scaled duties decode as floats, GateEnable and
             # Tick as ints (one unpack instead of seven attribute reads and conversions, per io period)
@@ -194,7 +204,7 @@ class PlantLogic(NodeLogic):
         p = self.plant
         t = k * self.tick_s
         steer, steer_rate = self.steering(t, p)
-        samples = {m: p.sense(m) for m in (1, 2)}
+        sample1, sample2 = p.sense(1), p.sense(2)
         vehicle = p.vehicle_sense()
         row = p.trace_values()
         row["t"] = t
@@ -205,7 +215,7 @@ class PlantLogic(NodeLogic):
         for m in (1, 2):
             row[f"m{m}_irms"] = self.rms[m].update(row[f"m{m}_ia"], row[f"m{m}_ib"], row[f"m{m}_ic"])
         self.pending_row = row
-        out = self._sense_frames(samples, k * self.io_per_tick)
+        out = self._sense_frames(sample1, sample2, k * self.io_per_tick)
         out.append(
             self.encode(
                 "PLANT_Vehicle",
@@ -231,21 +241,22 @@ class PlantLogic(NodeLogic):
         )
         return out
 
-    def _sense_frames(self, samples: dict, tag: int) -> list[Outgoing]:
+    def _sense_frames(self, sample1, sample2, tag: int) -> list[Outgoing]:
+        """Both motors' sense frames tagged `tag` from their samples (`Plant.sense`)."""
         p = self.plant
-        out = []
         tick = tag & self._sense_tick_mask
-        for m, s in samples.items():
+        vdc = self.vdc
+        out = []
+        for (m, encode), s in zip(self._sense_encoders, (sample1, sample2)):
             fault = int(p.overcurrent_trip(m) is not None)
-            values = (tick, s.ia, s.ib, s.ic, s.theta_e, s.omega_m, s.theta_m, self.vdc, fault)
-            out.append(self.encode_record(self._sense_names[m], values))
+            out.append(encode((tick, s.ia, s.ib, s.ic, s.theta_e, s.omega_m, s.theta_m, vdc, fault)))
         return out
 
     def io_sample(self, j: int) -> list[Outgoing]:
         """Two-rate bench, io period j = k N + s with s >= 1: both motors' sense frames sampled at t_j
         (those of s = 0 go out with the CAN frames of `publish(k)`)."""
         p = self.plant
-        return self._sense_frames({1: p.sense(1), 2: p.sense(2)}, j)
+        return self._sense_frames(p.sense(1), p.sense(2), j)
 
     def io_advance(self, j: int, realtime: bool = False) -> None:
         """Two-rate bench: take the duty frames of io period j-1, integrate [t_j, t_j+1); at the last io
@@ -253,8 +264,8 @@ class PlantLogic(NodeLogic):
         if self.end_reason is not None:
             return
         k, sub = divmod(j, self.io_per_tick)
-        self._consume_duty(1, j, realtime, self.io_s)
-        self._consume_duty(2, j, realtime, self.io_s)
+        self._consume_duty(1, j, realtime, True)
+        self._consume_duty(2, j, realtime, True)
         sums = self._row_sums
         if sub == 0:
             self._apply_gate_arms(k)

@@ -57,6 +57,24 @@ class PlantDiverged(FloatingPointError):
         super().__init__(f"{quantity} = {value:.6g} ({where}) in the step from t = {t_s:.6f} s")
 
 
+def _packed(arrays: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """One float64 array holding copies of `arrays` one after the other, the int64 layout `kernels.advance`
+    finds them by (offset, rows, columns per array; columns 0 for a 1-D one), and each one's view of it."""
+    arena = np.zeros(sum(a.size for a in arrays))
+    layout = np.zeros(3 * len(arrays), dtype=np.int64)
+    views = []
+    start = 0
+    for slot, array in enumerate(arrays):
+        if array.ndim not in (1, 2) or array.dtype != np.float64:
+            raise ValueError(f"slot {slot}: only 1-D and 2-D float64 arrays are packed")
+        view = arena[start : start + array.size].reshape(array.shape)
+        view[...] = array
+        layout[3 * slot : 3 * slot + 3] = (start, array.shape[0], array.shape[1] if array.ndim == 2 else 0)
+        views.append(view)
+        start += array.size
+    return arena, layout, views
+
+
 def _motor_row(motor: MotorParams) -> list[float]:
     return [motor.R, motor.Ld, motor.Lq, motor.psi_f, float(motor.pole_pairs), motor.J, motor.B]
 
@@ -142,7 +160,54 @@ class Plant:
         self._ext = np.zeros(2)
         self._t = 0.0
         self._last_dt = -1.0
-        self._last_split = (1, params.substep_s, (np.eye(6), np.zeros((6, 3))))
+        self._last_split = (1, params.substep_s)
+        # every float array `advance` takes, as views of one array (`kernels.PK_*`: one numba argument
+        # instead of 19); the discretisation in use is copied into its slots when the step length changes
+        k = compiled_kernels
+        self._arena, self._arena_layout, views = _packed(
+            [
+                *self._saved,
+                self._elec,
+                self._mech,
+                self._veh,
+                self._motor,
+                self._inv,
+                self._duties,
+                self._ext,
+                np.eye(k.N_MECH),
+                np.zeros((k.N_MECH, 3)),
+                self._mechp,
+                self._vehp,
+                self._acc,
+                self._edges,
+                self._work,
+                self._trip,
+                self._bounds,
+            ]
+        )
+        assert len(views) == k.N_PACKED
+        (
+            saved_elec,
+            saved_mech,
+            saved_veh,
+            self._elec,
+            self._mech,
+            self._veh,
+            self._motor,
+            self._inv,
+            self._duties,
+            self._ext,
+            self._Ad,
+            self._Bd,
+            self._mechp,
+            self._vehp,
+            self._acc,
+            self._edges,
+            self._work,
+            self._trip,
+            self._bounds,
+        ) = views
+        self._saved = (saved_elec, saved_mech, saved_veh)
         seeds = np.random.SeedSequence(seed).spawn(3)
         self._sensors = (
             MotorSensors(
@@ -235,21 +300,21 @@ class Plant:
             sums = self._unused_sums
         if not (type(dt_s) is float and 0.0 < dt_s < math.inf):
             _check_number("dt_s", dt_s, "a finite positive number of seconds", positive=True)
-        d1a, d1b, d1c = self._checked_duties("duties1", duties1)
-        d2a, d2b, d2c = self._checked_duties("duties2", duties2)
+        d1a, d1b, d1c, d2a, d2b, d2c = self._checked_duties(duties1, duties2)
         if not (type(ext_torque1_nm) is float and -math.inf < ext_torque1_nm < math.inf):
             _check_number("ext_torque1_nm", ext_torque1_nm, "a finite number (N m)")
         if not (type(ext_torque2_nm) is float and -math.inf < ext_torque2_nm < math.inf):
             _check_number("ext_torque2_nm", ext_torque2_nm, "a finite number (N m)")
         forced = self._forced_open
         if dt_s == self._last_dt:
-            n_sub, h, (Ad, Bd) = self._last_split
+            n_sub, h = self._last_split
         else:
             n_sub = max(1, int(math.ceil(dt_s / self.params.substep_s - 1e-9)))
             h = dt_s / n_sub
             Ad, Bd = self._discretisation(h)
-            self._last_dt, self._last_split = dt_s, (n_sub, h, (Ad, Bd))
-        saved_elec, saved_mech, saved_veh = self._saved
+            self._Ad[...] = Ad  # into the arena (`advance` reads them there)
+            self._Bd[...] = Bd
+            self._last_dt, self._last_split = dt_s, (n_sub, h)
         # inputs, state copy, integration, checks and the averages' sum in one kernel call
         status = self._k.advance(
             d1a,
@@ -262,30 +327,13 @@ class Plant:
             forced[1] | (0 if gate_enable2 else ALL_GATES),
             float(ext_torque1_nm),
             float(ext_torque2_nm),
-            saved_elec,
-            saved_mech,
-            saved_veh,
             n_sub,
             h,
             self._switching,
             self._t,
-            self._elec,
-            self._mech,
-            self._veh,
-            self._motor,
-            self._inv,
+            self._arena,
+            self._arena_layout,
             self._masks,
-            self._duties,
-            self._ext,
-            Ad,
-            Bd,
-            self._mechp,
-            self._vehp,
-            self._acc,
-            self._edges,
-            self._work,
-            self._trip,
-            self._bounds,
             sums,
         )
         if status:
@@ -541,24 +589,36 @@ class Plant:
             raise ValueError(f"motor must be 1 or 2, got {motor!r}")
         return motor - 1
 
-    def _checked_duties(self, name: str, duties: Sequence[float]) -> tuple[float, float, float]:
-        """Three duties as Python floats in [0, 1], or the precise ValueError (`_diagnose_duties`)."""
+    def _checked_duties(
+        self, duties1: Sequence[float], duties2: Sequence[float]
+    ) -> tuple[float, float, float, float, float, float]:
+        """Both inverters' three duties as Python floats in [0, 1], or the precise ValueError
+        (`_diagnose_duties`). Both in one call: this runs every io period."""
         try:
-            d0, d1, d2 = duties
+            d1a, d1b, d1c = duties1
+            d2a, d2b, d2c = duties2
             fast = (
-                type(d0) is float
-                and type(d1) is float
-                and type(d2) is float
-                and 0.0 <= d0 <= 1.0
-                and 0.0 <= d1 <= 1.0
-                and 0.0 <= d2 <= 1.0
+                type(d1a) is float
+                and type(d1b) is float
+                and type(d1c) is float
+                and type(d2a) is float
+                and type(d2b) is float
+                and type(d2c) is float
+                and 0.0 <= d1a <= 1.0
+                and 0.0 <= d1b <= 1.0
+                and 0.0 <= d1c <= 1.0
+                and 0.0 <= d2a <= 1.0
+                and 0.0 <= d2b <= 1.0
+                and 0.0 <= d2c <= 1.0
             )
         except (TypeError, ValueError):
             fast = False
         if not fast:
-            self._diagnose_duties(name, duties)
-            d0, d1, d2 = (float(d) for d in duties)
-        return d0, d1, d2
+            self._diagnose_duties("duties1", duties1)
+            self._diagnose_duties("duties2", duties2)
+            d1a, d1b, d1c = (float(d) for d in duties1)
+            d2a, d2b, d2c = (float(d) for d in duties2)
+        return d1a, d1b, d1c, d2a, d2b, d2c
 
     @staticmethod
     def _diagnose_duties(name: str, duties: Sequence[float]) -> None:

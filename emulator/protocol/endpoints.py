@@ -12,6 +12,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
+import e2e.p01 as _p01
+
 from emulator.protocol.codec import FastCodec
 from emulator.protocol.e2e import (
     COUNTER_MODULUS,
@@ -22,11 +24,11 @@ from emulator.protocol.e2e import (
     P01Checker,
     P01Status,
     p01_protect,
-    p01_protected,
 )
 from emulator.protocol.errors import SignalRangeError, SignalSetError
 from emulator.protocol.record_codec import RecordCodec
 
+_p01_protect = _p01.e2e_p01_protect
 # the per-frame fast path's constants (module globals: no Enum attribute lookup per frame)
 _OK = P01Status.OK
 _OK_KEY = P01Status.OK._value_
@@ -87,7 +89,11 @@ class Sender:
         data_id = self._data_id
         if data_id is not None:
             c = self.counter
-            data = p01_protected(data, data_id, c)
+            # `p01_protected(data, data_id, c)` inline (per io frame: a Python call fewer)
+            buffer = bytearray(data)
+            buffer[1] |= c
+            _p01_protect(buffer, data_id, increment_counter=False)  # mode BOTH: the default (e2e.py)
+            data = bytes(buffer)
             self.counter = (c + 1) % COUNTER_MODULUS
         self.frames_sent += 1
         return data
@@ -176,6 +182,8 @@ class Receiver:
         self._first_call_s: float | None = None
         self._frames_since_poll = 0
         self._timeout_reported = False
+        #: a usable frame's `poll` cannot time out (`receive_cycle`)
+        self._timeout_not_negative = timeout_s is None or timeout_s >= 0.0
         #: the codec's generated decode and range test, called directly per frame (`receive`)
         self._length = codec.length
         self._decode_frame = record.decode if record is not None else codec.decode_frame
@@ -265,6 +273,17 @@ class Receiver:
             self._timeout_reported = False
             return values
         return None
+
+    def receive_cycle(self, data: bytes | bytearray, now_s: float, crc_ok: bool | None = None) -> Any:
+        """`receive_values(data, now_s, crc_ok)` then `poll(now_s)`: a receive cycle of exactly one frame (an
+        io input's period), in one call. A usable frame's poll has nothing to do but close the cycle (the
+        frame came, and it is no older than the timeout: it is now), so that case is one assignment."""
+        values = self.receive_values(data, now_s, crc_ok)
+        if values is not None and self._timeout_not_negative:
+            self._frames_since_poll = 0  # `poll`: a frame came, the newest usable one is of now_s
+            return values
+        self.poll(now_s)
+        return values
 
     def timed_out(self, now_s: float) -> bool:
         """No usable frame for more than `timeout_s` (from the first call if none ever came)."""
