@@ -455,6 +455,17 @@ def _torque(p, psi_f, Ld, Lq, i_d, i_q):
 
 
 @jit
+def _add_voltages(acc, m, weight, v0, v1, v2, vd, vq):
+    """Add ``weight`` times one step's dq voltages and phase-to-neutral voltages (V) to ``acc[m]``."""
+    vn = (v0 + v1 + v2) / 3.0
+    acc[m, A_VD] += weight * vd
+    acc[m, A_VQ] += weight * vq
+    acc[m, A_VA] += weight * (v0 - vn)
+    acc[m, A_VB] += weight * (v1 - vn)
+    acc[m, A_VC] += weight * (v2 - vn)
+
+
+@jit
 def motor_substep(m, t0, h, switching, elec, mech, motor, inv, masks, duties, acc, edges, weight):
     """Advance motor m's currents over one substep; returns its mean electromagnetic torque (N m).
 
@@ -478,12 +489,7 @@ def motor_substep(m, t0, h, switching, elec, mech, motor, inv, masks, duties, ac
         id1, iq1, v0, v1, v2, vd, vq = electrical_step(
             i_d, i_q, theta0, omega_e, h, R, Ld, Lq, psi_f, lo0, lo1, lo2, hi0, hi1, hi2, vdc
         )
-        vn = (v0 + v1 + v2) / 3.0
-        acc[m, A_VD] += weight * vd
-        acc[m, A_VQ] += weight * vq
-        acc[m, A_VA] += weight * (v0 - vn)
-        acc[m, A_VB] += weight * (v1 - vn)
-        acc[m, A_VC] += weight * (v2 - vn)
+        _add_voltages(acc, m, weight, v0, v1, v2, vd, vq)
         elec[m, 0] = id1
         elec[m, 1] = iq1
         return _torque(p, psi_f, Ld, Lq, 0.5 * (i_d + id1), 0.5 * (i_q + iq1))
@@ -519,13 +525,7 @@ def motor_substep(m, t0, h, switching, elec, mech, motor, inv, masks, duties, ac
             id1, iq1, v0, v1, v2, vd, vq = electrical_step(
                 i_d, i_q, theta, omega_e, dt, R, Ld, Lq, psi_f, lo0, lo1, lo2, hi0, hi1, hi2, vdc
             )
-            w = weight * dt / h
-            vn = (v0 + v1 + v2) / 3.0
-            acc[m, A_VD] += w * vd
-            acc[m, A_VQ] += w * vq
-            acc[m, A_VA] += w * (v0 - vn)
-            acc[m, A_VB] += w * (v1 - vn)
-            acc[m, A_VC] += w * (v2 - vn)
+            _add_voltages(acc, m, weight * dt / h, v0, v1, v2, vd, vq)
             torque_sum += dt * _torque(p, psi_f, Ld, Lq, 0.5 * (i_d + id1), 0.5 * (i_q + iq1))
             i_d = id1
             i_q = iq1
