@@ -1,6 +1,7 @@
 """A run directory's human report: metrics.json, PNG figures and report.md, from trace.csv alone.
 
-matplotlib is imported here only (lazily), never by a node.
+The figures are `emulator.report_figures`' (matplotlib, never imported by a node), drawn in this process
+or in the run's figure process (`emulator.figure_process`).
 """
 
 from __future__ import annotations
@@ -8,109 +9,17 @@ from __future__ import annotations
 import functools
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from emulator import metrics
 from emulator.outcome import RunOutcome, file_problems, reproducibility_note, unscheduled_timeouts
+from emulator.report_figures import MODE_NAMES, FigureData, write_figures
 from emulator.run_dir import load_trace, read_json, read_scenario, recorded_outcome
 
-MODE_NAMES = {0: "dual", 1: "single-ECU1", 2: "single-ECU2", 3: "safe stop"}
-
-
-def _event_lines(ax, scenario: dict[str, Any]) -> None:
-    for ev in metrics.events_of(scenario):
-        ax.axvline(ev.t0, color="tab:red" if ev.kind == "fault" else "0.6", lw=0.8, ls="--")
-
-
-#: figure margins (fractions of the figure), fixed instead of `tight_layout`: the same look for these
-#: figures (8 in wide, one or two axes, labels of known length) without a layout pass that draws every text
-#: once more (measured: tight_layout took 0.42 s of the 2.0 s the five figures cost)
-MARGINS = {"left": 0.085, "right": 0.985}
-MARGIN_IN = {"bottom": 0.5, "top": 0.35, "top_untitled": 0.15}  # inches: the x label, the title
-FIGURE_DPI = 110
-
-
-def _figure(height_in: float, rows: int = 1, *, left: float = MARGINS["left"], title: bool = True):
-    """A matplotlib Figure (object API on the Agg canvas: no pyplot state machine, nothing to close)
-    with `rows` axes sharing x, and fixed margins."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8, height_in), dpi=FIGURE_DPI)
-    FigureCanvasAgg(fig)
-    top = 1 - MARGIN_IN["top" if title else "top_untitled"] / height_in
-    fig.subplots_adjust(
-        left=left, right=MARGINS["right"], bottom=MARGIN_IN["bottom"] / height_in, top=top, hspace=0.12
-    )
-    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
-    return fig, axes
-
-
-def write_figures(
-    run_dir: Path, trace: dict[str, np.ndarray], scenario: dict[str, Any], irms: dict[int, np.ndarray]
-) -> list[str]:
-    t = trace["t"]
-    made = []
-
-    def save(fig, name):
-        fig.savefig(run_dir / name, dpi=FIGURE_DPI)
-        made.append(name)
-
-    fig, (ax,) = _figure(3.5)
-    ax.plot(t, irms[1], label="motor 1")
-    ax.plot(t, irms[2], label="motor 2")
-    _event_lines(ax, scenario)
-    ax.set(
-        xlabel="t (s)",
-        ylabel="RMS current (A)",
-        title=f"RMS phase currents (window {metrics.RMS_WINDOW_S:g} s)",
-    )
-    ax.legend()
-    save(fig, "rms_currents.png")
-
-    fig, (ax,) = _figure(3.0)
-    ax.plot(t, irms[1] - irms[2], color="tab:purple")
-    _event_lines(ax, scenario)
-    ax.set(xlabel="t (s)", ylabel="d = irms1 - irms2 (A)", title="Current mismatch")
-    save(fig, "mismatch.png")
-
-    fig, axes = _figure(5.0, rows=2, title=False)
-    for m, ax in zip((1, 2), axes):
-        ax.plot(t, trace[f"m{m}_iq"], label="iq")
-        ax.plot(t, trace[f"m{m}_iq_ref"], label="iq_ref", lw=0.8)
-        ax.plot(t, trace[f"m{m}_id"], label="id", lw=0.8)
-        _event_lines(ax, scenario)
-        ax.set(ylabel=f"motor {m} (A)")
-        ax.legend(loc="upper right", fontsize=8)
-    axes[-1].set_xlabel("t (s)")
-    save(fig, "iq_tracking.png")
-
-    fig, (ax,) = _figure(3.5)
-    ax.plot(t, np.degrees(trace["motor_angle_ref"]), label="reference", color="k", lw=1)
-    ax.plot(t, np.degrees(trace["m1_theta_m"]), label="motor 1")
-    ax.plot(t, np.degrees(trace["m2_theta_m"]), label="motor 2", ls="--")
-    _event_lines(ax, scenario)
-    ax.set(xlabel="t (s)", ylabel="motor angle (deg)", title="Motor angle vs reference")
-    ax.legend()
-    save(fig, "motor_angle.png")
-
-    fig, (ax,) = _figure(2.8, left=0.125)  # room for the mode names as y tick labels
-    ax.step(t, trace["mode"], where="post", label="mode")
-    ax.step(t, trace["m1_fault"] * 0.9, where="post", label="m1 gate fault", lw=0.8)
-    ax.step(t, trace["m2_fault"] * 0.8, where="post", label="m2 gate fault", lw=0.8)
-    ax.step(t, trace["m1_ecu_fault"] * 0.7, where="post", label="ECU1 reports fault", lw=0.8, ls="--")
-    ax.step(t, trace["m2_ecu_fault"] * 0.6, where="post", label="ECU2 reports fault", lw=0.8, ls="--")
-    ax.set(
-        xlabel="t (s)",
-        yticks=[0, 1, 2, 3],
-        yticklabels=[MODE_NAMES[i] for i in range(4)],
-        title="Mode and faults",
-    )
-    ax.legend(fontsize=7, loc="center right")
-    save(fig, "mode.png")
-    return made
+if TYPE_CHECKING:
+    from emulator.figure_process import FigureProcess
 
 
 def _fmt(x: Any, unit: str = "") -> str:
@@ -211,9 +120,15 @@ def _bus_lines(run_dir: Path, strict_scan, proto) -> list[str]:
 
 
 def write_report(
-    run_dir: str | Path, figures: bool = True, outcome: RunOutcome | None = None, proto=None
+    run_dir: str | Path,
+    figures: bool | FigureProcess = True,
+    outcome: RunOutcome | None = None,
+    proto=None,
 ) -> dict[str, Any]:
     """metrics.json, the figures and report.md of a run directory; returns metrics.json's content.
+
+    ``figures``: draw them here (True), not at all (False), or in the run's started figure process
+    (which draws them while this writes the rest).
 
     ``outcome`` is the run's own (from the command that ran it); without it, an incomplete outcome the run
     recorded in metrics.json is kept. Either way the files are checked, and a missing or cut one makes the
@@ -257,16 +172,15 @@ def write_report(
     if problems:
         lines += ["", "## Missing or partial files", ""] + [f"- {p}" for p in problems]
     made: list[str] = []
+    drawing = None
     if trace is not None and rows:
+        if figures is True:
+            made = write_figures(run_dir, FigureData.of(trace, scenario))
+        elif figures:
+            figures.submit(run_dir, FigureData.of(trace, scenario))
+            drawing = figures
         lines += _state_lines(trace, nodes, protocol)
         lines += _event_table(result)
-        if figures:
-            n_win = metrics.rms_window_ticks(metrics.RMS_WINDOW_S, float(scenario["tick_s"]))
-            irms = {
-                m: metrics.moving_irms(trace[f"m{m}_ia"], trace[f"m{m}_ib"], trace[f"m{m}_ic"], n_win)
-                for m in (1, 2)
-            }
-            made = write_figures(run_dir, trace, scenario, irms)
     if result.get("events_after_end"):
         lines += [
             "",
@@ -278,6 +192,8 @@ def write_report(
         + _bus_lines(run_dir, strict_scan, protocol)
         + ["", "## Figures", ""]
     )
+    if drawing is not None:
+        made = drawing.result()
     lines += [f"![{name}]({name})" for name in made]
     (run_dir / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     return result

@@ -27,22 +27,19 @@ IMPORT_OBJECT_API = (
 WRITE_FIGURES = """
 import sys, time
 from pathlib import Path
-from emulator import metrics, report
+from emulator.report_figures import FigureData, write_figures
 from emulator.run_dir import load_trace, read_scenario
 run, out = Path(sys.argv[1]), Path(sys.argv[2])
-scenario = read_scenario(run)
-trace = load_trace(run)[0]
-n_win = metrics.rms_window_ticks(metrics.RMS_WINDOW_S, float(scenario["tick_s"]))
-irms = {m: metrics.moving_irms(trace[f"m{m}_ia"], trace[f"m{m}_ib"], trace[f"m{m}_ic"], n_win) for m in (1, 2)}
+data = FigureData.of(load_trace(run)[0], read_scenario(run))
 t0 = time.perf_counter()
-report.write_figures(out, trace, scenario, irms)
+write_figures(out, data)
 print(time.perf_counter() - t0)
 """
 
 TIGHT_LAYOUT = """
 import time
 import numpy as np
-from emulator.report import _figure
+from emulator.report_figures import _figure
 fig, (ax,) = _figure(3.5)
 t = np.linspace(0, 1, 1000)
 ax.plot(t, np.sin(t), label="a")

@@ -22,6 +22,14 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Exit status as for `sbw-hil run`: 0 complete, 1 incomplete (divergence), 130/143 after a signal."""
+    from emulator import figure_process
+
+    # first: its matplotlib import overlaps everything below
+    with figure_process.started(not args.no_figures) as figures:
+        return _run(args, figures)
+
+
+def _run(args, figures) -> int:
     from emulator.nodes.canlog import skip_mf4_support
 
     skip_mf4_support([])  # an offline run writes no MF4: keep asammdf's import out of this process
@@ -41,7 +49,7 @@ def run(args) -> int:
             out,
             records,
             outcome_of(records, scen, interrupt),
-            figures=not args.no_figures,
+            figures=figures or not args.no_figures,
             quiet=args.quiet,
             proto=bench.proto,
         )

@@ -1,7 +1,9 @@
 """The protocol as loaded from `dbc/`: message specs, codecs, senders, receivers, the schedule.
 
 `Protocol.load()` parses every `dbc/*.dbc` once with cantools in strict mode, checks the project's
-rules (below) and precompiles a `FastCodec` per message. Nodes keep the one object they loaded.
+rules (below) and precompiles a `FastCodec` per message. Nodes keep the one object they loaded. What it
+takes from the files is kept on disk (`emulator.protocol.dbc_cache`): a later load of the same files does
+not import cantools.
 
 Rules checked at load (`DbcError`): 11-bit IDs, each defined in exactly one file; classical frames of at
 most 8 bytes; every message sent by ECU1, ECU2 or SUP protected (E2EDataID set, unique, `<msg>_CRC` at
@@ -12,13 +14,13 @@ has a SbwSegment; little-endian integer signals with a range.
 from __future__ import annotations
 
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from emulator.protocol.busload import ScheduledMessage
-from emulator.protocol.codec import FastCodec, layout_from_cantools
+from emulator.protocol.codec import FastCodec, SignalLayout, layout_from_cantools
 from emulator.protocol.e2e import E2EConfig, p01_protect
 from emulator.protocol.endpoints import E2EFields, Receiver, Sender
 from emulator.protocol.errors import DbcError, FrameLengthError, UnknownMessageError
@@ -129,62 +131,113 @@ def _spec(db, message, path: Path) -> MessageSpec:
     )
 
 
+@dataclass(frozen=True)
+class ParsedMessage:
+    """One message as the bench keeps it: its spec and its signals' codec layouts."""
+
+    spec: MessageSpec
+    signals: tuple[SignalLayout, ...]
+
+
+@dataclass(frozen=True)
+class ParsedDbc:
+    """What `Protocol` takes from the DBC files (the form `emulator.protocol.dbc_cache` keeps on disk)."""
+
+    version: int | None
+    messages: tuple[ParsedMessage, ...]
+
+
+def parse_cantools(files: Mapping[Path, Any]) -> ParsedDbc:
+    """`files` (each DBC file and its cantools database) as a `ParsedDbc`; `DbcError` on a broken rule."""
+    version = None
+    messages = []
+    for path, db in files.items():
+        file_version = db.dbc.attributes.get("SbwProtocolVersion") if db.dbc else None
+        if file_version is not None:
+            version = int(file_version.value)
+        for message in db.messages:
+            signals = tuple(layout_from_cantools(s) for s in message.signals)
+            messages.append(ParsedMessage(_spec(db, message, path), signals))
+    return ParsedDbc(version, tuple(messages))
+
+
+def _load_cantools(paths: Sequence[Path]) -> dict[Path, Any]:
+    """Every DBC file parsed by cantools, strict."""
+    import cantools  # here, not at import time: only a parse needs it (it imports python-can)
+
+    files = {}
+    for path in paths:
+        try:
+            files[path] = cantools.database.load_file(str(path), database_format="dbc", strict=True)
+        except Exception as exc:  # cantools raises several parse/overlap error types
+            raise DbcError(f"{path}: {exc}") from exc
+    return files
+
+
 class Protocol:
     """Every message of `dbc/`, by name and by frame ID."""
 
-    def __init__(self, files: Mapping[Path, Any]) -> None:
-        """`files`: each DBC file and its cantools database."""
-        self._messages = {}
+    def __init__(
+        self,
+        parsed: ParsedDbc,
+        dbc_paths: Sequence[Path],
+        cantools_files: Mapping[Path, Any] | None = None,
+    ) -> None:
+        """`parsed`: the messages of the DBC files `dbc_paths`; `cantools_files`: their cantools
+        databases, if parsed already (else `message` parses them when first asked)."""
+        self._dbc_paths = tuple(dbc_paths)
+        self._messages: dict[str, Any] | None = None
+        if cantools_files is not None:
+            self._messages = {m.name: m for db in cantools_files.values() for m in db.messages}
         self._specs: dict[str, MessageSpec] = {}
         self._by_id: dict[int, str] = {}
         self._codecs: dict[str, FastCodec] = {}
         self._records: dict[str, RecordCodec | None] = {}
-        self.version = None
+        self.version = parsed.version
         data_ids: dict[int, str] = {}
-        for path, db in files.items():
-            version = db.dbc.attributes.get("SbwProtocolVersion") if db.dbc else None
-            if version is not None:
-                self.version = int(version.value)
-            for message in db.messages:
-                spec = _spec(db, message, path)
-                if spec.frame_id in self._by_id or spec.name in self._specs:
-                    raise DbcError(
-                        f"{path.name}: {spec.name} (0x{spec.frame_id:03X}) is defined twice in dbc/"
-                    )
-                if spec.e2e is not None:
-                    if spec.e2e.data_id in data_ids:
-                        raise DbcError(
-                            f"E2EDataID 0x{spec.e2e.data_id:04X} of {spec.name} is also "
-                            f"{data_ids[spec.e2e.data_id]}'s"
-                        )
-                    data_ids[spec.e2e.data_id] = spec.name
-                self._messages[spec.name] = message
-                self._specs[spec.name] = spec
-                self._by_id[spec.frame_id] = spec.name
-                self._codecs[spec.name] = FastCodec(
-                    spec.name,
-                    spec.length,
-                    [layout_from_cantools(s) for s in message.signals],
-                    (spec.e2e.crc_signal, spec.e2e.counter_signal) if spec.e2e else (),
+        for message in parsed.messages:
+            spec = message.spec
+            if spec.frame_id in self._by_id or spec.name in self._specs:
+                raise DbcError(
+                    f"{spec.dbc_file}: {spec.name} (0x{spec.frame_id:03X}) is defined twice in dbc/"
                 )
+            if spec.e2e is not None:
+                if spec.e2e.data_id in data_ids:
+                    raise DbcError(
+                        f"E2EDataID 0x{spec.e2e.data_id:04X} of {spec.name} is also "
+                        f"{data_ids[spec.e2e.data_id]}'s"
+                    )
+                data_ids[spec.e2e.data_id] = spec.name
+            self._specs[spec.name] = spec
+            self._by_id[spec.frame_id] = spec.name
+            self._codecs[spec.name] = FastCodec(
+                spec.name,
+                spec.length,
+                list(message.signals),
+                (spec.e2e.crc_signal, spec.e2e.counter_signal) if spec.e2e else (),
+            )
         self.names = tuple(sorted(self._specs, key=lambda n: self._specs[n].frame_id))
 
     @classmethod
     def load(cls, dbc_dir: str | Path | None = None) -> Protocol:
-        """Parse every `*.dbc` of `dbc_dir` (default: the repo's `dbc/`) with cantools, strict."""
-        import cantools  # here, not at import time: the load is the one place that needs it
+        """Every `*.dbc` of `dbc_dir` (default: the repo's `dbc/`), parsed with cantools, strict, and
+        checked; kept in the disk cache of `emulator.protocol.dbc_cache` (keyed by the files' bytes), so
+        that a later load of the same files takes neither cantools' import nor its parse."""
+        from emulator.protocol import dbc_cache
 
         directory = Path(dbc_dir) if dbc_dir is not None else default_dbc_dir()
         paths = sorted(directory.glob("*.dbc"))
         if not paths:
             raise DbcError(f"no *.dbc file in {directory}")
-        files = {}
-        for path in paths:
-            try:
-                files[path] = cantools.database.load_file(str(path), database_format="dbc", strict=True)
-            except Exception as exc:  # cantools raises several parse/overlap error types
-                raise DbcError(f"{path}: {exc}") from exc
-        return cls(files)
+        key = dbc_cache.CacheKey.of(paths)
+        parsed = dbc_cache.load(key)
+        if parsed is not None:
+            return cls(parsed, paths)
+        files = _load_cantools(paths)
+        parsed = parse_cantools(files)
+        protocol = cls(parsed, paths, files)  # checked before it is kept
+        dbc_cache.store(key, parsed)
+        return protocol
 
     # --------------------------------------------------------------------------- lookups
     def _name(self, name: str) -> str:
@@ -200,8 +253,12 @@ class Protocol:
         return tuple(self._specs[n] for n in self.names)
 
     def message(self, name: str):
-        """The cantools `Message`."""
-        return self._messages[self._name(name)]
+        """The cantools `Message` (the DBC files parsed by cantools at the first call after a cached load)."""
+        name = self._name(name)
+        if self._messages is None:
+            files = _load_cantools(self._dbc_paths)
+            self._messages = {m.name: m for db in files.values() for m in db.messages}
+        return self._messages[name]
 
     def codec(self, name: str) -> FastCodec:
         return self._codecs[self._name(name)]
