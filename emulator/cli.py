@@ -38,6 +38,9 @@ DEBUG_ENV = "SBW_HIL_DEBUG"
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command of `argv`, its exit status. Without `argv` (the console script, `python -m emulator`)
+    the command has this process to itself (`args.own_process`) and may make process-wide choices, such as
+    the kernels of `emulator.kernel_choice`; with it (a caller's process, e.g. a test's) it makes none."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -48,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
             f"sbw-hil: error: a command is required: {', '.join(COMMANDS)} (sbw-hil -h for help)\n"
         )
         return 2
+    args.own_process = argv is None
     try:
         return int(args._module.run(args) or 0)
     except UsageError as exc:

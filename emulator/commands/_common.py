@@ -8,11 +8,15 @@ import re
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from emulator import scenario as scenario_mod
 from emulator.errors import UsageError, one_line
 from emulator.outcome import EXIT_INCOMPLETE, RunOutcome, from_nodes, interrupted
 from emulator.runner.interrupt import Interrupt
+
+if TYPE_CHECKING:  # emulator.scenario (numpy, the physics' parameters) is imported when a command loads
+    # one: `build_parser` imports every command module, and `offline` starts its figure process first
+    from emulator.scenario import Scenario
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser, positional: bool = True) -> None:
@@ -96,9 +100,11 @@ def log_paths(args, out: Path) -> list[Path]:
     return paths
 
 
-def warn_events_after_end(scen: scenario_mod.Scenario) -> None:
+def warn_events_after_end(scen: Scenario) -> None:
     """One warning line when load steps or faults lie at or after the run's end (never given metrics)."""
-    late = scenario_mod.events_after_end(scen)
+    from emulator.scenario import events_after_end
+
+    late = events_after_end(scen)
     if late:
         sys.stderr.write(
             f"sbw-hil: warning: {', '.join(late)}: at or after the run's end (duration_s = "
@@ -106,11 +112,13 @@ def warn_events_after_end(scen: scenario_mod.Scenario) -> None:
         )
 
 
-def load_scenario(path: str, overrides: list[str], clock: str | None = None) -> scenario_mod.Scenario:
+def load_scenario(path: str, overrides: list[str], clock: str | None = None) -> Scenario:
+    from emulator import scenario
+
     overrides = list(overrides)
     if clock is not None:
         overrides.append(f"clock={clock}")
-    return scenario_mod.load(path, overrides)
+    return scenario.load(path, overrides)
 
 
 #: what a run writes into its directory; --force removes these (and nothing else) before a new run
@@ -132,7 +140,7 @@ def safe_name(name: str) -> str:
     return cleaned[:80] or "run"
 
 
-def run_dir_for(args, scen: scenario_mod.Scenario) -> Path:
+def run_dir_for(args, scen: Scenario) -> Path:
     """The run directory: --out (refused when it holds files, unless --force), or a new one under runs/."""
     if args.out:
         out = Path(args.out)
@@ -205,7 +213,7 @@ def finish_run(
     return 0
 
 
-def outcome_of(records: list[dict], scen: scenario_mod.Scenario, interrupt: Interrupt) -> RunOutcome:
+def outcome_of(records: list[dict], scen: Scenario, interrupt: Interrupt) -> RunOutcome:
     """A signal first (130/143), else what the nodes tell (divergence, a node that died, a short run)."""
     if interrupt.signum is not None:
         plant = next((r for r in records if r.get("name") == "plant"), {})

@@ -12,6 +12,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from emulator.commands._common import (
     add_bus_arguments,
@@ -21,7 +22,9 @@ from emulator.commands._common import (
 )
 from emulator.errors import UsageError
 from emulator.protocol.bench import HELLO_OF, NODE_NAMES
-from emulator.scenario import Scenario
+
+if TYPE_CHECKING:
+    from emulator.scenario import Scenario
 
 #: how long the recorder on two buses waits for quiet after the end of the run (s): the io bus's reader
 #: thread may deliver its last frames after the control bus's stopping tick (seen in the TCG VM)

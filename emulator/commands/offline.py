@@ -33,11 +33,15 @@ def _run(args, figures) -> int:
     from emulator.nodes.canlog import skip_mf4_support
 
     skip_mf4_support([])  # an offline run writes no MF4: keep asammdf's import out of this process
+    scen = load_scenario(args.scenario, args.overrides)
+    if args.own_process:
+        from emulator.kernel_choice import choose_for_run
+
+        choose_for_run(scen)  # before the kernels' import, which OfflineBench's set-up does
     from emulator.runner.interrupt import catch_signals
     from emulator.runner.offline import OfflineBench
     from emulator.runner.records import offline_records
 
-    scen = load_scenario(args.scenario, args.overrides)
     warn_events_after_end(scen)
     out = run_dir_for(args, scen)
     with catch_signals() as interrupt:
