@@ -159,12 +159,22 @@ def _draw(run_dir: Path, data: FigureData) -> list[str]:
     return list(FIGURES)
 
 
+def _skip_set_docstrings() -> None:
+    """matplotlib builds the docstring of every Artist class's `set` method (a table of all its setters,
+    `matplotlib.artist.kwdoc`) while it imports: 0.07 s of the 0.28 s import of the figures' part of it,
+    measured. This process draws and never reads a docstring: it gets an empty one."""
+    import matplotlib.artist
+
+    matplotlib.artist.kwdoc = lambda artist: ""
+
+
 def _serve(requests: BinaryIO, replies: BinaryIO) -> None:
     """Import matplotlib, then draw the one request that comes and reply."""
     error = None
     try:
         from emulator.report_figures import preload
 
+        _skip_set_docstrings()
         preload()
     except Exception as exc:  # noqa: BLE001 - said in the reply, raised in the run's process
         error = f"{type(exc).__name__}: {exc}"
