@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 
 from emulator.outcome import last_line_complete
-from emulator.protocol.bench import other_motor
 
 RMS_WINDOW_S = 0.02
 PEAK_WINDOW_S = 0.2
@@ -194,6 +193,9 @@ def peak_and_steady(
 def compute(
     trace: dict[str, np.ndarray], scenario: dict[str, Any], rms_window_s: float = RMS_WINDOW_S
 ) -> dict[str, Any]:
+    # here, not at import: the report's figure process imports this module and needs no protocol (0.02 s)
+    from emulator.protocol.bench import other_motor
+
     t = trace["t"]
     tick_s = float(scenario["tick_s"])
     n_win = rms_window_ticks(rms_window_s, tick_s)

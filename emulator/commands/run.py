@@ -34,13 +34,23 @@ def run(args) -> int:
     from emulator.nodes.canlog import skip_mf4_support
 
     skip_mf4_support(args.logs)
-    from emulator.runner import processes, threads
-    from emulator.runner.interrupt import catch_signals
+    from emulator.runner import processes
 
     scen = load_scenario(args.scenario, args.overrides, args.clock)
     spec, io_spec = bus_layout(args)
     if spec.multiprocess:  # the node fork server imports while this process does the set-up below
         processes.prestart_fork_server()
+    from emulator import figure_process
+
+    # its matplotlib import overlaps the run; not beside a realtime run, whose deadlines want the CPUs
+    with figure_process.started(not args.no_figures and scen.clock != "realtime") as figures:
+        return _run(args, scen, spec, io_spec, figures)
+
+
+def _run(args, scen, spec, io_spec, figures) -> int:
+    from emulator.runner import processes, threads
+    from emulator.runner.interrupt import catch_signals
+
     io_rate = None
     if scen.clock == "realtime" and scen.io_per_tick > 1:
         scen, io_rate = _realtime_io_rate(args, scen)
@@ -77,7 +87,11 @@ def run(args) -> int:
         if note:
             print(f"sbw-hil: warning: {note}", file=sys.stderr)
         return finish_run(
-            out, records, outcome_of(records, scen, interrupt), figures=not args.no_figures, quiet=args.quiet
+            out,
+            records,
+            outcome_of(records, scen, interrupt),
+            figures=figures or not args.no_figures,
+            quiet=args.quiet,
         )
 
 

@@ -100,3 +100,12 @@ def test_an_exception_in_the_run_kills_the_process():
 def test_without_figures_there_is_no_process():
     with figure_process.started(False) as process:
         assert process is None
+
+
+def test_a_lockstep_run_draws_the_offline_runs_figures(run_dir, tmp_path):
+    out = tmp_path / "run"
+    done = sbw("run", *SHORT, "--bus", "local", "--out", str(out))  # figures in its figure process too
+    assert done.returncode == 0, done.stderr
+    assert (out / "trace.csv").read_bytes() == (run_dir / "trace.csv").read_bytes()
+    for name in FIGURES:
+        assert (out / name).read_bytes() == (run_dir / name).read_bytes(), name
