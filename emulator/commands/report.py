@@ -21,12 +21,15 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     import sys
 
+    from emulator import figure_process
     from emulator.report import write_report
 
     run_dir = Path(args.run_dir)
     if not run_dir.is_dir():
         raise UsageError(f"{run_dir} is not a run directory (no such directory)")
-    result = write_report(run_dir, figures=not args.no_figures)
+    # its matplotlib import overlaps reading the trace and the metrics; it draws over two processes
+    with figure_process.started(not args.no_figures) as figures:
+        result = write_report(run_dir, figures=figures or not args.no_figures)
     print(f"report: {run_dir / 'report.md'}")
     if not result.get("complete"):
         sys.stderr.write(f"sbw-hil: incomplete run: {result.get('reason')}\n")
