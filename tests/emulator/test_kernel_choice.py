@@ -67,3 +67,23 @@ def test_a_short_command_skips_numba_and_writes_the_compiled_runs_files(tmp_path
         assert dict(os.environ) == before  # a caller's process: no process-wide choice
         for name in ("trace.csv", "can.log", "metrics.json"):
             assert (fresh / name).read_bytes() == (here / name).read_bytes(), name
+
+
+@pytest.mark.skipif(not is_compiled(kernels), reason="numba absent: every process runs plain kernels")
+@pytest.mark.parametrize("bus", ["local", "virtual"])
+def test_a_short_lockstep_run_on_threads_skips_numba_too(tmp_path, bus):
+    env = {k: v for k, v in os.environ.items() if k != kernel_choice.JIT_ENV}
+    run_args = ["run", DEMO, "--bus", bus, "--quiet", "--no-figures", "--set", "duration_s=0.01"]
+    fresh, here = tmp_path / "fresh", tmp_path / "here"
+    done = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "emulator", *run_args, "--out", str(fresh)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=REPO,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    imported = {line.rsplit("|", 1)[-1].strip() for line in done.stderr.splitlines() if "|" in line}
+    assert "numba" not in imported
+    assert sbw(*run_args, "--out", str(here)).returncode == 0
+    assert (fresh / "trace.csv").read_bytes() == (here / "trace.csv").read_bytes()
