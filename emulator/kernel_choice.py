@@ -1,9 +1,9 @@
 """Which numerical kernels a short run's own process takes: compiled by numba, or plain Python.
 
 Both give the same trace, bit for bit: the kernels' tests compare them, and trace.csv, can.log and
-metrics.json have the same sha256 both ways for every scenario of scenarios/ (e1-e4 with all four
-current loops, e4 detected, the demo at 1 and 20 kHz, the fault scenarios, the switching model), checked
-when this was written. Numba pays off only over enough plant substeps: a fresh process spends 0.35-0.39 s
+metrics.json had the same sha256 both ways, when this was written, for e1-e4 with all four current loops,
+e4 with detected isolation, the demo at 1 and 20 kHz, both fault scenarios and e3 on the switching model
+(0.1-0.6 s of each, their first faults included). Numba pays off only over enough plant substeps: a fresh process spends 0.35-0.39 s
 on it (its import, the CPU target's set-up, the cached kernels' loads) before the first kernel runs, and
 the plain kernels cost more per substep. Measured whole processes (`sbw-hil offline`, --no-figures,
 compiled against SBW_PHYSICS_JIT=0): the 20 kHz demo 0.01 s 0.82 / 0.43 s wall, 0.1 s 0.97 / 0.81 s,
