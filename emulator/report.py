@@ -221,9 +221,10 @@ def _load_protocol():
 
 
 def _fault_name(code: int, proto) -> str:
-    """The DBC's name of an ECUx_Status.FaultCode value."""
-    choices = proto().message("ECU1_Status").get_signal_by_name("FaultCode").choices or {}
-    return str(choices.get(code, "?"))
+    """The DBC's name of an ECUx_Status.FaultCode value (from the codec's value table: a Protocol loaded
+    from the DBC cache would parse the DBC with cantools for its `message`, 0.1 s)."""
+    choices = proto().codec("ECU1_Status").layout("FaultCode").choices or {}
+    return next((name for name, value in choices.items() if value == code), "?")
 
 
 def _fmt_rows(rows: int | None, tick_s: float) -> str:
