@@ -34,7 +34,7 @@ def _run(args, figures) -> int:
 
     skip_mf4_support([])  # an offline run writes no MF4: keep asammdf's import out of this process
     scen = load_scenario(args.scenario, args.overrides)
-    if args.own_process:
+    if getattr(args, "own_process", False):  # set by emulator.cli.main
         from emulator.kernel_choice import choose_for_run
 
         choose_for_run(scen)  # before the kernels' import, which OfflineBench's set-up does

@@ -40,8 +40,9 @@ def run(args) -> int:
     spec, io_spec = bus_layout(args)
     if spec.multiprocess:  # the node fork server imports while this process does the set-up below
         processes.prestart_fork_server()
-    elif args.own_process and scen.clock == "lockstep":  # node threads here (realtime: its io-rate
-        from emulator.kernel_choice import choose_for_run  # calibration must time the compiled kernels)
+    elif getattr(args, "own_process", False) and scen.clock == "lockstep":
+        # the node threads run here; not in realtime, whose io-rate calibration times the compiled kernels
+        from emulator.kernel_choice import choose_for_run
 
         choose_for_run(scen)  # before the threads' set-up imports the kernels
     from emulator import figure_process
