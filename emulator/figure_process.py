@@ -9,8 +9,9 @@ own process would write. Any failure there (matplotlib missing, a figure that ra
 raises `FigureError` in the run's process: the command ends with one line and exit status 70, as a figure
 failing in process did.
 
-The process ignores SIGINT (a Ctrl-C at the terminal reaches the whole process group; the run's process
-finishes its report, figures included) and ends when its stdin closes.
+The process ignores SIGINT and SIGTERM (a Ctrl-C at the terminal, or a signal to the process group,
+reaches it too; the run's process catches them and finishes its report, figures included) and ends when
+its stdin closes: when the run's process closes it, or dies.
 """
 
 from __future__ import annotations
@@ -193,7 +194,8 @@ def _serve(requests: BinaryIO, replies: BinaryIO) -> None:
 
 
 def main() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for signum in (signal.SIGINT, signal.SIGTERM):  # the run's process handles these for the group
+        signal.signal(signum, signal.SIG_IGN)
     replies = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # anything printed goes to stderr, not the reply
     _serve(sys.stdin.buffer, replies)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import signal
 import time
+from pathlib import Path
 
 import pytest
 
@@ -77,11 +78,25 @@ def test_a_figure_process_that_is_gone_is_an_error(run_dir, tmp_path):
             process.result()
 
 
-def test_it_outlives_a_ctrl_c_and_ends_with_its_run(run_dir, tmp_path):
+def _wait_until_it_ignores(pid: int, signals, timeout_s: float = 30.0) -> None:
+    """Until the process has set up its signal dispositions (/proc/PID/status SigIgn)."""
+    wanted = sum(1 << (int(s) - 1) for s in signals)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        status = Path(f"/proc/{pid}/status").read_text()
+        ignored = int(next(line.split()[1] for line in status.splitlines() if line.startswith("SigIgn:")), 16)
+        if ignored & wanted == wanted:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"process {pid} never ignored {signals}")
+
+
+def test_it_outlives_a_ctrl_c_or_sigterm_and_ends_with_its_run(run_dir, tmp_path):
     with figure_process.started(True) as process:
         assert process is not None
-        time.sleep(0.2)
+        _wait_until_it_ignores(process._proc.pid, (signal.SIGINT, signal.SIGTERM))
         process._proc.send_signal(signal.SIGINT)  # the terminal's Ctrl-C reaches the whole group
+        process._proc.send_signal(signal.SIGTERM)  # and so does a signal to the group
         process.submit(tmp_path, _data(run_dir))
         assert process.result() == list(FIGURES)
     assert process._proc.returncode == 0
