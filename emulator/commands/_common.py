@@ -16,6 +16,7 @@ from emulator.runner.interrupt import Interrupt
 
 if TYPE_CHECKING:  # emulator.scenario (numpy, the physics' parameters) is imported when a command loads
     # one: `build_parser` imports every command module, and `offline` starts its figure process first
+    from emulator.figure_process import FigureProcess
     from emulator.scenario import Scenario
 
 
@@ -190,7 +191,7 @@ def finish_run(
     records: list[dict],
     outcome: RunOutcome,
     *,
-    figures: bool,
+    figures: bool | FigureProcess,
     quiet: bool,
     announce: bool = True,
     proto=None,
@@ -211,6 +212,27 @@ def finish_run(
     if not result.get("complete", False):
         return outcome.exit_status if not outcome.complete else EXIT_INCOMPLETE
     return 0
+
+
+def finish_bench_run(
+    args: argparse.Namespace,
+    out: Path,
+    records: list[dict],
+    scen: Scenario,
+    interrupt: Interrupt,
+    figures: FigureProcess | None,
+    proto=None,
+) -> int:
+    """`finish_run` of a bench run (offline or on a bus) that ended: its outcome from the records and the
+    signal; the figures in the run's started figure process, else drawn here unless --no-figures."""
+    return finish_run(
+        out,
+        records,
+        outcome_of(records, scen, interrupt),
+        figures=figures or not args.no_figures,
+        quiet=args.quiet,
+        proto=proto,
+    )
 
 
 def outcome_of(records: list[dict], scen: Scenario, interrupt: Interrupt) -> RunOutcome:

@@ -6,9 +6,8 @@ import time
 
 from emulator.commands._common import (
     add_scenario_arguments,
-    finish_run,
+    finish_bench_run,
     load_scenario,
-    outcome_of,
     run_dir_for,
     warn_events_after_end,
 )
@@ -49,11 +48,4 @@ def _run(args, figures) -> int:
         bench = OfflineBench(scen, out)
         bench.run(progress=not args.quiet, interrupt=interrupt)
         records = [record.as_json() for record in offline_records(bench, start, time.time())]
-        return finish_run(
-            out,
-            records,
-            outcome_of(records, scen, interrupt),
-            figures=figures or not args.no_figures,
-            quiet=args.quiet,
-            proto=bench.proto,
-        )
+        return finish_bench_run(args, out, records, scen, interrupt, figures, proto=bench.proto)

@@ -9,10 +9,10 @@ from emulator.commands._common import (
     add_bus_arguments,
     add_scenario_arguments,
     bus_layout,
+    finish_bench_run,
     finish_run,
     load_scenario,
     log_paths,
-    outcome_of,
     run_dir_for,
     warn_events_after_end,
 )
@@ -91,13 +91,7 @@ def _run(args, scen, spec, io_spec, figures) -> int:
         note = reproducibility_note(records)
         if note:
             print(f"sbw-hil: warning: {note}", file=sys.stderr)
-        return finish_run(
-            out,
-            records,
-            outcome_of(records, scen, interrupt),
-            figures=figures or not args.no_figures,
-            quiet=args.quiet,
-        )
+        return finish_bench_run(args, out, records, scen, interrupt, figures)
 
 
 def _realtime_io_rate(args, scen):

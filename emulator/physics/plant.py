@@ -57,6 +57,28 @@ class PlantDiverged(FloatingPointError):
         super().__init__(f"{quantity} = {value:.6g} ({where}) in the step from t = {t_s:.6f} s")
 
 
+#: the Plant's float arrays that `kernels.advance` takes, in the order of its slots `kernels.PK_*` after the
+#: three saved states (PK_SAVED_ELEC/MECH/VEH): packed into one array, each attribute then a view of it
+_PACKED_ATTRIBUTES = (
+    "_elec",
+    "_mech",
+    "_veh",
+    "_motor",
+    "_inv",
+    "_duties",
+    "_ext",
+    "_Ad",
+    "_Bd",
+    "_mechp",
+    "_vehp",
+    "_acc",
+    "_edges",
+    "_work",
+    "_trip",
+    "_bounds",
+)
+
+
 def _packed(arrays: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
     """One float64 array holding copies of `arrays` one after the other, the int64 layout `kernels.advance`
     finds them by (offset, rows, columns per array; columns 0 for a 1-D one), and each one's view of it."""
@@ -163,51 +185,15 @@ class Plant:
         self._last_split = (1, params.substep_s)
         # every float array `advance` takes, as views of one array (`kernels.PK_*`: one numba argument
         # instead of 19); the discretisation in use is copied into its slots when the step length changes
-        k = compiled_kernels
+        self._Ad = np.eye(compiled_kernels.N_MECH)
+        self._Bd = np.zeros((compiled_kernels.N_MECH, 3))
         self._arena, self._arena_layout, views = _packed(
-            [
-                *self._saved,
-                self._elec,
-                self._mech,
-                self._veh,
-                self._motor,
-                self._inv,
-                self._duties,
-                self._ext,
-                np.eye(k.N_MECH),
-                np.zeros((k.N_MECH, 3)),
-                self._mechp,
-                self._vehp,
-                self._acc,
-                self._edges,
-                self._work,
-                self._trip,
-                self._bounds,
-            ]
+            [*self._saved, *(getattr(self, name) for name in _PACKED_ATTRIBUTES)]
         )
-        assert len(views) == k.N_PACKED
-        (
-            saved_elec,
-            saved_mech,
-            saved_veh,
-            self._elec,
-            self._mech,
-            self._veh,
-            self._motor,
-            self._inv,
-            self._duties,
-            self._ext,
-            self._Ad,
-            self._Bd,
-            self._mechp,
-            self._vehp,
-            self._acc,
-            self._edges,
-            self._work,
-            self._trip,
-            self._bounds,
-        ) = views
-        self._saved = (saved_elec, saved_mech, saved_veh)
+        assert len(views) == compiled_kernels.N_PACKED
+        self._saved = (views[0], views[1], views[2])
+        for name, view in zip(_PACKED_ATTRIBUTES, views[3:]):
+            setattr(self, name, view)
         seeds = np.random.SeedSequence(seed).spawn(3)
         self._sensors = (
             MotorSensors(
