@@ -172,16 +172,24 @@ class FocCurrentControl:
         this FOC's arrays and those of ``detector``, a
         :class:`controllers.diagnosis.OpenSwitchDetector` or None). The arrays are bound, not copied:
         ``reset()`` of either object acts on what the function runs."""
+        arrays = self.io_sample_arrays(detector)
+        k = self._k
+        if is_compiled(k):
+            # load the compiled code (numba's on-disk cache) now, on copies: not in the first io period,
+            # whose frame a lockstep peer waits for with a wall-clock timeout. The ECU passes floats and
+            # bools only, so this is the one signature it runs.
+            scratch = [array.copy() for array in arrays]
+            k.ecu_io_sample(*scratch, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, float(self.vdc_v), True, True)
+        return functools.partial(k.ecu_io_sample, *arrays)
+
+    def io_sample_arrays(self, detector=None) -> tuple:
+        """The five arrays :func:`controllers.io_kernel.ecu_io_sample` takes first, in its order: this FOC's
+        parameters and state, then ``detector``'s parameters, state and window (stand-ins with the
+        detector off when it is None); the objects' own arrays, not copies."""
         k = self._k
         if detector is None:
             dpar = kernel_array(k, [0.0] * k.DETECTOR_PARAMS_LEN)  # DP_ON = 0: no detector
             dst, win = kernel_array(k, [0.0]), kernel_array(k, [0.0])
         else:
             dpar, dst, win = detector.params, detector.state, detector.window
-        if is_compiled(k):
-            # load the compiled code (numba's on-disk cache) now, on copies: not in the first io period,
-            # whose frame a lockstep peer waits for with a wall-clock timeout. The ECU passes floats and
-            # bools only, so this is the one signature it runs.
-            scratch = [array.copy() for array in (self.params, self.state, dpar, dst, win)]
-            k.ecu_io_sample(*scratch, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, float(self.vdc_v), True, True)
-        return functools.partial(k.ecu_io_sample, self.params, self.state, dpar, dst, win)
+        return self.params, self.state, dpar, dst, win

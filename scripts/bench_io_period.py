@@ -76,9 +76,10 @@ def main(argv: list[str] | None = None) -> None:
             _timed(totals, ecu.foc, "step", "  FOC + current law + SVPWM", clock)
             if ecu.detector is not None:
                 _timed(totals, ecu.detector, "step", "  open-switch detector", clock)
-            _timed(totals, ecu, "_duty_frame", "  duty frame (encode, E2E)", clock)
-            # FOC, law, SVPWM and detector in one compiled call (controllers.io_kernel.ecu_io_sample)
-            _timed(totals, ecu, "_io_sample", "  io kernel (FOC, law, detector)", clock)
+            # FOC, law, SVPWM, detector and the duty frame's payload with its P01 CRC in one compiled call
+            # (emulator.nodes.ecu_kernel.ecu_io_exchange), then the frame's bytes and alive counter
+            _timed(totals, ecu, "_io_exchange", "  io kernel (FOC, law, detector, duty encode)", clock)
+            _timed(totals, ecu, "_sent_duty", "  duty frame (bytes, counter)", clock)
         return original_run(bench, *run_args)
 
     OfflineBench._run = instrumented_run  # type: ignore[method-assign]
@@ -108,8 +109,8 @@ def main(argv: list[str] | None = None) -> None:
         "  sense frame read (decode)",
         "  FOC + current law + SVPWM",
         "  open-switch detector",
-        "  io kernel (FOC, law, detector)",
-        "  duty frame (encode, E2E)",
+        "  io kernel (FOC, law, detector, duty encode)",
+        "  duty frame (bytes, counter)",
         "plant io advance",
         "  duty frame read (E2E, decode)",
         "  physics step",

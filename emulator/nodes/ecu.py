@@ -29,7 +29,7 @@ from enum import IntEnum
 
 from controllers.foc import clarke, park
 from controllers.steering import Mode
-from emulator.nodes.base import NodeLogic, Outgoing
+from emulator.nodes.base import NodeLogic, Outgoing, _tuple_new
 from emulator.nodes.signals import tick_field
 from emulator.protocol import Protocol
 from emulator.protocol.bench import other_motor
@@ -89,15 +89,19 @@ class EcuLogic(NodeLogic):
         self.detector = detector
         #: FOC, current law and detector of one sample in one compiled call (the objects own its arrays)
         self._io_sample = foc.io_sample_function(detector)
+        from emulator.nodes.ecu_kernel import DutyFrameKernel  # here: it imports the kernels (numba)
+
+        #: the duty frame built by the kernels (every duty frame this ECU sends), and with the io sample in
+        #: one compiled call per io period (`io_step`)
+        self._duty_kernel = DutyFrameKernel(proto, self.duty_name, DUTY_FIELDS)
+        self._io_exchange = self._duty_kernel.io_exchange_function(foc, detector)
+        self._duty_sender, self._duty_id, self._duty_fd = self._sender_entry(self.duty_name)
         self.cmd_rx = proto.receiver("SUP_MotorCmd", self.command_timeout * self.tick_s)
         self.peer_rx = proto.receiver(self.peer_name, self.peer_timeout * self.tick_s)
         #: the sense frame decodes into its record (a named tuple: `sample.Ia`), the duty frame encodes from
         #: a tuple in DUTY_FIELDS order: the io-rate path, no dict per frame
         self.sense_rx = proto.receiver(self.sense_name, self.command_timeout * self.tick_s, record=True)
         self._consume_sense_io = self.io_consumer(self.sense_name, self.sense_rx, self.io_s)
-        if self.record_fields(self.duty_name) != DUTY_FIELDS:
-            raise ValueError(f"{self.duty_name}: expected the signals {DUTY_FIELDS} in this order in the DBC")
-        self._encode_duty = self.record_encoder(self.duty_name)
         self.sample = None
         self.sample_fresh = False
         self.cmd = None
@@ -215,10 +219,11 @@ class EcuLogic(NodeLogic):
         if j % self.io_per_tick == 0:
             status = self._can_cycle(j // self.io_per_tick, s, realtime)
         gates_on, iq_ref = self.held_reference
-        # `_current_loop`, its one call inline (per io period). Scaled signals: the record's values are
-        # Python floats already, but Vdc (factor 1) decodes to an int: float() keeps the compiled call to
-        # its one signature (all floats; see io_sample_function)
-        da, db, dc, code = self._io_sample(
+        # `_current_loop` and `_duty_frame` in one compiled call (emulator.nodes.ecu_kernel). Scaled
+        # signals: the record's values are Python floats already, but Vdc (factor 1) decodes to an int:
+        # float() keeps the compiled call to its one signature (see io_exchange_function)
+        sender = self._duty_sender
+        code, packed = self._io_exchange(
             s.Ia,
             s.Ib,
             s.Ic,
@@ -228,10 +233,16 @@ class EcuLogic(NodeLogic):
             float(s.Vdc),
             gates_on,
             self.sample_fresh,
+            float(
+                j & self._duty_tick_mask
+                if self._duty_tick_mask
+                else tick_field(self.proto, self.duty_name, j)
+            ),
+            sender.counter,
         )
         if code:
             self._diagnose(j // self.io_per_tick, code)
-        duty = self._duty_frame(j, gates_on, da, db, dc)
+        duty = self._sent_duty(packed)
         return [duty] if status is None else [duty, status]
 
     def _can_cycle(self, k: int, s, realtime: bool) -> Outgoing:
@@ -290,7 +301,20 @@ class EcuLogic(NodeLogic):
             if self._duty_tick_mask
             else tick_field(self.proto, self.duty_name, tag)
         )
-        return self._encode_duty((1 if gates_on else 0, tick, da, db, dc))
+        return self._sent_duty(self._duty_kernel.pack(gates_on, tick, da, db, dc, self._duty_sender.counter))
+
+    def _sent_duty(self, packed: bool) -> Outgoing:
+        """The duty frame the kernels just built (`DutyFrameKernel`) with the sender's alive counter: the
+        sender counts it. Not `packed` (a value outside its raw range): the record codec names it (raises)."""
+        if not packed:
+            self.proto.record_codec(self.duty_name).encode_saturating(*self._duty_kernel.values())
+            raise AssertionError(
+                "the record codec encoded what the frame kernel could not"
+            )  # pragma: no cover
+        self._duty_sender.frame_sent()
+        return _tuple_new(
+            Outgoing, (self.duty_name, self._duty_id, bytes(self._duty_kernel.out), self._duty_fd)
+        )
 
     def _status_frame(self, k: int, iq: float, id_: float, iq_ref: float) -> Outgoing:
         status_name = f"ECU{self.index}_Status"

@@ -98,6 +98,12 @@ class Sender:
         self.frames_sent += 1
         return data
 
+    def frame_sent(self) -> None:
+        """A frame with this sender's alive counter `counter` was built elsewhere (a compiled kernel,
+        `emulator.protocol.frame_kernel`): count it, and the next frame takes the next counter."""
+        self.counter = (self.counter + 1) % COUNTER_MODULUS
+        self.frames_sent += 1
+
     @property
     def message_name(self) -> str:
         return self.codec.message_name

@@ -1,0 +1,84 @@
+"""The frame kernel (a payload packed and P01-protected inside a compiled kernel): the same bytes as the
+record codec's saturating encode followed by the E2E library's protect, compiled and as plain Python, for
+every message with a record codec, on random values (in range, beyond it, not finite)."""
+
+import math
+
+import numpy as np
+from e2e.p01 import e2e_p01_protect
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from emulator.protocol import Protocol, SignalLayout
+from emulator.protocol.database import default_dbc_dir
+from emulator.protocol.frame_kernel import frame_layout, pack_frame, value_slot
+
+PROTO = Protocol.load(default_dbc_dir())  # module level: hypothesis strategies are built at import
+RECORD_NAMES = tuple(n for n in PROTO.names if PROTO.has_record_codec(n))
+
+
+def given_signals(name: str) -> list[SignalLayout]:
+    record = PROTO.record_codec(name)
+    by_name = {s.name: s for s in record.signals}
+    return [by_name[f] for f in record.fields]
+
+
+def any_value(s: SignalLayout):
+    """A float the kernel takes as the record codec takes it; an integer signal's values in its range (the
+    record codec raises for an integer beyond it, the kernel's callers give floats in range)."""
+    if s.is_identity:
+        return st.integers(int(math.ceil(s.minimum)), int(math.floor(s.maximum)))
+    span = s.maximum - s.minimum
+    return st.one_of(
+        st.floats(s.minimum, s.maximum, allow_nan=False, allow_infinity=False),
+        st.floats(s.minimum - span, s.maximum + span, allow_nan=False, allow_infinity=False),
+        st.sampled_from([math.nan, math.inf, -math.inf, s.minimum, s.maximum]),
+    )
+
+
+def cases():
+    def for_message(name):
+        values = st.tuples(*(any_value(s) for s in given_signals(name)))
+        return st.tuples(st.just(name), values, st.integers(0, 14))
+
+    return st.sampled_from(RECORD_NAMES).flatmap(for_message)
+
+
+def reference_payload(name: str, values: tuple, counter: int) -> bytes:
+    data = bytearray(PROTO.record_codec(name).encode_saturating(*values))
+    data_id = PROTO.data_id(name)
+    if data_id is not None:
+        data[1] |= counter
+        e2e_p01_protect(data, data_id, increment_counter=False)
+    return bytes(data)
+
+
+def kernel_payload(pack, layout, name: str, values: tuple, counter: int) -> bytes:
+    for i, v in enumerate(values):
+        layout[value_slot(i)] = float(v)
+    out = bytearray(PROTO.spec(name).length)
+    assert pack(layout, out, counter)
+    return bytes(out)
+
+
+@settings(max_examples=1500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(cases())
+def test_packed_frames_equal_the_record_codec_and_the_e2e_library(case):
+    name, values, counter = case
+    layout = frame_layout(PROTO.spec(name).length, PROTO.data_id(name), given_signals(name))
+    expected = reference_payload(name, values, counter)
+    assert kernel_payload(pack_frame, np.array(layout), name, values, counter) == expected
+    plain = getattr(pack_frame, "py_func", pack_frame)
+    assert kernel_payload(plain, list(layout), name, values, counter) == expected
+
+
+def test_a_raw_value_beyond_its_field_is_refused():
+    """A DBC range wider than the signal's bits: the kernel returns False (its caller lets the record codec
+    raise), it does not wrap the value."""
+    wide = SignalLayout("X", 8, 8, False, 1, 0, 0, 1000, None)
+    layout = np.array(frame_layout(4, None, [wide]))
+    layout[value_slot(0)] = 700.0
+    assert not pack_frame(layout, bytearray(4), 0)
+    layout[value_slot(0)] = 200.0
+    out = bytearray(4)
+    assert pack_frame(layout, out, 0) and bytes(out) == b"\x00\xc8\x00\x00"
