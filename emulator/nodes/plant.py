@@ -32,7 +32,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from emulator.nodes.base import NodeLogic, Outgoing
+from emulator.nodes.base import NodeLogic, Outgoing, _tuple_new
 from emulator.nodes.signals import tick_field
 from emulator.nodes.trace import MovingRms, TraceWriter
 from emulator.physics.plant import PlantDiverged
@@ -125,16 +125,26 @@ class PlantLogic(NodeLogic):
         )
         self.trace = TraceWriter(trace_path, extra)
         self._sense_names = {m: f"PLANT_M{m}_Sense" for m in (1, 2)}
-        for name in self._sense_names.values():
-            if self.record_fields(name) != SENSE_FIELDS:
-                raise ValueError(f"{name}: expected the signals {SENSE_FIELDS} in this order in the DBC")
         self._duty_names = {m: f"ECU{m}_Duty" for m in (1, 2)}
         for name in self._duty_names.values():
             fields = tuple(proto.record_codec(name).record_type._fields)
             if fields != (f"{name}_CRC", f"{name}_Counter", *DUTY_RECORD_FIELDS):
                 raise ValueError(f"{name}: expected the signals {DUTY_RECORD_FIELDS} after its E2E header")
-        #: the sense frames' encoders (`NodeLogic.record_encoder`), once per io period each
-        self._sense_encoders = tuple((m, self.record_encoder(self._sense_names[m])) for m in (1, 2))
+        from emulator.nodes import plant_kernel  # here: it imports the kernels (numba)
+
+        #: the sense frames, built with their samples by the kernels (`_sense_frames`): per motor its
+        #: number, message name, frame ID, FD flag and `SenseFrameKernel`
+        self._sense_kernel = plant_kernel.sense_frame
+        self._sense_frame_kernels = tuple(
+            (
+                m,
+                self._sense_names[m],
+                proto.frame_id(self._sense_names[m]),
+                proto.is_fd(self._sense_names[m]),
+                plant_kernel.SenseFrameKernel(proto, self._sense_names[m], SENSE_FIELDS),
+            )
+            for m in (1, 2)
+        )
         bits = {proto.spec(name).tick_bits for name in self._sense_names.values()}
         if len(bits) != 1 or not 0 < next(iter(bits)) < 32:
             raise ValueError(f"PLANT_Mx_Sense: expected one narrow Tick width, the DBC says {sorted(bits)}")
@@ -204,7 +214,7 @@ class PlantLogic(NodeLogic):
         p = self.plant
         t = k * self.tick_s
         steer, steer_rate = self.steering(t, p)
-        sample1, sample2 = p.sense(1), p.sense(2)
+        out = self._sense_frames(k * self.io_per_tick)  # the motors' samples, before the vehicle's
         vehicle = p.vehicle_sense()
         row = p.trace_values()
         row["t"] = t
@@ -215,7 +225,6 @@ class PlantLogic(NodeLogic):
         for m in (1, 2):
             row[f"m{m}_irms"] = self.rms[m].update(row[f"m{m}_ia"], row[f"m{m}_ib"], row[f"m{m}_ic"])
         self.pending_row = row
-        out = self._sense_frames(sample1, sample2, k * self.io_per_tick)
         out.append(
             self.encode(
                 "PLANT_Vehicle",
@@ -241,22 +250,28 @@ class PlantLogic(NodeLogic):
         )
         return out
 
-    def _sense_frames(self, sample1, sample2, tag: int) -> list[Outgoing]:
-        """Both motors' sense frames tagged `tag` from their samples (`Plant.sense`)."""
-        p = self.plant
-        tick = tag & self._sense_tick_mask
-        vdc = self.vdc
+    def _sense_frames(self, tag: int) -> list[Outgoing]:
+        """Both motors' samples at the present state and their sense frames tagged `tag`, each in one
+        compiled call (`emulator.nodes.plant_kernel.sense_frame`, through `Plant.sense_with`)."""
+        sense_with = self.plant.sense_with
+        kernel = self._sense_kernel
+        tick = float(tag & self._sense_tick_mask)
+        vdc = float(self.vdc)
         out = []
-        for (m, encode), s in zip(self._sense_encoders, (sample1, sample2)):
-            fault = int(p.overcurrent_trip(m) is not None)
-            out.append(encode((tick, s.ia, s.ib, s.ic, s.theta_e, s.omega_m, s.theta_m, vdc, fault)))
+        for m, name, frame_id, is_fd, frame in self._sense_frame_kernels:
+            if not sense_with(m, kernel, frame.layout, frame.out, tick, vdc):
+                # a value outside its raw range: the record codec names it (raises)
+                self.proto.record_codec(name).encode_saturating(*frame.values())
+                raise AssertionError(
+                    "the record codec encoded what the frame kernel could not"
+                )  # pragma: no cover
+            out.append(_tuple_new(Outgoing, (name, frame_id, bytes(frame.out), is_fd)))
         return out
 
     def io_sample(self, j: int) -> list[Outgoing]:
         """Two-rate bench, io period j = k N + s with s >= 1: both motors' sense frames sampled at t_j
         (those of s = 0 go out with the CAN frames of `publish(k)`)."""
-        p = self.plant
-        return self._sense_frames(p.sense(1), p.sense(2), j)
+        return self._sense_frames(j)
 
     def io_advance(self, j: int, realtime: bool = False) -> None:
         """Two-rate bench: take the duty frames of io period j-1, integrate [t_j, t_j+1); at the last io

@@ -496,6 +496,29 @@ class Plant:
         sample = self._last_sample[i] = _tuple_new(MotorSample, reading)
         return sample
 
+    def sense_with(self, motor: int, kernel, layout, out, tick: float, vdc_v: float) -> bool:
+        """`sense(motor)` (the sample kept as the last one) through `kernel`, which takes `motor_sense`'s
+        arguments, then `layout`, `out`, `tick`, `vdc_v` and the gate driver's trip line (1.0: tripped),
+        and returns the sample's six values and a flag (`emulator.nodes.plant_kernel.sense_frame`: the
+        sample and its frame in one compiled call). Returns the flag."""
+        i = self._motor_index(motor)
+        sensors = self._sensors[i]
+        reading = kernel(
+            i,
+            self._elec,
+            self._mech,
+            sensors.params,
+            sensors.noisy,
+            *sensors.next_noise(),
+            layout,
+            out,
+            tick,
+            vdc_v,
+            0.0 if self._trip_time_s[i] is None else 1.0,
+        )
+        self._last_sample[i] = _tuple_new(MotorSample, reading[:6])
+        return reading[6]
+
     def vehicle_sense(self) -> VehicleSample:
         """Rack position, front wheel angle, vehicle speed, yaw rate, lateral position and heading."""
         rack_x = float(self._mech[4])
