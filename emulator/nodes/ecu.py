@@ -87,12 +87,11 @@ class EcuLogic(NodeLogic):
         self.foc = foc
         self.coupling = coupling
         self.detector = detector
-        #: FOC, current law and detector of one sample in one compiled call (the objects own its arrays)
-        self._io_sample = foc.io_sample_function(detector)
         from emulator.nodes.ecu_kernel import DutyFrameKernel  # here: it imports the kernels (numba)
 
-        #: the duty frame built by the kernels (every duty frame this ECU sends), and with the io sample in
-        #: one compiled call per io period (`io_step`)
+        #: the duty frame built by the kernels (every duty frame this ECU sends): FOC, current law, detector
+        #: and the duty frame of one sample in one compiled call (`_current_loop`, `io_step`; the FOC and
+        #: detector objects own its arrays)
         self._duty_kernel = DutyFrameKernel(proto, self.duty_name, DUTY_FIELDS)
         self._io_exchange = self._duty_kernel.io_exchange_function(foc, detector)
         self._duty_sender, self._duty_id, self._duty_fd = self._sender_entry(self.duty_name)
@@ -147,7 +146,7 @@ class EcuLogic(NodeLogic):
         self._read_sensor(k, realtime)
         self._read_network(k, realtime)
         if self.sample is None:  # nothing measured yet: stay off
-            return self._outputs(k, (0.5, 0.5, 0.5), False, 0.0, 0.0, 0.0)
+            return [self._duty_frame(k, False, 0.5, 0.5, 0.5), self._status_frame(k, 0.0, 0.0, 0.0)]
 
         s = self.sample
         ia, ib, ic = float(s.Ia), float(s.Ib), float(s.Ic)
@@ -160,8 +159,8 @@ class EcuLogic(NodeLogic):
         id_meas, iq_meas = park(*clarke(ia, ib, ic), theta_e)
         comp = self.coupling.step(iq_meas, self.peer_iq, coupling_on)
         iq_ref = iq_demand + comp if gates_on else 0.0
-        duties = self._current_loop(k, ia, ib, ic, theta_e, omega_e, float(s.Vdc), iq_ref, gates_on)
-        return self._outputs(k, duties, gates_on, iq_meas, id_meas, iq_ref)
+        duty = self._current_loop(k, ia, ib, ic, theta_e, omega_e, float(s.Vdc), iq_ref, gates_on)
+        return [duty, self._status_frame(k, iq_meas, id_meas, iq_ref)]
 
     def _current_loop(
         self,
@@ -174,15 +173,25 @@ class EcuLogic(NodeLogic):
         vdc: float,
         iq_ref: float,
         gates_on: bool,
-    ) -> tuple[float, float, float]:
+    ) -> Outgoing:
         """FOC + the current law on this sample (gates off: the law reset, mid duties), then the detector on
-        it: one compiled call (controllers.io_kernel.ecu_io_sample)."""
-        da, db, dc, code = self._io_sample(
-            ia, ib, ic, theta_e, omega_e, iq_ref, vdc, gates_on, self.sample_fresh
+        it, and the duty frame of tick k: one compiled call (emulator.nodes.ecu_kernel.ecu_io_exchange)."""
+        code, packed = self._io_exchange(
+            ia,
+            ib,
+            ic,
+            theta_e,
+            omega_e,
+            iq_ref,
+            vdc,
+            gates_on,
+            self.sample_fresh,
+            float(self._duty_tag(k)),
+            self._duty_sender.counter,
         )
         if code:
             self._diagnose(k, code)
-        return da, db, dc
+        return self._sent_duty(packed)
 
     def _diagnose(self, k: int, code: int) -> None:
         """The open-switch detector's code of this sample (nonzero): the first report latches the tick; a
@@ -199,9 +208,10 @@ class EcuLogic(NodeLogic):
         """Two-rate io period j (tick k = j // N): the current loop on sample j; at j = k N first the
         CAN-cycle part of tick k. Returns the duty frame of j (and, at j = k N, the status of tick k).
 
-        Per io period (20,000 a second per ECU at the default rate) this is the sense read, one compiled
-        call (FOC, current law, SVPWM and detector: controllers.io_kernel.ecu_io_sample) and the duty
-        frame; no tuple or list is built that the frame does not need."""
+        Per io period (20,000 a second per ECU at the default rate) this is the sense read and one compiled
+        call (FOC, current law, SVPWM, detector and the duty frame's payload with its P01 counter and CRC:
+        emulator.nodes.ecu_kernel.ecu_io_exchange); no tuple or list is built that the frame does not
+        need."""
         self._read_sensor(j, realtime, True)
         s = self.sample
         if s is None:  # nothing measured yet: stay off (the CAN-cycle part still runs and reports)
@@ -233,11 +243,7 @@ class EcuLogic(NodeLogic):
             float(s.Vdc),
             gates_on,
             self.sample_fresh,
-            float(
-                j & self._duty_tick_mask
-                if self._duty_tick_mask
-                else tick_field(self.proto, self.duty_name, j)
-            ),
+            float(j & self._duty_tick_mask if self._duty_tick_mask else self._duty_tag(j)),
             sender.counter,
         )
         if code:
@@ -289,19 +295,18 @@ class EcuLogic(NodeLogic):
             self.state = EcuState.RUN
         return True, demand, coupling_on
 
-    def _outputs(
-        self, k: int, duties, gates_on: bool, iq: float, id_: float, iq_ref: float
-    ) -> list[Outgoing]:
-        return [self._duty_frame(k, gates_on, *duties), self._status_frame(k, iq, id_, iq_ref)]
-
-    def _duty_frame(self, tag: int, gates_on: bool, da: float, db: float, dc: float) -> Outgoing:
-        """ECUx_Duty tagged `tag` (the CAN tick on the single-rate bench, else the io period index)."""
-        tick = (
+    def _duty_tag(self, tag: int) -> int:
+        """ECUx_Duty's Tick field of `tag` (the CAN tick on the single-rate bench, else the io period index)."""
+        return (
             tag & self._duty_tick_mask
             if self._duty_tick_mask
             else tick_field(self.proto, self.duty_name, tag)
         )
-        return self._sent_duty(self._duty_kernel.pack(gates_on, tick, da, db, dc, self._duty_sender.counter))
+
+    def _duty_frame(self, tag: int, gates_on: bool, da: float, db: float, dc: float) -> Outgoing:
+        """ECUx_Duty tagged `tag` with these duties (before the first sample: mid duties, gates off)."""
+        counter = self._duty_sender.counter
+        return self._sent_duty(self._duty_kernel.pack(gates_on, self._duty_tag(tag), da, db, dc, counter))
 
     def _sent_duty(self, packed: bool) -> Outgoing:
         """The duty frame the kernels just built (`DutyFrameKernel`) with the sender's alive counter: the

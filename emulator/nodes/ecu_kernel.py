@@ -98,7 +98,9 @@ class DutyFrameKernel:
         """``f(ia, ib, ic, theta_e, omega_e, iq_ref, vdc, gates_on, fresh, tick, counter) -> (code,
         packed)``: `ecu_io_exchange` on the FOC's and the detector's arrays (bound, not copied, as
         `FocCurrentControl.io_sample_function`) and this frame's buffers. Floats, bools and ints only:
-        the one signature, loaded from numba's cache here, on copies, not in the first io period."""
+        the one signature, loaded from numba's cache here, on copies, not in the first io period (`pack`,
+        for the frames before the first sample, loads at its first call: 30 ms of start-up less on the
+        two-rate bench, which never calls it)."""
         arrays = (*foc.io_sample_arrays(detector), self.layout)
         if is_compiled():
             scratch = [array.copy() for array in arrays]
