@@ -346,34 +346,60 @@ class NodeLogic(ABC):
     def io_consumer(self, name: str, receiver, period_s: float) -> Callable[[int, bool], Any]:
         """`consume(name, receiver, j, realtime, period_s)` of an io input (twice per io period on the plant,
         once on each ECU), with its queue, offset and state bound once: the common case, one pending frame
-        that is due (lockstep or offline, the input present), is taken and run through the receiver in one
-        `Receiver.receive_cycle`; anything else takes `consume` itself. Measured with
-        `scripts/bench_io_period.py` (demo, sade-stsmc, CPU clock, medians of 3 against the code before):
-        the sense frames' consume 8.0 -> 6.4 us per io period (both ECUs), the duty frames' 8.6 -> 6.8."""
-        queue = self.pending[name]
-        offset = self.inputs[name]
-        state = self.input_state[name]
-        receive_cycle = receiver.receive_cycle
+        that is due (lockstep or offline, the input present), is taken (`io_taker`) and run through the
+        receiver in one `Receiver.receive_cycle` (`io_cycler`); anything else takes `consume` itself.
+        Measured with `scripts/bench_io_period.py` (demo, sade-stsmc, CPU clock, medians of 3 against the
+        code before): the sense frames' consume 8.0 -> 6.4 us per io period (both ECUs), the duty frames'
+        8.6 -> 6.8."""
+        take_io = self.io_taker(name)
+        cycle_io = self.io_cycler(receiver, period_s)
         consume = self.consume
-        rx = self.rx
-        if offset is None:
-            raise ValueError(f"{name}: an untagged input has no io period")
 
         def consume_io(j: int, realtime: bool) -> Any:
-            if len(queue) == 1 and not realtime and not state.absent:
-                tick, data, crc_ok, _ = queue[0]
-                if tick is not None and tick <= j + offset:  # `take`'s one-frame case
-                    queue.popleft()
-                    state.consecutive_missing = 0
-                    try:
-                        return receive_cycle(data, j * period_s, crc_ok)
-                    except ProtocolError:
-                        rx.bad_length += 1
-                        receiver.poll(j * period_s)
-                        return None
+            pending = take_io(j, realtime)
+            if pending is not None:
+                return cycle_io(pending, j)
             return consume(name, receiver, j, realtime, period_s)
 
         return consume_io
+
+    def io_taker(self, name: str) -> Callable[[int, bool], Pending | None]:
+        """`take(name, j, realtime)`'s common case for an io input: the one pending frame, when it is due
+        (lockstep or offline, the input present), taken off its queue; else None, nothing taken (the
+        caller then takes `consume`'s general path)."""
+        queue = self.pending[name]
+        offset = self.inputs[name]
+        state = self.input_state[name]
+        if offset is None:
+            raise ValueError(f"{name}: an untagged input has no io period")
+
+        def take_io(j: int, realtime: bool) -> Pending | None:
+            if len(queue) == 1 and not realtime and not state.absent:
+                pending = queue[0]
+                tick = pending[0]
+                if tick is not None and tick <= j + offset:  # `take`'s one-frame case
+                    queue.popleft()
+                    state.consecutive_missing = 0
+                    return pending
+            return None
+
+        return take_io
+
+    def io_cycler(self, receiver, period_s: float) -> Callable[[Pending, int], Any]:
+        """The receive cycle of io period j for the one frame `io_taker` took (`consume`'s per-frame
+        handling and the cycle's close): its usable values, or None."""
+        receive_cycle = receiver.receive_cycle
+        rx = self.rx
+
+        def cycle_io(pending: Pending, j: int) -> Any:
+            try:
+                return receive_cycle(pending[1], j * period_s, pending[2])
+            except ProtocolError:
+                rx.bad_length += 1
+                receiver.poll(j * period_s)
+                return None
+
+        return cycle_io
 
     def events(self, name: str, k: int, realtime: bool) -> list[dict]:
         """Decoded event frames (untagged inputs such as the injector's) due at tick k; a frame whose values

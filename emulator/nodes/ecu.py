@@ -87,13 +87,20 @@ class EcuLogic(NodeLogic):
         self.foc = foc
         self.coupling = coupling
         self.detector = detector
-        from emulator.nodes.ecu_kernel import DutyFrameKernel  # here: it imports the kernels (numba)
+        from emulator.nodes import ecu_kernel  # here: it imports the kernels (numba)
+        from emulator.protocol.frame_kernel import FrameBuffers
 
         #: the duty frame built by the kernels (every duty frame this ECU sends): FOC, current law, detector
         #: and the duty frame of one sample in one compiled call (`_current_loop`, `io_step`; the FOC and
         #: detector objects own its arrays)
-        self._duty_kernel = DutyFrameKernel(proto, self.duty_name, DUTY_FIELDS)
-        self._io_exchange = self._duty_kernel.io_exchange_function(foc, detector)
+        self._duty_kernel = FrameBuffers(proto, self.duty_name, DUTY_FIELDS)
+        self._pack_duty = ecu_kernel.pack_duty
+        #: the sense frame's layout: decoded in the compiled call too where the io period allows (`io_step`)
+        sense = FrameBuffers(proto, self.sense_name, proto.record_codec(self.sense_name).fields)
+        self._io_exchange, self._io_frame_exchange = ecu_kernel.io_exchange_functions(
+            foc, detector, self._duty_kernel, sense
+        )
+        self._pole_pairs_f = float(self.pole_pairs)
         self._duty_sender, self._duty_id, self._duty_fd = self._sender_entry(self.duty_name)
         self.cmd_rx = proto.receiver("SUP_MotorCmd", self.command_timeout * self.tick_s)
         self.peer_rx = proto.receiver(self.peer_name, self.peer_timeout * self.tick_s)
@@ -101,6 +108,11 @@ class EcuLogic(NodeLogic):
         #: a tuple in DUTY_FIELDS order: the io-rate path, no dict per frame
         self.sense_rx = proto.receiver(self.sense_name, self.command_timeout * self.tick_s, record=True)
         self._consume_sense_io = self.io_consumer(self.sense_name, self.sense_rx, self.io_s)
+        #: the parts of that consume (`io_step`'s compiled path takes the frame and hands it back to the
+        #: receiver's general path only when a value is out of range)
+        self._take_sense_io = self.io_taker(self.sense_name)
+        self._cycle_sense_io = self.io_cycler(self.sense_rx, self.io_s)
+        self._sense_record = proto.record_codec(self.sense_name).record_type
         self.sample = None
         self.sample_fresh = False
         self.cmd = None
@@ -121,6 +133,10 @@ class EcuLogic(NodeLogic):
             sample = self._consume_sense_io(k, realtime)
         else:
             sample = self.consume(self.sense_name, self.sense_rx, k, realtime)
+        self._note_sample(sample)
+
+    def _note_sample(self, sample) -> None:
+        """The sense frame's usable values this period (None: the last sample is held, counted)."""
         self.sample_fresh = sample is not None
         if sample is not None:
             self.sample = sample
@@ -212,7 +228,17 @@ class EcuLogic(NodeLogic):
         call (FOC, current law, SVPWM, detector and the duty frame's payload with its P01 counter and CRC:
         emulator.nodes.ecu_kernel.ecu_io_exchange); no tuple or list is built that the frame does not
         need."""
-        self._read_sensor(j, realtime, True)
+        if j % self.io_per_tick:  # not a CAN-cycle period: the sense frame may take the compiled path
+            pending = self._take_sense_io(j, realtime)
+            if pending is None:
+                self._read_sensor(j, realtime, True)  # none due, or several pending: the general path
+            else:
+                duty = self._frame_io_period(j, pending)
+                if duty is not None:
+                    return [duty]
+                self._note_sample(self._cycle_sense_io(pending, j))  # a value out of range: counted there
+        else:
+            self._read_sensor(j, realtime, True)
         s = self.sample
         if s is None:  # nothing measured yet: stay off (the CAN-cycle part still runs and reports)
             duty = self._duty_frame(j, False, 0.5, 0.5, 0.5)
@@ -250,6 +276,33 @@ class EcuLogic(NodeLogic):
             self._diagnose(j // self.io_per_tick, code)
         duty = self._sent_duty(packed)
         return [duty] if status is None else [duty, status]
+
+    def _frame_io_period(self, j: int, pending) -> Outgoing | None:
+        """Io period j (not a CAN-cycle one) on its sense frame `pending`, taken off the queue: decoded,
+        range-checked, the io sample and the duty frame in one compiled call
+        (emulator.nodes.ecu_kernel.ecu_io_frame_exchange), the receiver's cycle closed as for a frame it
+        decoded itself (`Receiver.receive_decoded_cycle`). Returns the duty frame, or None when a value
+        is out of range (nothing ran then: the caller hands the frame to the receiver's general path)."""
+        gates_on, iq_ref = self.held_reference
+        result = self._io_frame_exchange(
+            pending[1],
+            self._pole_pairs_f,
+            iq_ref,
+            gates_on,
+            float(j & self._duty_tick_mask if self._duty_tick_mask else self._duty_tag(j)),
+            self._duty_sender.counter,
+        )
+        if not result[0]:
+            return None
+        sample = self.sample = _tuple_new(self._sense_record, result[3:])
+        self.sample_fresh = True
+        self.sense_rx.receive_decoded_cycle(sample, j * self.io_s)
+        # the gate driver's fault line, as in `io_step`
+        if sample.DriverFault and self.fault_code != FAULT_OVERCURRENT:
+            self.fault_code, self.fault_tick = FAULT_OVERCURRENT, j // self.io_per_tick
+        if result[1]:
+            self._diagnose(j // self.io_per_tick, result[1])
+        return self._sent_duty(result[2])
 
     def _can_cycle(self, k: int, s, realtime: bool) -> Outgoing:
         """The CAN-cycle part of tick k on the two-rate bench: command and peer status of tick k-1, mode
@@ -306,10 +359,12 @@ class EcuLogic(NodeLogic):
     def _duty_frame(self, tag: int, gates_on: bool, da: float, db: float, dc: float) -> Outgoing:
         """ECUx_Duty tagged `tag` with these duties (before the first sample: mid duties, gates off)."""
         counter = self._duty_sender.counter
-        return self._sent_duty(self._duty_kernel.pack(gates_on, self._duty_tag(tag), da, db, dc, counter))
+        return self._sent_duty(
+            self._pack_duty(self._duty_kernel, gates_on, self._duty_tag(tag), da, db, dc, counter)
+        )
 
     def _sent_duty(self, packed: bool) -> Outgoing:
-        """The duty frame the kernels just built (`DutyFrameKernel`) with the sender's alive counter: the
+        """The duty frame the kernels just built (`ecu_kernel`) with the sender's alive counter: the
         sender counts it. Not `packed` (a value outside its raw range): the record codec names it (raises)."""
         if not packed:
             self.proto.record_codec(self.duty_name).encode_saturating(*self._duty_kernel.values())

@@ -1,6 +1,7 @@
 """The ECU's io sample and its duty frame in one compiled call: FOC, current law, SVPWM and the open-switch
 detector (`controllers.io_kernel.ecu_io_sample`), then `ECUx_Duty`'s payload with its E2E P01 counter
-and CRC (`emulator.protocol.frame_kernel.pack_frame`).
+and CRC (`emulator.protocol.frame_kernel.pack_frame`); `ecu_io_frame_exchange` decodes the sense frame
+first, in the same call (`unpack_frame`).
 
 Why one call: encoding the duty frame in Python after the kernel returned (record codec, bytearray,
 the E2E library's protect, the frame's tuple) cost 3.8 us per ECU and io period
@@ -14,28 +15,38 @@ from __future__ import annotations
 
 import functools
 
-import numpy as np
-
 from controllers._jit import numba_decorator
 from controllers.io_kernel import ecu_io_sample
-from emulator.protocol import Protocol
-from emulator.protocol.frame_kernel import frame_layout, pack_frame, value_slot
+from emulator.nodes.io_slots import (
+    DUTY_A,
+    DUTY_B,
+    DUTY_C,
+    DUTY_GATE,
+    DUTY_TICK,
+    SENSE_FAULT,
+    SENSE_IA,
+    SENSE_IB,
+    SENSE_IC,
+    SENSE_OMEGA_M,
+    SENSE_THETA_E,
+    SENSE_THETA_M,
+    SENSE_TICK,
+    SENSE_VDC,
+)
+from emulator.protocol.frame_kernel import FrameBuffers, is_compiled, pack_frame, unpack_frame
 
 kernel = numba_decorator()
-
-#: ECUx_Duty's value slots in its layout, in emulator.nodes.ecu.DUTY_FIELDS order
-_GATE, _TICK, _DUTY_A, _DUTY_B, _DUTY_C = (value_slot(i) for i in range(5))
 
 
 @kernel
 def duty_frame(duty, out, gates_on, tick, da, db, dc, counter):
     """ECUx_Duty's payload into `out` (layout `duty`): gates on/off, Tick field `tick`, the three duties,
     alive counter `counter`. False: a value outside its raw range (`pack_frame`)."""
-    duty[_GATE] = 1.0 if gates_on else 0.0
-    duty[_TICK] = tick
-    duty[_DUTY_A] = da
-    duty[_DUTY_B] = db
-    duty[_DUTY_C] = dc
+    duty[DUTY_GATE] = 1.0 if gates_on else 0.0
+    duty[DUTY_TICK] = tick
+    duty[DUTY_A] = da
+    duty[DUTY_B] = db
+    duty[DUTY_C] = dc
     return pack_frame(duty, out, counter)
 
 
@@ -68,44 +79,92 @@ def ecu_io_exchange(
     return code, duty_frame(duty, out, gates_on, tick, da, db, dc, counter)
 
 
-def is_compiled() -> bool:
-    return hasattr(ecu_io_exchange, "py_func")
+@kernel
+def ecu_io_frame_exchange(
+    fpar, fst, dpar, dst, win, duty, out, sense, data, pole_pairs, iq_ref, gates_on, tick, counter
+):
+    """The sense frame `data` decoded (`unpack_frame` into layout `sense`), then `ecu_io_exchange` on it
+    (a fresh sample). Returns (in range, fault code, packed, and the sample's nine values in the record's
+    order, the integer signals as integers); a frame with a value out of range changes nothing else
+    (in range False, the rest zeros: the caller's receiver takes that frame its general way)."""
+    if not unpack_frame(sense, data):
+        return False, 0, False, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0
+    ia = sense[SENSE_IA]
+    ib = sense[SENSE_IB]
+    ic = sense[SENSE_IC]
+    theta_e = sense[SENSE_THETA_E]
+    omega_m = sense[SENSE_OMEGA_M]
+    vdc = sense[SENSE_VDC]
+    code, packed = ecu_io_exchange(
+        fpar,
+        fst,
+        dpar,
+        dst,
+        win,
+        duty,
+        out,
+        ia,
+        ib,
+        ic,
+        theta_e,
+        omega_m * pole_pairs,
+        iq_ref,
+        vdc,
+        gates_on,
+        True,
+        tick,
+        counter,
+    )
+    return (
+        True,
+        code,
+        packed,
+        int(sense[SENSE_TICK]),
+        ia,
+        ib,
+        ic,
+        theta_e,
+        omega_m,
+        sense[SENSE_THETA_M],
+        int(vdc),
+        int(sense[SENSE_FAULT]),
+    )
 
 
-class DutyFrameKernel:
-    """One ECU's duty frame as the kernels build it: the message's layout array and payload buffer."""
+def pack_duty(
+    duty: FrameBuffers, gates_on: bool, tick: int, da: float, db: float, dc: float, counter: int
+) -> bool:
+    """`duty_frame` on this message's buffers."""
+    return duty_frame(duty.layout, duty.out, gates_on, float(tick), da, db, dc, counter)
 
-    def __init__(self, proto: Protocol, name: str, fields: tuple[str, ...]) -> None:
-        """`fields`: the values the ECU gives, in the order of the slots above (checked against the DBC)."""
-        record = proto.record_codec(name)
-        if record.fields != fields:
-            raise ValueError(f"{name}: expected the signals {fields} in this order in the DBC")
-        by_name = {s.name: s for s in record.signals}
-        values = frame_layout(record.length, proto.data_id(name), [by_name[f] for f in fields])
-        self.layout = np.array(values, dtype=np.float64) if is_compiled() else values
-        #: the payload buffer every kernel call writes (bytes(out) is the frame's data)
-        self.out = bytearray(record.length)
 
-    def values(self) -> tuple:
-        """The values of the last frame packed, in the fields' order (for the record codec's error)."""
-        return tuple(self.layout[slot] for slot in (_GATE, _TICK, _DUTY_A, _DUTY_B, _DUTY_C))
-
-    def pack(self, gates_on: bool, tick: int, da: float, db: float, dc: float, counter: int) -> bool:
-        """`duty_frame` on this message's buffers."""
-        return duty_frame(self.layout, self.out, gates_on, float(tick), da, db, dc, counter)
-
-    def io_exchange_function(self, foc, detector):
-        """``f(ia, ib, ic, theta_e, omega_e, iq_ref, vdc, gates_on, fresh, tick, counter) -> (code,
-        packed)``: `ecu_io_exchange` on the FOC's and the detector's arrays (bound, not copied, as
-        `FocCurrentControl.io_sample_function`) and this frame's buffers. Floats, bools and ints only:
-        the one signature, loaded from numba's cache here, on copies, not in the first io period (`pack`,
-        for the frames before the first sample, loads at its first call: 30 ms of start-up less on the
-        two-rate bench, which never calls it)."""
-        arrays = (*foc.io_sample_arrays(detector), self.layout)
-        if is_compiled():
-            scratch = [array.copy() for array in arrays]
-            ecu_io_exchange(
-                *scratch, bytearray(len(self.out)), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, True, True, 0.0, 0
-            )
-            duty_frame(self.layout.copy(), bytearray(len(self.out)), True, 0.0, 0.5, 0.5, 0.5, 0)
-        return functools.partial(ecu_io_exchange, *arrays, self.out)
+def io_exchange_functions(foc, detector, duty: FrameBuffers, sense: FrameBuffers) -> tuple:
+    """(``f(ia, ib, ic, theta_e, omega_e, iq_ref, vdc, gates_on, fresh, tick, counter) -> (code,
+    packed)``, ``g(data, pole_pairs, iq_ref, gates_on, tick, counter) -> ecu_io_frame_exchange's
+    tuple``): the two kernels on the FOC's and the detector's arrays (bound, not copied, as
+    `FocCurrentControl.io_sample_function`) and the frames' buffers. Floats, bools, ints and bytes only:
+    one signature each, loaded from numba's cache here, on copies, not in the first io period (`pack_duty`,
+    for the frames before the first sample, loads at its first call: 30 ms of start-up less on the
+    two-rate bench, which never calls it)."""
+    arrays = (*foc.io_sample_arrays(detector), duty.layout)
+    if is_compiled():
+        scratch = [array.copy() for array in arrays]
+        ecu_io_exchange(
+            *scratch, bytearray(len(duty.out)), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, True, True, 0.0, 0
+        )
+        scratch = [array.copy() for array in arrays]
+        ecu_io_frame_exchange(
+            *scratch,
+            bytearray(len(duty.out)),
+            sense.layout.copy(),
+            bytes(len(sense.out)),
+            1.0,
+            0.0,
+            True,
+            0.0,
+            0,
+        )
+    return (
+        functools.partial(ecu_io_exchange, *arrays, duty.out),
+        functools.partial(ecu_io_frame_exchange, *arrays, duty.out, sense.layout),
+    )

@@ -131,9 +131,10 @@ class PlantLogic(NodeLogic):
             if fields != (f"{name}_CRC", f"{name}_Counter", *DUTY_RECORD_FIELDS):
                 raise ValueError(f"{name}: expected the signals {DUTY_RECORD_FIELDS} after its E2E header")
         from emulator.nodes import plant_kernel  # here: it imports the kernels (numba)
+        from emulator.protocol.frame_kernel import FrameBuffers
 
         #: the sense frames, built with their samples by the kernels (`_sense_frames`): per motor its
-        #: number, message name, frame ID, FD flag and `SenseFrameKernel`
+        #: number, message name, frame ID, FD flag and `FrameBuffers`
         self._sense_kernel = plant_kernel.sense_frame
         self._sense_frame_kernels = tuple(
             (
@@ -141,7 +142,7 @@ class PlantLogic(NodeLogic):
                 self._sense_names[m],
                 proto.frame_id(self._sense_names[m]),
                 proto.is_fd(self._sense_names[m]),
-                plant_kernel.SenseFrameKernel(proto, self._sense_names[m], SENSE_FIELDS),
+                FrameBuffers(proto, self._sense_names[m], SENSE_FIELDS),
             )
             for m in (1, 2)
         )

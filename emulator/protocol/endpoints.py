@@ -245,16 +245,8 @@ class Receiver:
                 checker.max_delta_counter = checker.max_delta_counter_init
         if steady:
             # an OK frame in range (the io lines, 20,000 per s and motor: the sense frames have no E2E, the
-            # duty frames are in sequence): usable; the same counts, state machine step and fields as the
-            # general path below
-            self.counts.by_status[_OK_KEY] += 1
-            machine = self.machine
-            if not (machine.state is _VALID and machine.ok_count == machine.window_size):
-                machine.update(_OK)  # the state machine's own steady state is this test too
-            self.last_status = _OK
-            self.last_values = self.last_signals = values
-            self.last_usable_s = now_s
-            self._timeout_reported = False
+            # duty frames are in sequence): usable
+            self._take_steady(values, now_s)
             return values
         status = checker.check(data, crc_ok) if checker is not None else P01Status.OK
         usable = status is P01Status.OK or status is P01Status.OKSOMELOST or status is P01Status.INITIAL
@@ -279,6 +271,34 @@ class Receiver:
             self._timeout_reported = False
             return values
         return None
+
+    def _take_steady(self, values: Any, now_s: float) -> None:
+        """An OK frame in range (in sequence, for a protected message): usable; the same counts, state
+        machine step and fields as `receive_values`' general path."""
+        self.counts.by_status[_OK_KEY] += 1
+        machine = self.machine
+        if not (machine.state is _VALID and machine.ok_count == machine.window_size):
+            machine.update(_OK)  # the state machine's own steady state is this test too
+        self.last_status = _OK
+        self.last_values = self.last_signals = values
+        self.last_usable_s = now_s
+        self._timeout_reported = False
+
+    def receive_decoded_cycle(self, values: Any, now_s: float) -> None:
+        """`receive_cycle(data, now_s)` of a frame of an unprotected message that a compiled kernel decoded
+        and found in range (`emulator.protocol.frame_kernel.unpack_frame`; `values`: its record): the
+        receiver's state as `receive_cycle` leaves it for that frame. (A protected frame's counter
+        sequence is checked here only: not for this.)"""
+        if self.checker is not None:
+            raise ValueError(f"{self.message_name}: a protected message's frames take receive_cycle")
+        if self._first_call_s is None:
+            self._first_call_s = now_s
+        self._take_steady(values, now_s)
+        if self._timeout_not_negative:
+            self._frames_since_poll = 0  # `poll`: a frame came, the newest usable one is of now_s
+            return
+        self._frames_since_poll += 1
+        self.poll(now_s)
 
     def receive_cycle(self, data: bytes | bytearray, now_s: float, crc_ok: bool | None = None) -> Any:
         """`receive_values(data, now_s, crc_ok)` then `poll(now_s)`: a receive cycle of exactly one frame (an

@@ -82,6 +82,33 @@ def value_slot(index: int) -> int:
     return FL_HEADER + SIG_ENTRY * index + SIG_VALUE
 
 
+class FrameBuffers:
+    """What the kernels need of one message at one node: its layout array (`frame_layout`; a float64
+    array for compiled kernels, else a list of Python floats) and the payload buffer they write."""
+
+    def __init__(self, proto, name: str, fields: tuple[str, ...]) -> None:
+        """`fields`: the values the node gives or reads, in its slots' order (checked against the DBC: the
+        record codec's fields, a protected message's CRC and counter left out)."""
+        record = proto.record_codec(name)
+        if record.fields != fields:
+            raise ValueError(f"{name}: expected the signals {fields} in this order in the DBC")
+        by_name = {s.name: s for s in record.signals}
+        values = frame_layout(record.length, proto.data_id(name), [by_name[f] for f in fields])
+        self.name = name
+        self.layout = np.array(values, dtype=np.float64) if is_compiled() else values
+        #: the payload buffer `pack_frame` writes (bytes(out) is the frame's data)
+        self.out = bytearray(record.length)
+
+    def values(self) -> tuple:
+        """The values in the slots (the last frame packed or unpacked), in the fields' order."""
+        return tuple(self.layout[value_slot(i)] for i in range(int(self.layout[FL_SIGNALS])))
+
+
+def is_compiled() -> bool:
+    """Whether these kernels are numba's (else plain Python: `controllers._jit`)."""
+    return hasattr(pack_frame, "py_func")
+
+
 @kernel
 def p01_crc(out, data_id):
     """The P01 CRC of payload `out` (byte 0, the CRC's own, left out), data ID mode BOTH: the ID's low
@@ -130,3 +157,36 @@ def pack_frame(layout, out, counter):
         out[1] |= counter & 0x0F
         out[0] = p01_crc(out, data_id)
     return True
+
+
+@kernel
+def unpack_frame(layout, data):
+    """Decode payload `data` into `layout`'s value slots as the record codec decodes (raw * scale, plus the
+    offset when it has one; an identity signal's raw integer as a float), for a layout that holds every
+    signal of its message (an unprotected one). Returns True when every value is within its DBC range
+    (`RecordCodec.in_range`)."""
+    in_range = True
+    for n in range(int(layout[FL_SIGNALS])):
+        e = FL_HEADER + SIG_ENTRY * n
+        bits = int(layout[e + SIG_BITS])
+        start = int(layout[e + SIG_START])
+        shift = start % 8
+        first = start // 8
+        word = 0
+        for i in range((shift + bits + 7) // 8):
+            word |= data[first + i] << (8 * i)
+        raw = (word >> shift) & ((1 << bits) - 1)
+        if layout[e + SIG_SIGNED] != 0.0 and raw > layout[e + SIG_RAW_MAX]:
+            raw -= 1 << bits
+        scale = layout[e + SIG_SCALE]
+        offset = layout[e + SIG_OFFSET]
+        if scale == 1.0 and offset == 0.0:
+            v = float(raw)
+        elif offset == 0.0:
+            v = raw * scale
+        else:
+            v = raw * scale + offset
+        layout[e + SIG_VALUE] = v
+        if not (layout[e + SIG_MIN] <= v <= layout[e + SIG_MAX]):
+            in_range = False
+    return in_range

@@ -4,11 +4,12 @@ noise, in order), kept as the plant's last sample, and the frame the record code
 import math
 
 from emulator.nodes.plant import SENSE_FIELDS
-from emulator.nodes.plant_kernel import SenseFrameKernel, sense_frame
+from emulator.nodes.plant_kernel import sense_frame
 from emulator.physics.parameters import PlantParams, SensorParams
 from emulator.physics.plant import Plant
 from emulator.protocol import Protocol
 from emulator.protocol.database import default_dbc_dir
+from emulator.protocol.frame_kernel import FrameBuffers
 
 PROTO = Protocol.load(default_dbc_dir())
 
@@ -20,7 +21,7 @@ def test_the_sense_frame_is_the_sample_then_its_record_encode():
         )
     )
     plant, alone = Plant(noisy, 7), Plant(noisy, 7)
-    frame = SenseFrameKernel(PROTO, "PLANT_M2_Sense", SENSE_FIELDS)
+    frame = FrameBuffers(PROTO, "PLANT_M2_Sense", SENSE_FIELDS)
     record = PROTO.record_codec("PLANT_M2_Sense")
     for p in (plant, alone):
         p.set_state(motor_angle_rad=1.3, iq_a=(5.0, -3.0))

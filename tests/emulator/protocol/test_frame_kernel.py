@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from emulator.protocol import Protocol, SignalLayout
 from emulator.protocol.database import default_dbc_dir
-from emulator.protocol.frame_kernel import frame_layout, pack_frame, value_slot
+from emulator.protocol.frame_kernel import frame_layout, pack_frame, unpack_frame, value_slot
 
 PROTO = Protocol.load(default_dbc_dir())  # module level: hypothesis strategies are built at import
 RECORD_NAMES = tuple(n for n in PROTO.names if PROTO.has_record_codec(n))
@@ -82,3 +82,45 @@ def test_a_raw_value_beyond_its_field_is_refused():
     layout[value_slot(0)] = 200.0
     out = bytearray(4)
     assert pack_frame(layout, out, 0) and bytes(out) == b"\x00\xc8\x00\x00"
+
+
+UNPROTECTED_NAMES = tuple(n for n in RECORD_NAMES if PROTO.data_id(n) is None)
+
+
+@settings(max_examples=800, deadline=None)
+@given(st.sampled_from(UNPROTECTED_NAMES), st.data())
+def test_unpacked_frames_equal_the_record_decode_on_random_payloads(name, data):
+    payload = data.draw(st.binary(min_size=PROTO.spec(name).length, max_size=PROTO.spec(name).length))
+    record = PROTO.record_codec(name)
+    expected = record.decode(payload)
+    layout = frame_layout(PROTO.spec(name).length, None, given_signals(name))
+    plain = getattr(unpack_frame, "py_func", unpack_frame)
+    for unpack, array in ((unpack_frame, np.array(layout)), (plain, list(layout))):
+        in_range = unpack(array, payload)
+        assert in_range == record.in_range(expected)
+        assert [array[value_slot(i)] for i in range(len(expected))] == list(expected)
+
+
+def test_a_receiver_left_by_a_decoded_cycle_as_by_its_own():
+    """`receive_decoded_cycle` (a kernel decoded the frame, in range) leaves the receiver as
+    `receive_cycle` does, frame by frame, a missing frame between."""
+    name = "PLANT_M1_Sense"
+    record = PROTO.record_codec(name)
+    own, decoded = (PROTO.receiver(name, 0.003, record=True) for _ in range(2))
+    values = (5, 1.5, -0.5, -1.0, 0.25, 10.0, 0.5, 48, 0)
+    payload = record.encode_saturating(*values)
+    for n in range(12):
+        now = n * 5e-5
+        if n == 6:
+            own.poll(now), decoded.poll(now)
+            continue
+        own.receive_cycle(payload, now)
+        decoded.receive_decoded_cycle(record.decode(payload), now)
+        for receiver in (own, decoded):
+            assert receiver.last_values == record.decode(payload)
+        assert own.counts.as_dict() == decoded.counts.as_dict()
+        assert (own.state, own.last_usable_s, own._frames_since_poll) == (
+            decoded.state,
+            decoded.last_usable_s,
+            decoded._frames_since_poll,
+        )
