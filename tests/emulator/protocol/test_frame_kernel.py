@@ -2,8 +2,6 @@
 record codec's saturating encode followed by the E2E library's protect, compiled and as plain Python, for
 every message with a record codec, on random values (in range, beyond it, not finite)."""
 
-import math
-
 import numpy as np
 from e2e.p01 import e2e_p01_protect
 from hypothesis import HealthCheck, given, settings
@@ -12,6 +10,7 @@ from hypothesis import strategies as st
 from emulator.protocol import Protocol, SignalLayout
 from emulator.protocol.database import default_dbc_dir
 from emulator.protocol.frame_kernel import frame_layout, pack_frame, unpack_frame, value_slot
+from tests.emulator.protocol.test_record_codec import any_value  # the values the record codec is tested on
 
 PROTO = Protocol.load(default_dbc_dir())  # module level: hypothesis strategies are built at import
 RECORD_NAMES = tuple(n for n in PROTO.names if PROTO.has_record_codec(n))
@@ -21,19 +20,6 @@ def given_signals(name: str) -> list[SignalLayout]:
     record = PROTO.record_codec(name)
     by_name = {s.name: s for s in record.signals}
     return [by_name[f] for f in record.fields]
-
-
-def any_value(s: SignalLayout):
-    """A float the kernel takes as the record codec takes it; an integer signal's values in its range (the
-    record codec raises for an integer beyond it, the kernel's callers give floats in range)."""
-    if s.is_identity:
-        return st.integers(int(math.ceil(s.minimum)), int(math.floor(s.maximum)))
-    span = s.maximum - s.minimum
-    return st.one_of(
-        st.floats(s.minimum, s.maximum, allow_nan=False, allow_infinity=False),
-        st.floats(s.minimum - span, s.maximum + span, allow_nan=False, allow_infinity=False),
-        st.sampled_from([math.nan, math.inf, -math.inf, s.minimum, s.maximum]),
-    )
 
 
 def cases():
