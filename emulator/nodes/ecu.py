@@ -29,7 +29,7 @@ from enum import IntEnum
 
 from controllers.foc import clarke, park
 from controllers.steering import Mode
-from emulator.nodes.base import NodeLogic, Outgoing
+from emulator.nodes.base import NodeLogic, Outgoing, _tuple_new
 from emulator.nodes.signals import tick_field
 from emulator.protocol import Protocol
 from emulator.protocol.bench import other_motor
@@ -87,17 +87,32 @@ class EcuLogic(NodeLogic):
         self.foc = foc
         self.coupling = coupling
         self.detector = detector
-        #: FOC, current law and detector of one sample in one compiled call (the objects own its arrays)
-        self._io_sample = foc.io_sample_function(detector)
+        from emulator.nodes import ecu_kernel  # here: it imports the kernels (numba)
+        from emulator.protocol.frame_kernel import FrameBuffers
+
+        #: the duty frame built by the kernels (every duty frame this ECU sends): FOC, current law, detector
+        #: and the duty frame of one sample in one compiled call (`_current_loop`, `io_step`; the FOC and
+        #: detector objects own its arrays)
+        self._duty_kernel = FrameBuffers(proto, self.duty_name, DUTY_FIELDS)
+        self._pack_duty = ecu_kernel.pack_duty
+        #: the sense frame's layout: decoded in the compiled call too where the io period allows (`io_step`)
+        sense = FrameBuffers(proto, self.sense_name, proto.record_codec(self.sense_name).fields)
+        self._io_exchange, self._io_frame_exchange = ecu_kernel.io_exchange_functions(
+            foc, detector, self._duty_kernel, sense
+        )
+        self._pole_pairs_f = float(self.pole_pairs)
+        self._duty_sender, self._duty_id, self._duty_fd = self._sender_entry(self.duty_name)
         self.cmd_rx = proto.receiver("SUP_MotorCmd", self.command_timeout * self.tick_s)
         self.peer_rx = proto.receiver(self.peer_name, self.peer_timeout * self.tick_s)
         #: the sense frame decodes into its record (a named tuple: `sample.Ia`), the duty frame encodes from
         #: a tuple in DUTY_FIELDS order: the io-rate path, no dict per frame
         self.sense_rx = proto.receiver(self.sense_name, self.command_timeout * self.tick_s, record=True)
         self._consume_sense_io = self.io_consumer(self.sense_name, self.sense_rx, self.io_s)
-        if self.record_fields(self.duty_name) != DUTY_FIELDS:
-            raise ValueError(f"{self.duty_name}: expected the signals {DUTY_FIELDS} in this order in the DBC")
-        self._encode_duty = self.record_encoder(self.duty_name)
+        #: the parts of that consume (`io_step`'s compiled path takes the frame and hands it back to the
+        #: receiver's general path only when a value is out of range)
+        self._take_sense_io = self.io_taker(self.sense_name)
+        self._cycle_sense_io = self.io_cycler(self.sense_rx, self.io_s)
+        self._sense_record = proto.record_codec(self.sense_name).record_type
         self.sample = None
         self.sample_fresh = False
         self.cmd = None
@@ -118,6 +133,10 @@ class EcuLogic(NodeLogic):
             sample = self._consume_sense_io(k, realtime)
         else:
             sample = self.consume(self.sense_name, self.sense_rx, k, realtime)
+        self._note_sample(sample)
+
+    def _note_sample(self, sample) -> None:
+        """The sense frame's usable values this period (None: the last sample is held, counted)."""
         self.sample_fresh = sample is not None
         if sample is not None:
             self.sample = sample
@@ -143,7 +162,7 @@ class EcuLogic(NodeLogic):
         self._read_sensor(k, realtime)
         self._read_network(k, realtime)
         if self.sample is None:  # nothing measured yet: stay off
-            return self._outputs(k, (0.5, 0.5, 0.5), False, 0.0, 0.0, 0.0)
+            return [self._duty_frame(k, False, 0.5, 0.5, 0.5), self._status_frame(k, 0.0, 0.0, 0.0)]
 
         s = self.sample
         ia, ib, ic = float(s.Ia), float(s.Ib), float(s.Ic)
@@ -156,8 +175,8 @@ class EcuLogic(NodeLogic):
         id_meas, iq_meas = park(*clarke(ia, ib, ic), theta_e)
         comp = self.coupling.step(iq_meas, self.peer_iq, coupling_on)
         iq_ref = iq_demand + comp if gates_on else 0.0
-        duties = self._current_loop(k, ia, ib, ic, theta_e, omega_e, float(s.Vdc), iq_ref, gates_on)
-        return self._outputs(k, duties, gates_on, iq_meas, id_meas, iq_ref)
+        duty = self._current_loop(k, ia, ib, ic, theta_e, omega_e, float(s.Vdc), iq_ref, gates_on)
+        return [duty, self._status_frame(k, iq_meas, id_meas, iq_ref)]
 
     def _current_loop(
         self,
@@ -170,15 +189,25 @@ class EcuLogic(NodeLogic):
         vdc: float,
         iq_ref: float,
         gates_on: bool,
-    ) -> tuple[float, float, float]:
+    ) -> Outgoing:
         """FOC + the current law on this sample (gates off: the law reset, mid duties), then the detector on
-        it: one compiled call (controllers.io_kernel.ecu_io_sample)."""
-        da, db, dc, code = self._io_sample(
-            ia, ib, ic, theta_e, omega_e, iq_ref, vdc, gates_on, self.sample_fresh
+        it, and the duty frame of tick k: one compiled call (emulator.nodes.ecu_kernel.ecu_io_exchange)."""
+        code, packed = self._io_exchange(
+            ia,
+            ib,
+            ic,
+            theta_e,
+            omega_e,
+            iq_ref,
+            vdc,
+            gates_on,
+            self.sample_fresh,
+            float(self._duty_tag(k)),
+            self._duty_sender.counter,
         )
         if code:
             self._diagnose(k, code)
-        return da, db, dc
+        return self._sent_duty(packed)
 
     def _diagnose(self, k: int, code: int) -> None:
         """The open-switch detector's code of this sample (nonzero): the first report latches the tick; a
@@ -195,10 +224,21 @@ class EcuLogic(NodeLogic):
         """Two-rate io period j (tick k = j // N): the current loop on sample j; at j = k N first the
         CAN-cycle part of tick k. Returns the duty frame of j (and, at j = k N, the status of tick k).
 
-        Per io period (20,000 a second per ECU at the default rate) this is the sense read, one compiled
-        call (FOC, current law, SVPWM and detector: controllers.io_kernel.ecu_io_sample) and the duty
-        frame; no tuple or list is built that the frame does not need."""
-        self._read_sensor(j, realtime, True)
+        Per io period (20,000 a second per ECU at the default rate) this is the sense read and one compiled
+        call (FOC, current law, SVPWM, detector and the duty frame's payload with its P01 counter and CRC:
+        emulator.nodes.ecu_kernel.ecu_io_exchange); no tuple or list is built that the frame does not
+        need."""
+        if j % self.io_per_tick:  # not a CAN-cycle period: the sense frame may take the compiled path
+            pending = self._take_sense_io(j, realtime)
+            if pending is None:
+                self._read_sensor(j, realtime, True)  # none due, or several pending: the general path
+            else:
+                duty = self._frame_io_period(j, pending)
+                if duty is not None:
+                    return [duty]
+                self._note_sample(self._cycle_sense_io(pending, j))  # a value out of range: counted there
+        else:
+            self._read_sensor(j, realtime, True)
         s = self.sample
         if s is None:  # nothing measured yet: stay off (the CAN-cycle part still runs and reports)
             duty = self._duty_frame(j, False, 0.5, 0.5, 0.5)
@@ -215,10 +255,11 @@ class EcuLogic(NodeLogic):
         if j % self.io_per_tick == 0:
             status = self._can_cycle(j // self.io_per_tick, s, realtime)
         gates_on, iq_ref = self.held_reference
-        # `_current_loop`, its one call inline (per io period). Scaled signals: the record's values are
-        # Python floats already, but Vdc (factor 1) decodes to an int: float() keeps the compiled call to
-        # its one signature (all floats; see io_sample_function)
-        da, db, dc, code = self._io_sample(
+        # `_current_loop` and `_duty_frame` in one compiled call (emulator.nodes.ecu_kernel). Scaled
+        # signals: the record's values are Python floats already, but Vdc (factor 1) decodes to an int:
+        # float() keeps the compiled call to its one signature (see io_exchange_function)
+        sender = self._duty_sender
+        code, packed = self._io_exchange(
             s.Ia,
             s.Ib,
             s.Ic,
@@ -228,11 +269,40 @@ class EcuLogic(NodeLogic):
             float(s.Vdc),
             gates_on,
             self.sample_fresh,
+            float(j & self._duty_tick_mask if self._duty_tick_mask else self._duty_tag(j)),
+            sender.counter,
         )
         if code:
             self._diagnose(j // self.io_per_tick, code)
-        duty = self._duty_frame(j, gates_on, da, db, dc)
+        duty = self._sent_duty(packed)
         return [duty] if status is None else [duty, status]
+
+    def _frame_io_period(self, j: int, pending) -> Outgoing | None:
+        """Io period j (not a CAN-cycle one) on its sense frame `pending`, taken off the queue: decoded,
+        range-checked, the io sample and the duty frame in one compiled call
+        (emulator.nodes.ecu_kernel.ecu_io_frame_exchange), the receiver's cycle closed as for a frame it
+        decoded itself (`Receiver.receive_decoded_cycle`). Returns the duty frame, or None when a value
+        is out of range (nothing ran then: the caller hands the frame to the receiver's general path)."""
+        gates_on, iq_ref = self.held_reference
+        result = self._io_frame_exchange(
+            pending[1],
+            self._pole_pairs_f,
+            iq_ref,
+            gates_on,
+            float(j & self._duty_tick_mask if self._duty_tick_mask else self._duty_tag(j)),
+            self._duty_sender.counter,
+        )
+        if not result[0]:
+            return None
+        sample = self.sample = _tuple_new(self._sense_record, result[3:])
+        self.sample_fresh = True
+        self.sense_rx.receive_decoded_cycle(sample, j * self.io_s)
+        # the gate driver's fault line, as in `io_step`
+        if sample.DriverFault and self.fault_code != FAULT_OVERCURRENT:
+            self.fault_code, self.fault_tick = FAULT_OVERCURRENT, j // self.io_per_tick
+        if result[1]:
+            self._diagnose(j // self.io_per_tick, result[1])
+        return self._sent_duty(result[2])
 
     def _can_cycle(self, k: int, s, realtime: bool) -> Outgoing:
         """The CAN-cycle part of tick k on the two-rate bench: command and peer status of tick k-1, mode
@@ -278,19 +348,33 @@ class EcuLogic(NodeLogic):
             self.state = EcuState.RUN
         return True, demand, coupling_on
 
-    def _outputs(
-        self, k: int, duties, gates_on: bool, iq: float, id_: float, iq_ref: float
-    ) -> list[Outgoing]:
-        return [self._duty_frame(k, gates_on, *duties), self._status_frame(k, iq, id_, iq_ref)]
-
-    def _duty_frame(self, tag: int, gates_on: bool, da: float, db: float, dc: float) -> Outgoing:
-        """ECUx_Duty tagged `tag` (the CAN tick on the single-rate bench, else the io period index)."""
-        tick = (
+    def _duty_tag(self, tag: int) -> int:
+        """ECUx_Duty's Tick field of `tag` (the CAN tick on the single-rate bench, else the io period index)."""
+        return (
             tag & self._duty_tick_mask
             if self._duty_tick_mask
             else tick_field(self.proto, self.duty_name, tag)
         )
-        return self._encode_duty((1 if gates_on else 0, tick, da, db, dc))
+
+    def _duty_frame(self, tag: int, gates_on: bool, da: float, db: float, dc: float) -> Outgoing:
+        """ECUx_Duty tagged `tag` with these duties (before the first sample: mid duties, gates off)."""
+        counter = self._duty_sender.counter
+        return self._sent_duty(
+            self._pack_duty(self._duty_kernel, gates_on, self._duty_tag(tag), da, db, dc, counter)
+        )
+
+    def _sent_duty(self, packed: bool) -> Outgoing:
+        """The duty frame the kernels just built (`ecu_kernel`) with the sender's alive counter: the
+        sender counts it. Not `packed` (a value outside its raw range): the record codec names it (raises)."""
+        if not packed:
+            self.proto.record_codec(self.duty_name).encode_saturating(*self._duty_kernel.values())
+            raise AssertionError(
+                "the record codec encoded what the frame kernel could not"
+            )  # pragma: no cover
+        self._duty_sender.frame_sent()
+        return _tuple_new(
+            Outgoing, (self.duty_name, self._duty_id, bytes(self._duty_kernel.out), self._duty_fd)
+        )
 
     def _status_frame(self, k: int, iq: float, id_: float, iq_ref: float) -> Outgoing:
         status_name = f"ECU{self.index}_Status"
