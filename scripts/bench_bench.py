@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -49,9 +50,15 @@ def offline_speed(scenario: Path, repeats: int, overrides: tuple[str, ...] = ())
     return duration / wall, wall
 
 
-def offline_wall(scenario: Path, duration_s: float, repeats: int, overrides: tuple[str, ...] = ()) -> float:
+def offline_wall(
+    scenario: Path,
+    duration_s: float,
+    repeats: int,
+    overrides: tuple[str, ...] = (),
+    env: dict[str, str] | None = None,
+) -> float:
     """Median wall time of `sbw-hil offline SCENARIO --set duration_s=D [--set OVERRIDE...]` as a whole
-    process."""
+    process (`env`: the child's environment, None = this one's)."""
     walls = []
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as out:
@@ -73,6 +80,7 @@ def offline_wall(scenario: Path, duration_s: float, repeats: int, overrides: tup
                 ],
                 check=True,
                 cwd=REPO,
+                env=env,
             )
             walls.append(time.perf_counter() - t0)
     return statistics.median(walls)
@@ -165,15 +173,21 @@ def main() -> int:
         f"median of {args.repeats})"
     )
     long_s = args.long_s
-    short, long = (
-        offline_wall(args.scenario, 0.01, args.repeats, overrides),
-        offline_wall(args.scenario, long_s, args.repeats, overrides),
+    # the steady-state pair runs both on the compiled kernels: a 0.01 s run left to itself takes the
+    # plain-Python ones (emulator/kernel_choice.py), and numba's start-up (~0.4 s) would then count as
+    # the long run's simulation instead of cancelling out
+    compiled = {**os.environ, "SBW_PHYSICS_JIT": "1"}
+    short = offline_wall(args.scenario, 0.01, args.repeats, overrides)
+    short_compiled, long = (
+        offline_wall(args.scenario, 0.01, args.repeats, overrides, compiled),
+        offline_wall(args.scenario, long_s, args.repeats, overrides, compiled),
     )
-    steady = (long_s - 0.01) / (long - short)
+    steady = (long_s - 0.01) / (long - short_compiled)
     print(
         f"offline{label} steady state: {steady:.2f} simulated s per wall s (({long_s:g} - 0.01) s / "
-        f"({long:.2f} - {short:.2f}) s wall; target >= {20 if single_rate else 1}); 0.01 s scenario "
-        f"{short:.2f} s wall (target <= 0.8 s); medians of {args.repeats}"
+        f"({long:.2f} - {short_compiled:.2f}) s wall, both compiled; target >= {20 if single_rate else 1}); "
+        f"0.01 s scenario {short:.2f} s wall as the command chooses its kernels (target <= 0.8 s); "
+        f"medians of {args.repeats}"
     )
     if args.offline_only:
         return 0
