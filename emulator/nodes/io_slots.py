@@ -21,3 +21,7 @@ from emulator.protocol.frame_kernel import value_slot
 ) = (value_slot(i) for i in range(9))
 #: ECUx_Duty: GateEnable, Tick, DutyA, DutyB, DutyC
 DUTY_GATE, DUTY_TICK, DUTY_A, DUTY_B, DUTY_C = (value_slot(i) for i in range(5))
+#: ECUx_Duty as the plant receives it (every signal): CRC, Counter, GateEnable, Tick, DutyA, DutyB, DutyC
+DUTY_RX_CRC, DUTY_RX_COUNTER, DUTY_RX_GATE, DUTY_RX_TICK, DUTY_RX_A, DUTY_RX_B, DUTY_RX_C = (
+    value_slot(i) for i in range(7)
+)

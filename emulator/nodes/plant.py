@@ -29,8 +29,10 @@ names the tick and the quantity, the trace ends at the last good row, and the ho
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from emulator.nodes.base import NodeLogic, Outgoing, _tuple_new
 from emulator.nodes.signals import tick_field
@@ -93,10 +95,6 @@ class PlantLogic(NodeLogic):
         self.duty_rx = {
             m: proto.receiver(f"ECU{m}_Duty", WATCHDOG_TICKS * self.tick_s, record=True) for m in (1, 2)
         }
-        #: the duty frames' `consume` per io period (`NodeLogic.io_consumer`)
-        self._consume_duty_io = {
-            m: self.io_consumer(f"ECU{m}_Duty", self.duty_rx[m], self.io_s) for m in (1, 2)
-        }
         self.status_rx = {m: proto.receiver(f"ECU{m}_Status", WATCHDOG_TICKS * self.tick_s) for m in (1, 2)}
         self.cmd_rx = proto.receiver("SUP_MotorCmd", WATCHDOG_TICKS * self.tick_s)
         self.duties = {1: (0.5, 0.5, 0.5), 2: (0.5, 0.5, 0.5)}
@@ -149,11 +147,51 @@ class PlantLogic(NodeLogic):
         bits = {proto.spec(name).tick_bits for name in self._sense_names.values()}
         if len(bits) != 1 or not 0 < next(iter(bits)) < 32:
             raise ValueError(f"PLANT_Mx_Sense: expected one narrow Tick width, the DBC says {sorted(bits)}")
+        #: the duty frames' `consume` per io period (`_duty_io_consumer`)
+        self._consume_duty_io = {m: self._duty_io_consumer(m) for m in (1, 2)}
         #: `tick_field` of a sense frame's Tick as a mask (it runs twice per io period)
         self._sense_tick_mask = (1 << bits.pop()) - 1
         self._trip_limit_a = plant.params.inverter.overcurrent_trip_a
 
     # ------------------------------------------------------------------ inputs of tick k-1
+    def _duty_io_consumer(self, m: int) -> Callable[[int, bool], Any]:
+        """`NodeLogic.io_consumer` of motor m's duty frames, whose common case (one due frame, CRC good, in
+        sequence, in range) is decoded and sequence-checked in one compiled call
+        (`emulator.nodes.plant_kernel.duty_values`) and closes the receive cycle as the receiver would
+        (`Receiver.receive_in_sequence_cycle`); any other frame, or none, takes the io consumer's path.
+        Measured with `scripts/bench_io_period.py` (demo, sade-stsmc, 20 kHz, CPU clock, medians of 3):
+        see the commit and docs/design.md."""
+        from emulator.nodes import plant_kernel  # here: it imports the kernels (numba)
+        from emulator.protocol.frame_kernel import FrameBuffers, is_compiled
+
+        name, receiver, period_s = self._duty_names[m], self.duty_rx[m], self.io_s
+        take_io = self.io_taker(name)
+        cycle_io = self.io_cycler(receiver, period_s)
+        consume = self.consume
+        checker = receiver.checker
+        if checker is None:
+            raise ValueError(f"{name}: expected an E2E-protected message")
+        record_type = self.proto.record_codec(name).record_type
+        frame = FrameBuffers(self.proto, name, tuple(record_type._fields), e2e_header=True)
+        decode = functools.partial(plant_kernel.duty_values, frame.layout)
+        if is_compiled():  # its one signature loaded from numba's cache now, not in the first io period
+            plant_kernel.duty_values(frame.layout.copy(), bytes(len(frame.out)), 0)
+
+        def consume_duty_io(j: int, realtime: bool) -> Any:
+            pending = take_io(j, realtime)
+            if pending is None:
+                return consume(name, receiver, j, realtime, period_s)
+            last = checker.last_counter
+            if pending[2] is True and last is not None:  # [2]: Pending.crc_ok
+                result = decode(pending[1], last)
+                if result[0]:
+                    values = _tuple_new(record_type, result[1:])
+                    receiver.receive_in_sequence_cycle(values, result[2], j * period_s)
+                    return values
+            return cycle_io(pending, j)
+
+        return consume_duty_io
+
     def _consume_duty(self, m: int, tag: int, realtime: bool, io_period: bool = False) -> None:
         """The duty frame of motor m due at `tag` (a CAN tick, or with `io_period` an io period on the
         two-rate bench)."""

@@ -12,6 +12,13 @@ from __future__ import annotations
 
 from controllers._jit import numba_decorator
 from emulator.nodes.io_slots import (
+    DUTY_RX_A,
+    DUTY_RX_B,
+    DUTY_RX_C,
+    DUTY_RX_COUNTER,
+    DUTY_RX_CRC,
+    DUTY_RX_GATE,
+    DUTY_RX_TICK,
     SENSE_FAULT,
     SENSE_IA,
     SENSE_IB,
@@ -23,7 +30,7 @@ from emulator.nodes.io_slots import (
     SENSE_VDC,
 )
 from emulator.physics.kernels import motor_sense
-from emulator.protocol.frame_kernel import pack_frame
+from emulator.protocol.frame_kernel import pack_frame, unpack_in_sequence
 
 kernel = numba_decorator()
 
@@ -44,3 +51,23 @@ def sense_frame(m, elec, mech, sensp, noisy, na, nb, nc, ns, layout, out, tick, 
     layout[SENSE_VDC] = vdc
     layout[SENSE_FAULT] = fault
     return ia, ib, ic, theta_e, omega_m, theta_m, pack_frame(layout, out, 0)
+
+
+@kernel
+def duty_values(layout, data, last_counter):
+    """An `ECUx_Duty` payload `data` with a good CRC, decoded when it is in sequence after alive counter
+    `last_counter` and in range (`unpack_in_sequence`; `layout`: every signal of the message). Returns
+    (steady, then the record's seven values in DBC order, the integer signals as integers); not steady:
+    the rest zeros, and the caller's receiver takes the frame its general way."""
+    if not unpack_in_sequence(layout, data, last_counter):
+        return False, 0, 0, 0, 0, 0.0, 0.0, 0.0
+    return (
+        True,
+        int(layout[DUTY_RX_CRC]),
+        int(layout[DUTY_RX_COUNTER]),
+        int(layout[DUTY_RX_GATE]),
+        int(layout[DUTY_RX_TICK]),
+        layout[DUTY_RX_A],
+        layout[DUTY_RX_B],
+        layout[DUTY_RX_C],
+    )

@@ -291,6 +291,24 @@ class Receiver:
         sequence is checked here only: not for this.)"""
         if self.checker is not None:
             raise ValueError(f"{self.message_name}: a protected message's frames take receive_cycle")
+        self._close_decoded_cycle(values, now_s)
+
+    def receive_in_sequence_cycle(self, values: Any, counter: int, now_s: float) -> None:
+        """`receive_cycle(data, now_s, True)` of a frame of a protected message whose CRC was good and that a
+        compiled kernel decoded, found in range and in sequence after the checker's last counter
+        (`emulator.protocol.frame_kernel.unpack_in_sequence`; `values`: its record, `counter`: its alive
+        counter): the receiver's state as `receive_cycle` leaves it for that frame."""
+        checker = self.checker
+        if checker is None:
+            raise ValueError(
+                f"{self.message_name}: an unprotected message's frames take receive_decoded_cycle"
+            )
+        checker.last_counter = counter  # what `receive_values`' steady case does to the sequence state
+        checker.max_delta_counter = checker.max_delta_counter_init
+        self._close_decoded_cycle(values, now_s)
+
+    def _close_decoded_cycle(self, values: Any, now_s: float) -> None:
+        """A decoded steady frame's receive cycle: `receive_values`' steady case, then `poll`."""
         if self._first_call_s is None:
             self._first_call_s = now_s
         self._take_steady(values, now_s)

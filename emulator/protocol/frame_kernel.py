@@ -21,6 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from controllers._jit import numba_decorator
+from emulator.protocol.e2e import COUNTER_MODULUS
 
 kernel = numba_decorator()
 
@@ -86,11 +87,12 @@ class FrameBuffers:
     """What the kernels need of one message at one node: its layout array (`frame_layout`; a float64
     array for compiled kernels, else a list of Python floats) and the payload buffer they write."""
 
-    def __init__(self, proto, name: str, fields: tuple[str, ...]) -> None:
+    def __init__(self, proto, name: str, fields: tuple[str, ...], e2e_header: bool = False) -> None:
         """`fields`: the values the node gives or reads, in its slots' order (checked against the DBC: the
-        record codec's fields, a protected message's CRC and counter left out)."""
+        record codec's fields, a protected message's CRC and counter left out; with `e2e_header`, every
+        signal of the record, CRC and counter included: a receiver's layout for `unpack_in_sequence`)."""
         record = proto.record_codec(name)
-        if record.fields != fields:
+        if (record.record_type._fields if e2e_header else record.fields) != fields:
             raise ValueError(f"{name}: expected the signals {fields} in this order in the DBC")
         by_name = {s.name: s for s in record.signals}
         values = frame_layout(record.length, proto.data_id(name), [by_name[f] for f in fields])
@@ -190,3 +192,18 @@ def unpack_frame(layout, data):
         if not (layout[e + SIG_MIN] <= v <= layout[e + SIG_MAX]):
             in_range = False
     return in_range
+
+
+@kernel
+def unpack_in_sequence(layout, data, last_counter):
+    """`unpack_frame` of a protected message's payload `data` whose P01 CRC the caller found good, when its
+    alive counter follows `last_counter` (what `P01Checker.check` finds OK; the counter's own DBC range,
+    0..14, is checked with the other values when `layout` holds every signal, CRC and counter included).
+    Returns True when the payload has the layout's length, is in sequence and every value is in range
+    (`Receiver.receive_values`' steady case); False: the caller takes the receiver's general path."""
+    if len(data) != int(layout[FL_LENGTH]):
+        return False
+    delta = (data[1] & 0x0F) - last_counter
+    if delta != 1 and delta != 1 - COUNTER_MODULUS:
+        return False
+    return unpack_frame(layout, data)
