@@ -181,6 +181,39 @@ def test_io_frame_faults_in_lockstep_equal_offline(tmp_path):
     assert nodes["plant"]["e2e"] == _nodes(off)["plant"]["e2e"]
 
 
+#: every kind of wire fault on the duty lines: each takes the plant's general receive path for its frames
+DUTY_WIRE_FAULTS = (
+    'faults=[{t = 0.02, kind = "frame_drop", message = "ECU2_Duty", duration_s = 0.0},'
+    ' {t = 0.025, kind = "frame_corrupt", message = "ECU1_Duty", duration_s = 0.002},'
+    ' {t = 0.035, kind = "frame_delay", message = "ECU1_Duty", duration_s = 0.003, delay_ticks = 2},'
+    ' {t = 0.045, kind = "frame_drop", message = "ECU2_Duty", duration_s = 0.01},'
+    ' {t = 0.07, kind = "frame_repeat", message = "ECU1_Duty", duration_s = 0.002}]'
+)
+
+
+def test_the_plants_compiled_duty_receive_equals_its_general_path_under_duty_faults(tmp_path, monkeypatch):
+    """The plant's duty frames decoded and sequence-checked in one compiled call
+    (`plant_kernel.duty_values`) give the bytes and the E2E counts, watchdog trips and E2E states of the
+    receiver's general path (the kernel made to refuse every frame), with dropped, corrupted, delayed and
+    repeated duty frames."""
+    from emulator.nodes import plant_kernel
+
+    sets = ("controller=pi", "duration_s=0.08", "ecu.current_loop_hz=20000", DUTY_WIRE_FAULTS)
+    assert offline(tmp_path / "kernel", E3, *sets) == 0
+    monkeypatch.setattr(plant_kernel, "duty_values", lambda *_: (False, 0, 0, 0, 0, 0.0, 0.0, 0.0))
+    assert offline(tmp_path / "general", E3, *sets) == 0
+    kernel, general = tmp_path / "kernel", tmp_path / "general"
+    for name in ("trace.csv", "can.log"):
+        assert (kernel / name).read_bytes() == (general / name).read_bytes()
+    plant, general_plant = _nodes(kernel)["plant"], _nodes(general)["plant"]
+    counts = plant["e2e"]
+    assert counts == general_plant["e2e"]
+    assert plant["watchdog_trips"] == general_plant["watchdog_trips"] == {"1": 0, "2": 1}
+    for kind in ("WRONGCRC", "REPEATED", "WRONGSEQUENCE"):
+        assert counts["ECU1_Duty"][kind] > 0, kind
+    assert counts["ECU2_Duty"]["TIMEOUT"] == 1 and counts["ECU2_Duty"]["OKSOMELOST"] > 0
+
+
 def _faulted_lockstep(out, channel: str, fault: str, timeout_s: float) -> dict:
     """0.05 s of e3 at 20 kHz in lockstep on `virtual:CHANNEL` with one fault table entry; nodes.json.
     `timeout_s`: the wall-clock timeout, short: a scheduled fault must never wait for it."""

@@ -9,7 +9,13 @@ from hypothesis import strategies as st
 
 from emulator.protocol import Protocol, SignalLayout
 from emulator.protocol.database import default_dbc_dir
-from emulator.protocol.frame_kernel import frame_layout, pack_frame, unpack_frame, value_slot
+from emulator.protocol.frame_kernel import (
+    frame_layout,
+    pack_frame,
+    unpack_frame,
+    unpack_in_sequence,
+    value_slot,
+)
 from tests.emulator.protocol.test_record_codec import any_value  # the values the record codec is tested on
 
 PROTO = Protocol.load(default_dbc_dir())  # module level: hypothesis strategies are built at import
@@ -110,3 +116,69 @@ def test_a_receiver_left_by_a_decoded_cycle_as_by_its_own():
             decoded.last_usable_s,
             decoded._frames_since_poll,
         )
+
+
+PROTECTED_NAMES = tuple(n for n in RECORD_NAMES if PROTO.data_id(n) is not None)
+
+
+@settings(max_examples=800, deadline=None)
+@given(st.sampled_from(PROTECTED_NAMES), st.integers(0, 14), st.data())
+def test_unpacked_protected_frames_are_steady_as_the_receiver_finds_them(name, last_counter, data):
+    """`unpack_in_sequence` on random payloads (CRC taken as good) and a random last counter: steady exactly
+    when `Receiver.receive_values` takes its steady case (next counter, every value in range, the counter's
+    own DBC range too), the values then the record's decode; compiled and as plain Python."""
+    record = PROTO.record_codec(name)
+    length = PROTO.spec(name).length
+    payload = data.draw(st.binary(min_size=length, max_size=length))
+    receiver = PROTO.receiver(name, 0.01, record=True)
+    assert receiver.checker is not None
+    receiver.checker.last_counter = last_counter
+    expected = receiver.receive_values(payload, 0.0, True)
+    steady = expected is not None and receiver.counts.as_dict()["OK"] == 1
+    in_sequence = (payload[1] & 0x0F) - last_counter in (1, -14)
+    assert steady == (in_sequence and record.in_range(record.decode(payload)))
+    layout = frame_layout(length, PROTO.data_id(name), list(record.signals))
+    plain = getattr(unpack_in_sequence, "py_func", unpack_in_sequence)  # (it calls the compiled unpack_frame)
+    for unpack, array in ((unpack_in_sequence, np.array(layout)), (plain, np.array(layout))):
+        assert unpack(array, payload, last_counter) == steady
+        if steady:
+            assert tuple(array[value_slot(i)] for i in range(len(record.signals))) == expected
+        assert not unpack(array, payload + b"\x00", last_counter)  # not the message's length
+
+
+def test_a_receiver_left_by_an_in_sequence_cycle_as_by_its_own():
+    """`receive_in_sequence_cycle` (a kernel decoded a protected frame with a good CRC, in sequence and in
+    range) leaves the receiver as `receive_cycle` does, frame by frame over a counter wrap, a missing
+    frame between (the general path's frames around it: INITIAL, NONEWDATA, OKSOMELOST)."""
+    name = "ECU1_Duty"
+    record = PROTO.record_codec(name)
+    sender = PROTO.sender(name, record=True)
+    own, decoded = (PROTO.receiver(name, 0.003, record=True) for _ in range(2))
+    for n in range(40):
+        now = n * 5e-5
+        payload = sender.encode_record((1, n, 0.25, 0.5, 0.75))
+        if n in (20, 21):  # lost: the next frame is OKSOMELOST, on the general path
+            own.poll(now), decoded.poll(now)
+            continue
+        own.receive_cycle(payload, now, True)
+        checker = decoded.checker
+        assert checker is not None
+        values = record.decode(payload)
+        if checker.last_counter is not None and (payload[1] & 0x0F) - checker.last_counter in (1, -14):
+            decoded.receive_in_sequence_cycle(values, payload[1] & 0x0F, now)
+        else:
+            decoded.receive_cycle(payload, now, True)
+        assert own.last_values == decoded.last_values == values
+        assert own.counts.as_dict() == decoded.counts.as_dict()
+        assert own.checker is not None
+        assert (own.checker.last_counter, own.checker.max_delta_counter) == (
+            checker.last_counter,
+            checker.max_delta_counter,
+        )
+        assert (own.state, own.last_usable_s, own._frames_since_poll, own.machine.ok_count) == (
+            decoded.state,
+            decoded.last_usable_s,
+            decoded._frames_since_poll,
+            decoded.machine.ok_count,
+        )
+    assert own.counts.as_dict()["OKSOMELOST"] == 1
