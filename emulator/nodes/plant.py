@@ -159,8 +159,9 @@ class PlantLogic(NodeLogic):
         sequence, in range) is decoded and sequence-checked in one compiled call
         (`emulator.nodes.plant_kernel.duty_values`) and closes the receive cycle as the receiver would
         (`Receiver.receive_in_sequence_cycle`); any other frame, or none, takes the io consumer's path.
-        Measured with `scripts/bench_io_period.py` (demo, sade-stsmc, 20 kHz, CPU clock, medians of 3):
-        see the commit and docs/design.md."""
+        Measured with `scripts/bench_io_period.py --scenario scenarios/demo.toml --controller sade-stsmc
+        --duration-s 0.5` (CPU clock, three pairs back to back with the Python path): the duty frame reads
+        6.4 -> 5.2 us per io period (both motors), the plant's io advance 15.3 -> 13.6 us."""
         from emulator.nodes import plant_kernel  # here: it imports the kernels (numba)
         from emulator.protocol.frame_kernel import FrameBuffers, is_compiled
 
