@@ -46,21 +46,27 @@ def test_the_choice_sets_the_switch_only_when_free_to(monkeypatch):
     assert kernel_choice.choose_for_run(short) is True and environ == {kernel_choice.JIT_ENV: "0"}
 
 
+def _modules_imported_by_a_console_run(argv: list[str]) -> set[str]:
+    """The modules a fresh `python -m emulator ARGV` process imports (`-X importtime`), SBW_PHYSICS_JIT unset
+    (the command makes its own kernel choice); the run must succeed."""
+    env = {k: v for k, v in os.environ.items() if k != kernel_choice.JIT_ENV}
+    done = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "emulator", *argv],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=REPO,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    return {line.rsplit("|", 1)[-1].strip() for line in done.stderr.splitlines() if "|" in line}
+
+
 @pytest.mark.skipif(not is_compiled(kernels), reason="numba absent: every process runs plain kernels")
 def test_a_short_command_skips_numba_and_writes_the_compiled_runs_files(tmp_path):
-    env = {k: v for k, v in os.environ.items() if k != kernel_choice.JIT_ENV}
     run_args = ["offline", DEMO, "--quiet", "--no-figures", "--set", "duration_s=0.01"]
     for rate in ((), SINGLE_RATE):
         fresh, here = tmp_path / f"fresh{len(rate)}", tmp_path / f"here{len(rate)}"
-        done = subprocess.run(
-            [sys.executable, "-X", "importtime", "-m", "emulator", *run_args, *rate, "--out", str(fresh)],
-            capture_output=True,
-            text=True,
-            env=env,
-            cwd=REPO,
-        )
-        assert done.returncode == 0, done.stderr[-2000:]
-        imported = {line.rsplit("|", 1)[-1].strip() for line in done.stderr.splitlines() if "|" in line}
+        imported = _modules_imported_by_a_console_run([*run_args, *rate, "--out", str(fresh)])
         assert "emulator.physics.kernels" in imported and "numba" not in imported
         before = dict(os.environ)
         assert sbw(*run_args, *rate, "--out", str(here)).returncode == 0  # compiled, in this process
@@ -72,18 +78,8 @@ def test_a_short_command_skips_numba_and_writes_the_compiled_runs_files(tmp_path
 @pytest.mark.skipif(not is_compiled(kernels), reason="numba absent: every process runs plain kernels")
 @pytest.mark.parametrize("bus", ["local", "virtual"])
 def test_a_short_lockstep_run_on_threads_skips_numba_too(tmp_path, bus):
-    env = {k: v for k, v in os.environ.items() if k != kernel_choice.JIT_ENV}
     run_args = ["run", DEMO, "--bus", bus, "--quiet", "--no-figures", "--set", "duration_s=0.01"]
     fresh, here = tmp_path / "fresh", tmp_path / "here"
-    done = subprocess.run(
-        [sys.executable, "-X", "importtime", "-m", "emulator", *run_args, "--out", str(fresh)],
-        capture_output=True,
-        text=True,
-        env=env,
-        cwd=REPO,
-    )
-    assert done.returncode == 0, done.stderr[-2000:]
-    imported = {line.rsplit("|", 1)[-1].strip() for line in done.stderr.splitlines() if "|" in line}
-    assert "numba" not in imported
+    assert "numba" not in _modules_imported_by_a_console_run([*run_args, "--out", str(fresh)])
     assert sbw(*run_args, "--out", str(here)).returncode == 0
     assert (fresh / "trace.csv").read_bytes() == (here / "trace.csv").read_bytes()
