@@ -104,7 +104,11 @@ def read_columns(path: Path) -> dict[str, np.ndarray]:
 def cpu_per_node(nodes: list[dict]) -> dict[str, dict]:
     out = {}
     for n in nodes:
-        cpu = n.get("process_cpu_user_s", 0.0) + n.get("process_cpu_system_s", 0.0)
+        cpu = (
+            n.get("process_cpu_user_s", 0.0)
+            + n.get("process_cpu_system_s", 0.0)
+            + n.get("children_cpu_s", 0.0)
+        )
         wall = max(1e-9, n["end_time"] - n["start_time"])
         out[n["name"]] = {
             "cpu_s": round(cpu, 2),

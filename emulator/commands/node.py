@@ -180,13 +180,16 @@ class _SegmentGateway:
 
 
 def _process_usage() -> dict:
-    """CPU time and peak memory of this process (getrusage at exit)."""
+    """CPU time and peak memory of this process (getrusage at exit), and the CPU time of the children it
+    waited for (the plant's trace writer process)."""
     import resource
 
     usage = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
     return {
         "process_cpu_user_s": usage.ru_utime,
         "process_cpu_system_s": usage.ru_stime,
+        "children_cpu_s": children.ru_utime + children.ru_stime,
         "max_rss_kib": usage.ru_maxrss,
         "voluntary_switches": usage.ru_nvcsw,
         "involuntary_switches": usage.ru_nivcsw,
@@ -311,7 +314,9 @@ def _run_plant(args, scen: Scenario, proto, open_bus, out: Path, stop: threading
         progress_out=sys.stdout if args.announce_ready else None,
         schedule=FaultSchedule.from_scenario(proto, scen),
     )
-    hygiene = _realtime_hygiene(args, scen.clock == "realtime", REALTIME_PRIORITY_PLANT)
+    if scen.clock == "realtime":  # its process starts now, at the ordinary priority, not mid-run
+        logic.start_trace_writer()
+    hygiene = _realtime_hygiene(args, scen, REALTIME_PRIORITY_PLANT)
     _announce(args)
     host.run()
     if host.stats.lateness_us:
@@ -352,7 +357,7 @@ def _run_node(args, scen: Scenario, spec, proto, open_bus, stop: threading.Event
         schedule=FaultSchedule.from_scenario(proto, scen),
         node_name=logic.name if replay_logic is not None else args.name,
     )
-    stats: dict = _realtime_hygiene(args, scen.clock == "realtime", REALTIME_PRIORITY_NODE)
+    stats: dict = _realtime_hygiene(args, scen, REALTIME_PRIORITY_NODE)
     if gateway is not None:
         gateway.start()
     _announce(args)
@@ -388,18 +393,26 @@ REALTIME_PRIORITY_PLANT = 50
 REALTIME_PRIORITY_NODE = 40
 
 
-def _realtime_hygiene(args, realtime: bool, priority: int) -> dict:
-    """In realtime mode: SCHED_FIFO, mlockall, timer slack, CPU affinity (`--cpus`), each where permitted;
-    what was applied goes into nodes.json (`realtime`)."""
-    if not realtime:
+#: the nodes whose processes run the warm-up (emulator.runner.warm_up) before a realtime handshake: those
+#: that compute in their tick loop (the injector and the recorder only pass frames on)
+WARMED_UP_NODES = ("plant", "ecu1", "ecu2", "supervisor")
+
+
+def _realtime_hygiene(args, scen: Scenario, priority: int) -> dict:
+    """In realtime mode: the warm-up (for WARMED_UP_NODES, at the ordinary priority), then SCHED_FIFO,
+    mlockall, timer slack, CPU affinity (`--cpus`), each where permitted; what was applied goes into
+    nodes.json (`realtime`, with `warm_up_s`)."""
+    if scen.clock != "realtime":
         return {}
     from emulator.runner.realtime import apply_realtime_hygiene
+    from emulator.runner.warm_up import warm_up
 
     try:
         cpus = [int(c) for c in args.cpus.split(",")] if args.cpus else None
     except ValueError:
         raise UsageError(f"--cpus expects CPU numbers separated by commas, got {args.cpus!r}") from None
-    return {"realtime": apply_realtime_hygiene(priority, cpus)}
+    warm_up_s = warm_up(scen) if args.name in WARMED_UP_NODES else None
+    return {"realtime": {**apply_realtime_hygiene(priority, cpus), "warm_up_s": warm_up_s}}
 
 
 def _announce(args) -> None:

@@ -409,6 +409,10 @@ class PlantLogic(NodeLogic):
             self.advance(k)
         return out
 
+    def start_trace_writer(self) -> None:
+        """Start the trace's writer process before the tick loop (realtime: `TraceWriter.start_writer`)."""
+        self.trace.start_writer()
+
     def close(self) -> None:
         """Write the trace out (the host calls this at the end of the run, also an early end)."""
         self.trace.close()

@@ -7,12 +7,18 @@ byte-equal files and a reader loses nothing. `irms` is the contract's moving RMS
 from __future__ import annotations
 
 import math
+import os
+import pickle
 import queue
+import subprocess
+import sys
 import threading
 from collections import deque
 from pathlib import Path
 
 import numpy as np
+
+from emulator.nodes.trace_format import column_kind, format_block
 
 #: the stable columns (docs/contracts.md), in this order; the plant's extra columns follow
 BASE_COLUMNS = ("t", "tick", "mode", "steer_ref", "motor_angle_ref", "rack_x", "delta_f")
@@ -61,12 +67,14 @@ class TraceWriter:
     """trace.csv, with the formatting off the tick loop.
 
     `write(row)` only copies the row's values, in column order, into a preallocated float64 block
-    (`CHUNK_ROWS` rows); a full block is turned into CSV text, column by column (`repr` of each value,
-    ints as ints), and appended to trace.csv by a background thread; `close()` writes the last, partial
-    block. The file has exactly the bytes a per-row `repr` writer gives (tests/bench), while the tick loop
-    pays only for the copy.
+    (`CHUNK_ROWS` rows). From the first full block on, the blocks go, through a background thread that
+    only feeds a pipe, to a process of their own (`emulator.nodes.trace_format`) that turns them into CSV
+    and appends it to trace.csv; `close()` sends the last, partial block and waits for that process (a run
+    shorter than one block formats its rows here, at the close). The file has exactly the bytes a per-row
+    `repr` writer gives (tests/emulator/nodes/test_trace.py), while the tick loop pays only for the copy.
     A column's kind (int or float) is taken from the first row; a later value of another type keeps
-    its own `repr` (kept aside), so no value is ever written differently.
+    its own `repr` (kept aside), so no value is ever written differently. When the writer process fails,
+    `close()` raises TraceWriteError: a trace with a gap is never left looking whole.
     """
 
     CHUNK_ROWS = 1024
@@ -79,10 +87,13 @@ class TraceWriter:
         self._chunk = np.empty((self.CHUNK_ROWS, len(self.columns)))
         self._in_chunk = 0
         self._types: tuple | None = None
+        self._kinds: tuple[str, ...] = ()
         self._other_kinds: list[int] = []
         self._odd: dict[tuple[int, int], str] = {}  # (row, column index) -> repr of a value of another type
         self._spiller: threading.Thread | None = None
         self._spill_queue: queue.Queue | None = None
+        self._formatter: subprocess.Popen | None = None
+        self._failure: str | None = None
         self._fh = None
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -97,6 +108,7 @@ class TraceWriter:
         types = tuple(map(type, values))
         if self._types is None:
             self._types = types
+            self._kinds = tuple(map(column_kind, types))
             self._other_kinds = [j for j, t in enumerate(types) if t not in (int, float, bool)]
         elif types != self._types:
             self._keep_odd(values, types)
@@ -105,56 +117,100 @@ class TraceWriter:
         self._chunk[self._in_chunk] = values
         self._in_chunk += 1
         self.rows += 1
-        if self._in_chunk == self.CHUNK_ROWS and self._fh is not None:
-            self._spill_chunk()
+        if self._in_chunk == self.CHUNK_ROWS:
+            if self._fh is not None:
+                self._spill_chunk()
+            else:  # no file: the rows are only counted
+                self._in_chunk = 0
+                self._odd = {}
 
     def _keep_odd(self, values: list, types: tuple) -> None:
         for j, (t, first) in enumerate(zip(types, self._types)):
             if t is not first:
                 self._odd[(self.rows, j)] = repr(values[j])
 
+    def _take_block(self) -> tuple[tuple[str, ...], np.ndarray, dict[tuple[int, int], str]]:
+        """The column kinds, the rows written since the last block and their kept-aside texts keyed by
+        row in the block."""
+        first_row = self.rows - self._in_chunk
+        block = self._chunk[: self._in_chunk]
+        odd = {(row - first_row, j): text for (row, j), text in self._odd.items()}
+        self._odd = {}
+        return self._kinds, block, odd
+
+    def start_writer(self) -> None:
+        """Start the writer process now rather than at the first full block: a realtime run calls this
+        before its tick loop, so that the process's start (its interpreter and numpy import, about 0.1 s of
+        CPU) does not compete with the ticks."""
+        if self._fh is None or self._spiller is not None:
+            return
+        self._fh.close()  # the header is written; the writer process appends from here on
+        self._spill_queue = queue.Queue(maxsize=4)
+        self._spiller = threading.Thread(target=self._spill_loop, name="trace-writer", daemon=True)
+        self._spiller.start()
+
     def _spill_chunk(self) -> None:
-        if self._spiller is None:
-            self._spill_queue = queue.Queue(maxsize=4)
-            self._spiller = threading.Thread(target=self._spill_loop, name="trace-writer", daemon=True)
-            self._spiller.start()
-        self._spill_queue.put((self._chunk, self.rows - self._in_chunk))
+        self.start_writer()
+        self._spill_queue.put(self._take_block())
         self._chunk = np.empty_like(self._chunk)
         self._in_chunk = 0
 
     def _spill_loop(self) -> None:
+        """The background thread: start the writer process, then feed it every block queued (a pipe write
+        releases the GIL); after a failure, only drain the queue, so that the tick loop never blocks."""
+        pipe = None
+        try:
+            self._formatter = subprocess.Popen(
+                [sys.executable, "-m", "emulator.nodes.trace_format", str(self.path)],
+                stdin=subprocess.PIPE,
+                env=_env_importing_this_package(),
+            )
+            pipe = self._formatter.stdin
+        except OSError as exc:
+            self._failure = f"could not start the trace writer process: {exc}"
         while True:
             item = self._spill_queue.get()
             if item is None:
-                return
-            block, first_row = item
-            self._write_block(block, first_row)
-            self._fh.flush()  # a reader (a progress bar, a user's tail -f) sees whole chunks as they come
+                break
+            if self._failure is None:
+                try:
+                    pickle.dump(item, pipe, protocol=pickle.HIGHEST_PROTOCOL)
+                    pipe.flush()
+                except OSError as exc:
+                    self._failure = f"the trace writer process stopped taking rows: {exc}"
+        if pipe is not None:
+            try:
+                pipe.close()
+            except OSError:
+                pass
 
     def close(self) -> None:
-        """Write every row as CSV (idempotent)."""
+        """Write every row as CSV (idempotent); raise TraceWriteError when the writer process failed."""
         if self._fh is None:
             return
-        if self._spiller is not None:
-            self._spill_queue.put(None)
-            self._spiller.join()
-        self._write_block(self._chunk[: self._in_chunk], self.rows - self._in_chunk)
-        self._fh.close()
-        self._fh = None
-
-    def _write_block(self, block: np.ndarray, first_row: int) -> None:
-        if not len(block):
+        if self._spiller is None:
+            self._fh.write(format_block(*self._take_block()))
+            self._fh.close()
+            self._fh = None
             return
-        texts = []
-        for j, kind in enumerate(self._types):
-            column = block[:, j]
-            if kind is int:
-                column = column.astype(np.int64)
-            elif kind is bool:
-                column = column.astype(bool)
-            texts.append(list(map(repr, column.tolist())))
-        for (row, j), text in tuple(self._odd.items()):  # one C call: safe while the tick loop adds
-            if first_row <= row < first_row + len(block):
-                texts[j][row - first_row] = text
-        self._fh.write("\n".join(map(",".join, zip(*texts))))
-        self._fh.write("\n")
+        self._fh = None
+        self._spill_queue.put(self._take_block())
+        self._spill_queue.put(None)
+        self._spiller.join()
+        status = self._formatter.wait() if self._formatter is not None else None
+        if self._failure is None and status:
+            self._failure = f"the trace writer process ended with status {status}"
+        if self._failure is not None:
+            raise TraceWriteError(f"{self.path}: {self._failure}; the trace lacks rows")
+
+
+def _env_importing_this_package() -> dict[str, str]:
+    """The environment with this checkout's root first on PYTHONPATH, so that the writer process imports
+    the same `emulator` package however this one was started."""
+    root = str(Path(__file__).resolve().parents[2])
+    path = os.environ.get("PYTHONPATH")
+    return {**os.environ, "PYTHONPATH": root + (os.pathsep + path if path else "")}
+
+
+class TraceWriteError(RuntimeError):
+    """trace.csv could not be written whole."""

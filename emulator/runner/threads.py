@@ -17,6 +17,7 @@ from emulator.runner.onecpu import OneCpu
 from emulator.runner.progress import Progress
 from emulator.runner.records import NodeRecord, host_stats
 from emulator.runner.segments import segment_channel, segment_nodes
+from emulator.runner.warm_up import warm_up
 from emulator.scenario import Scenario
 
 #: the recorder's bus (`local`) is not woken by frames: it looks every RECORDER_POLL_S (s) and logs what
@@ -95,6 +96,7 @@ class _ThreadBench:
         from emulator.runner.host import plant_receive_ids
 
         self.scenario = scenario
+        self.realtime = realtime
         self.layout = layout
         self.bus = bus = layout.control
         self.logs = logs
@@ -202,6 +204,9 @@ class _ThreadBench:
         return threading.Thread(target=body, name=name, daemon=True)
 
     def run(self, progress: bool, interrupt: Interrupt | None = None) -> None:
+        if self.realtime:  # as a realtime node process does before its handshake (emulator.runner.warm_up)
+            warm_up(self.scenario)
+            self.plant_logic.start_trace_writer()
         recorder_thread = self._thread("recorder", self.recorder.run)
         others = [self._thread(name, host.run) for name, host in self.hosts.items()]
         if self.gateway is not None:
