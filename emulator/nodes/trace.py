@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import os
-import pickle
 import queue
 import subprocess
 import sys
@@ -18,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from emulator.nodes.trace_format import column_kind, format_block
+from emulator.nodes.trace_format import column_kind, format_block, write_block
 
 #: the stable columns (docs/contracts.md), in this order; the plant's extra columns follow
 BASE_COLUMNS = ("t", "tick", "mode", "steer_ref", "motor_angle_ref", "rack_x", "delta_f")
@@ -140,11 +139,21 @@ class TraceWriter:
 
     def start_writer(self) -> None:
         """Start the writer process now rather than at the first full block: a realtime run calls this
-        before its tick loop, so that the process's start (its interpreter and numpy import, about 0.1 s of
-        CPU) does not compete with the ticks."""
+        before its tick loop, so that neither the process's start (its interpreter and numpy import, about
+        0.1 s of CPU) nor the fork competes with the ticks. The process is started here, in the caller's
+        thread: started by the feeding thread, it was still starting inside the realtime tick loop, where
+        that ordinary-priority thread held the GIL against the SCHED_FIFO tick loop."""
         if self._fh is None or self._spiller is not None:
             return
         self._fh.close()  # the header is written; the writer process appends from here on
+        try:
+            self._formatter = subprocess.Popen(
+                [sys.executable, "-m", "emulator.nodes.trace_format", str(self.path)],
+                stdin=subprocess.PIPE,
+                env=_env_importing_this_package(),
+            )
+        except OSError as exc:
+            self._failure = f"could not start the trace writer process: {exc}"
         self._spill_queue = queue.Queue(maxsize=4)
         self._spiller = threading.Thread(target=self._spill_loop, name="trace-writer", daemon=True)
         self._spiller.start()
@@ -156,33 +165,23 @@ class TraceWriter:
         self._in_chunk = 0
 
     def _spill_loop(self) -> None:
-        """The background thread: start the writer process, then feed it every block queued (a pipe write
-        releases the GIL); after a failure, only drain the queue, so that the tick loop never blocks."""
-        pipe = None
+        """The background thread: feed the writer process every block queued (the block's bytes go to the
+        pipe as they are: the GIL is released while they are written, never held for a copy); after a
+        failure, only drain the queue, so that the tick loop never blocks."""
+        pipe = self._formatter.stdin if self._formatter is not None else None
         try:
-            self._formatter = subprocess.Popen(
-                [sys.executable, "-m", "emulator.nodes.trace_format", str(self.path)],
-                stdin=subprocess.PIPE,
-                env=_env_importing_this_package(),
-            )
-            pipe = self._formatter.stdin
-        except OSError as exc:
-            self._failure = f"could not start the trace writer process: {exc}"
-        while True:
-            item = self._spill_queue.get()
-            if item is None:
-                break
-            if self._failure is None:
+            while (item := self._spill_queue.get()) is not None:
+                if self._failure is None:
+                    try:
+                        write_block(pipe, *item)
+                    except Exception as exc:  # a broken pipe, or a bug: said at the close, never a hang
+                        self._failure = f"the trace writer process stopped taking rows: {exc!r}"
+        finally:
+            if pipe is not None:
                 try:
-                    pickle.dump(item, pipe, protocol=pickle.HIGHEST_PROTOCOL)
-                    pipe.flush()
-                except OSError as exc:
-                    self._failure = f"the trace writer process stopped taking rows: {exc}"
-        if pipe is not None:
-            try:
-                pipe.close()
-            except OSError:
-                pass
+                    pipe.close()
+                except OSError:
+                    pass
 
     def close(self) -> None:
         """Write every row as CSV (idempotent); raise TraceWriteError when the writer process failed."""

@@ -8,7 +8,8 @@ for it: formatting a 1024-row block of the 85-column trace takes 47 ms of one co
 thread of the plant it held the GIL for long enough to make realtime ticks 1025 and 2049 of a 1 kHz run
 31-37 ms late (scripts/bench_realtime.py, before this module).
 
-The pipe carries one pickle per block, `(kinds, block, odd)`, in row order; the process
+The pipe carries per block (in row order) a pickle of its column kinds, shape and kept-aside texts, then
+the block's raw float64 bytes; the process
 appends each block's text to PATH and flushes it, so a reader sees whole blocks as they come.
 """
 
@@ -65,15 +66,34 @@ def _leave_realtime_scheduling() -> None:
         pass
 
 
+def write_block(pipe, kinds: tuple[str, ...], block: np.ndarray, odd: dict[tuple[int, int], str]) -> None:
+    """Send one block to the writer process: a pickle of its kinds, shape and kept-aside texts, then the
+    block's float64 bytes as they are (a C-contiguous block: whole rows of the writer's buffer)."""
+    pickle.dump((kinds, block.shape, odd), pipe, protocol=pickle.HIGHEST_PROTOCOL)
+    data = np.ascontiguousarray(block, dtype=np.float64)
+    if data.size:
+        pipe.write(memoryview(data).cast("B"))
+    pipe.flush()
+
+
+def read_block(stream) -> tuple[tuple[str, ...], np.ndarray, dict[tuple[int, int], str]] | None:
+    """The next block `write_block` sent, or None at the end of the stream."""
+    try:
+        kinds, shape, odd = pickle.load(stream)
+    except EOFError:
+        return None
+    size = 8 * shape[0] * shape[1]
+    data = stream.read(size)
+    if len(data) != size:
+        raise EOFError(f"a block of {size} bytes ended after {len(data)}")
+    return kinds, np.frombuffer(data, dtype=np.float64).reshape(shape), odd
+
+
 def serve(path: str, stream) -> None:
     """Append the text of every block read from `stream` to `path`, until the stream ends."""
     with open(path, "a", encoding="ascii", newline="", buffering=1 << 16) as fh:
-        while True:
-            try:
-                kinds, block, odd = pickle.load(stream)
-            except EOFError:
-                return
-            fh.write(format_block(kinds, block, odd))
+        while (item := read_block(stream)) is not None:
+            fh.write(format_block(*item))
             fh.flush()
 
 
