@@ -30,6 +30,7 @@ from enum import IntEnum
 from controllers.foc import clarke, park
 from controllers.steering import Mode
 from emulator.nodes.base import NodeLogic, Outgoing, _tuple_new
+from emulator.nodes.schedule_guard import ScheduleGuard
 from emulator.nodes.signals import tick_field
 from emulator.protocol import Protocol
 from emulator.protocol.bench import other_motor
@@ -123,6 +124,9 @@ class EcuLogic(NodeLogic):
         self.fault_code = 0
         self.fault_tick: int | None = None
         self.sensor_holds = 0
+        #: realtime: whether this sample came on the bench's schedule (else the detector skips it)
+        self.schedule = ScheduleGuard(self.io_s if self.io_per_tick > 1 else self.tick_s)
+        self.sample_on_schedule = True
         #: two-rate bench: (gates on, q-current reference in A) decided on the CAN tick, held over it
         self.held_reference = (False, 0.0)
 
@@ -161,6 +165,7 @@ class EcuLogic(NodeLogic):
         """Single-rate tick k: one current sample, one duty frame, one status frame."""
         self._read_sensor(k, realtime)
         self._read_network(k, realtime)
+        self.sample_on_schedule = self.schedule.trusted(k) if realtime else True
         if self.sample is None:  # nothing measured yet: stay off
             return [self._duty_frame(k, False, 0.5, 0.5, 0.5), self._status_frame(k, 0.0, 0.0, 0.0)]
 
@@ -201,7 +206,7 @@ class EcuLogic(NodeLogic):
             iq_ref,
             vdc,
             gates_on,
-            self.sample_fresh,
+            self.sample_fresh and self.sample_on_schedule,
             float(self._duty_tag(k)),
             self._duty_sender.counter,
         )
@@ -228,7 +233,8 @@ class EcuLogic(NodeLogic):
         call (FOC, current law, SVPWM, detector and the duty frame's payload with its P01 counter and CRC:
         emulator.nodes.ecu_kernel.ecu_io_exchange); no tuple or list is built that the frame does not
         need."""
-        if j % self.io_per_tick:  # not a CAN-cycle period: the sense frame may take the compiled path
+        self.sample_on_schedule = on_schedule = self.schedule.trusted(j) if realtime else True
+        if j % self.io_per_tick and on_schedule:  # not a CAN-cycle period: the compiled path may take it
             pending = self._take_sense_io(j, realtime)
             if pending is None:
                 self._read_sensor(j, realtime, True)  # none due, or several pending: the general path
@@ -268,7 +274,7 @@ class EcuLogic(NodeLogic):
             iq_ref,
             float(s.Vdc),
             gates_on,
-            self.sample_fresh,
+            self.sample_fresh and on_schedule,
             float(j & self._duty_tick_mask if self._duty_tick_mask else self._duty_tag(j)),
             sender.counter,
         )
@@ -407,6 +413,7 @@ class EcuLogic(NodeLogic):
             self.sense_name: self.sense_rx.counts.as_dict(),
         }
         out["sensor_holds"] = self.sensor_holds
+        out["detector_untrusted_samples"] = self.schedule.untrusted
         out["fault_code"] = self.fault_code
         out["fault_tick"] = self.fault_tick
         return out

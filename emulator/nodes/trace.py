@@ -93,6 +93,8 @@ class TraceWriter:
         self._spill_queue: queue.Queue | None = None
         self._formatter: subprocess.Popen | None = None
         self._failure: str | None = None
+        #: the thread that writes the rows (the tick loop): the feeding thread takes on its scheduling
+        self._owner_thread_id = threading.get_native_id()
         self._fh = None
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -152,6 +154,7 @@ class TraceWriter:
                 stdin=subprocess.PIPE,
                 env=_env_importing_this_package(),
             )
+            _widen_pipe(self._formatter.stdin)
         except OSError as exc:
             self._failure = f"could not start the trace writer process: {exc}"
         self._spill_queue = queue.Queue(maxsize=4)
@@ -171,6 +174,7 @@ class TraceWriter:
         pipe = self._formatter.stdin if self._formatter is not None else None
         try:
             while (item := self._spill_queue.get()) is not None:
+                _follow_scheduling(self._owner_thread_id)
                 if self._failure is None:
                     try:
                         write_block(pipe, *item)
@@ -201,6 +205,34 @@ class TraceWriter:
             self._failure = f"the trace writer process ended with status {status}"
         if self._failure is not None:
             raise TraceWriteError(f"{self.path}: {self._failure}; the trace lacks rows")
+
+
+#: the pipe to the writer process holds this much (Linux's default is 64 KiB): a whole block (the 85-column
+#: trace: 700 KB) then goes in one write, without waking the feeding thread for every 64 KiB the process takes
+PIPE_BYTES = 1 << 20
+
+
+def _widen_pipe(pipe) -> None:
+    try:
+        import fcntl
+
+        fcntl.fcntl(pipe.fileno(), fcntl.F_SETPIPE_SZ, PIPE_BYTES)
+    except (ImportError, AttributeError, OSError):  # not Linux, or above /proc/sys/fs/pipe-max-size
+        pass
+
+
+def _follow_scheduling(thread_id: int) -> None:
+    """Give the calling thread the scheduling policy and priority of `thread_id` (Linux: a thread id is a
+    task id). The feeding thread holds the GIL for moments; at an ordinary priority under a SCHED_FIFO
+    tick loop it could be preempted by the other realtime nodes while holding it, and the tick loop then
+    waited for the GIL: one realtime tick was 11.5 ms late, 8 ticks after a block (scripts/bench_realtime.py),
+    and both ECUs' open-switch detectors took the stale duties of the catch-up for a fault."""
+    try:
+        policy = os.sched_getscheduler(thread_id)
+        if policy != os.sched_getscheduler(0) or os.sched_getparam(thread_id) != os.sched_getparam(0):
+            os.sched_setscheduler(0, policy, os.sched_getparam(thread_id))
+    except (AttributeError, OSError):  # not Linux, or not permitted: stay as created
+        pass
 
 
 def _env_importing_this_package() -> dict[str, str]:
