@@ -12,7 +12,8 @@ Runs, inside a private network namespace (scripts/netns-run: multicast never lea
 lockstep trace, tests/bench) and reports, per run and as medians over the runs: the plant's tick lateness p50/p99/max (publish time - absolute deadline), deadline misses
 (lateness >= one tick), command age (ticks between the duty frame the plant applied and the tick; 1 is
 the design's one-sample delay), CPU per node process (getrusage at exit, as a share of its wall time),
-the six processes' CPU per tick (whole processes, and their tick loops alone), what realtime hygiene
+the six processes' CPU per tick (whole processes with the plant's trace writer process, and their tick
+loops alone), each run's outcome (completed, or the plant's reason for ending it early), what realtime hygiene
 each node got (SCHED_FIFO, mlockall, ...), the realtime-vs-lockstep trace difference against the
 tolerances stated in HOLD_RMS_TOLERANCE, and a histogram PNG of the lateness per run. Targets on this
 2-core machine: p99 <= 200 us, misses <= 0.1 %, CPU <= 1 ms per tick. Writes OUT/realtime_report.md and
@@ -82,7 +83,9 @@ def run_realtime(scenario: Path, duration: float | None, out: Path, sets: list[s
     ]
     print("$", " ".join(cmd), flush=True)
     done = subprocess.run(cmd, cwd=REPO)
-    if done.returncode != 0:
+    # a run that ended early (the plant's divergence: the run's own outcome, exit status 1) is measured
+    # and reported like the others; one that left no nodes.json never ran
+    if done.returncode != 0 and not (out / "nodes.json").exists():
         raise SystemExit(f"bench_realtime: the realtime run failed with status {done.returncode}")
 
 
@@ -189,6 +192,10 @@ def analyse(rt_dir: Path, off_dir: Path, hist_path: Path) -> dict:
     process_cpu_s = sum(c["cpu_s"] for c in cpu.values())
     loop_cpu_s = sum(c["loop_cpu_s"] or 0.0 for c in cpu.values())
     return {
+        # "completed", or why the plant ended the run early (e.g. its divergence after gate-driver trips)
+        "outcome": plant.get("end_reason") or "completed",
+        "overcurrent_trips": plant.get("overcurrent_trips", []),
+        "watchdog_trips": plant.get("watchdog_trips", {}),
         "ticks": ticks,
         "tick_s": tick_s,
         "rate": rate,
@@ -225,6 +232,8 @@ def report_lines(result: dict, title: str) -> list[str]:
     lines = [
         f"## {title} ({ticks} ticks at {result['rate']}, udp_multicast in a private netns)",
         "",
+        f"- outcome: {result['outcome']}; gate-driver trips {len(result['overcurrent_trips'])}, duty "
+        f"watchdog trips {result['watchdog_trips']}",
         f"- tick lateness: p50 {lat['p50']:.1f} us, p99 {lat['p99']:.1f} us, p99.9 {lat['p99.9']:.1f} us, "
         f"max {lat['max']:.1f} us (target p99 <= {TARGET_P99_US:g} us)",
         f"- deadline misses: {misses} of {ticks} ({100 * misses / ticks:.3f} %, target <= 0.1 %)",
@@ -300,12 +309,14 @@ def main(argv: list[str] | None = None) -> int:
         "cpu_per_tick_us_processes": median(("cpu_per_tick_us", "processes")),
         "cpu_per_tick_us_tick_loops": median(("cpu_per_tick_us", "tick_loops")),
         "trace_within_tolerance_runs": sum(bool(r["trace_within_tolerance"]) for r in runs),
+        "completed_runs": sum(r["outcome"] == "completed" for r in runs),
     }
     summary["targets_met"] = {
         "lateness_p99": summary["tick_lateness_p99_us"] <= TARGET_P99_US,
         "misses": summary["miss_fraction"] <= TARGET_MISS_FRACTION,
         "cpu_per_tick": summary["cpu_per_tick_us_processes"] <= TARGET_CPU_PER_TICK_US,
         "trace": summary["trace_within_tolerance_runs"] == len(runs),
+        "completed": summary["completed_runs"] == len(runs),
     }
     command = " ".join(["scripts/bench_realtime.py", *(argv if argv is not None else sys.argv[1:])])
     result = {"command": command, "repeats": len(runs), "median": summary, "runs": runs}
@@ -319,7 +330,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{summary['tick_lateness_p99_us']:.1f} us; deadline misses {100 * summary['miss_fraction']:.3f} %; "
         f"CPU per tick {summary['cpu_per_tick_us_processes']:.0f} us (six processes, whole), "
         f"{summary['cpu_per_tick_us_tick_loops']:.0f} us (tick loops); trace within tolerance in "
-        f"{summary['trace_within_tolerance_runs']} of {len(runs)} runs. Targets met: {summary['targets_met']}",
+        f"{summary['trace_within_tolerance_runs']} of {len(runs)} runs; {summary['completed_runs']} of "
+        f"{len(runs)} runs completed. Targets met: {summary['targets_met']}",
         "",
     ]
     for i, run in enumerate(runs):

@@ -357,7 +357,7 @@ def _run_node(args, scen: Scenario, spec, proto, open_bus, stop: threading.Event
         schedule=FaultSchedule.from_scenario(proto, scen),
         node_name=logic.name if replay_logic is not None else args.name,
     )
-    stats: dict = _realtime_hygiene(args, scen, REALTIME_PRIORITY_NODE)
+    stats: dict = _realtime_hygiene(args, scen, REALTIME_PRIORITY.get(args.name, REALTIME_PRIORITY_NODE))
     if gateway is not None:
         gateway.start()
     _announce(args)
@@ -387,10 +387,13 @@ def _lower_priority(increment: int) -> int | str:
         return f"not changed: {exc}"
 
 
-#: SCHED_FIFO priorities in realtime mode: the clock above the nodes that answer it (the recorder, a logger,
-#: stays an ordinary process)
+#: SCHED_FIFO priorities in realtime mode: the clock above the nodes that answer it, the current loops (the
+#: ECUs) above the outer loop (the supervisor, whose command an ECU holds) and the injector. When the CPUs
+#: cannot run everything in a tick (on a 2-vCPU VM a vCPU is sometimes gone for tens of ms) the nodes whose
+#: lateness does the most harm fall behind last. The recorder, a logger, stays an ordinary process.
 REALTIME_PRIORITY_PLANT = 50
-REALTIME_PRIORITY_NODE = 40
+REALTIME_PRIORITY = {"ecu1": 45, "ecu2": 45, "supervisor": 40, "injector": 35, "replay": 45}
+REALTIME_PRIORITY_NODE = 40  # a node not named above
 
 
 #: the nodes whose processes run the warm-up (emulator.runner.warm_up) before a realtime handshake: those
