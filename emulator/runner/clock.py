@@ -34,8 +34,12 @@ if TYPE_CHECKING:
 
 HANDSHAKE_PERIOD_S = 0.05
 #: realtime: the last part of the wait before a deadline is spent polling the bus (recv with timeout 0)
-#: instead of sleeping in select(), whose wake-up can come tens of us late
+#: instead of sleeping, whose wake-up can come tens of us late
 SPIN_BEFORE_DEADLINE_S = 50e-6
+#: realtime: the plant sleeps (not woken by arriving frames) until this long before a deadline; a sleep
+#: in this VM can end about 100 us late (a halted vCPU's wake-up), so the margin leaves the bus wait and the
+#: spin above to end the wait on time
+WAKE_MARGIN_S = 300e-6
 #: how often the plant reports its tick counter to `progress_out`, wall s
 PROGRESS_PERIOD_S = 0.2
 
@@ -289,11 +293,21 @@ class PlantHost(NodeHost):
             self._tick(k)
 
     def _await_deadline(self, deadline: float) -> float:
-        """Realtime: take what has arrived, sleep for more while `deadline` (perf_counter s) is ahead,
-        then poll; returns the lateness (s) at which the wait ended."""
+        """Realtime: sleep while `deadline` (perf_counter s) is more than WAKE_MARGIN_S ahead (the frames
+        that arrive meanwhile wait in the socket: nothing needs them before the deadline); then take what
+        has arrived, wait in the bus for more until SPIN_BEFORE_DEADLINE_S before the deadline, and poll
+        for the rest; returns the lateness (s) at which the wait ended.
+
+        Sleeping through most arrivals instead of waking for each: the plant received 5 frames and woke
+        10.5 times per 1 ms tick, 22 us of CPU per recv call in this 2-vCPU VM; sleeping through them
+        gives 6 calls, 11 us each (scripts/bench_realtime.py, per-call thread CPU)."""
         recv = self.bus.recv
+        clock = time.perf_counter
+        remaining = deadline - clock()
+        if remaining > WAKE_MARGIN_S:
+            time.sleep(remaining - WAKE_MARGIN_S)
         while True:
-            remaining = deadline - time.perf_counter()
+            remaining = deadline - clock()
             if remaining <= 0:
                 msg = recv(timeout=0)
                 if msg is None:
@@ -304,7 +318,7 @@ class PlantHost(NodeHost):
                 if msg is None:
                     continue
             self._dispatch(msg)
-        return time.perf_counter() - deadline
+        return clock() - deadline
 
     def _run_realtime(self) -> None:
         self.stats.deadline_misses = 0
