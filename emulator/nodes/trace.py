@@ -153,6 +153,10 @@ class TraceWriter:
                 [sys.executable, "-m", "emulator.nodes.trace_format", str(self.path)],
                 stdin=subprocess.PIPE,
                 env=_env_importing_this_package(),
+                # its own session: a signal to the node's process group (the runner's stop, a terminal's
+                # Ctrl-C) is for the node, which then closes the pipe; the writer ends at that end of input
+                # with every row written, also when the node itself was killed
+                start_new_session=True,
             )
             _widen_pipe(self._formatter.stdin)
         except OSError as exc:
