@@ -9,8 +9,8 @@ thread of the plant it held the GIL for long enough to make realtime ticks 1025 
 31-37 ms late (scripts/bench_realtime.py, before this module).
 
 The pipe carries per block (in row order) a pickle of its column kinds, shape and kept-aside texts, then
-the block's raw float64 bytes; the process
-appends each block's text to PATH and flushes it, so a reader sees whole blocks as they come.
+the block's raw float64 bytes; the process appends each block's text to PATH and flushes it, so a reader
+sees whole blocks as they come.
 """
 
 from __future__ import annotations
@@ -100,7 +100,8 @@ def serve(path: str, stream) -> None:
 def main(argv: list[str]) -> int:
     if len(argv) != 2:
         print(
-            "usage: python -m emulator.nodes.trace_format PATH  (blocks as pickles on stdin)", file=sys.stderr
+            "usage: python -m emulator.nodes.trace_format PATH  (blocks on stdin, as write_block sends them)",
+            file=sys.stderr,
         )
         return 2
     _leave_realtime_scheduling()

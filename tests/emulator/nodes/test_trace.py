@@ -7,7 +7,6 @@ from __future__ import annotations
 import math
 import os
 import signal
-import time
 
 import numpy as np
 import pytest
@@ -74,11 +73,8 @@ def test_a_writer_process_that_dies_makes_the_close_fail_loudly(tmp_path):
     path = tmp_path / "trace.csv"
     writer = TraceWriter(path, EXTRA)
     writer.start_writer()
-    for row in _rows(TraceWriter.CHUNK_ROWS):  # the first block: the process is running by now
+    for row in _rows(TraceWriter.CHUNK_ROWS):  # the first block
         writer.write(row)
-    started = time.monotonic()
-    while writer._formatter is None and time.monotonic() - started < 60:
-        time.sleep(0.01)
     os.kill(writer._formatter.pid, signal.SIGKILL)
     for row in _rows(3 * TraceWriter.CHUNK_ROWS):
         writer.write(row)
