@@ -51,9 +51,20 @@ def _node_lines(nodes: list[dict]) -> list[str]:
             lines += [
                 "",
                 f"Realtime clock: {n.get('ticks')} ticks, {n.get('deadline_misses')} deadline misses, "
-                f"tick lateness p50 {_fmt(lat.get('p50'))} us, p99 {_fmt(lat.get('p99'))} us, max {_fmt(lat.get('max'))} us.",
+                f"tick lateness p50 {_fmt(lat.get('p50'))} us, p99 {_fmt(lat.get('p99'))} us, max {_fmt(lat.get('max'))} us"
+                + _slips_text(n.get("clock_slips")),
             ]
     return lines
+
+
+def _slips_text(slips: dict | None) -> str:
+    """The realtime clock's slips after host stalls (emulator.runner.clock), or the end of the sentence."""
+    if not slips or not slips.get("count"):
+        return "; the clock never slipped."
+    return (
+        f"; the clock slipped {slips['count']} time(s) after host stalls, {slips['total_ms']:g} ms in total "
+        f"(the simulated time paused with the host instead of catching up)."
+    )
 
 
 def _io_link_line(link: dict) -> str:

@@ -98,6 +98,13 @@ class Scenario:
         """The bench tick of time t_s."""
         return int(round(t_s / self.tick_s))
 
+    @property
+    def realtime_slip_after_s(self) -> float | None:
+        """Realtime lateness (s) from which the plant's clock slips (`[bench] realtime_slip_after_ticks`);
+        None: it never slips."""
+        ticks = self.bench.realtime_slip_after_ticks
+        return ticks * self.tick_s if ticks > 0 else None
+
     def to_toml(self) -> str:
         import tomli_w
 
@@ -267,6 +274,12 @@ def validate(raw: dict[str, Any], source: str = "") -> Scenario:
     for key in ("speed_bandwidth_hz", "max_speed_rad_s", "current_limit_a"):
         check_number(f"supervisor.{key}", getattr(tables["supervisor"], key), positive=True)
     _check_duration(data["duration_s"], tables["bench"].max_duration_s)
+    check_number("bench.realtime_slip_after_ticks", tables["bench"].realtime_slip_after_ticks)
+    if tables["bench"].realtime_slip_after_ticks < 0:
+        raise UsageError(
+            f"bench.realtime_slip_after_ticks must be >= 0 (0 = never slip), got "
+            f"{tables['bench'].realtime_slip_after_ticks!r}"
+        )
     check_enum("ecu.stsmc_discretisation", tables["ecu"].stsmc_discretisation, STSMC_DISCRETISATIONS)
     check_number("ecu.leg_test_current_a", tables["ecu"].leg_test_current_a)
     if tables["ecu"].leg_test_current_a < 0:

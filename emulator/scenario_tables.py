@@ -104,6 +104,11 @@ class BenchConfig:
     #: loaded (a hand-off between threads across CPUs costs several times one on a CPU); false: the OS places
     #: them (`emulator.runner.onecpu`)
     lockstep_one_cpu: bool = True
+    #: realtime: a plant this many ticks or more behind a deadline (a stalled host) slips its clock by the
+    #: lateness instead of running the missed ticks back to back (emulator.runner.clock; counted in
+    #: nodes.json `clock_slips`); 0 = never slip, always catch up. 2: a catch-up burst stays shorter than
+    #: the plant's 3-tick duty watchdog
+    realtime_slip_after_ticks: float = 2.0
     max_duration_s: float = 3600.0  #: the longest duration_s accepted, s (a typo such as 1e9 is refused)
 
 

@@ -196,6 +196,8 @@ def analyse(rt_dir: Path, off_dir: Path, hist_path: Path) -> dict:
         "outcome": plant.get("end_reason") or "completed",
         "overcurrent_trips": plant.get("overcurrent_trips", []),
         "watchdog_trips": plant.get("watchdog_trips", {}),
+        # the plant's clock slips after host stalls (emulator.runner.clock): count, total ms, first ticks
+        "clock_slips": plant.get("clock_slips") or {"count": 0, "total_ms": 0.0, "first": []},
         "ticks": ticks,
         "tick_s": tick_s,
         "rate": rate,
@@ -234,6 +236,9 @@ def report_lines(result: dict, title: str) -> list[str]:
         "",
         f"- outcome: {result['outcome']}; gate-driver trips {len(result['overcurrent_trips'])}, duty "
         f"watchdog trips {result['watchdog_trips']}",
+        f"- clock slips (the plant {'stalled' if result['clock_slips']['count'] else 'never stalled'} for "
+        f"the slip threshold or longer): {result['clock_slips']['count']}, {result['clock_slips']['total_ms']:.1f} ms "
+        f"in total, [tick, ms] {result['clock_slips']['first'][:8]}",
         f"- tick lateness: p50 {lat['p50']:.1f} us, p99 {lat['p99']:.1f} us, p99.9 {lat['p99.9']:.1f} us, "
         f"max {lat['max']:.1f} us (target p99 <= {TARGET_P99_US:g} us)",
         f"- deadline misses: {misses} of {ticks} ({100 * misses / ticks:.3f} %, target <= 0.1 %)",

@@ -313,6 +313,7 @@ def _run_plant(args, scen: Scenario, proto, open_bus, out: Path, stop: threading
         stop_event=stop,
         progress_out=sys.stdout if args.announce_ready else None,
         schedule=FaultSchedule.from_scenario(proto, scen),
+        slip_after_s=scen.realtime_slip_after_s,
     )
     if scen.clock == "realtime":  # its process starts now, at the ordinary priority, not mid-run
         logic.start_trace_writer()

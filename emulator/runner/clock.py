@@ -8,6 +8,13 @@
 - realtime: tick k is published at the absolute monotonic deadline t0 + k * tick_s, never waiting for
   anyone; what arrived is used (zero-order hold). Per-tick lateness (publish time - deadline), deadline
   misses (lateness >= one tick) and command age are recorded.
+- realtime overruns: a plant that finds itself `slip_after_s` or more behind a deadline (the host stalled
+  it: a VM's vCPU gone for tens of ms) does not run the missed ticks back to back to catch up. That burst
+  runs the plant several ticks per ECU answer, its duty watchdog opens the gates and the run is lost
+  (scripts/bench_realtime.py, before this rule: 2 of 6 60 s runs ended so after stalls of 24 and 34 ms).
+  It moves t0 by the lateness instead (a clock slip: the simulated time pauses with the host), counts it
+  and keeps the deadlines absolute from there; the late tick's lateness and miss are recorded as measured,
+  and nodes.json's `clock_slips` says how many slips, how long in total and at which ticks.
 
 Before tick 0 the plant runs a handshake on the bus: it sends `PLANT_Tick` with BenchState = waiting until
 every expected node has answered with its `*_Hello` (NodeState ready), so no sleep is ever used as
@@ -58,6 +65,9 @@ class ClockStats(HostStats):
     io_lateness_us: list[float] = field(default_factory=list)
     realtime: bool = False
     tick_s: float = 1e-3
+    #: realtime: the clock slips (module docstring): the ticks at which t0 moved and by how much, s
+    slip_ticks: list[int] = field(default_factory=list)
+    slip_s: list[float] = field(default_factory=list)
 
     def as_dict(self) -> dict:
         out = super().as_dict()
@@ -67,6 +77,8 @@ class ClockStats(HostStats):
             deadline_misses=self.deadline_misses,
             tick_lateness_us=self.lateness_summary(),
         )
+        if self.realtime:
+            out["clock_slips"] = self.clock_slips()
         if self.current_loop_hz is not None:
             out["io_link"] = self.io_link()
         return out
@@ -90,6 +102,14 @@ class ClockStats(HostStats):
             out["current_loop_hz_run"] = self.io_periods / simulated_s if simulated_s > 0 else None
             out["realtime_factor"] = simulated_s / self.loop_wall_s if self.loop_wall_s > 0 else None
         return out
+
+    def clock_slips(self) -> dict:
+        """Realtime: how often the clock slipped, the total slip (ms) and the first ticks with their slips."""
+        return {
+            "count": len(self.slip_ticks),
+            "total_ms": round(1e3 * sum(self.slip_s), 3),
+            "first": [[k, round(1e3 * s, 3)] for k, s in zip(self.slip_ticks[:20], self.slip_s[:20])],
+        }
 
     def lateness_summary(self, values: list[float] | None = None) -> dict | None:
         values = self.lateness_us if values is None else values
@@ -123,9 +143,11 @@ class PlantHost(NodeHost):
         stop_event: threading.Event | None = None,
         progress_out=None,
         schedule: FaultSchedule | None = None,
+        slip_after_s: float | None = None,
     ) -> None:
         """`progress_out`: a text stream that gets a line `tick K` (ticks done) about every 0.2 s of wall
-        time, for a parent process's progress bar."""
+        time, for a parent process's progress bar. `slip_after_s`: realtime lateness (s) from which the
+        clock slips instead of catching up (module docstring); None: it always catches up."""
         super().__init__(
             logic,
             bus,
@@ -138,6 +160,9 @@ class PlantHost(NodeHost):
         )
         self.n_ticks = n_ticks
         self.tick_s = tick_s
+        if slip_after_s is not None and not slip_after_s > 0:
+            raise ValueError(f"slip_after_s must be > 0 or None, got {slip_after_s!r}")
+        self.slip_after_s = slip_after_s
         self.expected_hellos = set(expected_hellos)
         self.handshake_timeout_s = handshake_timeout_s
         self.io_per_tick = getattr(logic, "io_per_tick", 1)
@@ -324,14 +349,19 @@ class PlantHost(NodeHost):
         self.stats.deadline_misses = 0
         if self.io_per_tick > 1:
             self.stats.io_deadline_misses = 0
-        self._t0 = t0 = time.perf_counter() + 0.01
+        self._t0 = time.perf_counter() + 0.01
+        slip_after = self.slip_after_s if self.slip_after_s is not None else float("inf")
         for k in range(self.n_ticks + 1):
             if self._ended():
                 break
-            lateness = self._await_deadline(t0 + k * self.tick_s)
+            lateness = self._await_deadline(self._t0 + k * self.tick_s)
             self.stats.lateness_us.append(lateness * 1e6)
             if lateness >= self.tick_s:
                 self.stats.deadline_misses += 1
+            if lateness >= slip_after:  # a stall, not a slow tick: pause the simulated time with the host
+                self._t0 += lateness
+                self.stats.slip_ticks.append(k)
+                self.stats.slip_s.append(lateness)
             if self.io_per_tick > 1 and k < self.n_ticks:
                 self._note_io_lateness(lateness)
             self._tick(k)

@@ -9,7 +9,13 @@ frame to the logic (which counts and ignores bad traffic), and runs tick k when 
   not waited for, and the node's own kill / freeze acts at its own tick k, as offline. The wall-clock
   `lockstep_timeout_s` only detects an absence nobody scheduled (a crashed node): the input is then held
   and counted, and so is the event (`lockstep_unscheduled_timeouts`: such a run is not reproducible);
-- realtime: at once, on the newest trigger frame, with whatever inputs arrived (zero-order hold).
+- realtime: at once, on the newest trigger frame, with whatever inputs arrived (zero-order hold). A
+  trigger that waited in the socket longer than STALE_FRAME_S (the node was stalled: its vCPU gone) means
+  more is queued behind it: the host takes all of that first and runs the newest tick only, counting the
+  ticks it passed over (`realtime_ticks_skipped`). Stepping through the backlog instead ran the current law
+  on tens of stale samples in a burst (taken while the plant's watchdog had the gates open: zero current),
+  which wound it up; on resumption the gate drivers tripped at 80 A (scripts/bench_realtime.py, a 60 s run
+  ended so after an ECU stall of about 30 ms).
 
 An exception inside the logic is caught, counted and its first traceback kept for nodes.json; the node
 goes on with the next frame. That is how a handler bug is reported instead of silently killing a reader
@@ -34,6 +40,12 @@ from emulator.protocol.bench import (
 )
 from emulator.runner.fault_schedule import Arrival, FaultSchedule, NodeFaultPlan
 
+#: realtime: a trigger frame older than this (s, its receive timestamp against the wall clock) was queued
+#: while the node was stalled: the host drains the socket before running a tick (module docstring). A
+#: frame's delivery takes tens of us, a late wake-up in this VM about 100 us
+STALE_FRAME_S = 300e-6
+#: realtime: at most this many queued frames are taken in one drain, so that a flood cannot hold a tick
+DRAIN_LIMIT = 512
 #: a node answers the plant's handshake pings with its hello at most this often (s): 100 ms, the
 #: heartbeat's GenMsgCycleTime, minus a margin for the ping period's jitter
 HELLO_MIN_INTERVAL_S = 0.09
@@ -287,17 +299,34 @@ class NodeHost:
             wake_queued(self.bus)
         return self.stats
 
+    def _drain_stale(self, msg, now_tick: int) -> None:
+        """Realtime: when `msg` (just dispatched) waited in the socket longer than STALE_FRAME_S, take what
+        is queued behind it (at most DRAIN_LIMIT frames), so that the tick runs on the newest inputs."""
+        if msg is None or time.time() - msg.timestamp <= STALE_FRAME_S:
+            return
+        recv = self.bus.recv
+        for _ in range(DRAIN_LIMIT):
+            queued = recv(timeout=0)
+            if queued is None:
+                return
+            self._dispatch_frame(queued, now_tick)
+
     def _run_ticks(self) -> None:
         k = 0
         logic = self.logic
+        skipped = 0
         while self._running():
-            self._dispatch_frame(self.bus.recv(timeout=self.poll_s), k)
+            msg = self.bus.recv(timeout=self.poll_s)
+            self._dispatch_frame(msg, k)
             if logic.trigger is None or (
                 logic.last_tick_seen < k and not self._trigger_absent(logic.trigger, k, k)
             ):
                 continue
             if self.realtime:
+                self._drain_stale(msg, k)
+                skipped += logic.last_tick_seen - k
                 k = logic.last_tick_seen
+                self.stats.extra["realtime_ticks_skipped"] = skipped
             elif self._killed_by_schedule(k):
                 break
             elif self.plan.frozen_at(k):  # a frozen node runs nothing (it still receives): as offline

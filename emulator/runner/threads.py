@@ -145,6 +145,7 @@ class _ThreadBench:
             expected_hellos=hellos,
             stop_event=self.stop,
             schedule=self.schedule,
+            slip_after_s=scenario.realtime_slip_after_s,
         )
         self._records["plant"] = NodeRecord("plant", os.getpid(), str(plant_spec))
 

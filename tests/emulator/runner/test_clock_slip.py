@@ -1,0 +1,107 @@
+"""The realtime plant clock after a stall of its host: it slips (the simulated time pauses) instead of running
+the missed ticks back to back, and says so; with slipping off it catches up, every missed tick a miss.
+
+A minimal plant logic on a python-can virtual bus, no other node: its `publish` of tick STALL_TICK sleeps
+STALL_S of wall time, as a process whose vCPU the hypervisor took away. Asserted are counts that a loaded
+machine cannot produce by accident: a catch-up after a 30 ms stall is about 30 misses in a row, a slip one
+(with a margin for the odd late tick of a busy machine).
+"""
+
+from __future__ import annotations
+
+import time
+
+import can
+import pytest
+
+from emulator.nodes.base import NodeLogic
+from emulator.protocol import Protocol
+from emulator.runner.clock import PlantHost
+
+TICK_S = 1e-3
+N_TICKS = 80
+STALL_TICK = 10
+STALL_S = 0.03
+
+
+class _StallingPlant(NodeLogic):
+    name = "plant"
+    inputs: dict = {}
+
+    def __init__(self, proto: Protocol) -> None:
+        super().__init__(proto)
+        self.ticks_done = 0
+        self.end_reason = None
+        self.published_at: list[float] = []
+
+    def publish(self, k: int, realtime: bool = False) -> list:
+        self.published_at.append(time.perf_counter())
+        if k == STALL_TICK:
+            time.sleep(STALL_S)
+        return []
+
+    def step(self, k: int, realtime: bool = False) -> list:  # the plant is stepped by publish/advance
+        return []
+
+    def advance(self, k: int) -> None:
+        self.ticks_done = k + 1
+
+    def heartbeat(self, k: int, name: str | None = None) -> list:
+        return []
+
+
+def _run(slip_after_s: float | None, channel: str) -> tuple[PlantHost, _StallingPlant]:
+    proto = Protocol.load()
+    logic = _StallingPlant(proto)
+    host = PlantHost(
+        logic,
+        can.Bus(interface="virtual", channel=channel),
+        realtime=True,
+        lockstep_timeout_s=1.0,
+        n_ticks=N_TICKS,
+        tick_s=TICK_S,
+        expected_hellos=[],
+        slip_after_s=slip_after_s,
+    )
+    try:
+        host.run()
+    finally:
+        host.bus.shutdown()
+    return host, logic
+
+
+def test_a_stalled_plant_slips_its_clock_once_and_counts_it():
+    host, logic = _run(2 * TICK_S, "clock-slip")
+    stats = host.stats
+    assert stats.slip_ticks[0] == STALL_TICK + 1, stats.slip_ticks
+    assert stats.slip_s[0] >= STALL_S - TICK_S
+    assert stats.deadline_misses < 10, stats.deadline_misses  # the stalled tick's successor, not ~30
+    slips = stats.as_dict()["clock_slips"]
+    assert slips["count"] == len(stats.slip_ticks) and slips["total_ms"] >= 1e3 * (STALL_S - TICK_S)
+    # after the slip the ticks keep the tick period: no burst of back-to-back ticks
+    after = logic.published_at[STALL_TICK + 2 : STALL_TICK + 12]
+    assert min(b - a for a, b in zip(after, after[1:])) > 0.5 * TICK_S
+
+
+def test_without_slipping_the_plant_catches_up_and_every_missed_tick_is_a_miss():
+    host, logic = _run(None, "clock-catch-up")
+    stats = host.stats
+    assert stats.slip_ticks == [] and stats.as_dict()["clock_slips"]["count"] == 0
+    assert stats.deadline_misses >= 20, stats.deadline_misses
+    burst = logic.published_at[STALL_TICK + 1 : STALL_TICK + 11]
+    assert max(b - a for a, b in zip(burst, burst[1:])) < 0.5 * TICK_S
+
+
+def test_slip_after_must_be_positive():
+    proto = Protocol.load()
+    with pytest.raises(ValueError, match="slip_after_s"):
+        PlantHost(
+            _StallingPlant(proto),
+            None,
+            realtime=True,
+            lockstep_timeout_s=1.0,
+            n_ticks=1,
+            tick_s=TICK_S,
+            expected_hellos=[],
+            slip_after_s=0.0,
+        )
