@@ -12,7 +12,8 @@ frame to the logic (which counts and ignores bad traffic), and runs tick k when 
 - realtime: at once, on the newest trigger frame, with whatever inputs arrived (zero-order hold). A
   trigger that waited in the socket longer than STALE_FRAME_S (the node was stalled: its vCPU gone) means
   more is queued behind it: the host takes all of that first and runs the newest tick only, counting the
-  ticks it passed over (`realtime_ticks_skipped`). Stepping through the backlog instead ran the current law
+  ticks it passed over (`realtime_ticks_skipped`; a two-rate ECU drains the same way, then takes the
+  newest io period by its own rule, see `_run_io`). Stepping through the backlog instead ran the current law
   on tens of stale samples in a burst (taken while the plant's watchdog had the gates open: zero current),
   which wound it up; on resumption the gate drivers tripped at 80 A (scripts/bench_realtime.py, a 60 s run
   ended so after an ECU stall of about 30 ms).
@@ -353,7 +354,10 @@ class NodeHost:
         skipped = 0
         recv = self.bus.recv
         while self._running():
-            self._dispatch_frame(recv(timeout=self.poll_s), j // n_io)
+            msg = recv(timeout=self.poll_s)
+            self._dispatch_frame(msg, j // n_io)
+            if self.realtime:
+                self._drain_stale(msg, j // n_io)
             while logic.last_io_seen >= j or self._trigger_absent(
                 logic.io_trigger, j, None if j % n_io else j // n_io
             ):

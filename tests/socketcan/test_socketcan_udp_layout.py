@@ -74,3 +74,66 @@ def test_each_bus_gets_only_the_groups_it_joined_and_the_recorder_everything():
     # python-can's own tools still see the whole bench (and its own frame, udp loops it back)
     assert sorted(tuple(frame) for frame in seen["plain"]) == recorded
     assert seen["sender"] == []  # a bus that joined nothing hears nothing, not even its own frames
+
+
+RECEIVE_CHECK = """
+import json, socket, time, can
+from can.interfaces.udp_multicast import UdpMulticastBus
+from emulator.protocol import Protocol
+from emulator.runner.udpbus import LayoutUdpMulticastBus
+
+ids = [m.frame_id for m in Protocol.load().specs()]
+group, port = "239.74.163.9", 43121
+sender = LayoutUdpMulticastBus(group, port=port, bench_ids=ids, fd=True)
+lean = LayoutUdpMulticastBus(group, port=port, bench_ids=ids, fd=True)
+plain = UdpMulticastBus(group, port=port, fd=True)
+classic = LayoutUdpMulticastBus(group, port=port, bench_ids=ids, fd=False)  # opened without FD
+sent = [
+    can.Message(arbitration_id=ids[0], data=b"\\x01\\x02", is_extended_id=False),
+    can.Message(arbitration_id=ids[1], data=bytes(range(12)), is_extended_id=False, is_fd=True,
+                bitrate_switch=True),
+    can.Message(arbitration_id=0x1ABCDEF, data=b"", is_extended_id=True),
+]
+for msg in sent:
+    sender.send(msg)
+raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+raw.sendto(b"\\xc1 not msgpack", (group, port))  # a datagram that is no packed message
+time.sleep(0.3)
+
+def drain(bus):
+    out, errors = [], 0
+    while True:
+        try:
+            msg = bus.recv(0.05)
+        except can.CanOperationError:
+            errors += 1
+            continue
+        if msg is None:
+            return out, errors
+        out.append([msg.arbitration_id, msg.is_extended_id, msg.is_fd, msg.bitrate_switch, msg.dlc,
+                    msg.data.hex(), msg.is_rx, msg.timestamp > 1e9])
+
+print(json.dumps({"lean": drain(lean), "plain": drain(plain), "classic": drain(classic)}))
+"""
+
+
+def test_the_bench_receive_path_gives_python_cans_messages_and_errors():
+    """LayoutUdpMulticastBus._recv_internal (python-can's path folded into one function) against python-can's
+    own bus on the same datagrams: the same messages, one CanOperationError for a datagram that is no packed
+    message (a node's host counts it and goes on), and the FD frame dropped by a bus opened without FD."""
+    done = subprocess.run(
+        [str(NETNS_RUN), "--", sys.executable, "-c", RECEIVE_CHECK],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO,
+    )
+    assert done.returncode == 0, done.stderr
+    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    lean, lean_errors = seen["lean"]
+    plain, plain_errors = seen["plain"]
+    assert len(lean) == 3 and lean == plain
+    assert lean_errors == plain_errors == 1
+    classic, classic_errors = seen["classic"]
+    assert [m[0] for m in classic] == [m[0] for m in lean if not m[2]] and classic_errors == 1
