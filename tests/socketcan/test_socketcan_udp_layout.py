@@ -49,6 +49,19 @@ for bus in (sender, ecu, recorder, plain):
 """
 
 
+def _in_netns(script: str) -> dict:
+    """Runs `script` in a private network namespace; the JSON of its last output line."""
+    done = subprocess.run(
+        [str(NETNS_RUN), "--", sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO,
+    )
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
 @pytest.fixture(autouse=True)
 def _root_only():
     if os.geteuid() != 0:
@@ -56,15 +69,7 @@ def _root_only():
 
 
 def test_each_bus_gets_only_the_groups_it_joined_and_the_recorder_everything():
-    done = subprocess.run(
-        [str(NETNS_RUN), "--", sys.executable, "-c", LAYOUT_CHECK],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=REPO,
-    )
-    assert done.returncode == 0, done.stderr
-    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    seen = _in_netns(LAYOUT_CHECK)
     ids = seen["ids"]
     sup_cmd, tick = 0x50, 0xA0
     assert sorted(f for f, _ in seen["ecu"]) == [sup_cmd, tick]  # nothing else reached the filtered bus
@@ -122,15 +127,7 @@ def test_the_bench_receive_path_gives_python_cans_messages_and_errors():
     """LayoutUdpMulticastBus._recv_internal (python-can's path folded into one function) against python-can's
     own bus on the same datagrams: the same messages, one CanOperationError for a datagram that is no packed
     message (a node's host counts it and goes on), and the FD frame dropped by a bus opened without FD."""
-    done = subprocess.run(
-        [str(NETNS_RUN), "--", sys.executable, "-c", RECEIVE_CHECK],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=REPO,
-    )
-    assert done.returncode == 0, done.stderr
-    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    seen = _in_netns(RECEIVE_CHECK)
     lean, lean_errors = seen["lean"]
     plain, plain_errors = seen["plain"]
     assert len(lean) == 3 and lean == plain

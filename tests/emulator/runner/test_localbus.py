@@ -166,9 +166,9 @@ def test_one_cpu_pins_the_threads_that_ask_to_one_allowed_cpu_or_says_why_not():
 
 
 def test_python_can_message_takes_the_positional_order_the_hosts_send_with():
-    """`NodeHost.send` builds its frames with positional arguments (faster than keywords): python-can's
-    Message must keep that order."""
-    assert tuple(inspect.signature(can.Message).parameters)[:11] == (
+    """`NodeHost.send` and the udp_multicast receive (`LayoutUdpMulticastBus._recv_internal`) build their
+    frames with positional arguments (faster than keywords): python-can's Message must keep that order."""
+    assert tuple(inspect.signature(can.Message).parameters)[:13] == (
         "timestamp",
         "arbitration_id",
         "is_extended_id",
@@ -180,4 +180,6 @@ def test_python_can_message_takes_the_positional_order_the_hosts_send_with():
         "is_fd",
         "is_rx",
         "bitrate_switch",
+        "error_state_indicator",
+        "check",
     )
