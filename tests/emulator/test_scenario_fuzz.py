@@ -24,7 +24,7 @@ TABLE_KEYS = {
     "steering": ["kind", "t0_s", "angle_deg", "ratio"],
     "supervisor": ["status_timeout_ticks", "transfer_steps", "current_limit_a"],
     "ecu": ["command_timeout_ticks", "detector", "stsmc_discretisation"],
-    "bench": ["lockstep_timeout_s", "max_duration_s"],
+    "bench": ["lockstep_timeout_s", "max_duration_s", "realtime_slip_after_ticks"],
 }
 ARRAY_KEYS = {
     "load": ["t", "motor", "torque_nm", "ramp_s"],

@@ -105,3 +105,18 @@ def test_slip_after_must_be_positive():
             expected_hellos=[],
             slip_after_s=0.0,
         )
+
+
+def test_the_scenario_key_sets_the_slip_threshold_and_zero_turns_slipping_off():
+    from emulator.errors import UsageError
+    from emulator.scenario import load as load_scenario
+    from tests.cli import REPO
+
+    demo = REPO / "scenarios" / "demo.toml"
+    assert load_scenario(demo).realtime_slip_after_s == pytest.approx(2e-3)  # default: 2 ticks of 1 ms
+    assert load_scenario(demo, overrides=["bench.realtime_slip_after_ticks=5"]).realtime_slip_after_s == (
+        pytest.approx(5e-3)
+    )
+    assert load_scenario(demo, overrides=["bench.realtime_slip_after_ticks=0"]).realtime_slip_after_s is None
+    with pytest.raises(UsageError, match="realtime_slip_after_ticks must be >= 0"):
+        load_scenario(demo, overrides=["bench.realtime_slip_after_ticks=-1"])
