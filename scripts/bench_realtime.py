@@ -13,7 +13,7 @@ lockstep trace, tests/bench) and reports, per run and as medians over the runs: 
 (lateness >= one tick), command age (ticks between the duty frame the plant applied and the tick; 1 is
 the design's one-sample delay), CPU per node process (getrusage at exit, as a share of its wall time),
 the six processes' CPU per tick (whole processes with the plant's trace writer process, and their tick
-loops alone), each run's outcome (completed, or the plant's reason for ending it early), what realtime hygiene
+loops alone: the recorder's is its receive-and-log loop), each run's outcome (completed, or the plant's reason for ending it early), what realtime hygiene
 each node got (SCHED_FIFO, mlockall, ...), the realtime-vs-lockstep trace difference against the
 tolerances stated in HOLD_RMS_TOLERANCE, and a histogram PNG of the lateness per run. Targets on this
 2-core machine: p99 <= 200 us, misses <= 0.1 %, CPU <= 1 ms per tick. Writes OUT/realtime_report.md and

@@ -58,6 +58,7 @@ class Recorder:
         self.unloggable = 0
         self.start_time = 0.0
         self.end_time = 0.0
+        self.cpu_s: float | None = None  # thread CPU of run(), s
         # refuses a bad --log at once
         self.logs = LogWriters(self.extra_logs, channel_name, candump_log=self.path)
 
@@ -85,6 +86,7 @@ class Recorder:
 
     def run(self) -> None:
         self.start_time = time.time()
+        cpu0 = time.thread_time()
         try:
             while not self.stop_event.is_set():
                 msg = self.bus.recv(timeout=self.poll_s)
@@ -105,6 +107,7 @@ class Recorder:
         finally:
             self.logs.stop()
             self.end_time = time.time()
+            self.cpu_s = time.thread_time() - cpu0
 
     def stats(self) -> dict:
         return {
@@ -115,6 +118,9 @@ class Recorder:
             "foreign_frames": self.foreign_frames if self.known_ids is not None else None,
             "log": str(self.path),
             "extra_logs": [str(p) for p in self.extra_logs],
+            # CPU of the receive-and-log loop (its thread, s): the recorder's part of bench_realtime's
+            # tick-loop figure; None before run()
+            "cpu_s": self.cpu_s,
         }
 
 
