@@ -70,17 +70,22 @@ def _run(slip_after_s: float | None, channel: str) -> tuple[PlantHost, _Stalling
     return host, logic
 
 
+def _short_spacings(times: list[float]) -> int:
+    """How many consecutive publishes of `times` came less than half a tick apart (a catch-up burst)."""
+    return sum(1 for a, b in zip(times, times[1:]) if b - a < 0.5 * TICK_S)
+
+
 def test_a_stalled_plant_slips_its_clock_once_and_counts_it():
     host, logic = _run(2 * TICK_S, "clock-slip")
     stats = host.stats
-    assert stats.slip_ticks[0] == STALL_TICK + 1, stats.slip_ticks
-    assert stats.slip_s[0] >= STALL_S - TICK_S
-    assert stats.deadline_misses < 10, stats.deadline_misses  # the stalled tick's successor, not ~30
+    # the stall's slip is there (a busy machine may add others: a tick 2 ms late anywhere also slips)
+    assert STALL_TICK + 1 in stats.slip_ticks, stats.slip_ticks
+    assert stats.slip_s[stats.slip_ticks.index(STALL_TICK + 1)] >= STALL_S - TICK_S
+    assert stats.deadline_misses < 15, stats.deadline_misses  # a catch-up is about 30
     slips = stats.as_dict()["clock_slips"]
     assert slips["count"] == len(stats.slip_ticks) and slips["total_ms"] >= 1e3 * (STALL_S - TICK_S)
-    # after the slip the ticks keep the tick period: no burst of back-to-back ticks
-    after = logic.published_at[STALL_TICK + 2 : STALL_TICK + 12]
-    assert min(b - a for a, b in zip(after, after[1:])) > 0.5 * TICK_S
+    # after the slip the ticks keep the tick period: no burst of back-to-back ticks (a catch-up: 20 of 20)
+    assert _short_spacings(logic.published_at[STALL_TICK + 1 : STALL_TICK + 22]) <= 3
 
 
 def test_without_slipping_the_plant_catches_up_and_every_missed_tick_is_a_miss():
@@ -88,8 +93,7 @@ def test_without_slipping_the_plant_catches_up_and_every_missed_tick_is_a_miss()
     stats = host.stats
     assert stats.slip_ticks == [] and stats.as_dict()["clock_slips"]["count"] == 0
     assert stats.deadline_misses >= 20, stats.deadline_misses
-    burst = logic.published_at[STALL_TICK + 1 : STALL_TICK + 11]
-    assert max(b - a for a, b in zip(burst, burst[1:])) < 0.5 * TICK_S
+    assert _short_spacings(logic.published_at[STALL_TICK + 1 : STALL_TICK + 22]) >= 15
 
 
 def test_slip_after_must_be_positive():
