@@ -327,7 +327,6 @@ class NodeHost:
                 self._drain_stale(msg, k)
                 skipped += logic.last_tick_seen - k
                 k = logic.last_tick_seen
-                self.stats.extra["realtime_ticks_skipped"] = skipped
             elif self._killed_by_schedule(k):
                 break
             elif self.plan.frozen_at(k):  # a frozen node runs nothing (it still receives): as offline
@@ -340,6 +339,8 @@ class NodeHost:
                 self.send(outgoing)
             self.stats.ticks_run += 1
             k += 1
+        if self.realtime:
+            self.stats.extra["realtime_ticks_skipped"] = skipped
 
     def _run_io(self) -> None:
         """A node stepped per io period (the two-rate ECU, docs/design.md "Two rates"): io period j runs

@@ -19,7 +19,7 @@ may join (`net.ipv4.igmp_max_memberships`, 20 by default): the DBC's 17 messages
 Receiving: `_recv_internal` is python-can's own (select, recvmsg with the kernel's SO_TIMESTAMPNS stamp,
 msgpack, a checked `can.Message`) in one function instead of three, the message built with positional
 arguments instead of a dict update and keywords; the same messages, errors and timestamps
-(tests/socketcan/test_socketcan_udp_layout.py). Kept because it was measured: 8.2 -> 5.6 us of CPU per
+(tests/socketcan/test_socketcan_udp_layout.py). Kept because it was measured: 8.2 -> 5.6-5.7 us of CPU per
 received frame (`scripts/bench_udp_receive.py`, this 2-vCPU VM), about 29 frames received per 1 ms tick
 across the realtime bench's six processes.
 
@@ -43,20 +43,6 @@ import msgpack
 from can.interfaces.udp_multicast import UdpMulticastBus
 from can.interfaces.udp_multicast.utils import pack_message
 
-#: the fields python-can 4's `pack_message` writes (the positional fast path needs all of them)
-_PACKED_FIELDS = (
-    "timestamp",
-    "arbitration_id",
-    "is_extended_id",
-    "is_remote_frame",
-    "is_error_frame",
-    "channel",
-    "dlc",
-    "data",
-    "is_fd",
-    "bitrate_switch",
-    "error_state_indicator",
-)
 #: address distance between the groups of two consecutive messages
 GROUP_STRIDE = 256
 IP_MULTICAST_ALL = 49  # Linux <linux/in.h>; not exported by Python's socket module
@@ -149,33 +135,30 @@ class LayoutUdpMulticastBus(UdpMulticastBus):
             raise can.CanOperationError(f"Failed to receive from IP/UDP socket: {exc}") from exc
         try:
             f = msgpack.unpackb(data, raw=False)
-            if len(f) != len(_PACKED_FIELDS):  # not python-can 4's full set of fields: its own path
+            try:
+                # can.Message(timestamp, arbitration_id, is_extended_id, is_remote_frame, is_error_frame,
+                # channel, dlc, data, is_fd, is_rx, bitrate_switch, error_state_indicator, check)
+                msg = can.Message(
+                    timestamp,
+                    f["arbitration_id"],
+                    f["is_extended_id"],
+                    f["is_remote_frame"],
+                    f["is_error_frame"],
+                    f["channel"],
+                    f["dlc"],
+                    f["data"],
+                    f["is_fd"],
+                    True,
+                    f["bitrate_switch"],
+                    f["error_state_indicator"],
+                    True,
+                )
+            except KeyError:  # not python-can 4's full set of fields: its own (keyword) path
                 f["timestamp"] = timestamp
-                return self._checked_fd(can.Message(check=True, **f))
-            # can.Message(timestamp, arbitration_id, is_extended_id, is_remote_frame, is_error_frame,
-            # channel, dlc, data, is_fd, is_rx, bitrate_switch, error_state_indicator, check)
-            msg = can.Message(
-                timestamp,
-                f["arbitration_id"],
-                f["is_extended_id"],
-                f["is_remote_frame"],
-                f["is_error_frame"],
-                f["channel"],
-                f["dlc"],
-                f["data"],
-                f["is_fd"],
-                True,
-                f["bitrate_switch"],
-                f["error_state_indicator"],
-                True,
-            )
+                msg = can.Message(check=True, **f)
         except Exception as exc:  # a datagram that is no packed can.Message: python-can's error
             raise can.CanOperationError("could not unpack received message") from exc
-        return self._checked_fd(msg)
-
-    def _checked_fd(self, msg: can.Message) -> tuple[can.Message | None, bool]:
-        """python-can's rule: a CAN FD frame on a bus opened without FD is dropped."""
-        if msg.is_fd and self._can_protocol is not can.CanProtocol.CAN_FD:
+        if msg.is_fd and self._can_protocol is not can.CanProtocol.CAN_FD:  # python-can's rule
             return None, False
         return msg, False
 

@@ -82,7 +82,7 @@ def test_each_bus_gets_only_the_groups_it_joined_and_the_recorder_everything():
 
 
 RECEIVE_CHECK = """
-import json, socket, time, can
+import json, socket, time, can, msgpack
 from can.interfaces.udp_multicast import UdpMulticastBus
 from emulator.protocol import Protocol
 from emulator.runner.udpbus import LayoutUdpMulticastBus
@@ -104,6 +104,9 @@ for msg in sent:
 raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
 raw.sendto(b"\\xc1 not msgpack", (group, port))  # a datagram that is no packed message
+# a packed message with only some of python-can 4's fields (another sender's): python-can's keyword path
+raw.sendto(msgpack.packb({"arbitration_id": 0x123, "data": b"\\x05", "is_extended_id": False},
+                         use_bin_type=True), (group, port))
 time.sleep(0.3)
 
 def drain(bus):
@@ -125,12 +128,14 @@ print(json.dumps({"lean": drain(lean), "plain": drain(plain), "classic": drain(c
 
 def test_the_bench_receive_path_gives_python_cans_messages_and_errors():
     """LayoutUdpMulticastBus._recv_internal (python-can's path folded into one function) against python-can's
-    own bus on the same datagrams: the same messages, one CanOperationError for a datagram that is no packed
-    message (a node's host counts it and goes on), and the FD frame dropped by a bus opened without FD."""
+    own bus on the same datagrams: the same messages (one packed with only some fields), one
+    CanOperationError for a datagram that is no packed message (a node's host counts it and goes on), and
+    the FD frame dropped by a bus opened without FD."""
     seen = _in_netns(RECEIVE_CHECK)
     lean, lean_errors = seen["lean"]
     plain, plain_errors = seen["plain"]
-    assert len(lean) == 3 and lean == plain
+    assert len(lean) == 4 and lean == plain
+    assert lean[3][0] == 0x123 and lean[3][5] == "05"  # the partial one, through the keyword path
     assert lean_errors == plain_errors == 1
     classic, classic_errors = seen["classic"]
     assert [m[0] for m in classic] == [m[0] for m in lean if not m[2]] and classic_errors == 1
