@@ -5,8 +5,8 @@
                                                     [--workers 2] [--no-doc]
 
 Every asymmetry the paper v2 issue names (current-sensor gain and offset, gear stiffness, backlash, Kt
-tolerance, a load on one motor only) and the paper's own Table 3 mismatch (motor 1's J, R, L), one at a
-time on motor 1 over a grid of realistic sizes, with everything else nominal: e1 with coupling = none,
+tolerance, a load on one motor only), the paper's own Table 3 mismatch (motor 1's J, R, L) and a slow PI
+current loop with the whole load on motor 1, one at a time on motor 1 over a grid of realistic sizes, with everything else nominal: e1 with coupling = none,
 seed 1 without the seeds' noise and motor spread (`seed_spread` off), so that each cell is the asymmetry's
 own effect and nothing else. For each asymmetry family the grid point nearest the paper's row
 (1.85, 0.03, -1.09, 0.15) A (least squares of the relative errors, as `fit_e1_asymmetry.py` fits the gain)
@@ -94,6 +94,13 @@ class LoadOnOneMotor(Family):
                          {"t": 0.5, "motor": 2, "torque_nm": 40.0 * (1.0 - value)}]}  # fmt: skip
 
 
+class SlowPiWithOneMotorLoaded(LoadOnOneMotor):
+    def keys(self, value: float) -> dict:
+        # value = the PI current loop's bandwidth, Hz, with the whole load on motor 1: a loop slow enough
+        # to lose tracking at a load step, where the load differs most between the motors
+        return {"controller": "pi", "ecu": {"pi_bandwidth_hz": value}, **super().keys(1.0)}
+
+
 FAMILIES = (
     SensorGain("motor 1's current-sensor gain error", "%", (-1.0, -0.5, 0.5, 1.0),
                "+-1.2 % uncalibrated shunt + amplifier (SensorParams)"),
@@ -109,6 +116,8 @@ FAMILIES = (
                        "0.75: the paper's own Table 3 mismatch"),
     LoadOnOneMotor("share of each load step on motor 1", "x", (0.5, 0.75, 1.0),
                    "1.0: the whole load on one shaft (the paper's 'applied to the steering motor')"),
+    SlowPiWithOneMotorLoaded("PI current-loop bandwidth, whole load on motor 1", "Hz", (20.0, 50.0, 200.0),
+                             "the loop made slow on purpose: the default targets fs/20 = 1 kHz at 20 kHz"),
 )  # fmt: skip
 
 
@@ -181,10 +190,11 @@ def _why(families: list[dict]) -> str:
             "and torques (a Kt tolerance shows in the torque column, not in the current one), but the "
             f"current loops track it (at most {max(non_sensor):.3f} A here); only a sensor error leaves a "
             "steady current mismatch, in one sign at both steps and, for a gain error, in proportion to "
-            "the current (a factor 2 from 10 to 20 N m; the paper's row has 5). The paper's +1.85 A then "
-            "-1.09 A peaks would need current loops that lose about 2 A of tracking at a load step, or "
-            "per-motor references, which its non-synchronous case (one angle loop, no coupling) does not "
-            "have."
+            "the current (a factor 2 from 10 to 20 N m; the paper's row has 5). Even a PI loop slowed to "
+            "20 Hz with the whole load on one motor stays there: the gears keep the two motors' speeds, and "
+            "so their back-EMFs, nearly equal, so both loops see nearly the same disturbance. The paper's "
+            "+1.85 A then -1.09 A peaks would need references that differ between the motors, which its "
+            "non-synchronous case (one angle loop, no coupling) does not have."
         )
     return (
         "Why: at this rate the current loops do not hold the currents still: the symmetric run (load share "

@@ -20,7 +20,9 @@ import survey_e1_asymmetry as survey  # noqa: E402
 def test_each_family_sets_motor_1_and_leaves_motor_2_nominal(family):
     runs = spec.expand(spec.parse(survey.family_campaign(family, {"coupling": "none"}), REPO / "x.toml"))
     assert [r.part for r in runs] == [str(i) for i in range(len(family.grid))]
-    nominal = spec.expand(spec.parse(survey.family_campaign(family, {}), REPO / "x.toml"))[0].scenario
+    nominal = spec.expand(spec.parse(survey.family_campaign(family, {}), REPO / "x.toml"))[
+        0
+    ].scenario  # motor 2 as is
     for run, value in zip(runs, family.grid):
         sc = run.scenario
         assert sc.coupling == "none"
@@ -39,6 +41,9 @@ def test_each_family_sets_motor_1_and_leaves_motor_2_nominal(family):
             assert p.motor1.torque_constant_nm_per_a == pytest.approx(0.75 * (1 + value / 100))
         elif isinstance(family, survey.ElectricalMismatch):
             assert p.motor1 == p.motor2.scaled(value)
+        elif isinstance(family, survey.SlowPiWithOneMotorLoaded):
+            assert (sc.controller, sc.ecu.pi_bandwidth_hz) == ("pi", value)
+            assert {(s.t_s, s.motor): s.torque_nm for s in sc.load}[(0.5, 1)] == pytest.approx(40.0)
         else:  # the load share: motor 1 carries `value` of both shafts' total, the total stays 20 / 40 N m
             steps = {(s.t_s, s.motor): s.torque_nm for s in sc.load}
             assert steps[(0.1, 1)] + steps[(0.1, 2)] == pytest.approx(20.0)
