@@ -116,7 +116,7 @@ FAMILIES = (
                        "0.75: the paper's own Table 3 mismatch"),
     LoadOnOneMotor("share of each load step on motor 1", "x", (0.5, 0.75, 1.0),
                    "1.0: the whole load on one shaft (the paper's 'applied to the steering motor')"),
-    SlowPiWithOneMotorLoaded("PI current-loop bandwidth, whole load on motor 1", "Hz", (20.0, 50.0, 200.0),
+    SlowPiWithOneMotorLoaded("PI current-loop bandwidth, whole load on motor 1", "Hz", (20.0, 50.0, 100.0),
                              "the loop made slow on purpose: the default targets fs/20 = 1 kHz at 20 kHz"),
 )  # fmt: skip
 
