@@ -139,7 +139,8 @@ def survey(fixed: dict, out: Path, workers: int) -> list[dict]:
                            "torque_nm": torque_cells(out / f"family{index}" / "runs" / row["run_id"]),
                            "objective": objective([c or 0.0 for c in current], PAPER["none"])})  # fmt: skip
         best = min(points, key=lambda p: p["objective"])
-        result.append({"family": family.name, "unit": family.unit, "source": family.source,
+        result.append({"family": family.name, "kind": type(family).__name__, "unit": family.unit,
+                       "source": family.source,
                        "points": points, "best_value": best["value"]})  # fmt: skip
     return result
 
@@ -177,33 +178,57 @@ def _cells(values: list[float | None], digits: int) -> str:
     return " / ".join("n/a" if v is None else f"{v:+.{digits}f}" for v in values)
 
 
+def _largest(families: list[dict], kinds: tuple[str, ...], cells: tuple[int, ...] = (0, 1, 2, 3)) -> float:
+    """The largest |current cell| (of the given cells) over the families of the given kinds, A."""
+    return max(abs(p["current_a"][i] or 0.0) for fam in families if fam["kind"] in kinds
+               for p in fam["points"] for i in cells)  # fmt: skip
+
+
+SENSOR_KINDS = ("SensorGain", "SensorOffset")
+MECHANICAL_KINDS = ("GearStiffness", "Backlash", "KtTolerance", "ElectricalMismatch", "LoadOnOneMotor")
+SLOW_LOOP_KINDS = ("SlowPiWithOneMotorLoaded",)
+
+
 def _why(families: list[dict]) -> str:
     """The physical reason, told by what the table shows: whether the current loops track the mechanical
-    and motor asymmetries (their cells stay below 0.05 A) or chatter (the cells are the chatter's)."""
-    non_sensor = [abs(c or 0.0) for fam in families if not fam["family"].startswith("motor 1's current-sensor")
-                  for p in fam["points"] for c in p["current_a"]]  # fmt: skip
-    if max(non_sensor) <= 0.05:
-        return (
-            "Why: without coupling one angle loop sends the same iq* to both ECUs, so d is the difference "
-            "of the two current loops' tracking errors plus what the sensors put in. A mechanical or motor "
-            "asymmetry (stiffness, backlash, Kt, J/R/L, where the load sits) moves the motors' voltages "
-            "and torques (a Kt tolerance shows in the torque column, not in the current one), but the "
-            f"current loops track it (at most {max(non_sensor):.3f} A here); only a sensor error leaves a "
-            "steady current mismatch, in one sign at both steps and, for a gain error, in proportion to "
-            "the current (a factor 2 from 10 to 20 N m; the paper's row has 5). Even a PI loop slowed to "
-            "20 Hz with the whole load on one motor stays there: the gears keep the two motors' speeds, and "
-            "so their back-EMFs, nearly equal, so both loops see nearly the same disturbance. The paper's "
-            "+1.85 A then -1.09 A peaks would need references that differ between the motors, which its "
-            "non-synchronous case (one angle loop, no coupling) does not have."
-        )
-    return (
-        "Why: at this rate the current loops do not hold the currents still: the symmetric run (load share "
-        "0.5) gives d = 0 exactly, but any asymmetry, however small, makes the two motors' current ripple "
-        "(the explicit super-twisting law chatters at a low loop rate, see e1's scenario comment) differ, "
-        f"and cells up to {max(non_sensor):.2f} A follow, not growing with the asymmetry's size and "
-        "changing sign from one size to the next: they measure the ripple, not the asymmetry. A fit to "
-        "them would fit that ripple."
+    and motor asymmetries (their cells stay below 0.05 A) or chatter, and what the slow loop leaves."""
+    mechanical = _largest(families, MECHANICAL_KINDS)
+    slow_peak = _largest(families, SLOW_LOOP_KINDS, (0, 2))
+    slow_steady = _largest(families, SLOW_LOOP_KINDS, (1, 3))
+    common = (
+        "Without coupling one angle loop sends the same iq* to both ECUs, so d is the difference of the two "
+        "current loops' tracking errors plus what the sensors put in; in steady state both loops integrate "
+        "their *measured* error to zero, so only a sensor error leaves a steady current mismatch, in one sign "
+        "at both steps and, for a gain error, in proportion to the current (a factor 2 from 10 to 20 N m; the "
+        "paper's row has 5). "
     )
+    if mechanical <= 0.05:
+        tracked = (
+            "A mechanical or motor asymmetry (stiffness, backlash, Kt, J/R/L, where the load sits) moves the "
+            "motors' voltages and torques (a Kt tolerance shows in the torque column, not in the current one), "
+            f"but the current loops track it: at most {mechanical:.3f} A here. "
+        )
+    else:
+        tracked = (
+            "At this rate the super-twisting law does not hold the currents still (its explicit form chatters "
+            "at a low loop rate, see e1's scenario comment): the symmetric run (load share 0.5) gives d = 0 "
+            "exactly, but any mechanical or motor asymmetry makes the two motors' ripple differ, and cells up "
+            f"to {mechanical:.2f} A follow that do not grow with the asymmetry's size and change sign from one "
+            "size to the next: they measure the ripple, not the asymmetry, and a fit to them would fit it. "
+        )
+    slow = (
+        f"The slow PI with the whole load on motor 1 (no chattering law) gives transient peaks up to "
+        f"{slow_peak:.2f} A and steady cells up to {slow_steady:.3f} A: "
+        + (
+            "a loop slow enough and a load that differs between the motors can make amperes of peak, but "
+            "integral action still leaves no steady mismatch, so the steady cells need a sensor error as "
+            "well: two parameters, not one."
+            if slow_peak >= 0.5
+            else "the gears keep the two motors' speeds, and so their back-EMFs, nearly equal, so both loops "
+            "see nearly the same disturbance."
+        )
+    )
+    return "Why: " + common + tracked + slow
 
 
 def section(result: dict, command: str) -> str:

@@ -56,28 +56,51 @@ def _result(cells_by_family: list[list[list[float]]]) -> dict:
     for fam, cells in zip(survey.FAMILIES, cells_by_family):
         points = [{"value": v, "current_a": c, "torque_nm": [0.0] * 4, "objective": 0.0}
                   for v, c in zip(fam.grid, cells)]  # fmt: skip
-        families.append({"family": fam.name, "unit": fam.unit, "source": fam.source, "points": points,
+        families.append({"family": fam.name, "kind": type(fam).__name__, "unit": fam.unit, "source": fam.source, "points": points,
                          "best_value": fam.grid[0]})  # fmt: skip
     return {"current_loop_hz": 20000.0, "paper": survey.PAPER["none"], "families": families, "wall_s": 1.0,
             "commit": "abc"}  # fmt: skip
 
 
+def test_every_family_has_one_kind_of_reason():
+    kinds = survey.SENSOR_KINDS + survey.MECHANICAL_KINDS + survey.SLOW_LOOP_KINDS
+    assert sorted(type(f).__name__ for f in survey.FAMILIES) == sorted(kinds)
+
+
+def _quiet() -> list[list[list[float]]]:
+    return [[[0.001] * 4 for _ in fam.grid] for fam in survey.FAMILIES]
+
+
+def _index(kind: str) -> int:
+    return [type(f).__name__ for f in survey.FAMILIES].index(kind)
+
+
 def test_the_verdict_names_a_family_that_reaches_the_paper_and_only_then():
-    quiet = [[[0.001] * 4 for _ in fam.grid] for fam in survey.FAMILIES]
-    text = survey.section(_result(quiet), "cmd")
+    text = survey.section(_result(_quiet()), "cmd")
     assert "No single asymmetry of any family reaches" in text
-    assert "the current loops track it (at most 0.001 A here)" in text
-    near = [row[:] for row in quiet]
-    near[3] = [[1.9, 0.033, -1.0, 0.14]] + near[3][1:]  # within 20 % of (1.85, 0.03, -1.09, 0.15)
+    assert "the current loops track it: at most 0.001 A here" in text
+    near = _quiet()
+    i = _index("Backlash")
+    near[i][0] = [1.9, 0.033, -1.0, 0.14]  # within 20 % of (1.85, 0.03, -1.09, 0.15)
     text = survey.section(_result(near), "cmd")
     assert (
-        f"Reached +-20 % on all four cells: {survey.FAMILIES[3].name} = {survey.FAMILIES[3].grid[0]:g}"
+        f"Reached +-20 % on all four cells: {survey.FAMILIES[i].name} = {survey.FAMILIES[i].grid[0]:g}"
         in text
     )
     assert "they measure the ripple" in text  # 1.9 A from a mechanical family: not tracked
 
 
 def test_a_sensor_family_alone_does_not_count_as_untracked():
-    cells = [[[0.001] * 4 for _ in fam.grid] for fam in survey.FAMILIES]
-    cells[0] = [[-0.2, 0.19, -0.2, 0.19] for _ in survey.FAMILIES[0].grid]  # the gain error's own mismatch
+    cells = _quiet()
+    cells[_index("SensorGain")] = [[-0.2, 0.19, -0.2, 0.19] for _ in survey.FAMILIES[0].grid]
     assert "the current loops track it" in survey.section(_result(cells), "cmd")
+
+
+def test_the_slow_loop_reason_follows_its_peaks():
+    cells = _quiet()
+    assert "nearly the same disturbance" in survey.section(_result(cells), "cmd")
+    i = _index("SlowPiWithOneMotorLoaded")
+    cells[i] = [[1.2, 0.002, -1.1, 0.0] for _ in survey.FAMILIES[i].grid]
+    text = survey.section(_result(cells), "cmd")
+    assert "peaks up to 1.20 A and steady cells up to 0.002 A" in text and "two parameters, not one" in text
+    assert "the current loops track it" in text  # the slow loop is not a mechanical asymmetry
