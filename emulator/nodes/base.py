@@ -576,6 +576,11 @@ class NodeLogic(ABC):
             period = self._hello_period = max(1, int(round(cycle_s / self.tick_s)))
         return period
 
+    def realtime_nap_s(self, k: int) -> float:
+        """Realtime: how long the host may sleep after PLANT_Tick(k) without this node missing anything it
+        does (0: not at all, the default; a node that computes on a trigger never naps)."""
+        return 0.0
+
     def close(self) -> None:
         """The run is over (normally or not): close any file this node writes."""
 

@@ -28,6 +28,12 @@ def open_mask(switches: tuple[str, ...] | list[str]) -> int:
     return mask
 
 
+#: realtime: the injector is awake again this many ticks before its next heartbeat or node fault
+NAP_LEAD_TICKS = 2
+#: realtime: the longest the injector sleeps at once, s (20 PLANT_Tick frames queue meanwhile at 1 kHz)
+MAX_NAP_S = 0.02
+
+
 class InjectorLogic(NodeLogic):
     name = "injector"
     inputs: dict = {}
@@ -87,6 +93,19 @@ class InjectorLogic(NodeLogic):
 
     def step(self, k: int, realtime: bool = False) -> list[Outgoing]:
         return []
+
+    def realtime_nap_s(self, k: int) -> float:
+        """Until NAP_LEAD_TICKS before the next heartbeat (every 100 ms) or node fault, MAX_NAP_S at most:
+        in between the injector does nothing with a PLANT_Tick, so it need not wake for each (measured in
+        docs/design.md: its CPU and the plant's, which pays for waking every receiver of PLANT_Tick)."""
+        due = float("inf")
+        if self.hello_name is not None:
+            period = self._hello_period_ticks(self.hello_name)
+            due = (k // period + 1) * period
+        if self._node_faults:
+            due = min(due, self._node_faults[0][0])
+        ticks = due - k - NAP_LEAD_TICKS
+        return min(ticks * self.tick_s, MAX_NAP_S) if ticks > 0 else 0.0
 
     def stats(self) -> dict:
         out = super().stats()

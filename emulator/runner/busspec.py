@@ -118,13 +118,16 @@ class BusSpec:
             if self.interface == "udp_multicast":
                 from emulator.runner.udpbus import LayoutUdpMulticastBus
 
-                return LayoutUdpMulticastBus(
+                udp = LayoutUdpMulticastBus(
                     self.channel,
                     bench_ids=bench_ids,
                     receive_ids=ids,
                     fd=self.fd,
                     receive_own_messages=receive_own_messages,
                 )
+                if ids is None:  # the recorder takes the whole bench at the lowest priority: room to lag
+                    _enlarge_receive_buffer(udp)
+                return udp
             opened = can.Bus(**kwargs)
             if ids is not None and self.interface == "socketcan":
                 _drop_frames_from_before_the_filter(opened)
@@ -153,13 +156,17 @@ WIDE_RECEIVE_BUFFER_BYTES = 16 << 20
 
 
 def _enlarge_receive_buffer(bus) -> int:
-    """Asks for `WIDE_RECEIVE_BUFFER_BYTES` of receive buffer on a SocketCAN bus's socket: SO_RCVBUFFORCE
-    where the process may (CAP_NET_ADMIN: root in the test VM), else SO_RCVBUF (capped by
-    net.core.rmem_max). Returns the size the kernel granted (it reports double the request, its
-    bookkeeping), 0 where the bus has no socket to ask."""
+    """Asks for `WIDE_RECEIVE_BUFFER_BYTES` of receive buffer on a SocketCAN or udp_multicast bus's socket:
+    SO_RCVBUFFORCE where the process may (CAP_NET_ADMIN: root in the test VM or in scripts/netns-run),
+    else SO_RCVBUF (capped by net.core.rmem_max). Returns the size the kernel granted (it reports double
+    the request, its bookkeeping), 0 where the bus has no socket to ask.
+
+    On udp_multicast the default (net.core.rmem_default, 208 KiB) held about 90 of the bench's datagrams,
+    nine ticks: a recorder starved for longer (it runs at nice 10 below SCHED_FIFO nodes) lost the rest,
+    0.2-0.7 % of a 20 s realtime run's frames in bursts of ten ticks, measured before this."""
     import socket
 
-    sock = getattr(bus, "socket", None)
+    sock = getattr(bus, "socket", None) or getattr(getattr(bus, "_multicast", None), "_socket", None)
     if sock is None:
         return 0
     force = getattr(socket, "SO_RCVBUFFORCE", None)

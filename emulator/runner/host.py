@@ -312,6 +312,31 @@ class NodeHost:
                 return
             self._dispatch_frame(queued, now_tick)
 
+    def _nap_after(self, msg, now_tick: int) -> None:
+        """Realtime, a node without a trigger (the injector): after a running PLANT_Tick, take what is
+        queued behind it, then sleep as long as its logic has nothing due (`realtime_nap_s`, counted from
+        the newest PLANT_Tick's arrival). The frames meanwhile queue in the socket without waking it, nor
+        costing their sender the wake-up (the sender's CPU wakes every blocked receiver). A stop ends it."""
+        if self.bench_state != BENCH_RUNNING or not self._tick_decoder.matches(
+            msg.arbitration_id, msg.is_extended_id
+        ):
+            return
+        newest = msg
+        for _ in range(DRAIN_LIMIT):  # the backlog of the last nap, in order: the nap starts at its end
+            queued = self.bus.recv(timeout=0)
+            if queued is None:
+                break
+            self._dispatch_frame(queued, now_tick)
+            if self._tick_decoder.matches(queued.arbitration_id, queued.is_extended_id):
+                newest = queued
+        if self.bench_state != BENCH_RUNNING:
+            return
+        nap_s = self._guard(self.logic.realtime_nap_s, self._newest_bench_tick) or 0.0
+        nap_s -= time.time() - newest.timestamp
+        if nap_s > 0.0:
+            self.stop_event.wait(nap_s)
+            self.stats.extra["realtime_naps"] = self.stats.extra.get("realtime_naps", 0) + 1
+
     def _run_ticks(self) -> None:
         k = 0
         logic = self.logic
@@ -319,6 +344,8 @@ class NodeHost:
         while self._running():
             msg = self.bus.recv(timeout=self.poll_s)
             self._dispatch_frame(msg, k)
+            if self.realtime and logic.trigger is None and msg is not None:
+                self._nap_after(msg, k)
             if logic.trigger is None or (
                 logic.last_tick_seen < k and not self._trigger_absent(logic.trigger, k, k)
             ):

@@ -32,6 +32,7 @@ filtered node; `interface="sbw_udp_multicast"` (this class, a python-can plugin)
 from __future__ import annotations
 
 import ipaddress
+import os
 import select
 import socket
 import struct
@@ -161,6 +162,20 @@ class LayoutUdpMulticastBus(UdpMulticastBus):
         if msg.is_fd and self._can_protocol is not can.CanProtocol.CAN_FD:  # python-can's rule
             return None, False
         return msg, False
+
+    def dropped_datagrams(self) -> int | None:
+        """Datagrams the kernel dropped for this bus's socket so far (a full receive buffer), from the
+        `drops` column of /proc/net/udp; None where that cannot be read (not Linux)."""
+        try:
+            inode = os.fstat(self._multicast._socket.fileno()).st_ino
+            with open("/proc/net/udp", encoding="ascii") as table:
+                for line in table:
+                    fields = line.split()
+                    if len(fields) > 12 and fields[9] == str(inode):
+                        return int(fields[-1])
+        except (OSError, ValueError):
+            return None
+        return None
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         group = None if msg.is_extended_id else self._groups.get(msg.arbitration_id)

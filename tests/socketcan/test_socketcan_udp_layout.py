@@ -139,3 +139,48 @@ def test_the_bench_receive_path_gives_python_cans_messages_and_errors():
     assert lean_errors == plain_errors == 1
     classic, classic_errors = seen["classic"]
     assert [m[0] for m in classic] == [m[0] for m in lean if not m[2]] and classic_errors == 1
+
+
+DROPS_CHECK = """
+import json, socket, time, can
+from emulator.protocol import Protocol
+from emulator.runner.busspec import BusSpec
+
+proto = Protocol.load()
+ids = [m.frame_id for m in proto.specs()]
+spec = BusSpec("udp_multicast", "239.74.163.2")
+sender = spec.open(receive_ids=(), bench_ids=ids)
+recorder = spec.open(bench_ids=ids)  # every frame: the bench gives it a wide buffer
+granted = recorder._multicast._socket.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+narrow = spec.open(bench_ids=ids)
+narrow._multicast._socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # about two datagrams
+sent = 2000
+for i in range(sent):
+    sender.send(can.Message(arbitration_id=ids[i % len(ids)], data=bytes(8), is_extended_id=False))
+time.sleep(0.3)
+
+def count(bus):
+    n = 0
+    while bus.recv(0.05) is not None:
+        n += 1
+    return n
+
+out = {"sent": sent, "granted": granted}
+for name, bus in (("recorder", recorder), ("narrow", narrow)):
+    out[name] = {"received": count(bus), "drops": bus.dropped_datagrams()}
+print(json.dumps(out))
+for bus in (sender, recorder, narrow):
+    bus.shutdown()
+"""
+
+
+def test_the_recorders_socket_holds_a_backlog_and_the_kernels_drops_are_counted():
+    """The whole-bench bus (the recorder's) gets a wide receive buffer, so a backlog of 2000 frames is
+    kept whole; a socket with a narrow one loses most of them, and `dropped_datagrams` (the kernel's own
+    count, /proc/net/udp) says exactly how many: received + dropped = sent."""
+    seen = _in_netns(DROPS_CHECK)
+    assert seen["granted"] >= 8 << 20
+    assert seen["recorder"] == {"received": seen["sent"], "drops": 0}
+    narrow = seen["narrow"]
+    assert narrow["received"] < seen["sent"] // 10
+    assert narrow["received"] + narrow["drops"] == seen["sent"]
