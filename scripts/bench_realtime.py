@@ -167,6 +167,15 @@ def histogram(lateness_us: np.ndarray, path: Path, p99: float, rate: str) -> Non
     plt.close(fig)
 
 
+def can_log_completeness(nodes: list[dict]) -> dict:
+    """Whether can.log holds every frame of the run: the frames the nodes sent (nodes.json `frames_sent`)
+    against those the recorder logged, and the datagrams the kernel dropped for its socket."""
+    recorder = next(n for n in nodes if n["name"] == "recorder")
+    sent = sum(n.get("frames_sent") or 0 for n in nodes)
+    return {"frames_sent": sent, "frames_logged": recorder.get("frames_received"),
+            "kernel_drops": recorder.get("kernel_drops")}  # fmt: skip
+
+
 def analyse(rt_dir: Path, off_dir: Path, hist_path: Path) -> dict:
     """The figures of one realtime run (and its trace against the lockstep/offline one)."""
     nodes = json.loads((rt_dir / "nodes.json").read_text())
@@ -223,6 +232,7 @@ def analyse(rt_dir: Path, off_dir: Path, hist_path: Path) -> dict:
         "cpu_target_met": 1e6 * process_cpu_s / ticks <= TARGET_CPU_PER_TICK_US,
         "realtime_applied": {n["name"]: n.get("realtime") for n in nodes if n.get("realtime")},
         "late_or_missing": {n["name"]: n.get("late_or_missing") for n in nodes if n.get("late_or_missing")},
+        "can_log": can_log_completeness(nodes),
         "trace_vs_lockstep": trace,
         "trace_within_tolerance": all(v["hold_rms_rel"] <= HOLD_RMS_TOLERANCE[c] for c, v in trace.items()),
     }
@@ -246,6 +256,8 @@ def report_lines(result: dict, title: str) -> list[str]:
         f"{result['cpu_per_tick_us']['tick_loops']:.0f} us in their tick loops (target <= "
         f"{TARGET_CPU_PER_TICK_US:g} us)",
         f"- command age (ticks): {result['command_age_ticks']['histogram']} (1 = the one-sample design delay)",
+        f"- can.log: {result['can_log']['frames_logged']} of the {result['can_log']['frames_sent']} frames the "
+        f"nodes sent; the kernel dropped {result['can_log']['kernel_drops']} for the recorder's socket",
         f"- realtime hygiene applied: {result['realtime_applied']}",
         "",
         "| node | CPU s | wall s | CPU share | involuntary switches |",
