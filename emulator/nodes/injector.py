@@ -96,8 +96,8 @@ class InjectorLogic(NodeLogic):
 
     def realtime_nap_s(self, k: int) -> float:
         """Until NAP_LEAD_TICKS before the next heartbeat (every 100 ms) or node fault, MAX_NAP_S at most:
-        in between the injector does nothing with a PLANT_Tick, so it need not wake for each (measured in
-        docs/design.md: its CPU and the plant's, which pays for waking every receiver of PLANT_Tick)."""
+        in between the injector does nothing with a PLANT_Tick, so it need not wake for each (its CPU per
+        tick about halved, docs/design.md "The nodes that compute nothing per tick nap")."""
         due = float("inf")
         if self.hello_name is not None:
             period = self._hello_period_ticks(self.hello_name)

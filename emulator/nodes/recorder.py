@@ -49,9 +49,9 @@ class Recorder:
         `known_ids`: the DBC's frame IDs; every other frame (and every extended one) is counted as
         `foreign_frames` (the nodes' bus filters never let such frames reach them: this is where they show).
         `nap_s` (realtime: REALTIME_NAP_S): once the queue is empty the recorder sleeps that long instead of
-        blocking for the next frame, so that the frames of a few ticks wait in the socket together: a
-        receiver blocked in the socket is woken by every sender's frame, at the sender's CPU cost (see
-        docs/design.md, "The wake-ups are the sender's"). 0: block, as in lockstep."""
+        blocking for the next frame, so that the frames of a few ticks wait in the socket together instead
+        of waking it one by one (docs/design.md, "The nodes that compute nothing per tick nap"). 0: block,
+        as in lockstep."""
         self.known_ids = known_ids
         self.foreign_frames = 0
         self.end_of_run = end_of_run
@@ -107,12 +107,10 @@ class Recorder:
             while not self.stop_event.is_set():
                 msg = self.bus.recv(timeout=timeout)
                 if msg is None:
-                    if not napping:
-                        self.logs.flush()
-                    elif timeout == 0.0 and drained < NAP_MAX_FRAMES:
+                    if napping and timeout == 0.0 and drained < NAP_MAX_FRAMES:
                         self.stop_event.wait(self.nap_s)
                         self.naps += 1
-                        self.logs.flush_if_due()
+                    self.logs.flush_if_due() if napping else self.logs.flush()
                     # after a drain of NAP_MAX_FRAMES or more, one blocking receive, then draining again
                     timeout = self.poll_s if not napping or drained >= NAP_MAX_FRAMES else 0.0
                     drained = 0

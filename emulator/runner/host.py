@@ -315,8 +315,8 @@ class NodeHost:
     def _nap_after(self, msg, now_tick: int) -> None:
         """Realtime, a node without a trigger (the injector): after a running PLANT_Tick, take what is
         queued behind it, then sleep as long as its logic has nothing due (`realtime_nap_s`, counted from
-        the newest PLANT_Tick's arrival). The frames meanwhile queue in the socket without waking it, nor
-        costing their sender the wake-up (the sender's CPU wakes every blocked receiver). A stop ends it."""
+        the newest PLANT_Tick's arrival). The frames meanwhile queue in the socket without waking it, and
+        are taken in order after the nap. A stop ends it."""
         if self.bench_state != BENCH_RUNNING or not self._tick_decoder.matches(
             msg.arbitration_id, msg.is_extended_id
         ):

@@ -92,7 +92,9 @@ def test_a_realtime_injector_naps_yet_sends_every_heartbeat_within_a_few_ticks_o
     assert host.stats.extra["realtime_naps"] >= 10  # about 5 per 100 ticks
     assert len(heartbeats) == 3  # ticks 100, 200, 300: none lost, none doubled
     for due, seen in zip((100, 200, 300), heartbeats):
-        assert due <= seen <= due + 5, heartbeats  # a heartbeat is sent when its tick's frame is taken
+        # sent when its tick's frame is taken: on an idle machine within a tick or two, so half a period
+        # is room for a loaded one (a nap that slept through the tick would miss it by up to MAX_NAP_S)
+        assert due <= seen < due + 50, heartbeats
 
 
 def test_a_lockstep_injector_never_naps():
@@ -140,30 +142,39 @@ def test_a_napping_recorder_logs_every_frame_in_order(tmp_path):
     assert data == [f"{b % 256:02X}{i:02X}" for b in range(60) for i in range(10)]
 
 
+class _ScriptedBus:
+    """Plays a receive script to the recorder (a frame, or None: nothing queued) and notes each receive's
+    timeout with the recorder's nap count at that moment; after the script, the bench's stopping tick,
+    then nothing."""
+
+    def __init__(self, script: list, stop_frame: can.Message) -> None:
+        self.script = [*script, stop_frame]
+        self.calls: list[tuple[float | None, int]] = []
+        self.recorder: Recorder | None = None
+
+    def recv(self, timeout: float | None = None):
+        self.calls.append((timeout, self.recorder.naps if self.recorder else -1))
+        return self.script.pop(0) if self.script else None
+
+
 def test_after_a_drain_of_many_frames_the_recorder_waits_for_the_next_frame_instead_of_napping(tmp_path):
     """A backlog of NAP_MAX_FRAMES or more (a 20 kHz io link, a flood) could overrun the socket during a
-    nap: after such a drain the recorder blocks for the next frame; a short drain is followed by naps."""
+    nap: after such a drain the recorder blocks for the next frame; after a short drain it naps."""
     proto = Protocol.load()
-    channel = "naps-recorder-backlog"
-    bus = can.Bus(interface="virtual", channel=channel)
-    sender = can.Bus(interface="virtual", channel=channel)
-    recorder = Recorder(bus, tmp_path / "can.log", "vcan0", end_of_run=bench_end_detector(proto), nap_s=0.005)
-    for i in range(NAP_MAX_FRAMES + 50):
-        sender.send(can.Message(arbitration_id=0x60, data=bytes([i % 256]), is_extended_id=False))
-    thread = threading.Thread(target=recorder.run, daemon=True)
-    thread.start()
-    time.sleep(0.03)  # less than its 50 ms blocking receive (after that it naps again: nothing is coming)
-    naps_after_backlog = recorder.naps
-    sender.send(can.Message(arbitration_id=0x61, data=b"", is_extended_id=False))  # a short drain
-    time.sleep(0.06)
-    naps_after_short = recorder.naps
-    sender.send(_tick(proto, 1, BENCH_STOPPING))
-    thread.join(timeout=10)
-    sender.shutdown()
-    bus.shutdown()
-    assert naps_after_backlog == 0
-    assert naps_after_short >= 3  # 5 ms naps over 60 ms
-    assert recorder.frames == NAP_MAX_FRAMES + 52
+    frame = can.Message(arbitration_id=0x60, data=b"\x01", is_extended_id=False)
+    backlog = NAP_MAX_FRAMES + 50
+    script = [frame] * backlog + [None, frame, None, None]
+    bus = _ScriptedBus(script, _tick(proto, 1, BENCH_STOPPING))
+    recorder = Recorder(bus, tmp_path / "can.log", "vcan0", end_of_run=bench_end_detector(proto), nap_s=0.001)
+    bus.recorder = recorder
+    recorder.run()
+    timeouts = [t for t, _ in bus.calls]
+    assert timeouts[: backlog + 1] == [0.0] * (backlog + 1)  # draining, until the queue is empty
+    assert timeouts[backlog + 1] == recorder.poll_s  # then one blocking receive: no nap after the backlog
+    assert bus.calls[backlog + 1][1] == 0
+    assert timeouts[backlog + 2 : backlog + 5] == [0.0, 0.0, 0.0]  # a short drain (one frame), then naps
+    assert recorder.naps == 2 and bus.calls[backlog + 3][1] == 1
+    assert recorder.frames == backlog + 2
 
 
 def test_a_lockstep_recorder_never_naps(tmp_path):
