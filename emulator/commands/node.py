@@ -238,17 +238,7 @@ def run(args) -> int:
     try:
         if args.name == "recorder":
             stats.update(
-                _run_recorder(
-                    args,
-                    spec,
-                    proto,
-                    open_bus,
-                    out,
-                    stop,
-                    logs,
-                    two_buses=io_spec is not None,
-                    realtime=scen.clock == "realtime",
-                )
+                _run_recorder(args, spec, proto, open_bus, out, stop, logs, two_buses=io_spec is not None)
             )
         elif args.name == "plant":
             stats.update(_run_plant(args, scen, proto, open_bus, out, stop))
@@ -279,17 +269,9 @@ def _replay_logic(args, io_per_tick: int):
 
 
 def _run_recorder(
-    args,
-    spec,
-    proto,
-    open_bus,
-    out: Path,
-    stop: threading.Event,
-    logs: list[Path],
-    two_buses: bool = False,
-    realtime: bool = False,
+    args, spec, proto, open_bus, out: Path, stop: threading.Event, logs: list[Path], two_buses: bool = False
 ) -> dict:
-    from emulator.nodes.recorder import REALTIME_NAP_S, Recorder, bench_end_detector
+    from emulator.nodes.recorder import Recorder, bench_end_detector
 
     recorder = Recorder(
         open_bus(),  # no filter: the recorder logs every frame, foreign ones too
@@ -300,7 +282,6 @@ def _run_recorder(
         known_ids=frozenset(m.frame_id for m in proto.specs()),
         extra_logs=logs,
         drain_quiet_s=TWO_BUS_DRAIN_QUIET_S if two_buses else 0.2,
-        nap_s=REALTIME_NAP_S if realtime else 0.0,
     )
     niceness = _lower_priority(RECORDER_NICE)
     _announce(args)

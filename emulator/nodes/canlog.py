@@ -152,11 +152,6 @@ class LogWriters:
         if time.monotonic() >= self._next_flush:
             self.flush()
 
-    def flush_if_due(self) -> None:
-        """Flush when FLUSH_PERIOD_S has passed since the last flush."""
-        if time.monotonic() >= self._next_flush:
-            self.flush()
-
     def flush(self) -> None:
         """Push what is buffered to the files (a BLF writer closes its current container)."""
         for writer in self.writers:

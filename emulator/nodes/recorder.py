@@ -20,11 +20,6 @@ from emulator.protocol.candump import CandumpFormatError
 
 #: the longest the recorder goes on logging after the end of the run (or stop()), s
 DRAIN_LIMIT_S = 2.0
-#: realtime: the recorder sleeps this long whenever it has taken everything queued, s (`nap_s`)
-REALTIME_NAP_S = 0.005
-#: ... but not after a drain of this many frames or more: at such a rate (a 20 kHz io link, a flood) the
-#: frames of a nap could overrun the socket's receive buffer, so it receives as frames come instead
-NAP_MAX_FRAMES = 128
 
 
 class Recorder:
@@ -39,7 +34,6 @@ class Recorder:
         drain_quiet_s: float = 0.2,
         extra_logs: list[Path] | tuple = (),
         known_ids: frozenset[int] | None = None,
-        nap_s: float = 0.0,
     ) -> None:
         """`end_of_run(msg) -> bool`: a frame that ends the run (the plant's stopping tick); the recorder then
         drains what is still in flight (until the bus is quiet for `drain_quiet_s`, DRAIN_LIMIT_S at most)
@@ -47,11 +41,7 @@ class Recorder:
         control bus's stopping tick: give them longer.
         `channel_name` names the bus in the logs for a frame that carries no channel of its own.
         `known_ids`: the DBC's frame IDs; every other frame (and every extended one) is counted as
-        `foreign_frames` (the nodes' bus filters never let such frames reach them: this is where they show).
-        `nap_s` (realtime: REALTIME_NAP_S): once the queue is empty the recorder sleeps that long instead of
-        blocking for the next frame, so that the frames of a few ticks wait in the socket together instead
-        of waking it one by one (docs/design.md, "The nodes that compute nothing per tick nap"). 0: block,
-        as in lockstep."""
+        `foreign_frames` (the nodes' bus filters never let such frames reach them: this is where they show)."""
         self.known_ids = known_ids
         self.foreign_frames = 0
         self.end_of_run = end_of_run
@@ -69,8 +59,6 @@ class Recorder:
         self.start_time = 0.0
         self.end_time = 0.0
         self.cpu_s: float | None = None  # thread CPU of run(), s
-        self.nap_s = nap_s
-        self.naps = 0
         self.kernel_drops: int | None = None  # datagrams the kernel dropped for its socket (udp_multicast)
         # refuses a bad --log at once
         self.logs = LogWriters(self.extra_logs, channel_name, candump_log=self.path)
@@ -101,22 +89,11 @@ class Recorder:
         self.start_time = time.time()
         cpu0 = time.thread_time()
         try:
-            napping = self.nap_s > 0.0
-            timeout = 0.0 if napping else self.poll_s
-            drained = 0  # frames taken since the queue was last empty
             while not self.stop_event.is_set():
-                msg = self.bus.recv(timeout=timeout)
+                msg = self.bus.recv(timeout=self.poll_s)
                 if msg is None:
-                    if napping and timeout == 0.0 and drained < NAP_MAX_FRAMES:
-                        self.stop_event.wait(self.nap_s)
-                        self.naps += 1
-                    self.logs.flush_if_due() if napping else self.logs.flush()
-                    # after a drain of NAP_MAX_FRAMES or more, one blocking receive, then draining again
-                    timeout = self.poll_s if not napping or drained >= NAP_MAX_FRAMES else 0.0
-                    drained = 0
+                    self.logs.flush()
                     continue
-                drained += 1
-                timeout = 0.0 if napping else self.poll_s
                 self._write(msg)
                 if self.end_of_run is not None and self.end_of_run(msg):
                     break
@@ -147,7 +124,6 @@ class Recorder:
             # CPU of the receive-and-log loop (its thread, s): the recorder's part of bench_realtime's
             # tick-loop figure; None before run()
             "cpu_s": self.cpu_s,
-            "naps": self.naps if self.nap_s > 0.0 else None,  # realtime: the sleeps between drains
             # frames the kernel dropped before the recorder read them (a full socket buffer: can.log lacks
             # them); None where the bus cannot say (only udp_multicast can)
             "kernel_drops": self.kernel_drops,

@@ -90,7 +90,7 @@ class _ThreadBench:
     ) -> None:
         from emulator.nodes.factory import build_logic
         from emulator.nodes.gateway import Gateway
-        from emulator.nodes.recorder import REALTIME_NAP_S, Recorder
+        from emulator.nodes.recorder import Recorder
         from emulator.protocol import Protocol
         from emulator.runner.clock import PlantHost
         from emulator.runner.host import plant_receive_ids
@@ -120,7 +120,6 @@ class _ThreadBench:
             channel_name=bus.channel,
             extra_logs=logs,
             known_ids=frozenset(self.bench_ids),
-            nap_s=REALTIME_NAP_S if realtime else 0.0,
         )
         self._records["recorder"] = NodeRecord("recorder", os.getpid(), str(layout))
         self.gateway = None
