@@ -102,7 +102,7 @@ class PlantLogic(NodeLogic):
         self.duty_age = {1: 1 << 30, 2: 1 << 30}
         self.duty_tick: dict[int, int | None] = {1: None, 2: None}  # bench tick of the duty frame in use
         #: per tick k: k - tick of the older of the two duty frames in use (1 = the design's one-sample delay)
-        self.command_age_ticks: list[int] = []
+        self.command_age_ticks: list[int | None] = []  # per tick k (single-rate), None before both duties
         self.iq_ref = {1: 0.0, 2: 0.0}
         self.ecu_fault = {1: 0, 2: 0}
         self.mode = 0
@@ -223,8 +223,10 @@ class PlantLogic(NodeLogic):
             if status is not None:
                 self.iq_ref[m] = float(status["IqRef"])
                 self.ecu_fault[m] = int(int(status["FaultCode"]) != 0)
-        if not two_rate and None not in self.duty_tick.values() and k < self.n_ticks:
-            self.command_age_ticks.append(k - min(self.duty_tick.values()))
+        if not two_rate and k < self.n_ticks:  # one entry per tick (None: a motor has had no duty frame yet),
+            # so that entry k is tick k's (tick_lateness_us.csv writes them beside the ticks' lateness)
+            first, second = self.duty_tick[1], self.duty_tick[2]
+            self.command_age_ticks.append(None if first is None or second is None else k - min(first, second))
         cmd = self.consume("SUP_MotorCmd", self.cmd_rx, k, realtime)
         if cmd is not None:
             self.mode = int(cmd["Mode"])
@@ -426,7 +428,7 @@ class PlantLogic(NodeLogic):
         out["peak_phase_current_a"] = {m: self.plant.peak_phase_current(m) for m in (1, 2)}
         out["end_reason"] = self.end_reason
         out["trace_rows"] = self.trace.rows
-        ages = self.command_age_ticks
+        ages = [a for a in self.command_age_ticks if a is not None]
         out["command_age_ticks"] = (
             {
                 "min": min(ages),

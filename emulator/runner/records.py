@@ -66,14 +66,15 @@ def offline_records(bench, start_time: float, end_time: float) -> list[NodeRecor
 
 
 def write_lateness(
-    out_dir: Path, lateness_us: list[float], command_age_ticks: list[int] | None = None
+    out_dir: Path, lateness_us: list[float], command_age_ticks: list[int | None] | None = None
 ) -> Path:
-    """The plant's per-tick lateness (us) and command age (ticks) as CSV, one row per tick, for histograms."""
+    """The plant's per-tick lateness (us) and command age (ticks) as CSV, one row per tick, for histograms;
+    `command_age_ticks[k]` is tick k's (empty where None: a motor had no duty frame yet, or no entry)."""
     path = Path(out_dir) / LATENESS_FILE
     ages = command_age_ticks or []
     with open(path, "w", encoding="ascii") as fh:
         fh.write("tick,lateness_us,command_age_ticks\n")
         for k, late in enumerate(lateness_us):
-            age = ages[k] if k < len(ages) else ""
+            age = ages[k] if k < len(ages) and ages[k] is not None else ""
             fh.write(f"{k},{late:.3f},{age}\n")
     return path
