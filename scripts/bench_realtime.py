@@ -13,7 +13,9 @@ lockstep trace, tests/bench) and reports, per run and as medians over the runs: 
 (lateness >= one tick), command age (ticks between the duty frame the plant applied and the tick; 1 is
 the design's one-sample delay), CPU per node process (getrusage at exit, as a share of its wall time),
 the six processes' CPU per tick (whole processes with the plant's trace writer process, and their tick
-loops alone: the recorder's is its receive-and-log loop), each run's outcome (completed, or the plant's reason for ending it early), what realtime hygiene
+loops alone: the recorder's is its receive-and-log loop), each run's outcome (completed, or the plant's reason for ending it early), the motors
+the supervisor isolated (no motor is faulted in the scenario: each is a false one), whether can.log holds
+every frame the nodes sent, what realtime hygiene
 each node got (SCHED_FIFO, mlockall, ...), the realtime-vs-lockstep trace difference against the
 tolerances stated in HOLD_RMS_TOLERANCE, and a histogram PNG of the lateness per run. Targets on this
 2-core machine: p99 <= 200 us, misses <= 0.1 %, CPU <= 1 ms per tick. Writes OUT/realtime_report.md and
@@ -167,6 +169,12 @@ def histogram(lateness_us: np.ndarray, path: Path, p99: float, rate: str) -> Non
     plt.close(fig)
 
 
+def supervisor_isolations(nodes: list[dict]) -> list[dict]:
+    """The supervisor's mode changes of the run ([{tick, mode}]; empty when both motors ran throughout)."""
+    supervisor = next((n for n in nodes if n["name"] == "supervisor"), {})
+    return list(supervisor.get("mode_changes") or [])
+
+
 def can_log_completeness(nodes: list[dict]) -> dict:
     """Whether can.log holds every frame of the run: the frames the nodes sent (nodes.json `frames_sent`)
     against those the recorder logged, and the datagrams the kernel dropped for its socket."""
@@ -203,6 +211,9 @@ def analyse(rt_dir: Path, off_dir: Path, hist_path: Path) -> dict:
     return {
         # "completed", or why the plant ended the run early (e.g. its divergence after gate-driver trips)
         "outcome": plant.get("end_reason") or "completed",
+        # the supervisor's mode changes: the scenario faults no motor, so each is a healthy motor isolated
+        # (a run can "complete" on one motor after losing the other in the start's slew)
+        "isolations": supervisor_isolations(nodes),
         "overcurrent_trips": plant.get("overcurrent_trips", []),
         "watchdog_trips": plant.get("watchdog_trips", {}),
         # the plant's clock slips after host stalls (emulator.runner.clock): count, total ms, first ticks
@@ -245,7 +256,8 @@ def report_lines(result: dict, title: str) -> list[str]:
         f"## {title} ({ticks} ticks at {result['rate']}, udp_multicast in a private netns)",
         "",
         f"- outcome: {result['outcome']}; gate-driver trips {len(result['overcurrent_trips'])}, duty "
-        f"watchdog trips {result['watchdog_trips']}",
+        f"watchdog trips {result['watchdog_trips']}; motors isolated by the supervisor (no motor is "
+        f"faulted: each is a false one) {result['isolations'] or 'none'}",
         f"- clock slips (the plant {'stalled' if result['clock_slips']['count'] else 'never stalled'} for "
         f"the slip threshold or longer): {result['clock_slips']['count']}, {result['clock_slips']['total_ms']:.1f} ms "
         f"in total, [tick, ms] {result['clock_slips']['first'][:8]}",
@@ -327,6 +339,7 @@ def main(argv: list[str] | None = None) -> int:
         "cpu_per_tick_us_tick_loops": median(("cpu_per_tick_us", "tick_loops")),
         "trace_within_tolerance_runs": sum(bool(r["trace_within_tolerance"]) for r in runs),
         "completed_runs": sum(r["outcome"] == "completed" for r in runs),
+        "runs_without_isolation": sum(not r["isolations"] for r in runs),
     }
     summary["targets_met"] = {
         "lateness_p99": summary["tick_lateness_p99_us"] <= TARGET_P99_US,
@@ -334,6 +347,7 @@ def main(argv: list[str] | None = None) -> int:
         "cpu_per_tick": summary["cpu_per_tick_us_processes"] <= TARGET_CPU_PER_TICK_US,
         "trace": summary["trace_within_tolerance_runs"] == len(runs),
         "completed": summary["completed_runs"] == len(runs),
+        "both_motors_throughout": summary["runs_without_isolation"] == len(runs),
     }
     command = " ".join(["scripts/bench_realtime.py", *(argv if argv is not None else sys.argv[1:])])
     result = {"command": command, "repeats": len(runs), "median": summary, "runs": runs}
@@ -348,7 +362,8 @@ def main(argv: list[str] | None = None) -> int:
         f"CPU per tick {summary['cpu_per_tick_us_processes']:.0f} us (six processes, whole), "
         f"{summary['cpu_per_tick_us_tick_loops']:.0f} us (tick loops); trace within tolerance in "
         f"{summary['trace_within_tolerance_runs']} of {len(runs)} runs; {summary['completed_runs']} of "
-        f"{len(runs)} runs completed. Targets met: {summary['targets_met']}",
+        f"{len(runs)} runs completed, {summary['runs_without_isolation']} of {len(runs)} with both motors "
+        f"throughout. Targets met: {summary['targets_met']}",
         "",
     ]
     for i, run in enumerate(runs):
