@@ -81,6 +81,7 @@ def run_realtime(scenario: Path, duration: float | None, out: Path, sets: list[s
         str(out),
         "--no-figures",
         "--quiet",
+        "--force",  # a run directory of an earlier call is replaced, never reported as this run's
         *overrides,
     ]
     print("$", " ".join(cmd), flush=True)
@@ -93,7 +94,17 @@ def run_realtime(scenario: Path, duration: float | None, out: Path, sets: list[s
 
 def run_offline(scenario: Path, duration: float | None, out: Path, sets: list[str] = ()) -> None:
     overrides = _overrides(duration, sets)
-    cmd = [*sbw(), "offline", str(scenario), "--out", str(out), "--no-figures", "--quiet", *overrides]
+    cmd = [
+        *sbw(),
+        "offline",
+        str(scenario),
+        "--out",
+        str(out),
+        "--no-figures",
+        "--quiet",
+        "--force",
+        *overrides,
+    ]
     print("$", " ".join(cmd), flush=True)
     subprocess.run(cmd, cwd=REPO, check=True)
 

@@ -300,17 +300,25 @@ class NodeHost:
             wake_queued(self.bus)
         return self.stats
 
-    def _drain_stale(self, msg, now_tick: int) -> None:
-        """Realtime: when `msg` (just dispatched) waited in the socket longer than STALE_FRAME_S, take what
-        is queued behind it (at most DRAIN_LIMIT frames), so that the tick runs on the newest inputs."""
-        if msg is None or time.time() - msg.timestamp <= STALE_FRAME_S:
-            return
+    def _drain(self, now_tick: int):
+        """Realtime: dispatch what is queued (at most DRAIN_LIMIT frames), in order; returns the newest
+        PLANT_Tick among them, or None."""
         recv = self.bus.recv
+        newest_tick = None
         for _ in range(DRAIN_LIMIT):
             queued = recv(timeout=0)
             if queued is None:
-                return
+                break
             self._dispatch_frame(queued, now_tick)
+            if self._tick_decoder.matches(queued.arbitration_id, queued.is_extended_id):
+                newest_tick = queued
+        return newest_tick
+
+    def _drain_stale(self, msg, now_tick: int) -> None:
+        """Realtime: when `msg` (just dispatched) waited in the socket longer than STALE_FRAME_S, take what
+        is queued behind it, so that the tick runs on the newest inputs."""
+        if msg is not None and time.time() - msg.timestamp > STALE_FRAME_S:
+            self._drain(now_tick)
 
     def _nap_after(self, msg, now_tick: int) -> None:
         """Realtime, a node without a trigger (the injector): after a running PLANT_Tick, take what is
@@ -321,14 +329,8 @@ class NodeHost:
             msg.arbitration_id, msg.is_extended_id
         ):
             return
-        newest = msg
-        for _ in range(DRAIN_LIMIT):  # the backlog of the last nap, in order: the nap starts at its end
-            queued = self.bus.recv(timeout=0)
-            if queued is None:
-                break
-            self._dispatch_frame(queued, now_tick)
-            if self._tick_decoder.matches(queued.arbitration_id, queued.is_extended_id):
-                newest = queued
+        newest = self._drain(now_tick)  # the backlog of the last nap: the nap starts at its end
+        newest = msg if newest is None else newest
         if self.bench_state != BENCH_RUNNING:
             return
         nap_s = self._guard(self.logic.realtime_nap_s, self._newest_bench_tick) or 0.0
