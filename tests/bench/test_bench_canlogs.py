@@ -195,6 +195,9 @@ def test_replay_refuses_the_plant_and_a_log_without_the_node(tmp_path, capsys):
 
 # ------------------------------------------------------------------------------ stand-in supervisors
 DEMAND_A = 4.0
+#: rows after an overcurrent trip's tick in which the ECU may still show its demand (the sense frame that
+#: reports the trip comes a tick later, and realtime threads run a tick or two behind)
+TRIP_REACTION_TICKS = 3
 #: the stand-ins send on wall time (python-can's cyclic thread), so the bench runs in realtime; the ECUs
 #: hold a command for 200 ticks, because a realtime plant that fell behind on a loaded machine catches up
 #: several ticks at once, faster than any wall-time sender; single-rate, so that the realtime plant keeps
@@ -252,10 +255,10 @@ def _assert_driven_by_the_stand_in(run) -> None:
         assert window.sum() >= 25, (m, trips)
         at_demand = np.abs(iq_ref[window] - DEMAND_A) < 0.02  # the stand-in's demand
         assert at_demand.mean() > 0.9, at_demand.mean()
-        if m in trips:
-            assert np.all(
-                iq_ref[-20:] == 0.0
-            )  # gates off after the driver's trip (realtime: its sense frame lags)
+        if m in trips:  # gates off from a few ticks after the driver's trip on (realtime: its sense frame
+            # lags); not "the last 20 rows": a trip 13 ticks before the end failed that in a CI run
+            after = ticks >= trips[m] + TRIP_REACTION_TICKS
+            assert np.all(iq_ref[after] == 0.0), (m, trips[m], iq_ref[after])
     # (realtime threads on a loaded 2-core machine miss deadlines and the odd tick goes without a command,
     # so neither every tick nor how well iq tracks the demand is asserted here)
 
